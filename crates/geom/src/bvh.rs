@@ -1,0 +1,324 @@
+//! Solid queries on a mesh through a BVH (obvhs): ray casts, closest points, the inside test
+//! and the generalised winding number.
+
+use crate::mesh::{Aabb, Mesh};
+use crate::section::Section;
+use glam::{DVec3, Vec3, Vec3A};
+use obvhs::bvh2::Bvh2;
+use obvhs::ray::{Ray, RayHit};
+use obvhs::triangle::Triangle;
+use std::f64::consts::PI;
+
+/// A mesh with its BVH and per-node winding-number moments.
+pub struct MeshBvh {
+    mesh: Mesh,
+    tris: Vec<Triangle>,
+    bvh: Bvh2,
+    /// Per BVH node: area-weighted centroid, vector area Σ ½(b−a)×(c−a), and radius.
+    moments: Vec<(DVec3, DVec3, f64)>,
+}
+
+/// The closest point of the mesh to a query.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Closest {
+    pub distance: f32,
+    pub point: Vec3,
+    pub triangle: u32,
+}
+
+impl MeshBvh {
+    pub fn new(mesh: Mesh) -> MeshBvh {
+        let tris: Vec<Triangle> = (0..mesh.triangles.len())
+            .map(|t| {
+                let [a, b, c] = mesh.corners(t).map(Vec3A::from);
+                Triangle { v0: a, v1: b, v2: c }
+            })
+            .collect();
+        let bvh = obvhs::bvh2::builder::build_bvh2_from_tris(
+            &tris,
+            obvhs::BvhBuildParams::medium_build(),
+            &mut std::time::Duration::default(),
+        );
+        let mut s = MeshBvh { mesh, tris, bvh, moments: Vec::new() };
+        s.moments = vec![(DVec3::ZERO, DVec3::ZERO, 0.0); s.bvh.nodes.len()];
+        if !s.bvh.nodes.is_empty() {
+            s.fill_moments(0);
+        }
+        s
+    }
+
+    pub fn mesh(&self) -> &Mesh {
+        &self.mesh
+    }
+
+    fn leaf_prims(&self, node: usize) -> impl Iterator<Item = usize> + '_ {
+        let n = &self.bvh.nodes[node];
+        let r = n.first_index as usize..(n.first_index + n.prim_count) as usize;
+        self.bvh.primitive_indices[r].iter().map(|&i| i as usize)
+    }
+
+    /// Bottom-up moments for the fast winding number (Barill et al. 2018, first order).
+    fn fill_moments(&mut self, node: usize) -> (f64, DVec3, DVec3) {
+        let n = self.bvh.nodes[node];
+        let (area, weighted, vec_area) = if n.is_leaf() {
+            let mut acc = (0.0, DVec3::ZERO, DVec3::ZERO);
+            for t in self.leaf_prims(node).collect::<Vec<_>>() {
+                let [a, b, c] = self.mesh.corners(t).map(|v| v.as_dvec3());
+                let va = 0.5 * (b - a).cross(c - a);
+                let ar = va.length();
+                acc.0 += ar;
+                acc.1 += ar * (a + b + c) / 3.0;
+                acc.2 += va;
+            }
+            acc
+        } else {
+            let l = self.fill_moments(n.first_index as usize);
+            let r = self.fill_moments(n.first_index as usize + 1);
+            (l.0 + r.0, l.1 + r.1, l.2 + r.2)
+        };
+        let bb = n.aabb();
+        let c = if area > 0.0 { weighted / area } else { DVec3::from(Vec3::from(bb.center())) };
+        let (lo, hi) = (Vec3::from(bb.min).as_dvec3(), Vec3::from(bb.max).as_dvec3());
+        let radius = (c - lo).abs().max((hi - c).abs()).length();
+        self.moments[node] = (c, vec_area, radius);
+        (area, weighted, vec_area)
+    }
+
+    /// Indices of the triangles whose box meets `b`.
+    pub fn triangles_in(&self, b: Aabb) -> Vec<usize> {
+        let mut out = Vec::new();
+        let q = obvhs::aabb::Aabb::new(b.min.into(), b.max.into());
+        self.bvh.aabb_traverse(q, |bvh, node| {
+            let n = &bvh.nodes[node as usize];
+            for i in n.first_index..n.first_index + n.prim_count {
+                let t = bvh.primitive_indices[i as usize] as usize;
+                if self.tris[t].aabb().intersect_aabb(&q) {
+                    out.push(t);
+                }
+            }
+            true
+        });
+        out.sort_unstable(); // deterministic order for callers
+        out
+    }
+
+    /// The exact section of the mesh by the plane z = `z`.
+    pub fn section(&self, z: f64) -> Section {
+        let b = self.mesh.bounds();
+        let zf = z as f32;
+        let slab = Aabb { min: Vec3::new(b.min.x, b.min.y, zf.next_down()), max: Vec3::new(b.max.x, b.max.y, zf.next_up()) };
+        Section::new(&self.mesh, self.triangles_in(slab), z)
+    }
+
+    /// First hit of the ray `origin + t·dir`, t in [0, t_max]: (t, triangle).
+    pub fn ray_cast(&self, origin: Vec3, dir: Vec3, t_max: f32) -> Option<(f32, u32)> {
+        let ray = Ray::new(origin.into(), dir.into(), 0.0, t_max);
+        let mut hit = RayHit::none();
+        self.bvh.ray_traverse(ray, &mut hit, |r, id| self.tris[self.bvh.primitive_indices[id] as usize].intersect(r));
+        (hit.t < t_max && hit.t.is_finite()).then(|| (hit.t, self.bvh.primitive_indices[hit.primitive_id as usize]))
+    }
+
+    /// The closest point of the mesh to `p` within `max_dist` (exact, f32).
+    pub fn closest(&self, p: Vec3, max_dist: f32) -> Option<Closest> {
+        if self.bvh.nodes.is_empty() {
+            return None;
+        }
+        let pa = Vec3A::from(p);
+        let mut best_d2 = max_dist * max_dist;
+        let mut best: Option<(Vec3A, u32)> = None;
+        let mut stack: Vec<(f32, u32)> = Vec::with_capacity(64);
+        stack.push((box_dist2(&self.bvh.nodes[0].aabb(), pa), 0));
+        while let Some((d2, node)) = stack.pop() {
+            if d2 > best_d2 {
+                continue;
+            }
+            let n = &self.bvh.nodes[node as usize];
+            if n.is_leaf() {
+                for i in n.first_index..n.first_index + n.prim_count {
+                    let t = self.bvh.primitive_indices[i as usize];
+                    let q = closest_on_triangle(&self.tris[t as usize], pa);
+                    let d2 = (q - pa).length_squared();
+                    if d2 < best_d2 || (d2 == best_d2 && best.is_some_and(|(_, bt)| t < bt)) || (d2 <= best_d2 && best.is_none()) {
+                        best_d2 = d2;
+                        best = Some((q, t));
+                    }
+                }
+            } else {
+                let (l, r) = (n.first_index, n.first_index + 1);
+                let dl = box_dist2(&self.bvh.nodes[l as usize].aabb(), pa);
+                let dr = box_dist2(&self.bvh.nodes[r as usize].aabb(), pa);
+                // Nearer child on top of the stack.
+                let (near, far) = if dl <= dr { ((dl, l), (dr, r)) } else { ((dr, r), (dl, l)) };
+                if far.0 <= best_d2 {
+                    stack.push(far);
+                }
+                if near.0 <= best_d2 {
+                    stack.push(near);
+                }
+            }
+        }
+        best.map(|(q, t)| Closest { distance: best_d2.sqrt(), point: q.into(), triangle: t })
+    }
+
+    /// Signed count of the surface crossings of the ray from `p` along +x: +1 where it leaves
+    /// through a face, −1 where it enters. For a closed mesh it is the winding number of `p`.
+    /// Ties (the ray through an edge or vertex) are broken by symbolic perturbation of `p`,
+    /// evaluated identically for both faces of an edge, so no crossing is lost or doubled.
+    pub fn ray_winding(&self, p: DVec3) -> i32 {
+        let mut w = 0;
+        if self.bvh.nodes.is_empty() {
+            return 0;
+        }
+        let (py, pz) = (p.y as f32, p.z as f32);
+        let mut stack = vec![0u32];
+        while let Some(node) = stack.pop() {
+            let n = &self.bvh.nodes[node as usize];
+            let b = n.aabb();
+            // The box must span p's (y, z) (with one ulp of slack) and reach past p.x.
+            if b.min.y > py.next_up() || b.max.y < py.next_down() || b.min.z > pz.next_up() || b.max.z < pz.next_down() || (b.max.x as f64) < p.x {
+                continue;
+            }
+            if n.is_leaf() {
+                for i in n.first_index..n.first_index + n.prim_count {
+                    w += self.crossing(self.bvh.primitive_indices[i as usize] as usize, p);
+                }
+            } else {
+                stack.push(n.first_index);
+                stack.push(n.first_index + 1);
+            }
+        }
+        w
+    }
+
+    /// ±1 if the +x ray from `p` crosses triangle `t` (sign of the normal's x), else 0.
+    fn crossing(&self, t: usize, p: DVec3) -> i32 {
+        let ids = self.mesh.triangles[t];
+        let v = ids.map(|i| self.mesh.positions[i as usize].as_dvec3());
+        let mut s = [0.0f64; 3];
+        let mut sign = [0i32; 3];
+        for e in 0..3 {
+            let (u, w) = (e, (e + 1) % 3);
+            let flip = ids[u] > ids[w];
+            let (a, b) = if flip { (v[w], v[u]) } else { (v[u], v[w]) };
+            let (dy, dz) = (b.y - a.y, b.z - a.z);
+            let o = dy * (p.z - a.z) - dz * (p.y - a.y);
+            // p perturbed by (ε, ε²) in (y, z): the sign of o + dy·ε² − dz·ε.
+            let sg = if o != 0.0 { o.signum() } else if dz != 0.0 { -dz.signum() } else { dy.signum() } as i32;
+            s[e] = if flip { -o } else { o };
+            sign[e] = if flip { -sg } else { sg };
+        }
+        if sign[0] == 0 || sign[0] != sign[1] || sign[1] != sign[2] {
+            return 0;
+        }
+        // Barycentric x at (p.y, p.z): the weight of a vertex is its opposite edge's orientation.
+        let sum = s[0] + s[1] + s[2];
+        let x = if sum != 0.0 { (s[1] * v[0].x + s[2] * v[1].x + s[0] * v[2].x) / sum } else { (v[0].x + v[1].x + v[2].x) / 3.0 };
+        if x > p.x { sign[0] } else { 0 }
+    }
+
+    /// Robust inside test for a closed mesh: the crossing count of a ray (see [`Self::ray_winding`]).
+    pub fn inside(&self, p: Vec3) -> bool {
+        self.ray_winding(p.as_dvec3()) != 0
+    }
+
+    /// Signed distance: closest-point distance, negative inside.
+    pub fn signed_distance(&self, p: Vec3) -> f32 {
+        let d = self.closest(p, f32::INFINITY).map_or(f32::INFINITY, |c| c.distance);
+        if self.inside(p) { -d } else { d }
+    }
+
+    /// Generalised winding number (Jacobson et al. 2013), hierarchical: clusters seen from
+    /// farther than `2×` their radius use their dipole moment (Barill et al. 2018); near
+    /// triangles are summed exactly. ≈1 inside a closed outward mesh, ≈0 outside.
+    pub fn winding_number(&self, p: Vec3) -> f64 {
+        if self.bvh.nodes.is_empty() {
+            return 0.0;
+        }
+        let p = p.as_dvec3();
+        let mut w = 0.0;
+        let mut stack = vec![0usize];
+        while let Some(node) = stack.pop() {
+            let (c, va, r) = self.moments[node];
+            let d = c - p;
+            let dl = d.length();
+            if dl > 2.0 * r {
+                w += d.dot(va) / (4.0 * PI * dl * dl * dl);
+                continue;
+            }
+            let n = &self.bvh.nodes[node];
+            if n.is_leaf() {
+                w += self.leaf_prims(node).map(|t| solid_angle(self.mesh.corners(t), p)).sum::<f64>() / (4.0 * PI);
+            } else {
+                stack.push(n.first_index as usize);
+                stack.push(n.first_index as usize + 1);
+            }
+        }
+        w
+    }
+}
+
+/// Exact winding number by summing every triangle's solid angle (the reference).
+pub fn winding_number_brute(mesh: &Mesh, p: Vec3) -> f64 {
+    let p = p.as_dvec3();
+    (0..mesh.triangles.len()).map(|t| solid_angle(mesh.corners(t), p)).sum::<f64>() / (4.0 * PI)
+}
+
+/// Signed solid angle of a triangle seen from `p` (Van Oosterom & Strackee 1983).
+fn solid_angle(tri: [Vec3; 3], p: DVec3) -> f64 {
+    let [a, b, c] = tri.map(|v| v.as_dvec3() - p);
+    let (la, lb, lc) = (a.length(), b.length(), c.length());
+    let num = a.dot(b.cross(c));
+    let den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
+    2.0 * num.atan2(den)
+}
+
+fn box_dist2(b: &obvhs::aabb::Aabb, p: Vec3A) -> f32 {
+    let d = (b.min - p).max(p - b.max).max(Vec3A::ZERO);
+    d.length_squared()
+}
+
+/// Closest point on a triangle (Ericson, Real-Time Collision Detection §5.1.5).
+pub(crate) fn closest_on_triangle(t: &Triangle, p: Vec3A) -> Vec3A {
+    let (a, b, c) = (t.v0, t.v1, t.v2);
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    a + ab * (vb * denom) + ac * (vc * denom)
+}
+
+/// Closest distance from `p` to any triangle, by checking them all (the reference).
+pub fn closest_distance_brute(mesh: &Mesh, p: Vec3) -> f32 {
+    let pa = Vec3A::from(p);
+    (0..mesh.triangles.len())
+        .map(|t| {
+            let [a, b, c] = mesh.corners(t).map(Vec3A::from);
+            (closest_on_triangle(&Triangle { v0: a, v1: b, v2: c }, pa) - pa).length_squared()
+        })
+        .fold(f32::INFINITY, f32::min)
+        .sqrt()
+}

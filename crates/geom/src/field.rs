@@ -1,0 +1,176 @@
+//! Implicit fields: `eval(p) < 0` inside, in millimetres, with CSG combinators.
+
+use crate::gpu::{self, Gpu, GpuError, Kernel};
+use crate::grid::Grid3;
+use glam::Vec3;
+use std::sync::OnceLock;
+
+/// A scalar field over space, negative inside the solid it describes.
+pub trait Field: Sync {
+    fn eval(&self, p: Vec3) -> f32;
+
+    /// Union with another field (min).
+    fn union<B: Field>(self, b: B) -> Union<Self, B>
+    where
+        Self: Sized,
+    {
+        Union(self, b)
+    }
+    /// Intersection with another field (max).
+    fn intersect<B: Field>(self, b: B) -> Intersection<Self, B>
+    where
+        Self: Sized,
+    {
+        Intersection(self, b)
+    }
+    /// This solid minus `b`.
+    fn subtract<B: Field>(self, b: B) -> Difference<Self, B>
+    where
+        Self: Sized,
+    {
+        Difference(self, b)
+    }
+    /// Grown by `d` mm (shrunk for d < 0); exact for distance fields.
+    fn offset(self, d: f32) -> Offset<Self>
+    where
+        Self: Sized,
+    {
+        Offset(self, d)
+    }
+    /// A shell of thickness `t` mm centred on the zero set.
+    fn shell(self, t: f32) -> Shell<Self>
+    where
+        Self: Sized,
+    {
+        Shell(self, t)
+    }
+}
+
+impl<F: Fn(Vec3) -> f32 + Sync> Field for F {
+    fn eval(&self, p: Vec3) -> f32 {
+        self(p)
+    }
+}
+
+pub struct Union<A, B>(pub A, pub B);
+pub struct Intersection<A, B>(pub A, pub B);
+pub struct Difference<A, B>(pub A, pub B);
+pub struct Offset<A>(pub A, pub f32);
+pub struct Shell<A>(pub A, pub f32);
+
+impl<A: Field, B: Field> Field for Union<A, B> {
+    fn eval(&self, p: Vec3) -> f32 {
+        self.0.eval(p).min(self.1.eval(p))
+    }
+}
+impl<A: Field, B: Field> Field for Intersection<A, B> {
+    fn eval(&self, p: Vec3) -> f32 {
+        self.0.eval(p).max(self.1.eval(p))
+    }
+}
+impl<A: Field, B: Field> Field for Difference<A, B> {
+    fn eval(&self, p: Vec3) -> f32 {
+        self.0.eval(p).max(-self.1.eval(p))
+    }
+}
+impl<A: Field> Field for Offset<A> {
+    fn eval(&self, p: Vec3) -> f32 {
+        self.0.eval(p) - self.1
+    }
+}
+impl<A: Field> Field for Shell<A> {
+    fn eval(&self, p: Vec3) -> f32 {
+        self.0.eval(p).abs() - 0.5 * self.1
+    }
+}
+
+/// A ball: exact signed distance.
+#[derive(Clone, Copy, Debug)]
+pub struct Sphere {
+    pub center: Vec3,
+    pub radius: f32,
+}
+
+impl Field for Sphere {
+    fn eval(&self, p: Vec3) -> f32 {
+        (p - self.center).length() - self.radius
+    }
+}
+
+/// A sampled field, trilinearly interpolated and clamped at the border.
+impl Field for Grid3<f32> {
+    fn eval(&self, p: Vec3) -> f32 {
+        self.sample_trilinear(p)
+    }
+}
+
+/// Schwarz P, the triply periodic minimal surface: cos(2πx/P) + cos(2πy/P) + cos(2πz/P) − level.
+/// Its twin kernel is `shaders/schwarz_p.wgsl`.
+#[derive(Clone, Copy, Debug)]
+pub struct SchwarzP {
+    /// Period P in mm.
+    pub period: f32,
+    /// Iso level (0: the minimal surface, equal volumes on both sides).
+    pub level: f32,
+}
+
+#[inline]
+fn wave(x: f32, inv_period: f32) -> f32 {
+    let t = x * inv_period;
+    (std::f32::consts::TAU * (t - t.floor())).cos()
+}
+
+impl SchwarzP {
+    fn inv_period(&self) -> f32 {
+        1.0 / self.period
+    }
+
+    fn params(&self, n: [usize; 3], count: usize) -> [u8; 32] {
+        let p: [u32; 8] =
+            [self.inv_period().to_bits(), self.level.to_bits(), n[0] as u32, n[1] as u32, n[2] as u32, count as u32, 0, 0];
+        bytemuck::cast(p)
+    }
+
+    /// The field over the grid `xs × ys × zs` (x fastest) on the GPU. Splits into z-slabs
+    /// that fit the device's storage-buffer limit.
+    pub fn eval_grid_gpu(&self, gpu: &Gpu, xs: &[f32], ys: &[f32], zs: &[f32]) -> Result<Vec<f32>, GpuError> {
+        static K: OnceLock<Kernel> = OnceLock::new();
+        let k = K.get_or_init(|| Kernel::new(gpu, gpu::SHADERS[0].1, "grid"));
+        let layer = xs.len() * ys.len();
+        let slab = (gpu.max_f32_per_buffer() / layer.max(1)).clamp(1, zs.len().max(1));
+        let mut out = Vec::with_capacity(layer * zs.len());
+        for zc in zs.chunks(slab) {
+            let coords: Vec<f32> = xs.iter().chain(ys).chain(zc).copied().collect();
+            let n = [xs.len(), ys.len(), zc.len()];
+            let wg = [xs.len().div_ceil(8) as u32, ys.len().div_ceil(8) as u32, zc.len() as u32];
+            out.extend(k.run(gpu, &self.params(n, 0), bytemuck::cast_slice(&coords), layer * zc.len(), wg)?);
+        }
+        Ok(out)
+    }
+
+    /// The field at arbitrary points on the GPU.
+    pub fn eval_points_gpu(&self, gpu: &Gpu, points: &[Vec3]) -> Result<Vec<f32>, GpuError> {
+        static K: OnceLock<Kernel> = OnceLock::new();
+        let k = K.get_or_init(|| Kernel::new(gpu, gpu::SHADERS[0].1, "points"));
+        let flat: Vec<f32> = points.iter().flat_map(|p| p.to_array()).collect();
+        k.run(gpu, &self.params([0; 3], points.len()), bytemuck::cast_slice(&flat), points.len(), gpu::dispatch_1d(points.len(), 64))
+    }
+
+    /// The field over a grid: on the GPU when one is given, else with rayon on the CPU.
+    pub fn sample(&self, gpu: Option<&Gpu>, origin: Vec3, spacing: f32, dims: [usize; 3]) -> Grid3<f32> {
+        let axes = Grid3::<f32>::axes(origin, spacing, dims);
+        if let Some(g) = gpu
+            && let Ok(data) = self.eval_grid_gpu(g, &axes[0], &axes[1], &axes[2])
+        {
+            return Grid3 { origin, spacing, dims, data };
+        }
+        Grid3::from_axes(origin, spacing, dims, |p| self.eval(p))
+    }
+}
+
+impl Field for SchwarzP {
+    fn eval(&self, p: Vec3) -> f32 {
+        let ip = self.inv_period();
+        wave(p.x, ip) + wave(p.y, ip) + wave(p.z, ip) - self.level
+    }
+}

@@ -1,0 +1,152 @@
+//! Mesh files in and out: OBJ, STL (binary and ASCII), glTF/GLB and 3MF, all in millimetres.
+//!
+//! Loading returns the raw triangles, welded; [`crate::validate`] then says what is wrong with
+//! them. Every loader turns malformed bytes into a [`MeshError`], never a panic.
+
+mod gltf_in;
+mod obj;
+mod stl;
+mod threemf;
+
+use crate::error::MeshError;
+use crate::mesh::Mesh;
+use std::path::Path;
+
+pub use obj::write_obj;
+pub use stl::write_stl;
+pub use threemf::write_3mf;
+
+/// Mesh file formats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Obj,
+    Stl,
+    Gltf,
+    ThreeMf,
+}
+
+impl Format {
+    /// The format a file name says, by its extension.
+    pub fn from_path(path: &Path) -> Option<Format> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        Some(match ext.as_str() {
+            "obj" => Format::Obj,
+            "stl" => Format::Stl,
+            "gltf" | "glb" => Format::Gltf,
+            "3mf" => Format::ThreeMf,
+            _ => return None,
+        })
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Format::Obj => "OBJ",
+            Format::Stl => "STL",
+            Format::Gltf => "glTF",
+            Format::ThreeMf => "3MF",
+        }
+    }
+}
+
+/// Length units a file's numbers may be in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Units {
+    Micron,
+    Millimetre,
+    Centimetre,
+    Metre,
+    Inch,
+    Foot,
+}
+
+impl Units {
+    /// Millimetres per unit.
+    pub fn to_mm(self) -> f64 {
+        match self {
+            Units::Micron => 1e-3,
+            Units::Millimetre => 1.0,
+            Units::Centimetre => 10.0,
+            Units::Metre => 1000.0,
+            Units::Inch => 25.4,
+            Units::Foot => 304.8,
+        }
+    }
+
+    /// Parses `mm`, `cm`, `m`, `in`/`inch`, `ft`, `um`/`micron` (also 3MF's unit names).
+    pub fn parse(s: &str) -> Option<Units> {
+        Some(match s.to_ascii_lowercase().as_str() {
+            "um" | "micron" | "µm" => Units::Micron,
+            "mm" | "millimeter" | "millimetre" => Units::Millimetre,
+            "cm" | "centimeter" | "centimetre" => Units::Centimetre,
+            "m" | "meter" | "metre" => Units::Metre,
+            "in" | "inch" => Units::Inch,
+            "ft" | "foot" => Units::Foot,
+            _ => return None,
+        })
+    }
+}
+
+/// How to read a file.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LoadOptions {
+    /// Override the units the file's numbers are in. `None`: the format's own rule
+    /// (OBJ and STL are taken as mm, glTF is metres by its spec, 3MF says its unit).
+    pub units: Option<Units>,
+}
+
+/// Reads a mesh file (format from the extension), converts it to millimetres and welds
+/// coincident vertices. The result is not validated yet: see [`crate::validate`].
+pub fn load(path: &Path, opts: &LoadOptions) -> Result<Mesh, MeshError> {
+    let format = Format::from_path(path).ok_or_else(|| MeshError::UnknownFormat { path: path.into() })?;
+    let bytes = std::fs::read(path).map_err(|source| MeshError::Io { path: path.into(), source })?;
+    load_bytes(&bytes, format, path, opts)
+}
+
+/// Reads a mesh from memory. `path` names the data in errors, and is where glTF looks for
+/// external buffers.
+pub fn load_bytes(bytes: &[u8], format: Format, path: &Path, opts: &LoadOptions) -> Result<Mesh, MeshError> {
+    if bytes.is_empty() {
+        return Err(MeshError::Empty { path: path.into() });
+    }
+    let fail = |reason: String| MeshError::Parse { path: path.into(), format: format.name(), reason };
+    let (mut mesh, native) = match format {
+        Format::Obj => (obj::read(bytes).map_err(fail)?, Units::Millimetre),
+        Format::Stl => (stl::read(bytes).map_err(fail)?, Units::Millimetre),
+        Format::Gltf => (gltf_in::read(bytes, path).map_err(fail)?, Units::Metre),
+        Format::ThreeMf => threemf::read(bytes).map_err(fail)?,
+    };
+    if mesh.triangles.is_empty() {
+        return Err(MeshError::NoTriangles { path: path.into() });
+    }
+    let scale = opts.units.unwrap_or(native).to_mm();
+    if scale != 1.0 {
+        mesh.scale(scale);
+    }
+    mesh.weld();
+    Ok(mesh)
+}
+
+/// Writes a mesh; the format follows the extension (`.stl` binary, `.obj`, `.3mf`).
+pub fn save(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
+    let werr = |reason: String| MeshError::Write { path: path.into(), reason };
+    let bytes = match Format::from_path(path) {
+        Some(Format::Stl) => write_stl(mesh),
+        Some(Format::Obj) => write_obj(mesh),
+        Some(Format::ThreeMf) => write_3mf(mesh).map_err(werr)?,
+        _ => return Err(werr("unknown extension: use .stl, .obj or .3mf".into())),
+    };
+    crate::fsutil::write_atomic(path, &bytes).map_err(|e| werr(e.to_string()))
+}
+
+/// Builds a mesh from flat position and index lists, checking every index.
+pub(crate) fn mesh_from(positions: Vec<glam::Vec3>, indices: &[u32]) -> Result<Mesh, String> {
+    if indices.len() % 3 != 0 {
+        return Err(format!("{} indices is not a whole number of triangles", indices.len()));
+    }
+    let n = positions.len() as u32;
+    if let Some(bad) = indices.iter().find(|&&i| i >= n) {
+        return Err(format!("vertex index {bad} out of range ({n} vertices)"));
+    }
+    let triangles = indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    Ok(Mesh::new(positions, triangles))
+}

@@ -1,0 +1,186 @@
+//! Indexed triangle meshes in millimetres, and their exact integral properties.
+
+use glam::{DVec3, Vec3};
+use std::collections::HashMap;
+
+/// An indexed triangle mesh. Positions are in millimetres; triangles are counter-clockwise
+/// seen from outside (outward normals) once the mesh has been validated.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Mesh {
+    pub positions: Vec<Vec3>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// Axis-aligned box in millimetres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    pub min: Vec3,
+    pub max: Vec3,
+}
+
+impl Aabb {
+    pub const EMPTY: Aabb = Aabb { min: Vec3::INFINITY, max: Vec3::NEG_INFINITY };
+
+    pub fn from_points<'a>(points: impl IntoIterator<Item = &'a Vec3>) -> Aabb {
+        points.into_iter().fold(Aabb::EMPTY, |b, p| Aabb { min: b.min.min(*p), max: b.max.max(*p) })
+    }
+    pub fn size(&self) -> Vec3 {
+        self.max - self.min
+    }
+    pub fn center(&self) -> Vec3 {
+        0.5 * (self.min + self.max)
+    }
+    pub fn is_empty(&self) -> bool {
+        !(self.min.cmple(self.max).all())
+    }
+    /// The box grown by `d` on every side.
+    pub fn expanded(&self, d: f32) -> Aabb {
+        Aabb { min: self.min - Vec3::splat(d), max: self.max + Vec3::splat(d) }
+    }
+}
+
+impl Mesh {
+    pub fn new(positions: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> Mesh {
+        Mesh { positions, triangles }
+    }
+
+    /// The three corners of triangle `t`.
+    #[inline]
+    pub fn corners(&self, t: usize) -> [Vec3; 3] {
+        let [a, b, c] = self.triangles[t];
+        [self.positions[a as usize], self.positions[b as usize], self.positions[c as usize]]
+    }
+
+    pub fn bounds(&self) -> Aabb {
+        Aabb::from_points(&self.positions)
+    }
+
+    /// Signed volume (mm³) by the divergence theorem, accumulated in f64; positive for
+    /// outward-oriented closed meshes.
+    pub fn signed_volume(&self) -> f64 {
+        // Relative to the box centre, so large offsets do not cost precision.
+        let c = self.bounds().center().as_dvec3();
+        self.triangles
+            .iter()
+            .map(|&[a, b, cc]| {
+                let p = |i: u32| self.positions[i as usize].as_dvec3() - c;
+                p(a).dot(p(b).cross(p(cc)))
+            })
+            .sum::<f64>()
+            / 6.0
+    }
+
+    /// Surface area (mm²), in f64.
+    pub fn area(&self) -> f64 {
+        (0..self.triangles.len()).map(|t| triangle_area(self.corners(t))).sum()
+    }
+
+    /// Applies `p ↦ p·scale` (unit conversion).
+    pub fn scale(&mut self, scale: f64) {
+        for p in &mut self.positions {
+            *p = (p.as_dvec3() * scale).as_vec3();
+        }
+    }
+
+    /// Reverses every triangle (turns an inside-out mesh the right way).
+    pub fn flip(&mut self) {
+        for t in &mut self.triangles {
+            t.swap(1, 2);
+        }
+    }
+
+    /// Merges vertices with bit-identical coordinates (STL is a triangle soup; OBJ and glTF
+    /// files are often split at UV seams) and drops vertices no triangle uses.
+    /// Deterministic: new indices follow first use.
+    pub fn weld(&mut self) {
+        let mut map: HashMap<[u32; 3], u32> = HashMap::with_capacity(self.positions.len());
+        let mut positions = Vec::with_capacity(self.positions.len());
+        for t in &mut self.triangles {
+            for i in t.iter_mut() {
+                let p = self.positions[*i as usize];
+                // -0.0 and 0.0 are the same point.
+                let key = (p + Vec3::ZERO).to_array().map(f32::to_bits);
+                *i = *map.entry(key).or_insert_with(|| {
+                    positions.push(p);
+                    (positions.len() - 1) as u32
+                });
+            }
+        }
+        self.positions = positions;
+    }
+
+    /// Appends another mesh.
+    pub fn append(&mut self, other: &Mesh) {
+        let off = self.positions.len() as u32;
+        self.positions.extend_from_slice(&other.positions);
+        self.triangles.extend(other.triangles.iter().map(|t| t.map(|i| i + off)));
+    }
+
+    /// Removes triangles whose area is zero or that repeat a vertex; returns how many.
+    pub fn drop_degenerate(&mut self) -> usize {
+        let before = self.triangles.len();
+        let pos = &self.positions;
+        self.triangles.retain(|&t| !is_degenerate(pos, t));
+        before - self.triangles.len()
+    }
+}
+
+pub(crate) fn is_degenerate(pos: &[Vec3], [a, b, c]: [u32; 3]) -> bool {
+    a == b || b == c || a == c || {
+        let [p, q, r] = [a, b, c].map(|i| pos[i as usize].as_dvec3());
+        (q - p).cross(r - p) == DVec3::ZERO
+    }
+}
+
+pub fn triangle_area([a, b, c]: [Vec3; 3]) -> f64 {
+    let (a, b, c) = (a.as_dvec3(), b.as_dvec3(), c.as_dvec3());
+    0.5 * (b - a).cross(c - a).length()
+}
+
+/// Small meshes for unit tests.
+#[cfg(test)]
+pub(crate) mod tests_support {
+    use super::*;
+
+    /// The axis cube [0, s]³, outward-oriented.
+    pub(crate) fn cube(s: f32) -> Mesh {
+        let p = (0..8)
+            .map(|i| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32) * s)
+            .collect();
+        let q = |a, b, c, d| [[a, b, c], [a, c, d]];
+        let t = [
+            q(0, 2, 3, 1), q(4, 5, 7, 6), q(0, 1, 5, 4), q(2, 6, 7, 3), q(0, 4, 6, 2), q(1, 3, 7, 5),
+        ]
+        .concat();
+        Mesh::new(p, t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tests_support::cube;
+    use super::*;
+
+    #[test]
+    fn cube_volume_area_and_flip() {
+        let mut m = cube(2.0);
+        assert!((m.signed_volume() - 8.0).abs() < 1e-12);
+        assert!((m.area() - 24.0).abs() < 1e-12);
+        m.flip();
+        assert!((m.signed_volume() + 8.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn weld_merges_soup() {
+        let c = cube(1.0);
+        let mut soup = Mesh::default();
+        for t in 0..c.triangles.len() {
+            let n = soup.positions.len() as u32;
+            soup.positions.extend(c.corners(t));
+            soup.triangles.push([n, n + 1, n + 2]);
+        }
+        soup.weld();
+        assert_eq!(soup.positions.len(), 8);
+        assert!((soup.signed_volume() - 1.0).abs() < 1e-12);
+    }
+}
