@@ -9,6 +9,10 @@ use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
 use std::f64::consts::PI;
 
+/// Clusters farther than this many radii use their dipole (first-order) expansion: at 3 the
+/// truncation error stays below 0.05 on the test models, far from the 0.5 that decides inside.
+const WINDING_BETA: f64 = 3.0;
+
 /// A mesh with its BVH and per-node winding-number moments.
 pub struct MeshBvh {
     mesh: Mesh,
@@ -228,7 +232,7 @@ impl MeshBvh {
     }
 
     /// Generalised winding number (Jacobson et al. 2013), hierarchical: clusters seen from
-    /// farther than `2×` their radius use their dipole moment (Barill et al. 2018); near
+    /// farther than [`WINDING_BETA`] radii use their dipole moment (Barill et al. 2018); near
     /// triangles are summed exactly. ≈1 inside a closed outward mesh, ≈0 outside.
     pub fn winding_number(&self, p: Vec3) -> f64 {
         if self.bvh.nodes.is_empty() {
@@ -241,7 +245,7 @@ impl MeshBvh {
             let (c, va, r) = self.moments[node];
             let d = c - p;
             let dl = d.length();
-            if dl > 2.0 * r {
+            if dl > WINDING_BETA * r {
                 w += d.dot(va) / (4.0 * PI * dl * dl * dl);
                 continue;
             }

@@ -94,13 +94,14 @@ impl Grid3<f32> {
 }
 
 /// The grid placement that covers `b` with `cells` cells along its longest side and `margin`
-/// extra samples beyond every face: (origin, spacing, dims) of the cell centres.
+/// extra cells beyond every face: (origin, spacing, dims) of the cell centres. Cells tile the
+/// box from its lower corner, so faces at whole multiples of the spacing from it fall on cell
+/// boundaries, never on the sample points (a sample exactly on a face is a tie).
 pub fn cell_centres(b: Aabb, cells: usize, margin: usize) -> (Vec3, f32, [usize; 3]) {
     let size = b.size();
     let h = size.max_element() / cells as f32;
     let dims = size.to_array().map(|s| (s / h).ceil().max(1.0) as usize + 2 * margin);
-    let span = Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) * h;
-    let origin = b.center() - 0.5 * span + Vec3::splat(0.5 * h);
+    let origin = b.min + Vec3::splat((0.5 - margin as f32) * h);
     (origin, h, dims)
 }
 
