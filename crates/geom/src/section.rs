@@ -118,7 +118,9 @@ mod tests {
         let m = cube(2.0);
         for z in [0.0, 0.5, 1.0, 2.0] {
             let s = Section::new(&m, 0..m.triangles.len(), z);
-            let want = if z < 2.0 { 4.0 } else { 0.0 };
+            // Vertices on the plane count as above it: the plane through the bottom face
+            // passes just under the solid, the one through the top face just inside it.
+            let want = if z > 0.0 { 4.0 } else { 0.0 };
             assert!((s.area() - want).abs() < 1e-12, "z={z}: {}", s.area());
         }
         let s = Section::new(&m, 0..m.triangles.len(), 1.0);

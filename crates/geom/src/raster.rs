@@ -1,0 +1,139 @@
+//! Slice images: the layer plan and the exact, supersampled inside coverage of a section.
+//!
+//! Conventions every Trabecula tool relies on: slice i samples z = z_min + (i + ½)·h for
+//! i < ⌈height / h⌉; the image covers the x/y box plus a margin; row 0 is the largest y
+//! (seen from above, +x to the right); grey = the pixel's inside coverage.
+
+use crate::mesh::Aabb;
+use crate::section::Section;
+use glam::DVec2;
+use rayon::prelude::*;
+
+/// The z positions of a stack of layers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LayerPlan {
+    pub z_min: f64,
+    pub layer_height: f64,
+    pub count: usize,
+}
+
+impl LayerPlan {
+    pub fn new(z_min: f64, z_max: f64, layer_height: f64) -> LayerPlan {
+        let count = ((z_max - z_min) / layer_height).ceil().max(1.0) as usize;
+        LayerPlan { z_min, layer_height, count }
+    }
+    /// The middle of layer i, where it is sampled.
+    pub fn z(&self, i: usize) -> f64 {
+        self.z_min + (i as f64 + 0.5) * self.layer_height
+    }
+}
+
+/// The pixel grid of a slice image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PixelGrid {
+    /// x and y of the image's lower-left corner, mm.
+    pub origin: DVec2,
+    pub pixel: f64,
+    pub width: usize,
+    pub height: usize,
+    /// Samples per pixel along each axis (4: 4×4 samples).
+    pub supersample: usize,
+}
+
+impl PixelGrid {
+    /// The grid over `b`'s x/y box plus `margin` pixels on every side.
+    pub fn covering(b: Aabb, pixel: f64, margin: usize, supersample: usize) -> PixelGrid {
+        let size = b.size().as_dvec3();
+        let m = margin as f64 * pixel;
+        PixelGrid {
+            origin: DVec2::new(b.min.x as f64 - m, b.min.y as f64 - m),
+            pixel,
+            width: (size.x / pixel).ceil() as usize + 2 * margin,
+            height: (size.y / pixel).ceil() as usize + 2 * margin,
+            supersample: supersample.max(1),
+        }
+    }
+
+    /// Area of one pixel, mm².
+    pub fn pixel_area(&self) -> f64 {
+        self.pixel * self.pixel
+    }
+
+    /// Coverage of the section's inside in samples per pixel (0 ..= supersample²), bottom
+    /// row first. Samples sit at the centres of an s×s sub-grid of each pixel; along x the
+    /// count comes from the exact crossing intervals, so a row costs O(crossings + width).
+    pub fn coverage(&self, section: &Section) -> Vec<u16> {
+        let s = self.supersample;
+        let sub = self.pixel / s as f64;
+        let rows = section.row_intervals(self.origin.y + 0.5 * sub, sub, self.height * s);
+        let mut out = vec![0u16; self.width * self.height];
+        out.par_chunks_mut(self.width).enumerate().for_each(|(r, px)| {
+            // Difference array over pixels, in sample columns.
+            let mut diff = vec![0i32; self.width + 2];
+            let ncols = (self.width * s) as f64;
+            for iv in &rows[r * s..(r + 1) * s] {
+                for &(a, b) in iv {
+                    let c0 = ((a - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as usize;
+                    let c1 = ((b - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as usize;
+                    if c1 <= c0 {
+                        continue;
+                    }
+                    // Pixels p0..p1 get samples [lo, hi) of `s` each: a run of columns.
+                    let mut run = |p0: usize, p1: usize, n: usize| {
+                        diff[p0] += n as i32;
+                        diff[p1] -= n as i32;
+                    };
+                    let (p0, p1) = (c0 / s, c1 / s);
+                    if p0 == p1 {
+                        run(p0, p0 + 1, c1 - c0);
+                    } else {
+                        run(p0, p0 + 1, s - c0 % s);
+                        run(p0 + 1, p1, s);
+                        run(p1, p1 + 1, c1 % s);
+                    }
+                }
+            }
+            let mut acc = 0i32;
+            for (o, d) in px.iter_mut().zip(&diff) {
+                acc += d;
+                *o = acc as u16;
+            }
+        });
+        out
+    }
+
+    /// 8-bit grey image of the coverage, PNG row order (row 0 = largest y).
+    pub fn grey(&self, coverage: &[u16]) -> Vec<u8> {
+        let full = (self.supersample * self.supersample) as u32;
+        let mut img = vec![0u8; coverage.len()];
+        for (r, row) in coverage.chunks(self.width).enumerate() {
+            let dst = &mut img[(self.height - 1 - r) * self.width..(self.height - r) * self.width];
+            for (d, &c) in dst.iter_mut().zip(row) {
+                *d = ((c as u32 * 255 + full / 2) / full) as u8;
+            }
+        }
+        img
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::tests_support::cube;
+
+    #[test]
+    fn cube_coverage_is_exact_with_partial_pixels() {
+        let m = cube(2.0);
+        let s = Section::new(&m, 0..m.triangles.len(), 1.0);
+        // A pixel grid offset by a quarter pixel: the cube's edges cut pixels in half.
+        let g = PixelGrid { origin: DVec2::new(-0.25, -0.25), pixel: 0.5, width: 6, height: 6, supersample: 4 };
+        let cov = g.coverage(&s);
+        let total: u32 = cov.iter().map(|&c| c as u32).sum();
+        assert_eq!(total as f64 / 16.0 * g.pixel_area(), 4.0);
+        assert_eq!(cov[0], 4); // corner pixel: a quarter inside
+        assert_eq!(cov[1], 8); // edge pixel: half inside
+        assert_eq!(cov[7], 16);
+        let img = g.grey(&cov);
+        assert_eq!(img[5 * 6], 64); // bottom-left pixel is the last PNG row
+    }
+}

@@ -1,0 +1,100 @@
+//! Every command-line flag, with its help text, in one place.
+
+use crate::SliceError;
+use clap::{Parser, ValueEnum};
+use geom::io::Units;
+use std::path::PathBuf;
+
+/// Slices a triangle mesh (OBJ, STL, glTF/GLB or 3MF, in millimetres) into an 8-bit PNG stack
+/// for mask-based printers (SLA/DLP/LCD), with a JSON manifest. Grey levels are each pixel's
+/// inside coverage (supersampled), so edges are anti-aliased and areas exact to sub-pixel level.
+#[derive(Parser, Debug, Clone)]
+#[command(name = "slicer", version, about, long_about = None, allow_negative_numbers = true)]
+pub struct Args {
+    /// The model file (.obj, .stl, .gltf, .glb or .3mf).
+    pub model: PathBuf,
+
+    /// What fills the inside of the part. Only `solid` exists yet; foam, tpms, octet and frame
+    /// infills join as their methods land.
+    #[arg(long, value_enum, default_value_t = Infill::Solid)]
+    pub infill: Infill,
+
+    /// Layer height in mm; each slice samples the middle of its layer.
+    #[arg(long, default_value_t = 0.05, value_name = "MM")]
+    pub layer_height: f64,
+
+    /// Pixel size in mm (x and y).
+    #[arg(long, default_value_t = 0.05, value_name = "MM")]
+    pub pixel_size: f64,
+
+    /// Samples per pixel along each axis for the grey-level coverage (4 = 4×4).
+    #[arg(long, default_value_t = 4, value_name = "N")]
+    pub supersample: usize,
+
+    /// Output directory (default: `<model name>-slices` in the current directory). It is
+    /// replaced only when the new stack is complete, and only if it holds nothing but slices.
+    #[arg(long, short, value_name = "DIR")]
+    pub output: Option<PathBuf>,
+
+    /// Units of the file's numbers (mm, cm, m, in, ft, um); default: the format's own rule
+    /// (OBJ and STL are taken as mm, glTF as metres, 3MF as it declares).
+    #[arg(long, value_parser = parse_units, value_name = "UNIT")]
+    pub units: Option<Units>,
+
+    /// Apply the safe repairs: drop zero-area faces, flip an inside-out mesh.
+    #[arg(long)]
+    pub repair: bool,
+
+    /// Slice a mesh with holes anyway (results near the holes may be wrong).
+    #[arg(long)]
+    pub allow_open: bool,
+
+    /// No progress bar or summary.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Infill {
+    /// The whole inside is solid material.
+    Solid,
+}
+
+impl Infill {
+    pub fn name(self) -> &'static str {
+        match self {
+            Infill::Solid => "solid",
+        }
+    }
+}
+
+fn parse_units(s: &str) -> Result<Units, String> {
+    Units::parse(s).ok_or_else(|| format!("unknown unit {s:?} (use mm, cm, m, in, ft or um)"))
+}
+
+impl Args {
+    /// Arguments as the command line would give them (for scripts and tests).
+    pub fn from_args<I: IntoIterator<Item = T>, T: Into<std::ffi::OsString> + Clone>(args: I) -> Result<Args, clap::Error> {
+        Args::try_parse_from(std::iter::once("slicer".into()).chain(args.into_iter().map(Into::into)))
+    }
+
+    /// Rejects values no printer can use, before any work is done.
+    pub fn check(&self) -> Result<(), SliceError> {
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(SliceError::Option(format!("--{name} must be a positive number of mm, got {v}"))) }
+        };
+        positive("layer-height", self.layer_height)?;
+        positive("pixel-size", self.pixel_size)?;
+        if !(1..=16).contains(&self.supersample) {
+            return Err(SliceError::Option(format!("--supersample must be 1 to 16, got {}", self.supersample)));
+        }
+        Ok(())
+    }
+
+    pub fn output_dir(&self) -> PathBuf {
+        self.output.clone().unwrap_or_else(|| {
+            let stem = self.model.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into());
+            PathBuf::from(format!("{stem}-slices"))
+        })
+    }
+}

@@ -1,0 +1,119 @@
+//! Files out: PNG slices, the manifest, and a staging directory that becomes the output only
+//! when everything in it is complete.
+
+use crate::SliceError;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// `manifest.json`: everything needed to place the slices in space. Byte-deterministic
+/// (timings go to `run.json`).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Manifest {
+    pub model: String,
+    pub infill: String,
+    pub pixel_size_mm: f64,
+    pub layer_height_mm: f64,
+    /// x and y of the image's lower-left corner, and z_min (the model's lowest point).
+    pub origin_mm: [f64; 3],
+    pub width_px: usize,
+    pub height_px: usize,
+    pub supersample: usize,
+    pub slices: usize,
+    pub slice_files: String,
+    pub model_volume_mm3: f64,
+    /// Σ grey/255 · pixel area · layer height over all slices.
+    pub sliced_volume_mm3: f64,
+}
+
+impl Manifest {
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap() + "\n"
+    }
+}
+
+pub fn slice_name(i: usize) -> String {
+    format!("slice_{i:05}.png")
+}
+
+/// 8-bit greyscale PNG, fast deflate (deterministic).
+pub fn png(grey: &[u8], width: usize, height: usize) -> Vec<u8> {
+    use image::ImageEncoder;
+    let mut out = Vec::new();
+    let enc = image::codecs::png::PngEncoder::new_with_quality(
+        &mut out,
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Sub,
+    );
+    enc.write_image(grey, width as u32, height as u32, image::ExtendedColorType::L8).expect("in-memory PNG encoding");
+    out
+}
+
+/// A sibling directory that replaces the output directory on [`Stage::commit`]; dropped
+/// uncommitted, it is removed, and the previous output stays as it was.
+pub struct Stage {
+    dir: PathBuf,
+    target: PathBuf,
+    committed: std::cell::Cell<bool>,
+}
+
+fn is_ours(name: &str) -> bool {
+    name == "manifest.json" || name == "run.json" || (name.starts_with("slice_") && name.ends_with(".png"))
+}
+
+impl Stage {
+    pub fn new(target: &Path) -> Result<Stage, SliceError> {
+        let err = |path: &Path, reason: String| SliceError::Output { path: path.into(), reason };
+        if target.exists() {
+            let entries = std::fs::read_dir(target).map_err(|e| err(target, format!("exists and cannot be read: {e}")))?;
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if !is_ours(&name) {
+                    return Err(err(target, format!("holds {name:?}, which is not a slice: choose a new or empty directory")));
+                }
+            }
+        }
+        let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "slices".into());
+        let dir = target.with_file_name(format!(".{name}.partial-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).map_err(|e| err(&dir, e.to_string()))?;
+        Ok(Stage { dir, target: target.into(), committed: false.into() })
+    }
+
+    pub fn write(&self, name: &str, bytes: &[u8]) -> Result<(), SliceError> {
+        let p = self.dir.join(name);
+        std::fs::write(&p, bytes).map_err(|e| SliceError::Output { path: p, reason: e.to_string() })
+    }
+
+    /// Moves the complete stack into place.
+    pub fn commit(&self) -> Result<(), SliceError> {
+        let err = |reason: String| SliceError::Output { path: self.target.clone(), reason };
+        if self.target.exists() {
+            std::fs::remove_dir_all(&self.target).map_err(|e| err(format!("cannot replace: {e}")))?;
+        }
+        std::fs::rename(&self.dir, &self.target).map_err(|e| err(e.to_string()))?;
+        self.committed.set(true);
+        Ok(())
+    }
+}
+
+impl Drop for Stage {
+    fn drop(&mut self) {
+        if !self.committed.get() {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+}
+
+/// A progress bar with slices/s and ETA (hidden when quiet or not on a terminal).
+pub fn progress(n: u64, quiet: bool) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(n);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} slicing [{bar:40}] {pos}/{len} slices  {per_sec}  ETA {eta}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    bar
+}

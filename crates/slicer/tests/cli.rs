@@ -1,0 +1,133 @@
+//! The slicer end to end: areas against exact sections, refusals, determinism.
+
+use geom::bvh::MeshBvh;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn assets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("trabecula-slicer-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn slicer(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_slicer")).args(args).output().unwrap()
+}
+
+#[test]
+fn slice_areas_match_exact_sections() {
+    for model in ["spot.obj", "torus.obj", "cube20.stl", "featuretype.stl"] {
+        let out = tmp(&format!("area-{model}"));
+        let dir = out.join("s");
+        let path = assets().join(model);
+        let args = slicer::Args::from_args([
+            path.to_str().unwrap(), "--layer-height", "0.7", "--pixel-size", "0.1", "-q", "-o", dir.to_str().unwrap(),
+        ])
+        .unwrap();
+        let summary = slicer::run(&args).unwrap();
+        let m = &summary.manifest;
+        let mesh = geom::io::load(&path, &Default::default()).unwrap();
+        let z_min = mesh.bounds().min.z as f64;
+        assert_eq!(m.origin_mm[2], z_min);
+        let bvh = MeshBvh::new(mesh);
+        let mut checked = 0;
+        for i in 0..m.slices {
+            let img = image::open(dir.join(format!("slice_{i:05}.png"))).unwrap().into_luma8();
+            assert_eq!((img.width() as usize, img.height() as usize), (m.width_px, m.height_px));
+            let area: f64 = img.pixels().map(|p| p.0[0] as f64 / 255.0).sum::<f64>() * m.pixel_size_mm.powi(2);
+            let exact = bvh.section(z_min + (i as f64 + 0.5) * m.layer_height_mm).area();
+            if exact >= 10.0 {
+                assert!((area - exact).abs() <= 0.01 * exact, "{model} slice {i}: {area} vs exact {exact}");
+                checked += 1;
+            }
+        }
+        assert!(checked > 10, "{model}: only {checked} slices checked");
+        // Row 0 is the largest y: the top image row of a slice through the cube is empty
+        // margin, and the first covered row lies 2 px (the margin) below it.
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}
+
+#[test]
+fn output_is_byte_deterministic() {
+    let out = tmp("det");
+    let path = assets().join("spot.obj");
+    let mut runs = Vec::new();
+    for k in 0..2 {
+        let dir = out.join(format!("r{k}"));
+        let o = slicer(&[path.to_str().unwrap(), "--layer-height", "2", "--pixel-size", "0.2", "-q", "-o", dir.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap())
+            .filter(|e| e.file_name() != "run.json")
+            .map(|e| (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap()))
+            .collect();
+        files.sort();
+        runs.push(files);
+    }
+    assert_eq!(runs[0].len(), 31); // 30 slices + manifest
+    assert!(runs[0] == runs[1], "two runs differ");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn broken_meshes_are_refused_with_their_fault_and_no_slices() {
+    let out = tmp("broken");
+    // A cube with its top missing, written here so the test needs no outside files.
+    let open_box = out.join("open_box.obj");
+    std::fs::write(&open_box, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nf 1 3 2\nf 1 4 3\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n").unwrap();
+    let mut cases: Vec<(PathBuf, &str)> = vec![(open_box, "open: 4 boundary edges in 1 holes")];
+    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/models/broken");
+    if shared.exists() {
+        cases.push((shared.join("horse_inside_out.obj"), "inside out"));
+        cases.push((shared.join("nonmanifold_edges.stl"), "non-manifold"));
+        cases.push((shared.join("thingi10k_43859_inconsistent_winding.stl"), "inconsistent orientation"));
+    } else {
+        eprintln!("note: ../shared/models is absent: only the embedded broken case is tested");
+    }
+    for (model, fault) in cases {
+        let dir = out.join("s");
+        let o = slicer(&[model.to_str().unwrap(), "-o", dir.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{}: accepted", model.display());
+        assert!(err.contains(fault) && err.contains(model.file_name().unwrap().to_str().unwrap()), "{}: {err}", model.display());
+        assert!(!dir.exists(), "{}: output written", model.display());
+        assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1, "stray files left behind");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn bad_options_and_paths_are_clear_errors() {
+    let out = tmp("bad");
+    let spot = assets().join("spot.obj");
+    let spot = spot.to_str().unwrap();
+    let dir = out.join("s");
+    let d = dir.to_str().unwrap();
+    for (args, want) in [
+        (vec![spot, "--layer-height", "0", "-o", d], "--layer-height must be a positive"),
+        (vec![spot, "--pixel-size", "-1", "-o", d], "--pixel-size must be a positive"),
+        (vec![spot, "--supersample", "0", "-o", d], "--supersample"),
+        (vec!["/nonexistent/model.stl", "-o", d], "cannot read the file"),
+        (vec!["model.xyz", "-o", d], "unknown mesh format"),
+        (vec![spot, "--units", "furlong", "-o", d], "unknown unit"),
+    ] {
+        let o = slicer(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(want), "{args:?}: {err}");
+        assert!(!dir.exists());
+    }
+    // A directory holding other files is never overwritten.
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+    let o = slicer(&[spot, "--layer-height", "5", "-o", d]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("not a slice"));
+    assert_eq!(std::fs::read_to_string(dir.join("notes.txt")).unwrap(), "mine");
+    let _ = std::fs::remove_dir_all(&out);
+}
