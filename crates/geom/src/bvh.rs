@@ -124,13 +124,25 @@ impl MeshBvh {
 
     /// The closest point of the mesh to `p` within `max_dist` (exact, f32).
     pub fn closest(&self, p: Vec3, max_dist: f32) -> Option<Closest> {
+        self.closest_with(p, max_dist, &mut Vec::new())
+    }
+
+    /// Distance from `p` to triangle `t`.
+    pub fn distance_to_triangle(&self, p: Vec3, t: u32) -> f32 {
+        let pa = Vec3A::from(p);
+        (closest_on_triangle(&self.tris[t as usize], pa) - pa).length()
+    }
+
+    /// [`Self::closest`] with a caller-owned traversal stack (no allocation per query).
+    /// A triangle at exactly `max_dist` is found, so a known triangle's distance is a valid bound.
+    pub fn closest_with(&self, p: Vec3, max_dist: f32, stack: &mut Vec<(f32, u32)>) -> Option<Closest> {
         if self.bvh.nodes.is_empty() {
             return None;
         }
         let pa = Vec3A::from(p);
         let mut best_d2 = max_dist * max_dist;
         let mut best: Option<(Vec3A, u32)> = None;
-        let mut stack: Vec<(f32, u32)> = Vec::with_capacity(64);
+        stack.clear();
         stack.push((box_dist2(&self.bvh.nodes[0].aabb(), pa), 0));
         while let Some((d2, node)) = stack.pop() {
             if d2 > best_d2 {
@@ -142,7 +154,7 @@ impl MeshBvh {
                     let t = self.bvh.primitive_indices[i as usize];
                     let q = closest_on_triangle(&self.tris[t as usize], pa);
                     let d2 = (q - pa).length_squared();
-                    if d2 < best_d2 || (d2 == best_d2 && best.is_some_and(|(_, bt)| t < bt)) || (d2 <= best_d2 && best.is_none()) {
+                    if d2 < best_d2 || (best.is_none() && d2 <= best_d2) {
                         best_d2 = d2;
                         best = Some((q, t));
                     }

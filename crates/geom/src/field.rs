@@ -3,11 +3,20 @@
 use crate::gpu::{self, Gpu, GpuError, Kernel};
 use crate::grid::Grid3;
 use glam::Vec3;
+use rayon::prelude::*;
 use std::sync::OnceLock;
 
 /// A scalar field over space, negative inside the solid it describes.
 pub trait Field: Sync {
     fn eval(&self, p: Vec3) -> f32;
+
+    /// The field along a row of x values at (y, z), into `out`. Equal to calling
+    /// [`Self::eval`] per point; fields with a cheaper row form override it.
+    fn eval_row(&self, xs: &[f32], y: f32, z: f32, out: &mut [f32]) {
+        for (o, &x) in out.iter_mut().zip(xs) {
+            *o = self.eval(Vec3::new(x, y, z));
+        }
+    }
 
     /// Union with another field (min).
     fn union<B: Field>(self, b: B) -> Union<Self, B>
@@ -164,7 +173,11 @@ impl SchwarzP {
         {
             return Grid3 { origin, spacing, dims, data };
         }
-        Grid3::from_axes(origin, spacing, dims, |p| self.eval(p))
+        let mut data = vec![0f32; dims[0] * dims[1] * dims[2]];
+        data.par_chunks_mut(dims[0].max(1)).enumerate().for_each(|(r, row)| {
+            self.eval_row(&axes[0], axes[1][r % dims[1]], axes[2][r / dims[1]], row)
+        });
+        Grid3 { origin, spacing, dims, data }
     }
 }
 
@@ -172,5 +185,14 @@ impl Field for SchwarzP {
     fn eval(&self, p: Vec3) -> f32 {
         let ip = self.inv_period();
         wave(p.x, ip) + wave(p.y, ip) + wave(p.z, ip) - self.level
+    }
+
+    /// Separable: the y and z terms once per row (same operations and order as `eval`).
+    fn eval_row(&self, xs: &[f32], y: f32, z: f32, out: &mut [f32]) {
+        let ip = self.inv_period();
+        let (wy, wz) = (wave(y, ip), wave(z, ip));
+        for (o, &x) in out.iter_mut().zip(xs) {
+            *o = wave(x, ip) + wy + wz - self.level;
+        }
     }
 }

@@ -137,18 +137,16 @@ pub fn sdf(bvh: &MeshBvh, origin: Vec3, spacing: f32, dims: [usize; 3], band: f3
     let mut data = vec![0f32; inside.data.len()];
     data.par_chunks_mut(nx.max(1)).enumerate().for_each(|(row, out)| {
         let (j, k) = (row % dims[1], row / dims[1]);
-        // Along a row the distance changes by at most one spacing per step: the previous
-        // distance + h bounds the search, which prunes the BVH traversal hard.
-        let mut prev = f32::INFINITY;
+        // Neighbouring points usually share their closest triangle: its distance is an upper
+        // bound that is nearly always exact, so the BVH search only has to confirm it.
+        let mut stack = Vec::with_capacity(64);
+        let mut prev: Option<u32> = None;
         for (i, o) in out.iter_mut().enumerate() {
             let p = Vec3::new(xs[i], ys[j], zs[k]);
-            let limit = (prev + spacing * 1.001 + 1e-6).min(band);
-            let d = match bvh.closest(p, limit) {
-                Some(c) => c.distance,
-                None if limit < band => bvh.closest(p, band).map_or(band, |c| c.distance),
-                None => band,
-            };
-            prev = d;
+            let limit = prev.map_or(band, |t| bvh.distance_to_triangle(p, t).min(band));
+            let c = bvh.closest_with(p, limit, &mut stack);
+            prev = c.map(|c| c.triangle);
+            let d = c.map_or(band, |c| c.distance);
             *o = if inside.data[row * nx + i] { -d } else { d };
         }
     });

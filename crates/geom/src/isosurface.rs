@@ -75,11 +75,7 @@ pub fn extract(grid: &Grid3<f32>, level: f32) -> Mesh {
 pub fn extract_field(field: &impl Field, origin: Vec3, spacing: f32, dims: [usize; 3], level: f32) -> Mesh {
     let [xs, ys, zs] = Grid3::<f32>::axes(origin, spacing, dims);
     extract_layers(origin, spacing, dims, level, |k, out| {
-        out.par_chunks_mut(dims[0]).enumerate().for_each(|(j, row)| {
-            for (i, v) in row.iter_mut().enumerate() {
-                *v = field.eval(Vec3::new(xs[i], ys[j], zs[k]));
-            }
-        })
+        out.par_chunks_mut(dims[0]).enumerate().for_each(|(j, row)| field.eval_row(&xs, ys[j], zs[k], row))
     })
 }
 
