@@ -31,9 +31,18 @@ fn read_index(dir: &Path, files_dir: &Path) -> Vec<(serde_json::Value, Vec<PathB
         .filter(|l| !l.trim().is_empty())
         .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
         .map(|v| {
-            let name = v["name"].as_str().unwrap().split(' ').next().unwrap().to_string();
+            let name = v["name"]
+                .as_str()
+                .unwrap()
+                .split(' ')
+                .next()
+                .unwrap()
+                .to_string();
             let files = match v["formats"].as_array() {
-                Some(f) => f.iter().map(|e| files_dir.join(format!("{name}.{}", e.as_str().unwrap()))).collect(),
+                Some(f) => f
+                    .iter()
+                    .map(|e| files_dir.join(format!("{name}.{}", e.as_str().unwrap())))
+                    .collect(),
                 None => vec![],
             };
             (v, files)

@@ -11,7 +11,10 @@
 /// Lamé parameters (λ, μ) in MPa of an isotropic material with Young's modulus `e` (MPa) and
 /// Poisson's ratio `nu`.
 pub fn lame(e: f64, nu: f64) -> (f64, f64) {
-    (e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), e / (2.0 * (1.0 + nu)))
+    (
+        e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)),
+        e / (2.0 * (1.0 + nu)),
+    )
 }
 
 #[cfg(test)]

@@ -14,7 +14,10 @@ use std::time::Instant;
 
 fn peak_rss_mb() -> f64 {
     let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok()).map_or(f64::NAN, |kb| kb / 1024.0)
+    s.lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
 fn main() {
@@ -24,7 +27,12 @@ fn main() {
         Some("sdf") if args.len() == 3 => {
             let n: usize = args[2].parse().expect(usage);
             let t = Instant::now();
-            let (mesh, _) = geom::validate::load_valid(args[1].as_ref(), &Default::default(), &Default::default()).unwrap_or_else(|e| panic!("{e}"));
+            let (mesh, _) = geom::validate::load_valid(
+                args[1].as_ref(),
+                &Default::default(),
+                &Default::default(),
+            )
+            .unwrap_or_else(|e| panic!("{e}"));
             let b = mesh.bounds();
             let bvh = MeshBvh::new(mesh);
             let t_bvh = t.elapsed().as_secs_f64();
@@ -35,31 +43,50 @@ fn main() {
             let inside = g.data.iter().filter(|&&d| d < 0.0).count();
             println!(
                 "{{\"case\": \"sdf\", \"model\": {:?}, \"dims\": {:?}, \"points\": {}, \"load_bvh_s\": {t_bvh:.4}, \"sdf_s\": {s:.3}, \"points_per_s\": {:.0}, \"inside_volume_mm3\": {:.1}, \"peak_rss_mb\": {:.0}}}",
-                args[1], dims, g.len(), g.len() as f64 / s, inside as f64 * (h as f64).powi(3), peak_rss_mb()
+                args[1],
+                dims,
+                g.len(),
+                g.len() as f64 / s,
+                inside as f64 * (h as f64).powi(3),
+                peak_rss_mb()
             );
         }
         Some("schwarz-p") if args.len() == 2 => {
             let n: usize = args[1].parse().expect(usage);
-            let f = SchwarzP { period: 1.0, level: 0.0 };
+            let f = SchwarzP {
+                period: 1.0,
+                level: 0.0,
+            };
             let h = 2.0 / (n - 1) as f32;
             let t = Instant::now();
             let mesh = geom::isosurface::extract_field(&f, Vec3::ZERO, h, [n; 3], 0.0);
             let s = t.elapsed().as_secs_f64();
             println!(
                 "{{\"case\": \"schwarz_p_isosurface\", \"n\": {n}, \"total_s\": {s:.3}, \"vertices\": {}, \"triangles\": {}, \"area\": {:.5}, \"triangles_per_s\": {:.0}, \"peak_rss_mb\": {:.0}}}",
-                mesh.positions.len(), mesh.triangles.len(), mesh.area(), mesh.triangles.len() as f64 / s, peak_rss_mb()
+                mesh.positions.len(),
+                mesh.triangles.len(),
+                mesh.area(),
+                mesh.triangles.len() as f64 / s,
+                peak_rss_mb()
             );
         }
         Some("schwarz-p-split") if args.len() == 2 => {
             let n: usize = args[1].parse().expect(usage);
-            let f = SchwarzP { period: 1.0, level: 0.0 };
+            let f = SchwarzP {
+                period: 1.0,
+                level: 0.0,
+            };
             let h = 2.0 / (n - 1) as f32;
             let t = Instant::now();
             let g = f.sample(None, Vec3::ZERO, h, [n; 3]);
             let ts = t.elapsed().as_secs_f64();
             let t = Instant::now();
             let mesh = geom::isosurface::extract(&g, 0.0);
-            println!("sample {ts:.3} s, extract {:.3} s, {} triangles", t.elapsed().as_secs_f64(), mesh.triangles.len());
+            println!(
+                "sample {ts:.3} s, extract {:.3} s, {} triangles",
+                t.elapsed().as_secs_f64(),
+                mesh.triangles.len()
+            );
         }
         _ => {
             eprintln!("{usage}");

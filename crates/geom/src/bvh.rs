@@ -35,7 +35,11 @@ impl MeshBvh {
         let tris: Vec<Triangle> = (0..mesh.triangles.len())
             .map(|t| {
                 let [a, b, c] = mesh.corners(t).map(Vec3A::from);
-                Triangle { v0: a, v1: b, v2: c }
+                Triangle {
+                    v0: a,
+                    v1: b,
+                    v2: c,
+                }
             })
             .collect();
         let bvh = obvhs::bvh2::builder::build_bvh2_from_tris(
@@ -43,7 +47,12 @@ impl MeshBvh {
             obvhs::BvhBuildParams::medium_build(),
             &mut std::time::Duration::default(),
         );
-        let mut s = MeshBvh { mesh, tris, bvh, moments: Vec::new() };
+        let mut s = MeshBvh {
+            mesh,
+            tris,
+            bvh,
+            moments: Vec::new(),
+        };
         s.moments = vec![(DVec3::ZERO, DVec3::ZERO, 0.0); s.bvh.nodes.len()];
         if !s.bvh.nodes.is_empty() {
             s.fill_moments(0);
@@ -81,7 +90,11 @@ impl MeshBvh {
             (l.0 + r.0, l.1 + r.1, l.2 + r.2)
         };
         let bb = n.aabb();
-        let c = if area > 0.0 { weighted / area } else { DVec3::from(Vec3::from(bb.center())) };
+        let c = if area > 0.0 {
+            weighted / area
+        } else {
+            DVec3::from(Vec3::from(bb.center()))
+        };
         let (lo, hi) = (Vec3::from(bb.min).as_dvec3(), Vec3::from(bb.max).as_dvec3());
         let radius = (c - lo).abs().max((hi - c).abs()).length();
         self.moments[node] = (c, vec_area, radius);
@@ -110,7 +123,10 @@ impl MeshBvh {
     pub fn section(&self, z: f64) -> Section {
         let b = self.mesh.bounds();
         let zf = z as f32;
-        let slab = Aabb { min: Vec3::new(b.min.x, b.min.y, zf.next_down()), max: Vec3::new(b.max.x, b.max.y, zf.next_up()) };
+        let slab = Aabb {
+            min: Vec3::new(b.min.x, b.min.y, zf.next_down()),
+            max: Vec3::new(b.max.x, b.max.y, zf.next_up()),
+        };
         Section::new(&self.mesh, self.triangles_in(slab), z)
     }
 
@@ -118,8 +134,11 @@ impl MeshBvh {
     pub fn ray_cast(&self, origin: Vec3, dir: Vec3, t_max: f32) -> Option<(f32, u32)> {
         let ray = Ray::new(origin.into(), dir.into(), 0.0, t_max);
         let mut hit = RayHit::none();
-        self.bvh.ray_traverse(ray, &mut hit, |r, id| self.tris[self.bvh.primitive_indices[id] as usize].intersect(r));
-        (hit.t < t_max && hit.t.is_finite()).then(|| (hit.t, self.bvh.primitive_indices[hit.primitive_id as usize]))
+        self.bvh.ray_traverse(ray, &mut hit, |r, id| {
+            self.tris[self.bvh.primitive_indices[id] as usize].intersect(r)
+        });
+        (hit.t < t_max && hit.t.is_finite())
+            .then(|| (hit.t, self.bvh.primitive_indices[hit.primitive_id as usize]))
     }
 
     /// The closest point of the mesh to `p` within `max_dist` (exact, f32).
@@ -135,7 +154,12 @@ impl MeshBvh {
 
     /// [`Self::closest`] with a caller-owned traversal stack (no allocation per query).
     /// A triangle at exactly `max_dist` is found, so a known triangle's distance is a valid bound.
-    pub fn closest_with(&self, p: Vec3, max_dist: f32, stack: &mut Vec<(f32, u32)>) -> Option<Closest> {
+    pub fn closest_with(
+        &self,
+        p: Vec3,
+        max_dist: f32,
+        stack: &mut Vec<(f32, u32)>,
+    ) -> Option<Closest> {
         if self.bvh.nodes.is_empty() {
             return None;
         }
@@ -164,7 +188,11 @@ impl MeshBvh {
                 let dl = box_dist2(&self.bvh.nodes[l as usize].aabb(), pa);
                 let dr = box_dist2(&self.bvh.nodes[r as usize].aabb(), pa);
                 // Nearer child on top of the stack.
-                let (near, far) = if dl <= dr { ((dl, l), (dr, r)) } else { ((dr, r), (dl, l)) };
+                let (near, far) = if dl <= dr {
+                    ((dl, l), (dr, r))
+                } else {
+                    ((dr, r), (dl, l))
+                };
                 if far.0 <= best_d2 {
                     stack.push(far);
                 }
@@ -173,7 +201,11 @@ impl MeshBvh {
                 }
             }
         }
-        best.map(|(q, t)| Closest { distance: best_d2.sqrt(), point: q.into(), triangle: t })
+        best.map(|(q, t)| Closest {
+            distance: best_d2.sqrt(),
+            point: q.into(),
+            triangle: t,
+        })
     }
 
     /// Signed count of the surface crossings of the ray from `p` along +x: +1 where it leaves
@@ -191,7 +223,12 @@ impl MeshBvh {
             let n = &self.bvh.nodes[node as usize];
             let b = n.aabb();
             // The box must span p's (y, z) (with one ulp of slack) and reach past p.x.
-            if b.min.y > py.next_up() || b.max.y < py.next_down() || b.min.z > pz.next_up() || b.max.z < pz.next_down() || (b.max.x as f64) < p.x {
+            if b.min.y > py.next_up()
+                || b.max.y < py.next_down()
+                || b.min.z > pz.next_up()
+                || b.max.z < pz.next_down()
+                || (b.max.x as f64) < p.x
+            {
                 continue;
             }
             if n.is_leaf() {
@@ -219,7 +256,13 @@ impl MeshBvh {
             let (dy, dz) = (b.y - a.y, b.z - a.z);
             let o = dy * (p.z - a.z) - dz * (p.y - a.y);
             // p perturbed by (ε, ε²) in (y, z): the sign of o + dy·ε² − dz·ε.
-            let sg = if o != 0.0 { o.signum() } else if dz != 0.0 { -dz.signum() } else { dy.signum() } as i32;
+            let sg = if o != 0.0 {
+                o.signum()
+            } else if dz != 0.0 {
+                -dz.signum()
+            } else {
+                dy.signum()
+            } as i32;
             s[e] = if flip { -o } else { o };
             sign[e] = if flip { -sg } else { sg };
         }
@@ -228,7 +271,11 @@ impl MeshBvh {
         }
         // Barycentric x at (p.y, p.z): the weight of a vertex is its opposite edge's orientation.
         let sum = s[0] + s[1] + s[2];
-        let x = if sum != 0.0 { (s[1] * v[0].x + s[2] * v[1].x + s[0] * v[2].x) / sum } else { (v[0].x + v[1].x + v[2].x) / 3.0 };
+        let x = if sum != 0.0 {
+            (s[1] * v[0].x + s[2] * v[1].x + s[0] * v[2].x) / sum
+        } else {
+            (v[0].x + v[1].x + v[2].x) / 3.0
+        };
         if x > p.x { sign[0] } else { 0 }
     }
 
@@ -239,7 +286,9 @@ impl MeshBvh {
 
     /// Signed distance: closest-point distance, negative inside.
     pub fn signed_distance(&self, p: Vec3) -> f32 {
-        let d = self.closest(p, f32::INFINITY).map_or(f32::INFINITY, |c| c.distance);
+        let d = self
+            .closest(p, f32::INFINITY)
+            .map_or(f32::INFINITY, |c| c.distance);
         if self.inside(p) { -d } else { d }
     }
 
@@ -263,7 +312,11 @@ impl MeshBvh {
             }
             let n = &self.bvh.nodes[node];
             if n.is_leaf() {
-                w += self.leaf_prims(node).map(|t| solid_angle(self.mesh.corners(t), p)).sum::<f64>() / (4.0 * PI);
+                w += self
+                    .leaf_prims(node)
+                    .map(|t| solid_angle(self.mesh.corners(t), p))
+                    .sum::<f64>()
+                    / (4.0 * PI);
             } else {
                 stack.push(n.first_index as usize);
                 stack.push(n.first_index as usize + 1);
@@ -276,7 +329,10 @@ impl MeshBvh {
 /// Exact winding number by summing every triangle's solid angle (the reference).
 pub fn winding_number_brute(mesh: &Mesh, p: Vec3) -> f64 {
     let p = p.as_dvec3();
-    (0..mesh.triangles.len()).map(|t| solid_angle(mesh.corners(t), p)).sum::<f64>() / (4.0 * PI)
+    (0..mesh.triangles.len())
+        .map(|t| solid_angle(mesh.corners(t), p))
+        .sum::<f64>()
+        / (4.0 * PI)
 }
 
 /// Signed solid angle of a triangle seen from `p` (Van Oosterom & Strackee 1983).
@@ -333,7 +389,15 @@ pub fn closest_distance_brute(mesh: &Mesh, p: Vec3) -> f32 {
     (0..mesh.triangles.len())
         .map(|t| {
             let [a, b, c] = mesh.corners(t).map(Vec3A::from);
-            (closest_on_triangle(&Triangle { v0: a, v1: b, v2: c }, pa) - pa).length_squared()
+            (closest_on_triangle(
+                &Triangle {
+                    v0: a,
+                    v1: b,
+                    v2: c,
+                },
+                pa,
+            ) - pa)
+                .length_squared()
         })
         .fold(f32::INFINITY, f32::min)
         .sqrt()

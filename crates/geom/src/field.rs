@@ -135,14 +135,28 @@ impl SchwarzP {
     }
 
     fn params(&self, n: [usize; 3], count: usize) -> [u8; 32] {
-        let p: [u32; 8] =
-            [self.inv_period().to_bits(), self.level.to_bits(), n[0] as u32, n[1] as u32, n[2] as u32, count as u32, 0, 0];
+        let p: [u32; 8] = [
+            self.inv_period().to_bits(),
+            self.level.to_bits(),
+            n[0] as u32,
+            n[1] as u32,
+            n[2] as u32,
+            count as u32,
+            0,
+            0,
+        ];
         bytemuck::cast(p)
     }
 
     /// The field over the grid `xs × ys × zs` (x fastest) on the GPU. Splits into z-slabs
     /// that fit the device's storage-buffer limit.
-    pub fn eval_grid_gpu(&self, gpu: &Gpu, xs: &[f32], ys: &[f32], zs: &[f32]) -> Result<Vec<f32>, GpuError> {
+    pub fn eval_grid_gpu(
+        &self,
+        gpu: &Gpu,
+        xs: &[f32],
+        ys: &[f32],
+        zs: &[f32],
+    ) -> Result<Vec<f32>, GpuError> {
         static K: OnceLock<Kernel> = OnceLock::new();
         let k = K.get_or_init(|| Kernel::new(gpu, gpu::SHADERS[0].1, "grid"));
         let layer = xs.len() * ys.len();
@@ -151,8 +165,18 @@ impl SchwarzP {
         for zc in zs.chunks(slab) {
             let coords: Vec<f32> = xs.iter().chain(ys).chain(zc).copied().collect();
             let n = [xs.len(), ys.len(), zc.len()];
-            let wg = [xs.len().div_ceil(8) as u32, ys.len().div_ceil(8) as u32, zc.len() as u32];
-            out.extend(k.run(gpu, &self.params(n, 0), bytemuck::cast_slice(&coords), layer * zc.len(), wg)?);
+            let wg = [
+                xs.len().div_ceil(8) as u32,
+                ys.len().div_ceil(8) as u32,
+                zc.len() as u32,
+            ];
+            out.extend(k.run(
+                gpu,
+                &self.params(n, 0),
+                bytemuck::cast_slice(&coords),
+                layer * zc.len(),
+                wg,
+            )?);
         }
         Ok(out)
     }
@@ -162,22 +186,46 @@ impl SchwarzP {
         static K: OnceLock<Kernel> = OnceLock::new();
         let k = K.get_or_init(|| Kernel::new(gpu, gpu::SHADERS[0].1, "points"));
         let flat: Vec<f32> = points.iter().flat_map(|p| p.to_array()).collect();
-        k.run(gpu, &self.params([0; 3], points.len()), bytemuck::cast_slice(&flat), points.len(), gpu::dispatch_1d(points.len(), 64))
+        k.run(
+            gpu,
+            &self.params([0; 3], points.len()),
+            bytemuck::cast_slice(&flat),
+            points.len(),
+            gpu::dispatch_1d(points.len(), 64),
+        )
     }
 
     /// The field over a grid: on the GPU when one is given, else with rayon on the CPU.
-    pub fn sample(&self, gpu: Option<&Gpu>, origin: Vec3, spacing: f32, dims: [usize; 3]) -> Grid3<f32> {
+    pub fn sample(
+        &self,
+        gpu: Option<&Gpu>,
+        origin: Vec3,
+        spacing: f32,
+        dims: [usize; 3],
+    ) -> Grid3<f32> {
         let axes = Grid3::<f32>::axes(origin, spacing, dims);
         if let Some(g) = gpu
             && let Ok(data) = self.eval_grid_gpu(g, &axes[0], &axes[1], &axes[2])
         {
-            return Grid3 { origin, spacing, dims, data };
+            return Grid3 {
+                origin,
+                spacing,
+                dims,
+                data,
+            };
         }
         let mut data = vec![0f32; dims[0] * dims[1] * dims[2]];
-        data.par_chunks_mut(dims[0].max(1)).enumerate().for_each(|(r, row)| {
-            self.eval_row(&axes[0], axes[1][r % dims[1]], axes[2][r / dims[1]], row)
-        });
-        Grid3 { origin, spacing, dims, data }
+        data.par_chunks_mut(dims[0].max(1))
+            .enumerate()
+            .for_each(|(r, row)| {
+                self.eval_row(&axes[0], axes[1][r % dims[1]], axes[2][r / dims[1]], row)
+            });
+        Grid3 {
+            origin,
+            spacing,
+            dims,
+            data,
+        }
     }
 }
 

@@ -8,7 +8,10 @@ use std::sync::OnceLock;
 use wgpu::util::DeviceExt;
 
 /// Every WGSL file of the workspace, by name (for validation and for kernels).
-pub const SHADERS: &[(&str, &str)] = &[("schwarz_p.wgsl", include_str!("../../../shaders/schwarz_p.wgsl"))];
+pub const SHADERS: &[(&str, &str)] = &[(
+    "schwarz_p.wgsl",
+    include_str!("../../../shaders/schwarz_p.wgsl"),
+)];
 
 /// A wgpu device and queue.
 pub struct Gpu {
@@ -52,7 +55,8 @@ impl Gpu {
     }
 
     async fn create() -> Result<Gpu, GpuError> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle().with_env());
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle().with_env());
         let mut adapter = None;
         let mut why = String::new();
         for fallback in [false, true] {
@@ -81,7 +85,12 @@ impl Gpu {
             })
             .await
             .map_err(|e| GpuError::Device(e.to_string()))?;
-        Ok(Gpu { device, queue, info: adapter.get_info(), limits })
+        Ok(Gpu {
+            device,
+            queue,
+            info: adapter.get_info(),
+            limits,
+        })
     }
 
     /// True for CPU implementations (lavapipe/llvmpipe, WARP, SwiftShader).
@@ -91,7 +100,11 @@ impl Gpu {
 
     /// Largest number of f32 one storage buffer may hold on this device.
     pub fn max_f32_per_buffer(&self) -> usize {
-        (self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) / 4) as usize
+        (self
+            .limits
+            .max_storage_buffer_binding_size
+            .min(self.limits.max_buffer_size)
+            / 4) as usize
     }
 }
 
@@ -104,24 +117,35 @@ pub struct Kernel {
 
 impl Kernel {
     pub fn new(gpu: &Gpu, wgsl: &str, entry: &str) -> Kernel {
-        let module = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some(entry),
-            source: wgpu::ShaderSource::Wgsl(wgsl.into()),
-        });
-        let pipeline = gpu.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(entry),
-            layout: None,
-            module: &module,
-            entry_point: Some(entry),
-            compilation_options: Default::default(),
-            cache: None,
-        });
+        let module = gpu
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(entry),
+                source: wgpu::ShaderSource::Wgsl(wgsl.into()),
+            });
+        let pipeline = gpu
+            .device
+            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: None,
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            });
         let layout = pipeline.get_bind_group_layout(0);
         Kernel { pipeline, layout }
     }
 
     /// Runs the kernel over `workgroups` and reads back `out_len` f32.
-    pub fn run(&self, gpu: &Gpu, params: &[u8], input: &[u8], out_len: usize, workgroups: [u32; 3]) -> Result<Vec<f32>, GpuError> {
+    pub fn run(
+        &self,
+        gpu: &Gpu,
+        params: &[u8],
+        input: &[u8],
+        out_len: usize,
+        workgroups: [u32; 3],
+    ) -> Result<Vec<f32>, GpuError> {
         let d = &gpu.device;
         let uniform = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("params"),
@@ -129,7 +153,11 @@ impl Kernel {
             usage: wgpu::BufferUsages::UNIFORM,
         });
         // Storage buffers may not be empty.
-        let input = if input.is_empty() { &[0u8; 4][..] } else { input };
+        let input = if input.is_empty() {
+            &[0u8; 4][..]
+        } else {
+            input
+        };
         let input = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("input"),
             contents: input,
@@ -152,9 +180,18 @@ impl Kernel {
             label: None,
             layout: &self.layout,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: input.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: output.as_entire_binding() },
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: uniform.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: input.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: output.as_entire_binding(),
+                },
             ],
         });
         let mut enc = d.create_command_encoder(&Default::default());
@@ -171,11 +208,14 @@ impl Kernel {
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        d.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Readback(e.to_string()))?;
+        d.poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| GpuError::Readback(e.to_string()))?;
         rx.recv()
             .map_err(|e| GpuError::Readback(e.to_string()))?
             .map_err(|e| GpuError::Readback(e.to_string()))?;
-        let view = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
+        let view = slice
+            .get_mapped_range()
+            .map_err(|e| GpuError::Readback(e.to_string()))?;
         let mut out: Vec<f32> = bytemuck::cast_slice(&view).to_vec();
         drop(view);
         readback.unmap();

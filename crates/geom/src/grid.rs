@@ -16,25 +16,51 @@ pub struct Grid3<T> {
 
 impl<T: Clone + Send + Sync> Grid3<T> {
     pub fn filled(origin: Vec3, spacing: f32, dims: [usize; 3], value: T) -> Grid3<T> {
-        Grid3 { origin, spacing, dims, data: vec![value; dims[0] * dims[1] * dims[2]] }
+        Grid3 {
+            origin,
+            spacing,
+            dims,
+            data: vec![value; dims[0] * dims[1] * dims[2]],
+        }
     }
 
     /// Samples `f` at every point, in parallel over z-layers.
-    pub fn from_fn(origin: Vec3, spacing: f32, dims: [usize; 3], f: impl Fn(Vec3) -> T + Sync) -> Grid3<T> {
+    pub fn from_fn(
+        origin: Vec3,
+        spacing: f32,
+        dims: [usize; 3],
+        f: impl Fn(Vec3) -> T + Sync,
+    ) -> Grid3<T> {
         Grid3::from_axes(origin, spacing, dims, f)
     }
 
     /// As [`Self::from_fn`], with coordinates taken from [`Self::axes`] so that a GPU kernel
     /// fed the same axes sees bit-identical points.
-    pub fn from_axes(origin: Vec3, spacing: f32, dims: [usize; 3], f: impl Fn(Vec3) -> T + Sync) -> Grid3<T> {
+    pub fn from_axes(
+        origin: Vec3,
+        spacing: f32,
+        dims: [usize; 3],
+        f: impl Fn(Vec3) -> T + Sync,
+    ) -> Grid3<T> {
         let [xs, ys, zs] = Grid3::<T>::axes(origin, spacing, dims);
         let layer = dims[0] * dims[1];
         let mut data = Vec::with_capacity(layer * dims[2]);
-        data.par_extend((0..dims[2]).into_par_iter().flat_map_iter(|k| {
-            let (xs, ys, z) = (&xs, &ys, zs[k]);
-            ys.iter().flat_map(move |&y| xs.iter().map(move |&x| (x, y, z)))
-        }).map(|(x, y, z)| f(Vec3::new(x, y, z))));
-        Grid3 { origin, spacing, dims, data }
+        data.par_extend(
+            (0..dims[2])
+                .into_par_iter()
+                .flat_map_iter(|k| {
+                    let (xs, ys, z) = (&xs, &ys, zs[k]);
+                    ys.iter()
+                        .flat_map(move |&y| xs.iter().map(move |&x| (x, y, z)))
+                })
+                .map(|(x, y, z)| f(Vec3::new(x, y, z))),
+        );
+        Grid3 {
+            origin,
+            spacing,
+            dims,
+            data,
+        }
     }
 }
 
@@ -42,7 +68,11 @@ impl<T> Grid3<T> {
     /// The sample coordinates along each axis, computed in f64 and rounded once.
     pub fn axes(origin: Vec3, spacing: f32, dims: [usize; 3]) -> [Vec<f32>; 3] {
         let o = origin.to_array();
-        std::array::from_fn(|a| (0..dims[a]).map(|i| (o[a] as f64 + spacing as f64 * i as f64) as f32).collect())
+        std::array::from_fn(|a| {
+            (0..dims[a])
+                .map(|i| (o[a] as f64 + spacing as f64 * i as f64) as f32)
+                .collect()
+        })
     }
 
     #[inline]
@@ -100,7 +130,9 @@ impl Grid3<f32> {
 pub fn cell_centres(b: Aabb, cells: usize, margin: usize) -> (Vec3, f32, [usize; 3]) {
     let size = b.size();
     let h = size.max_element() / cells as f32;
-    let dims = size.to_array().map(|s| (s / h).ceil().max(1.0) as usize + 2 * margin);
+    let dims = size
+        .to_array()
+        .map(|s| (s / h).ceil().max(1.0) as usize + 2 * margin);
     let origin = b.min + Vec3::splat((0.5 - margin as f32) * h);
     (origin, h, dims)
 }
@@ -111,20 +143,27 @@ pub fn voxelize(bvh: &MeshBvh, origin: Vec3, spacing: f32, dims: [usize; 3]) -> 
     let [xs, ys, zs] = Grid3::<bool>::axes(origin, spacing, dims);
     let layer = dims[0] * dims[1];
     let mut data = vec![false; layer * dims[2]];
-    data.par_chunks_mut(layer.max(1)).enumerate().for_each(|(k, out)| {
-        let s = bvh.section(zs[k] as f64);
-        let rows = s.row_intervals(ys[0] as f64, spacing as f64, dims[1]);
-        for (j, iv) in rows.iter().enumerate() {
-            let row = &mut out[j * dims[0]..(j + 1) * dims[0]];
-            for &(a, b) in iv {
-                // x is increasing: fill the samples with a <= x < b.
-                let i0 = xs.partition_point(|&x| (x as f64) < a);
-                let i1 = xs.partition_point(|&x| (x as f64) < b);
-                row[i0..i1].fill(true);
+    data.par_chunks_mut(layer.max(1))
+        .enumerate()
+        .for_each(|(k, out)| {
+            let s = bvh.section(zs[k] as f64);
+            let rows = s.row_intervals(ys[0] as f64, spacing as f64, dims[1]);
+            for (j, iv) in rows.iter().enumerate() {
+                let row = &mut out[j * dims[0]..(j + 1) * dims[0]];
+                for &(a, b) in iv {
+                    // x is increasing: fill the samples with a <= x < b.
+                    let i0 = xs.partition_point(|&x| (x as f64) < a);
+                    let i1 = xs.partition_point(|&x| (x as f64) < b);
+                    row[i0..i1].fill(true);
+                }
             }
-        }
-    });
-    Grid3 { origin, spacing, dims, data }
+        });
+    Grid3 {
+        origin,
+        spacing,
+        dims,
+        data,
+    }
 }
 
 /// Signed distance at every grid point: exact closest-point distance (through the BVH) with
@@ -135,20 +174,33 @@ pub fn sdf(bvh: &MeshBvh, origin: Vec3, spacing: f32, dims: [usize; 3], band: f3
     let [xs, ys, zs] = Grid3::<f32>::axes(origin, spacing, dims);
     let nx = dims[0];
     let mut data = vec![0f32; inside.data.len()];
-    data.par_chunks_mut(nx.max(1)).enumerate().for_each(|(row, out)| {
-        let (j, k) = (row % dims[1], row / dims[1]);
-        // Neighbouring points usually share their closest triangle: its distance is an upper
-        // bound that is nearly always exact, so the BVH search only has to confirm it.
-        let mut stack = Vec::with_capacity(64);
-        let mut prev: Option<u32> = None;
-        for (i, o) in out.iter_mut().enumerate() {
-            let p = Vec3::new(xs[i], ys[j], zs[k]);
-            let limit = prev.map_or(band, |t| bvh.distance_to_triangle(p, t).min(band));
-            let c = bvh.closest_with(p, limit, &mut stack);
-            prev = c.map(|c| c.triangle);
-            let d = c.map_or(band, |c| c.distance);
-            *o = if inside.data[row * nx + i] { -d } else { d };
-        }
-    });
-    Grid3 { origin, spacing, dims, data }
+    data.par_chunks_mut(nx.max(1))
+        .enumerate()
+        .for_each(|(row, out)| {
+            let (j, k) = (row % dims[1], row / dims[1]);
+            // Neighbouring points usually share their closest triangle: its distance is an upper
+            // bound that is nearly always exact, so the BVH search only has to confirm it.
+            let mut stack = Vec::with_capacity(64);
+            let mut prev: Option<u32> = None;
+            for (i, o) in out.iter_mut().enumerate() {
+                let p = Vec3::new(xs[i], ys[j], zs[k]);
+                // A little slack: the bound is squared again inside the search, which may round down.
+                let limit = prev.map_or(band, |t| {
+                    (bvh.distance_to_triangle(p, t) * (1.0 + 1e-5)).min(band)
+                });
+                let mut c = bvh.closest_with(p, limit, &mut stack);
+                if c.is_none() && limit < band {
+                    c = bvh.closest_with(p, band, &mut stack);
+                }
+                prev = c.map(|c| c.triangle);
+                let d = c.map_or(band, |c| c.distance);
+                *o = if inside.data[row * nx + i] { -d } else { d };
+            }
+        });
+    Grid3 {
+        origin,
+        spacing,
+        dims,
+        data,
+    }
 }

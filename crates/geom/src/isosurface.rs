@@ -18,7 +18,14 @@ const NONE: u32 = u32::MAX;
 
 /// The six tetrahedra of the cube, as paths 0 → a → b → 7 through its corners
 /// (corner bits: x = 1, y = 2, z = 4).
-const TETS: [[u8; 4]; 6] = [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]];
+const TETS: [[u8; 4]; 6] = [
+    [0, 1, 3, 7],
+    [0, 1, 5, 7],
+    [0, 2, 3, 7],
+    [0, 2, 6, 7],
+    [0, 4, 5, 7],
+    [0, 4, 6, 7],
+];
 
 /// An edge as (start corner, direction bits); the end corner is `start | dir`.
 type Edge = (u8, u8);
@@ -35,19 +42,34 @@ fn table() -> &'static Table {
         let mut t = [[([[(0u8, 0u8); 3]; 2], 0u8); 16]; 6];
         for (ti, tet) in TETS.iter().enumerate() {
             for case in 0..16u8 {
-                let inn: Vec<u8> = (0..4).filter(|m| case >> m & 1 == 1).map(|m| tet[m]).collect();
-                let out: Vec<u8> = (0..4).filter(|m| case >> m & 1 == 0).map(|m| tet[m]).collect();
+                let inn: Vec<u8> = (0..4)
+                    .filter(|m| case >> m & 1 == 1)
+                    .map(|m| tet[m])
+                    .collect();
+                let out: Vec<u8> = (0..4)
+                    .filter(|m| case >> m & 1 == 0)
+                    .map(|m| tet[m])
+                    .collect();
                 let e = |a: u8, b: u8| -> Edge { (a.min(b), a ^ b) }; // corners nest: min is the subset
                 let tris: Vec<[Edge; 3]> = match (inn.len(), out.len()) {
                     (1, 3) => vec![[e(inn[0], out[0]), e(inn[0], out[1]), e(inn[0], out[2])]],
                     (3, 1) => vec![[e(out[0], inn[0]), e(out[0], inn[1]), e(out[0], inn[2])]],
                     (2, 2) => {
-                        let q = [e(inn[0], out[0]), e(inn[0], out[1]), e(inn[1], out[1]), e(inn[1], out[0])];
+                        let q = [
+                            e(inn[0], out[0]),
+                            e(inn[0], out[1]),
+                            e(inn[1], out[1]),
+                            e(inn[1], out[0]),
+                        ];
                         vec![[q[0], q[1], q[2]], [q[0], q[2], q[3]]]
                     }
                     _ => vec![],
                 };
-                let dir = if inn.is_empty() || out.is_empty() { Vec3::ZERO } else { corner(out[0]) - corner(inn[0]) };
+                let dir = if inn.is_empty() || out.is_empty() {
+                    Vec3::ZERO
+                } else {
+                    corner(out[0]) - corner(inn[0])
+                };
                 for (k, mut tri) in tris.into_iter().enumerate() {
                     let m = tri.map(|(a, d)| 0.5 * (corner(a) + corner(a | d)));
                     if (m[1] - m[0]).cross(m[2] - m[0]).dot(dir) < 0.0 {
@@ -72,15 +94,29 @@ pub fn extract(grid: &Grid3<f32>, level: f32) -> Mesh {
 
 /// Mesh of the level set of a field sampled on the grid, one layer at a time (in parallel
 /// within a layer); memory stays proportional to one layer plus the output.
-pub fn extract_field(field: &impl Field, origin: Vec3, spacing: f32, dims: [usize; 3], level: f32) -> Mesh {
+pub fn extract_field(
+    field: &impl Field,
+    origin: Vec3,
+    spacing: f32,
+    dims: [usize; 3],
+    level: f32,
+) -> Mesh {
     let [xs, ys, zs] = Grid3::<f32>::axes(origin, spacing, dims);
     extract_layers(origin, spacing, dims, level, |k, out| {
-        out.par_chunks_mut(dims[0]).enumerate().for_each(|(j, row)| field.eval_row(&xs, ys[j], zs[k], row))
+        out.par_chunks_mut(dims[0])
+            .enumerate()
+            .for_each(|(j, row)| field.eval_row(&xs, ys[j], zs[k], row))
     })
 }
 
 /// The core sweep: `layer(k, out)` fills the `nx·ny` samples of layer k.
-pub fn extract_layers(origin: Vec3, spacing: f32, dims: [usize; 3], level: f32, mut layer: impl FnMut(usize, &mut [f32])) -> Mesh {
+pub fn extract_layers(
+    origin: Vec3,
+    spacing: f32,
+    dims: [usize; 3],
+    level: f32,
+    mut layer: impl FnMut(usize, &mut [f32]),
+) -> Mesh {
     let [nx, ny, nz] = dims;
     let mut mesh = Mesh::default();
     if nx < 2 || ny < 2 || nz < 2 {
@@ -92,7 +128,13 @@ pub fn extract_layers(origin: Vec3, spacing: f32, dims: [usize; 3], level: f32, 
     let (mut plane_lo, mut plane_hi) = (vec![NONE; 3 * n], vec![NONE; 3 * n]);
     let mut vert = vec![NONE; 4 * n];
     layer(0, &mut lo);
-    let ctx = Ctx { nx, ny, xs: &xs, ys: &ys, level };
+    let ctx = Ctx {
+        nx,
+        ny,
+        xs: &xs,
+        ys: &ys,
+        level,
+    };
     ctx.plane_vertices(&lo, zs[0], &mut plane_lo, &mut mesh.positions);
     for k in 0..nz - 1 {
         layer(k + 1, &mut hi);
@@ -149,7 +191,14 @@ impl Ctx<'_> {
     }
 
     /// Vertices on the edges from layer k up to k+1 (+z, +x+z, +y+z, +x+y+z).
-    fn vertical_vertices(&self, lo: &[f32], hi: &[f32], z: [f32; 2], ids: &mut [u32], out: &mut Vec<Vec3>) {
+    fn vertical_vertices(
+        &self,
+        lo: &[f32],
+        hi: &[f32],
+        z: [f32; 2],
+        ids: &mut [u32],
+        out: &mut Vec<Vec3>,
+    ) {
         let (nx, ny) = (self.nx, self.ny);
         let rows: Vec<Vec<Vec3>> = ids
             .par_chunks_mut(4 * nx)
@@ -201,7 +250,9 @@ impl Ctx<'_> {
                         }
                     };
                     for (t, tet) in TETS.iter().enumerate() {
-                        let case = (0..4).fold(0usize, |acc, m| acc | (((inside >> tet[m]) & 1) as usize) << m);
+                        let case = (0..4).fold(0usize, |acc, m| {
+                            acc | (((inside >> tet[m]) & 1) as usize) << m
+                        });
                         let (tt, count) = &tab[t][case];
                         for tri in &tt[..*count as usize] {
                             tris.push(tri.map(edge));
@@ -222,11 +273,13 @@ fn append_rows(rows: Vec<Vec<Vec3>>, ids: &mut [u32], row_len: usize, out: &mut 
         bases.push(out.len() as u32);
         out.extend_from_slice(r);
     }
-    ids.par_chunks_mut(row_len).zip(bases).for_each(|(ids, base)| {
-        for id in ids.iter_mut().filter(|id| **id != NONE) {
-            *id += base;
-        }
-    });
+    ids.par_chunks_mut(row_len)
+        .zip(bases)
+        .for_each(|(ids, base)| {
+            for id in ids.iter_mut().filter(|id| **id != NONE) {
+                *id += base;
+            }
+        });
 }
 
 #[cfg(test)]

@@ -20,5 +20,5 @@ pub mod section;
 pub mod validate;
 
 pub use error::MeshError;
-pub use mesh::{Aabb, Mesh};
 pub use glam;
+pub use mesh::{Aabb, Mesh};

@@ -19,10 +19,16 @@ pub struct Aabb {
 }
 
 impl Aabb {
-    pub const EMPTY: Aabb = Aabb { min: Vec3::INFINITY, max: Vec3::NEG_INFINITY };
+    pub const EMPTY: Aabb = Aabb {
+        min: Vec3::INFINITY,
+        max: Vec3::NEG_INFINITY,
+    };
 
     pub fn from_points<'a>(points: impl IntoIterator<Item = &'a Vec3>) -> Aabb {
-        points.into_iter().fold(Aabb::EMPTY, |b, p| Aabb { min: b.min.min(*p), max: b.max.max(*p) })
+        points.into_iter().fold(Aabb::EMPTY, |b, p| Aabb {
+            min: b.min.min(*p),
+            max: b.max.max(*p),
+        })
     }
     pub fn size(&self) -> Vec3 {
         self.max - self.min
@@ -35,20 +41,30 @@ impl Aabb {
     }
     /// The box grown by `d` on every side.
     pub fn expanded(&self, d: f32) -> Aabb {
-        Aabb { min: self.min - Vec3::splat(d), max: self.max + Vec3::splat(d) }
+        Aabb {
+            min: self.min - Vec3::splat(d),
+            max: self.max + Vec3::splat(d),
+        }
     }
 }
 
 impl Mesh {
     pub fn new(positions: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> Mesh {
-        Mesh { positions, triangles }
+        Mesh {
+            positions,
+            triangles,
+        }
     }
 
     /// The three corners of triangle `t`.
     #[inline]
     pub fn corners(&self, t: usize) -> [Vec3; 3] {
         let [a, b, c] = self.triangles[t];
-        [self.positions[a as usize], self.positions[b as usize], self.positions[c as usize]]
+        [
+            self.positions[a as usize],
+            self.positions[b as usize],
+            self.positions[c as usize],
+        ]
     }
 
     pub fn bounds(&self) -> Aabb {
@@ -72,7 +88,9 @@ impl Mesh {
 
     /// Surface area (mm²), in f64.
     pub fn area(&self) -> f64 {
-        (0..self.triangles.len()).map(|t| triangle_area(self.corners(t))).sum()
+        (0..self.triangles.len())
+            .map(|t| triangle_area(self.corners(t)))
+            .sum()
     }
 
     /// Applies `p ↦ p·scale` (unit conversion).
@@ -113,7 +131,8 @@ impl Mesh {
     pub fn append(&mut self, other: &Mesh) {
         let off = self.positions.len() as u32;
         self.positions.extend_from_slice(&other.positions);
-        self.triangles.extend(other.triangles.iter().map(|t| t.map(|i| i + off)));
+        self.triangles
+            .extend(other.triangles.iter().map(|t| t.map(|i| i + off)));
     }
 
     /// Removes triangles whose area is zero or that repeat a vertex; returns how many.
@@ -149,7 +168,12 @@ pub(crate) mod tests_support {
             .collect();
         let q = |a, b, c, d| [[a, b, c], [a, c, d]];
         let t = [
-            q(0, 2, 3, 1), q(4, 5, 7, 6), q(0, 1, 5, 4), q(2, 6, 7, 3), q(0, 4, 6, 2), q(1, 3, 7, 5),
+            q(0, 2, 3, 1),
+            q(4, 5, 7, 6),
+            q(0, 1, 5, 4),
+            q(2, 6, 7, 3),
+            q(0, 4, 6, 2),
+            q(1, 3, 7, 5),
         ]
         .concat();
         Mesh::new(p, t)

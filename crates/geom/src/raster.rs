@@ -20,7 +20,11 @@ pub struct LayerPlan {
 impl LayerPlan {
     pub fn new(z_min: f64, z_max: f64, layer_height: f64) -> LayerPlan {
         let count = ((z_max - z_min) / layer_height).ceil().max(1.0) as usize;
-        LayerPlan { z_min, layer_height, count }
+        LayerPlan {
+            z_min,
+            layer_height,
+            count,
+        }
     }
     /// The middle of layer i, where it is sampled.
     pub fn z(&self, i: usize) -> f64 {
@@ -67,38 +71,42 @@ impl PixelGrid {
         let sub = self.pixel / s as f64;
         let rows = section.row_intervals(self.origin.y + 0.5 * sub, sub, self.height * s);
         let mut out = vec![0u16; self.width * self.height];
-        out.par_chunks_mut(self.width).enumerate().for_each(|(r, px)| {
-            // Difference array over pixels, in sample columns.
-            let mut diff = vec![0i32; self.width + 2];
-            let ncols = (self.width * s) as f64;
-            for iv in &rows[r * s..(r + 1) * s] {
-                for &(a, b) in iv {
-                    let c0 = ((a - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as usize;
-                    let c1 = ((b - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as usize;
-                    if c1 <= c0 {
-                        continue;
-                    }
-                    // Pixels p0..p1 get samples [lo, hi) of `s` each: a run of columns.
-                    let mut run = |p0: usize, p1: usize, n: usize| {
-                        diff[p0] += n as i32;
-                        diff[p1] -= n as i32;
-                    };
-                    let (p0, p1) = (c0 / s, c1 / s);
-                    if p0 == p1 {
-                        run(p0, p0 + 1, c1 - c0);
-                    } else {
-                        run(p0, p0 + 1, s - c0 % s);
-                        run(p0 + 1, p1, s);
-                        run(p1, p1 + 1, c1 % s);
+        out.par_chunks_mut(self.width)
+            .enumerate()
+            .for_each(|(r, px)| {
+                // Difference array over pixels, in sample columns.
+                let mut diff = vec![0i32; self.width + 2];
+                let ncols = (self.width * s) as f64;
+                for iv in &rows[r * s..(r + 1) * s] {
+                    for &(a, b) in iv {
+                        let c0 =
+                            ((a - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as usize;
+                        let c1 =
+                            ((b - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as usize;
+                        if c1 <= c0 {
+                            continue;
+                        }
+                        // Pixels p0..p1 get samples [lo, hi) of `s` each: a run of columns.
+                        let mut run = |p0: usize, p1: usize, n: usize| {
+                            diff[p0] += n as i32;
+                            diff[p1] -= n as i32;
+                        };
+                        let (p0, p1) = (c0 / s, c1 / s);
+                        if p0 == p1 {
+                            run(p0, p0 + 1, c1 - c0);
+                        } else {
+                            run(p0, p0 + 1, s - c0 % s);
+                            run(p0 + 1, p1, s);
+                            run(p1, p1 + 1, c1 % s);
+                        }
                     }
                 }
-            }
-            let mut acc = 0i32;
-            for (o, d) in px.iter_mut().zip(&diff) {
-                acc += d;
-                *o = acc as u16;
-            }
-        });
+                let mut acc = 0i32;
+                for (o, d) in px.iter_mut().zip(&diff) {
+                    acc += d;
+                    *o = acc as u16;
+                }
+            });
         out
     }
 
@@ -126,7 +134,13 @@ mod tests {
         let m = cube(2.0);
         let s = Section::new(&m, 0..m.triangles.len(), 1.0);
         // A pixel grid offset by a quarter pixel: the cube's edges cut pixels in half.
-        let g = PixelGrid { origin: DVec2::new(-0.25, -0.25), pixel: 0.5, width: 6, height: 6, supersample: 4 };
+        let g = PixelGrid {
+            origin: DVec2::new(-0.25, -0.25),
+            pixel: 0.5,
+            width: 6,
+            height: 6,
+            supersample: 4,
+        };
         let cov = g.coverage(&s);
         let total: u32 = cov.iter().map(|&c| c as u32).sum();
         assert_eq!(total as f64 / 16.0 * g.pixel_area(), 4.0);

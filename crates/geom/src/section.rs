@@ -40,7 +40,11 @@ impl Section {
 
     /// Enclosed area in mm² (shoelace over the segments; holes count negative).
     pub fn area(&self) -> f64 {
-        0.5 * self.segments.iter().map(|[p, q]| p.perp_dot(*q)).sum::<f64>()
+        0.5 * self
+            .segments
+            .iter()
+            .map(|[p, q]| p.perp_dot(*q))
+            .sum::<f64>()
     }
 
     /// For the rows y = `y0` + r·`dy`, r < `rows`: each row's inside intervals [x0, x1) along x
@@ -71,7 +75,10 @@ impl Section {
 
 /// Where edge (u, v) meets the plane, computed from its endpoints in index order.
 fn edge_point(mesh: &Mesh, u: u32, v: u32, z: f64) -> DVec2 {
-    let (a, b) = (mesh.positions[u.min(v) as usize].as_dvec3(), mesh.positions[u.max(v) as usize].as_dvec3());
+    let (a, b) = (
+        mesh.positions[u.min(v) as usize].as_dvec3(),
+        mesh.positions[u.max(v) as usize].as_dvec3(),
+    );
     let t = (z - a.z) / (b.z - a.z);
     DVec2::new(a.x + t * (b.x - a.x), a.y + t * (b.y - a.y))
 }

@@ -43,17 +43,24 @@ pub struct ValidationReport {
 impl ValidationReport {
     pub fn of(mesh: &Mesh) -> ValidationReport {
         let pos = &mesh.positions;
-        let mut r = ValidationReport { vertices: pos.len(), triangles: mesh.triangles.len(), ..Default::default() };
+        let mut r = ValidationReport {
+            vertices: pos.len(),
+            triangles: mesh.triangles.len(),
+            ..Default::default()
+        };
         let bad: Vec<usize> = (0..pos.len()).filter(|&i| !pos[i].is_finite()).collect();
         r.non_finite = (bad.len(), bad.first().copied().unwrap_or(0));
         if !bad.is_empty() {
             return r; // geometry is meaningless past this point
         }
-        let degenerate: Vec<usize> = (0..mesh.triangles.len()).filter(|&t| is_degenerate(pos, mesh.triangles[t])).collect();
+        let degenerate: Vec<usize> = (0..mesh.triangles.len())
+            .filter(|&t| is_degenerate(pos, mesh.triangles[t]))
+            .collect();
         r.degenerate = (degenerate.len(), degenerate.first().copied().unwrap_or(0));
 
         // Undirected edge -> (faces using it, faces walking it from the lower index).
-        let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::with_capacity(mesh.triangles.len() * 3 / 2);
+        let mut edges: HashMap<(u32, u32), (u32, u32)> =
+            HashMap::with_capacity(mesh.triangles.len() * 3 / 2);
         for &[a, b, c] in &mesh.triangles {
             for (u, v) in [(a, b), (b, c), (c, a)] {
                 if u == v {
@@ -131,43 +138,78 @@ fn loops(boundary: &[(u32, u32)], pos: &[Vec3]) -> Vec<[f32; 3]> {
         let root = find(&mut parent, v);
         let b = boxes.entry(root).or_insert(crate::mesh::Aabb::EMPTY);
         let p = pos[v as usize];
-        *b = crate::mesh::Aabb { min: b.min.min(p), max: b.max.max(p) };
+        *b = crate::mesh::Aabb {
+            min: b.min.min(p),
+            max: b.max.max(p),
+        };
     }
     boxes.values().map(|b| b.center().to_array()).collect()
 }
 
 /// Checks `mesh` and applies the repairs `opts` allows; the first fatal fault is the error.
 /// Faults are checked from the most basic up, so each broken file gets its own diagnosis.
-pub fn validate(mesh: &mut Mesh, path: &Path, opts: &ValidateOptions) -> Result<ValidationReport, MeshError> {
+pub fn validate(
+    mesh: &mut Mesh,
+    path: &Path,
+    opts: &ValidateOptions,
+) -> Result<ValidationReport, MeshError> {
     let path = path.to_path_buf();
     let mut r = ValidationReport::of(mesh);
     if r.non_finite.0 > 0 {
-        return Err(MeshError::NonFinite { path, count: r.non_finite.0, first: r.non_finite.1 });
+        return Err(MeshError::NonFinite {
+            path,
+            count: r.non_finite.0,
+            first: r.non_finite.1,
+        });
     }
     if r.degenerate.0 > 0 {
         if !opts.repair {
-            return Err(MeshError::Degenerate { path, count: r.degenerate.0, first: r.degenerate.1 });
+            return Err(MeshError::Degenerate {
+                path,
+                count: r.degenerate.0,
+                first: r.degenerate.1,
+            });
         }
         mesh.drop_degenerate();
         r = ValidationReport::of(mesh);
     }
     if r.non_manifold_edges.0 > 0 {
-        return Err(MeshError::NonManifold { path, count: r.non_manifold_edges.0, near_mm: r.non_manifold_edges.1 });
+        return Err(MeshError::NonManifold {
+            path,
+            count: r.non_manifold_edges.0,
+            near_mm: r.non_manifold_edges.1,
+        });
     }
     if r.boundary_edges > 0 && !opts.allow_open {
-        let mut locations: Vec<String> =
-            r.boundary_loops.iter().take(8).map(|c| format!("({:.2}, {:.2}, {:.2}) mm", c[0], c[1], c[2])).collect();
+        let mut locations: Vec<String> = r
+            .boundary_loops
+            .iter()
+            .take(8)
+            .map(|c| format!("({:.2}, {:.2}, {:.2}) mm", c[0], c[1], c[2]))
+            .collect();
         if r.boundary_loops.len() > 8 {
             locations.push(format!("and {} more", r.boundary_loops.len() - 8));
         }
-        return Err(MeshError::Open { path, edges: r.boundary_edges, loops: r.boundary_loops.len(), locations: locations.join(", ") });
+        return Err(MeshError::Open {
+            path,
+            edges: r.boundary_edges,
+            loops: r.boundary_loops.len(),
+            locations: locations.join(", "),
+        });
     }
     if r.inconsistent_edges.0 > 0 {
-        return Err(MeshError::InconsistentOrientation { path, count: r.inconsistent_edges.0, near_mm: r.inconsistent_edges.1 });
+        return Err(MeshError::InconsistentOrientation {
+            path,
+            count: r.inconsistent_edges.0,
+            near_mm: r.inconsistent_edges.1,
+        });
     }
     if r.signed_volume <= 0.0 {
         if !opts.repair {
-            return Err(MeshError::InsideOut { path, volume_mm3: r.signed_volume });
+            return Err(MeshError::InsideOut {
+                path,
+                volume_mm3: r.signed_volume,
+            });
         }
         mesh.flip();
         r.signed_volume = -r.signed_volume;
@@ -176,7 +218,11 @@ pub fn validate(mesh: &mut Mesh, path: &Path, opts: &ValidateOptions) -> Result<
 }
 
 /// Loads and validates in one step: what every program does with a user's file.
-pub fn load_valid(path: &Path, load: &crate::io::LoadOptions, opts: &ValidateOptions) -> Result<(Mesh, ValidationReport), MeshError> {
+pub fn load_valid(
+    path: &Path,
+    load: &crate::io::LoadOptions,
+    opts: &ValidateOptions,
+) -> Result<(Mesh, ValidationReport), MeshError> {
     let mut mesh = crate::io::load(path, load)?;
     let report = validate(&mut mesh, path, opts)?;
     Ok((mesh, report))

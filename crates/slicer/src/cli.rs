@@ -74,26 +74,43 @@ fn parse_units(s: &str) -> Result<Units, String> {
 
 impl Args {
     /// Arguments as the command line would give them (for scripts and tests).
-    pub fn from_args<I: IntoIterator<Item = T>, T: Into<std::ffi::OsString> + Clone>(args: I) -> Result<Args, clap::Error> {
-        Args::try_parse_from(std::iter::once("slicer".into()).chain(args.into_iter().map(Into::into)))
+    pub fn from_args<I: IntoIterator<Item = T>, T: Into<std::ffi::OsString> + Clone>(
+        args: I,
+    ) -> Result<Args, clap::Error> {
+        Args::try_parse_from(
+            std::iter::once("slicer".into()).chain(args.into_iter().map(Into::into)),
+        )
     }
 
     /// Rejects values no printer can use, before any work is done.
     pub fn check(&self) -> Result<(), SliceError> {
         let positive = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(SliceError::Option(format!("--{name} must be a positive number of mm, got {v}"))) }
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SliceError::Option(format!(
+                    "--{name} must be a positive number of mm, got {v}"
+                )))
+            }
         };
         positive("layer-height", self.layer_height)?;
         positive("pixel-size", self.pixel_size)?;
         if !(1..=16).contains(&self.supersample) {
-            return Err(SliceError::Option(format!("--supersample must be 1 to 16, got {}", self.supersample)));
+            return Err(SliceError::Option(format!(
+                "--supersample must be 1 to 16, got {}",
+                self.supersample
+            )));
         }
         Ok(())
     }
 
     pub fn output_dir(&self) -> PathBuf {
         self.output.clone().unwrap_or_else(|| {
-            let stem = self.model.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into());
+            let stem = self
+                .model
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "model".into());
             PathBuf::from(format!("{stem}-slices"))
         })
     }

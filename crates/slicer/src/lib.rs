@@ -39,7 +39,10 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     let t0 = Instant::now();
     args.check()?;
     let load = geom::io::LoadOptions { units: args.units };
-    let opts = geom::validate::ValidateOptions { repair: args.repair, allow_open: args.allow_open };
+    let opts = geom::validate::ValidateOptions {
+        repair: args.repair,
+        allow_open: args.allow_open,
+    };
     let (mesh, report) = geom::validate::load_valid(&args.model, &load, &opts)?;
     let bounds = mesh.bounds();
     let t_load = t0.elapsed().as_secs_f64();
@@ -74,7 +77,11 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     let slice_s = t_slice.elapsed().as_secs_f64();
 
     let manifest = Manifest {
-        model: args.model.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
+        model: args
+            .model
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default(),
         infill: args.infill.name().into(),
         pixel_size_mm: grid.pixel,
         layer_height_mm: plan.layer_height,
@@ -95,7 +102,10 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         "pixels_per_s": px / slice_s.max(1e-9), "slices_per_s": plan.count as f64 / slice_s.max(1e-9),
         "threads": rayon::current_num_threads(),
     });
-    stage.write("run.json", serde_json::to_string_pretty(&run).unwrap().as_bytes())?;
+    stage.write(
+        "run.json",
+        serde_json::to_string_pretty(&run).unwrap().as_bytes(),
+    )?;
     stage.commit()?;
     if !args.quiet {
         eprintln!(
@@ -111,5 +121,9 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             100.0 * (manifest.sliced_volume_mm3 / manifest.model_volume_mm3 - 1.0)
         );
     }
-    Ok(Summary { output: out_dir, manifest, seconds: total })
+    Ok(Summary {
+        output: out_dir,
+        manifest,
+        seconds: total,
+    })
 }

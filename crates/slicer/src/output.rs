@@ -44,7 +44,13 @@ pub fn png(grey: &[u8], width: usize, height: usize) -> Vec<u8> {
         image::codecs::png::CompressionType::Fast,
         image::codecs::png::FilterType::Sub,
     );
-    enc.write_image(grey, width as u32, height as u32, image::ExtendedColorType::L8).expect("in-memory PNG encoding");
+    enc.write_image(
+        grey,
+        width as u32,
+        height as u32,
+        image::ExtendedColorType::L8,
+    )
+    .expect("in-memory PNG encoding");
     out
 }
 
@@ -57,38 +63,63 @@ pub struct Stage {
 }
 
 fn is_ours(name: &str) -> bool {
-    name == "manifest.json" || name == "run.json" || (name.starts_with("slice_") && name.ends_with(".png"))
+    name == "manifest.json"
+        || name == "run.json"
+        || (name.starts_with("slice_") && name.ends_with(".png"))
 }
 
 impl Stage {
     pub fn new(target: &Path) -> Result<Stage, SliceError> {
-        let err = |path: &Path, reason: String| SliceError::Output { path: path.into(), reason };
+        let err = |path: &Path, reason: String| SliceError::Output {
+            path: path.into(),
+            reason,
+        };
         if target.exists() {
-            let entries = std::fs::read_dir(target).map_err(|e| err(target, format!("exists and cannot be read: {e}")))?;
+            let entries = std::fs::read_dir(target)
+                .map_err(|e| err(target, format!("exists and cannot be read: {e}")))?;
             for e in entries.flatten() {
                 let name = e.file_name().to_string_lossy().into_owned();
                 if !is_ours(&name) {
-                    return Err(err(target, format!("holds {name:?}, which is not a slice: choose a new or empty directory")));
+                    return Err(err(
+                        target,
+                        format!(
+                            "holds {name:?}, which is not a slice: choose a new or empty directory"
+                        ),
+                    ));
                 }
             }
         }
-        let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "slices".into());
+        let name = target
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "slices".into());
         let dir = target.with_file_name(format!(".{name}.partial-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).map_err(|e| err(&dir, e.to_string()))?;
-        Ok(Stage { dir, target: target.into(), committed: false.into() })
+        Ok(Stage {
+            dir,
+            target: target.into(),
+            committed: false.into(),
+        })
     }
 
     pub fn write(&self, name: &str, bytes: &[u8]) -> Result<(), SliceError> {
         let p = self.dir.join(name);
-        std::fs::write(&p, bytes).map_err(|e| SliceError::Output { path: p, reason: e.to_string() })
+        std::fs::write(&p, bytes).map_err(|e| SliceError::Output {
+            path: p,
+            reason: e.to_string(),
+        })
     }
 
     /// Moves the complete stack into place.
     pub fn commit(&self) -> Result<(), SliceError> {
-        let err = |reason: String| SliceError::Output { path: self.target.clone(), reason };
+        let err = |reason: String| SliceError::Output {
+            path: self.target.clone(),
+            reason,
+        };
         if self.target.exists() {
-            std::fs::remove_dir_all(&self.target).map_err(|e| err(format!("cannot replace: {e}")))?;
+            std::fs::remove_dir_all(&self.target)
+                .map_err(|e| err(format!("cannot replace: {e}")))?;
         }
         std::fs::rename(&self.dir, &self.target).map_err(|e| err(e.to_string()))?;
         self.committed.set(true);
@@ -111,9 +142,11 @@ pub fn progress(n: u64, quiet: bool) -> indicatif::ProgressBar {
     }
     let bar = indicatif::ProgressBar::new(n);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} slicing [{bar:40}] {pos}/{len} slices  {per_sec}  ETA {eta}")
-            .unwrap()
-            .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template(
+            "{spinner} slicing [{bar:40}] {pos}/{len} slices  {per_sec}  ETA {eta}",
+        )
+        .unwrap()
+        .progress_chars("=> "),
     );
     bar
 }

@@ -16,7 +16,10 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 fn slicer(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_slicer")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_slicer"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 #[test]
@@ -26,7 +29,14 @@ fn slice_areas_match_exact_sections() {
         let dir = out.join("s");
         let path = assets().join(model);
         let args = slicer::Args::from_args([
-            path.to_str().unwrap(), "--layer-height", "0.7", "--pixel-size", "0.1", "-q", "-o", dir.to_str().unwrap(),
+            path.to_str().unwrap(),
+            "--layer-height",
+            "0.7",
+            "--pixel-size",
+            "0.1",
+            "-q",
+            "-o",
+            dir.to_str().unwrap(),
         ])
         .unwrap();
         let summary = slicer::run(&args).unwrap();
@@ -37,12 +47,23 @@ fn slice_areas_match_exact_sections() {
         let bvh = MeshBvh::new(mesh);
         let mut checked = 0;
         for i in 0..m.slices {
-            let img = image::open(dir.join(format!("slice_{i:05}.png"))).unwrap().into_luma8();
-            assert_eq!((img.width() as usize, img.height() as usize), (m.width_px, m.height_px));
-            let area: f64 = img.pixels().map(|p| p.0[0] as f64 / 255.0).sum::<f64>() * m.pixel_size_mm.powi(2);
-            let exact = bvh.section(z_min + (i as f64 + 0.5) * m.layer_height_mm).area();
+            let img = image::open(dir.join(format!("slice_{i:05}.png")))
+                .unwrap()
+                .into_luma8();
+            assert_eq!(
+                (img.width() as usize, img.height() as usize),
+                (m.width_px, m.height_px)
+            );
+            let area: f64 =
+                img.pixels().map(|p| p.0[0] as f64 / 255.0).sum::<f64>() * m.pixel_size_mm.powi(2);
+            let exact = bvh
+                .section(z_min + (i as f64 + 0.5) * m.layer_height_mm)
+                .area();
             if exact >= 10.0 {
-                assert!((area - exact).abs() <= 0.01 * exact, "{model} slice {i}: {area} vs exact {exact}");
+                assert!(
+                    (area - exact).abs() <= 0.01 * exact,
+                    "{model} slice {i}: {area} vs exact {exact}"
+                );
                 checked += 1;
             }
         }
@@ -60,13 +81,27 @@ fn output_is_byte_deterministic() {
     let mut runs = Vec::new();
     for k in 0..2 {
         let dir = out.join(format!("r{k}"));
-        let o = slicer(&[path.to_str().unwrap(), "--layer-height", "2", "--pixel-size", "0.2", "-q", "-o", dir.to_str().unwrap()]);
+        let o = slicer(&[
+            path.to_str().unwrap(),
+            "--layer-height",
+            "2",
+            "--pixel-size",
+            "0.2",
+            "-q",
+            "-o",
+            dir.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(&dir)
             .unwrap()
             .map(|e| e.unwrap())
             .filter(|e| e.file_name() != "run.json")
-            .map(|e| (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap()))
+            .map(|e| {
+                (
+                    e.file_name().to_string_lossy().into_owned(),
+                    std::fs::read(e.path()).unwrap(),
+                )
+            })
             .collect();
         files.sort();
         runs.push(files);
@@ -87,7 +122,10 @@ fn broken_meshes_are_refused_with_their_fault_and_no_slices() {
     if shared.exists() {
         cases.push((shared.join("horse_inside_out.obj"), "inside out"));
         cases.push((shared.join("nonmanifold_edges.stl"), "non-manifold"));
-        cases.push((shared.join("thingi10k_43859_inconsistent_winding.stl"), "inconsistent orientation"));
+        cases.push((
+            shared.join("thingi10k_43859_inconsistent_winding.stl"),
+            "inconsistent orientation",
+        ));
     } else {
         eprintln!("note: ../shared/models is absent: only the embedded broken case is tested");
     }
@@ -96,9 +134,17 @@ fn broken_meshes_are_refused_with_their_fault_and_no_slices() {
         let o = slicer(&[model.to_str().unwrap(), "-o", dir.to_str().unwrap()]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "{}: accepted", model.display());
-        assert!(err.contains(fault) && err.contains(model.file_name().unwrap().to_str().unwrap()), "{}: {err}", model.display());
+        assert!(
+            err.contains(fault) && err.contains(model.file_name().unwrap().to_str().unwrap()),
+            "{}: {err}",
+            model.display()
+        );
         assert!(!dir.exists(), "{}: output written", model.display());
-        assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1, "stray files left behind");
+        assert_eq!(
+            std::fs::read_dir(&out).unwrap().count(),
+            1,
+            "stray files left behind"
+        );
     }
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -111,10 +157,19 @@ fn bad_options_and_paths_are_clear_errors() {
     let dir = out.join("s");
     let d = dir.to_str().unwrap();
     for (args, want) in [
-        (vec![spot, "--layer-height", "0", "-o", d], "--layer-height must be a positive"),
-        (vec![spot, "--pixel-size", "-1", "-o", d], "--pixel-size must be a positive"),
+        (
+            vec![spot, "--layer-height", "0", "-o", d],
+            "--layer-height must be a positive",
+        ),
+        (
+            vec![spot, "--pixel-size", "-1", "-o", d],
+            "--pixel-size must be a positive",
+        ),
         (vec![spot, "--supersample", "0", "-o", d], "--supersample"),
-        (vec!["/nonexistent/model.stl", "-o", d], "cannot read the file"),
+        (
+            vec!["/nonexistent/model.stl", "-o", d],
+            "cannot read the file",
+        ),
         (vec!["model.xyz", "-o", d], "unknown mesh format"),
         (vec![spot, "--units", "furlong", "-o", d], "unknown unit"),
     ] {
@@ -128,6 +183,9 @@ fn bad_options_and_paths_are_clear_errors() {
     std::fs::write(dir.join("notes.txt"), "mine").unwrap();
     let o = slicer(&[spot, "--layer-height", "5", "-o", d]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("not a slice"));
-    assert_eq!(std::fs::read_to_string(dir.join("notes.txt")).unwrap(), "mine");
+    assert_eq!(
+        std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
+        "mine"
+    );
     let _ = std::fs::remove_dir_all(&out);
 }

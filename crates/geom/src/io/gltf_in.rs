@@ -12,7 +12,9 @@ pub(super) fn read(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
         let data = match b.source() {
             gltf::buffer::Source::Bin => gltf.blob.clone().ok_or("GLB has no binary chunk")?,
             gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
-                return Err("embedded data: URIs are not supported; use .glb or an external .bin".into());
+                return Err(
+                    "embedded data: URIs are not supported; use .glb or an external .bin".into(),
+                );
             }
             gltf::buffer::Source::Uri(uri) => {
                 let p = path.parent().unwrap_or(Path::new(".")).join(uri);
@@ -20,12 +22,20 @@ pub(super) fn read(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
             }
         };
         if data.len() < b.length() {
-            return Err(format!("buffer {} holds {} bytes, {} declared", b.index(), data.len(), b.length()));
+            return Err(format!(
+                "buffer {} holds {} bytes, {} declared",
+                b.index(),
+                data.len(),
+                b.length()
+            ));
         }
         buffers.push(data);
     }
     let mut mesh = Mesh::default();
-    let scene = gltf.document.default_scene().or_else(|| gltf.document.scenes().next());
+    let scene = gltf
+        .document
+        .default_scene()
+        .or_else(|| gltf.document.scenes().next());
     match scene {
         Some(scene) => {
             for node in scene.nodes() {
@@ -42,7 +52,13 @@ pub(super) fn read(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
     Ok(mesh)
 }
 
-fn visit(node: &gltf::Node, parent: Mat4, buffers: &[Vec<u8>], out: &mut Mesh, depth: usize) -> Result<(), String> {
+fn visit(
+    node: &gltf::Node,
+    parent: Mat4,
+    buffers: &[Vec<u8>],
+    out: &mut Mesh,
+    depth: usize,
+) -> Result<(), String> {
     if depth > 256 {
         return Err("node hierarchy deeper than 256 (a cycle?)".into());
     }

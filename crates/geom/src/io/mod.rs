@@ -97,18 +97,31 @@ pub struct LoadOptions {
 /// Reads a mesh file (format from the extension), converts it to millimetres and welds
 /// coincident vertices. The result is not validated yet: see [`crate::validate`].
 pub fn load(path: &Path, opts: &LoadOptions) -> Result<Mesh, MeshError> {
-    let format = Format::from_path(path).ok_or_else(|| MeshError::UnknownFormat { path: path.into() })?;
-    let bytes = std::fs::read(path).map_err(|source| MeshError::Io { path: path.into(), source })?;
+    let format =
+        Format::from_path(path).ok_or_else(|| MeshError::UnknownFormat { path: path.into() })?;
+    let bytes = std::fs::read(path).map_err(|source| MeshError::Io {
+        path: path.into(),
+        source,
+    })?;
     load_bytes(&bytes, format, path, opts)
 }
 
 /// Reads a mesh from memory. `path` names the data in errors, and is where glTF looks for
 /// external buffers.
-pub fn load_bytes(bytes: &[u8], format: Format, path: &Path, opts: &LoadOptions) -> Result<Mesh, MeshError> {
+pub fn load_bytes(
+    bytes: &[u8],
+    format: Format,
+    path: &Path,
+    opts: &LoadOptions,
+) -> Result<Mesh, MeshError> {
     if bytes.is_empty() {
         return Err(MeshError::Empty { path: path.into() });
     }
-    let fail = |reason: String| MeshError::Parse { path: path.into(), format: format.name(), reason };
+    let fail = |reason: String| MeshError::Parse {
+        path: path.into(),
+        format: format.name(),
+        reason,
+    };
     let (mut mesh, native) = match format {
         Format::Obj => (obj::read(bytes).map_err(fail)?, Units::Millimetre),
         Format::Stl => (stl::read(bytes).map_err(fail)?, Units::Millimetre),
@@ -128,7 +141,10 @@ pub fn load_bytes(bytes: &[u8], format: Format, path: &Path, opts: &LoadOptions)
 
 /// Writes a mesh; the format follows the extension (`.stl` binary, `.obj`, `.3mf`).
 pub fn save(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
-    let werr = |reason: String| MeshError::Write { path: path.into(), reason };
+    let werr = |reason: String| MeshError::Write {
+        path: path.into(),
+        reason,
+    };
     let bytes = match Format::from_path(path) {
         Some(Format::Stl) => write_stl(mesh),
         Some(Format::Obj) => write_obj(mesh),
@@ -141,12 +157,18 @@ pub fn save(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
 /// Builds a mesh from flat position and index lists, checking every index.
 pub(crate) fn mesh_from(positions: Vec<glam::Vec3>, indices: &[u32]) -> Result<Mesh, String> {
     if indices.len() % 3 != 0 {
-        return Err(format!("{} indices is not a whole number of triangles", indices.len()));
+        return Err(format!(
+            "{} indices is not a whole number of triangles",
+            indices.len()
+        ));
     }
     let n = positions.len() as u32;
     if let Some(bad) = indices.iter().find(|&&i| i >= n) {
         return Err(format!("vertex index {bad} out of range ({n} vertices)"));
     }
-    let triangles = indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let triangles = indices
+        .chunks_exact(3)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
     Ok(Mesh::new(positions, triangles))
 }

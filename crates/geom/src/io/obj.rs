@@ -4,7 +4,11 @@ use crate::mesh::Mesh;
 use std::fmt::Write;
 
 pub(super) fn read(bytes: &[u8]) -> Result<Mesh, String> {
-    let opts = tobj::LoadOptions { triangulate: true, single_index: false, ..Default::default() };
+    let opts = tobj::LoadOptions {
+        triangulate: true,
+        single_index: false,
+        ..Default::default()
+    };
     let (models, _) = tobj::load_obj_buf(&mut std::io::Cursor::new(bytes), &opts, |_| {
         Err(tobj::LoadError::OpenFileFailed) // materials are irrelevant to geometry
     })
@@ -15,8 +19,14 @@ pub(super) fn read(bytes: &[u8]) -> Result<Mesh, String> {
         if p.len() % 3 != 0 {
             return Err(format!("object {:?}: malformed vertex list", m.name));
         }
-        let pos = p.chunks_exact(3).map(|c| glam::Vec3::new(c[0], c[1], c[2])).collect();
-        mesh.append(&super::mesh_from(pos, &m.mesh.indices).map_err(|e| format!("object {:?}: {e}", m.name))?);
+        let pos = p
+            .chunks_exact(3)
+            .map(|c| glam::Vec3::new(c[0], c[1], c[2]))
+            .collect();
+        mesh.append(
+            &super::mesh_from(pos, &m.mesh.indices)
+                .map_err(|e| format!("object {:?}: {e}", m.name))?,
+        );
     }
     Ok(mesh)
 }

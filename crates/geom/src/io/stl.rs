@@ -10,12 +10,19 @@ pub(super) fn read(bytes: &[u8]) -> Result<Mesh, String> {
             return Ok(read_binary(&bytes[84..], n as usize));
         }
     }
-    let head = bytes.iter().skip_while(|b| b.is_ascii_whitespace()).take(5).collect::<Vec<_>>();
+    let head = bytes
+        .iter()
+        .skip_while(|b| b.is_ascii_whitespace())
+        .take(5)
+        .collect::<Vec<_>>();
     if head.iter().map(|&&b| b.to_ascii_lowercase()).eq(*b"solid") {
         return read_ascii(bytes);
     }
     if bytes.len() < 84 {
-        return Err(format!("{} bytes: too short for a binary STL (84-byte header)", bytes.len()));
+        return Err(format!(
+            "{} bytes: too short for a binary STL (84-byte header)",
+            bytes.len()
+        ));
     }
     let n = u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as u64;
     Err(format!(
@@ -30,7 +37,11 @@ fn read_binary(body: &[u8], n: usize) -> Mesh {
     let mut positions = Vec::with_capacity(3 * n);
     for rec in body.chunks_exact(50) {
         for v in 0..3 {
-            positions.push(Vec3::new(f(rec, 3 + 3 * v), f(rec, 4 + 3 * v), f(rec, 5 + 3 * v)));
+            positions.push(Vec3::new(
+                f(rec, 3 + 3 * v),
+                f(rec, 4 + 3 * v),
+                f(rec, 5 + 3 * v),
+            ));
         }
     }
     soup(positions)
@@ -51,13 +62,18 @@ fn read_ascii(bytes: &[u8]) -> Result<Mesh, String> {
         }
     }
     if positions.len() % 3 != 0 {
-        return Err(format!("{} vertices is not a whole number of facets", positions.len()));
+        return Err(format!(
+            "{} vertices is not a whole number of facets",
+            positions.len()
+        ));
     }
     Ok(soup(positions))
 }
 
 fn soup(positions: Vec<Vec3>) -> Mesh {
-    let triangles = (0..positions.len() as u32 / 3).map(|t| [3 * t, 3 * t + 1, 3 * t + 2]).collect();
+    let triangles = (0..positions.len() as u32 / 3)
+        .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
+        .collect();
     Mesh::new(positions, triangles)
 }
 

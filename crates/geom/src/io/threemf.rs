@@ -29,7 +29,11 @@ pub fn write_3mf(mesh: &Mesh) -> Result<Vec<u8>, String> {
         " <resources>\n  <object id=\"1\" type=\"model\">\n   <mesh>\n    <vertices>\n"
     ));
     for p in &mesh.positions {
-        let _ = writeln!(model, "     <vertex x=\"{:?}\" y=\"{:?}\" z=\"{:?}\"/>", p.x, p.y, p.z);
+        let _ = writeln!(
+            model,
+            "     <vertex x=\"{:?}\" y=\"{:?}\" z=\"{:?}\"/>",
+            p.x, p.y, p.z
+        );
     }
     model.push_str("    </vertices>\n    <triangles>\n");
     for [a, b, c] in &mesh.triangles {
@@ -41,7 +45,11 @@ pub fn write_3mf(mesh: &Mesh) -> Result<Vec<u8>, String> {
     let opts = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated)
         .last_modified_time(zip::DateTime::default());
-    for (name, data) in [("[Content_Types].xml", CONTENT_TYPES), ("_rels/.rels", RELS), ("3D/3dmodel.model", &model)] {
+    for (name, data) in [
+        ("[Content_Types].xml", CONTENT_TYPES),
+        ("_rels/.rels", RELS),
+        ("3D/3dmodel.model", &model),
+    ] {
         zip.start_file(name, opts).map_err(|e| e.to_string())?;
         zip.write_all(data.as_bytes()).map_err(|e| e.to_string())?;
     }
@@ -53,7 +61,9 @@ pub fn write_3mf(mesh: &Mesh) -> Result<Vec<u8>, String> {
 pub(super) fn read(bytes: &[u8]) -> Result<(Mesh, Units), String> {
     let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes)).map_err(|e| e.to_string())?;
     let mut xml = String::new();
-    let mut f = zip.by_name("3D/3dmodel.model").map_err(|e| format!("3D/3dmodel.model: {e}"))?;
+    let mut f = zip
+        .by_name("3D/3dmodel.model")
+        .map_err(|e| format!("3D/3dmodel.model: {e}"))?;
     if f.size() > 4 << 30 {
         return Err("3D/3dmodel.model larger than 4 GiB".into());
     }
@@ -76,7 +86,11 @@ pub(super) fn read(bytes: &[u8]) -> Result<(Mesh, Units), String> {
                 }
             } else if let Some(rest) = el.strip_prefix("triangle ") {
                 for k in ["v1", "v2", "v3"] {
-                    idx.push(attr(rest, k).and_then(|v| v.parse::<u32>().ok()).ok_or_else(|| format!("bad triangle <{}", el.trim_end()))?);
+                    idx.push(
+                        attr(rest, k)
+                            .and_then(|v| v.parse::<u32>().ok())
+                            .ok_or_else(|| format!("bad triangle <{}", el.trim_end()))?,
+                    );
                 }
             }
         }
