@@ -70,24 +70,6 @@ fn main() {
                 peak_rss_mb()
             );
         }
-        Some("schwarz-p-split") if args.len() == 2 => {
-            let n: usize = args[1].parse().expect(usage);
-            let f = SchwarzP {
-                period: 1.0,
-                level: 0.0,
-            };
-            let h = 2.0 / (n - 1) as f32;
-            let t = Instant::now();
-            let g = f.sample(None, Vec3::ZERO, h, [n; 3]);
-            let ts = t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            let mesh = geom::isosurface::extract(&g, 0.0);
-            println!(
-                "sample {ts:.3} s, extract {:.3} s, {} triangles",
-                t.elapsed().as_secs_f64(),
-                mesh.triangles.len()
-            );
-        }
         _ => {
             eprintln!("{usage}");
             std::process::exit(2);

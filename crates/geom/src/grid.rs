@@ -24,19 +24,9 @@ impl<T: Clone + Send + Sync> Grid3<T> {
         }
     }
 
-    /// Samples `f` at every point, in parallel over z-layers.
+    /// Samples `f` at every point, in parallel over z-layers. Coordinates come from
+    /// [`Self::axes`], so a GPU kernel fed the same axes sees bit-identical points.
     pub fn from_fn(
-        origin: Vec3,
-        spacing: f32,
-        dims: [usize; 3],
-        f: impl Fn(Vec3) -> T + Sync,
-    ) -> Grid3<T> {
-        Grid3::from_axes(origin, spacing, dims, f)
-    }
-
-    /// As [`Self::from_fn`], with coordinates taken from [`Self::axes`] so that a GPU kernel
-    /// fed the same axes sees bit-identical points.
-    pub fn from_axes(
         origin: Vec3,
         spacing: f32,
         dims: [usize; 3],

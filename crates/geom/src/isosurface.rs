@@ -163,31 +163,7 @@ fn cut(a: f32, b: f32, level: f32) -> Option<f32> {
 impl Ctx<'_> {
     /// Vertices on the in-plane edges (+x, +y, +x+y) of one layer, ids into `ids[3·node + d]`.
     fn plane_vertices(&self, v: &[f32], z: f32, ids: &mut [u32], out: &mut Vec<Vec3>) {
-        let (nx, ny) = (self.nx, self.ny);
-        let rows: Vec<Vec<Vec3>> = ids
-            .par_chunks_mut(3 * nx)
-            .enumerate()
-            .map(|(j, ids)| {
-                let mut pts = Vec::new();
-                for i in 0..nx {
-                    let a = v[j * nx + i];
-                    let p = Vec3::new(self.xs[i], self.ys[j], z);
-                    for (d, (di, dj)) in [(1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
-                        ids[3 * i + d] = NONE;
-                        if i + di >= nx || j + dj >= ny {
-                            continue;
-                        }
-                        if let Some(t) = cut(a, v[(j + dj) * nx + i + di], self.level) {
-                            let q = Vec3::new(self.xs[i + di], self.ys[j + dj], z);
-                            ids[3 * i + d] = pts.len() as u32;
-                            pts.push(p + t * (q - p));
-                        }
-                    }
-                }
-                pts
-            })
-            .collect();
-        append_rows(rows, ids, 3 * nx, out);
+        self.edge_vertices([v, v], [z, z], &[(1, 0), (0, 1), (1, 1)], ids, out);
     }
 
     /// Vertices on the edges from layer k up to k+1 (+z, +x+z, +y+z, +x+y+z).
@@ -199,23 +175,37 @@ impl Ctx<'_> {
         ids: &mut [u32],
         out: &mut Vec<Vec3>,
     ) {
-        let (nx, ny) = (self.nx, self.ny);
+        self.edge_vertices([lo, hi], z, &[(0, 0), (1, 0), (0, 1), (1, 1)], ids, out);
+    }
+
+    /// Vertices on the edges from each node of layer `v[0]` (at z[0]) to the node offset by
+    /// `steps[d]` in layer `v[1]` (at z[1]); ids into `ids[steps.len()·node + d]`, rows in
+    /// parallel, numbered in row order.
+    fn edge_vertices(
+        &self,
+        v: [&[f32]; 2],
+        z: [f32; 2],
+        steps: &[(usize, usize)],
+        ids: &mut [u32],
+        out: &mut Vec<Vec3>,
+    ) {
+        let (nx, ny, m) = (self.nx, self.ny, steps.len());
         let rows: Vec<Vec<Vec3>> = ids
-            .par_chunks_mut(4 * nx)
+            .par_chunks_mut(m * nx)
             .enumerate()
             .map(|(j, ids)| {
                 let mut pts = Vec::new();
                 for i in 0..nx {
-                    let a = lo[j * nx + i];
+                    let a = v[0][j * nx + i];
                     let p = Vec3::new(self.xs[i], self.ys[j], z[0]);
-                    for (d, (di, dj)) in [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
-                        ids[4 * i + d] = NONE;
+                    for (d, &(di, dj)) in steps.iter().enumerate() {
+                        ids[m * i + d] = NONE;
                         if i + di >= nx || j + dj >= ny {
                             continue;
                         }
-                        if let Some(t) = cut(a, hi[(j + dj) * nx + i + di], self.level) {
+                        if let Some(t) = cut(a, v[1][(j + dj) * nx + i + di], self.level) {
                             let q = Vec3::new(self.xs[i + di], self.ys[j + dj], z[1]);
-                            ids[4 * i + d] = pts.len() as u32;
+                            ids[m * i + d] = pts.len() as u32;
                             pts.push(p + t * (q - p));
                         }
                     }
@@ -223,7 +213,7 @@ impl Ctx<'_> {
                 pts
             })
             .collect();
-        append_rows(rows, ids, 4 * nx, out);
+        append_rows(rows, ids, m * nx, out);
     }
 
     fn slab_triangles(&self, v: [&[f32]; 2], plane: [&[u32]; 2], vert: &[u32]) -> Vec<[u32; 3]> {
