@@ -208,6 +208,40 @@ impl MeshBvh {
         })
     }
 
+    /// Appends to `out` every triangle whose box lies within `max_dist` of box `b`, with that
+    /// box-to-box distance: a lower bound of the triangle's distance to any point of `b`.
+    pub fn triangles_near_box(&self, b: Aabb, max_dist: f32, out: &mut Vec<(f32, u32)>) {
+        if self.bvh.nodes.is_empty() {
+            return;
+        }
+        let q = obvhs::aabb::Aabb::new(b.min.into(), b.max.into());
+        let max2 = max_dist * max_dist;
+        let mut stack = vec![0u32];
+        while let Some(node) = stack.pop() {
+            let n = &self.bvh.nodes[node as usize];
+            if box_box_dist2(n.aabb(), &q) > max2 {
+                continue;
+            }
+            if n.is_leaf() {
+                for i in n.first_index..n.first_index + n.prim_count {
+                    let t = self.bvh.primitive_indices[i as usize];
+                    let d2 = box_box_dist2(&self.tris[t as usize].aabb(), &q);
+                    if d2 <= max2 {
+                        out.push((d2.sqrt(), t));
+                    }
+                }
+            } else {
+                stack.push(n.first_index);
+                stack.push(n.first_index + 1);
+            }
+        }
+    }
+
+    /// Triangle `t` as the BVH stores it.
+    pub(crate) fn triangle(&self, t: u32) -> &Triangle {
+        &self.tris[t as usize]
+    }
+
     /// Signed count of the surface crossings of the ray from `p` along +x: +1 where it leaves
     /// through a face, −1 where it enters. For a closed mesh it is the winding number of `p`.
     /// Ties (the ray through an edge or vertex) are broken by symbolic perturbation of `p`,
@@ -344,7 +378,12 @@ fn solid_angle(tri: [Vec3; 3], p: DVec3) -> f64 {
     2.0 * num.atan2(den)
 }
 
-fn box_dist2(b: &obvhs::aabb::Aabb, p: Vec3A) -> f32 {
+fn box_box_dist2(a: &obvhs::aabb::Aabb, b: &obvhs::aabb::Aabb) -> f32 {
+    let d = (a.min - b.max).max(b.min - a.max).max(Vec3A::ZERO);
+    d.length_squared()
+}
+
+pub(crate) fn box_dist2(b: &obvhs::aabb::Aabb, p: Vec3A) -> f32 {
     let d = (b.min - p).max(p - b.max).max(Vec3A::ZERO);
     d.length_squared()
 }

@@ -1,8 +1,10 @@
 //! Regular 3-D grids of samples, voxelisation of a solid and signed-distance grids.
 
-use crate::bvh::MeshBvh;
+use crate::bvh::{MeshBvh, box_dist2, closest_on_triangle};
 use crate::mesh::Aabb;
 use glam::Vec3;
+use glam::Vec3A;
+use obvhs::triangle::Triangle;
 use rayon::prelude::*;
 
 /// Samples at `origin + spacing·(i, j, k)`, x fastest, then y, then z.
@@ -156,35 +158,87 @@ pub fn voxelize(bvh: &MeshBvh, origin: Vec3, spacing: f32, dims: [usize; 3]) -> 
     }
 }
 
-/// Signed distance at every grid point: exact closest-point distance (through the BVH) with
-/// the sign of [`voxelize`]. Points farther than `band` mm from the surface get ±`band`
-/// (pass `f32::INFINITY` for the full grid); a narrow band makes thin shells cheap.
+/// Points per block edge in [`sdf`]: 6³ points share one candidate list (4 and 8 measured
+/// within 10 % of it on the bunny at 256³; 3 is 20 % slower).
+const SDF_BLOCK: usize = 6;
+
+/// Signed distance at every grid point: exact closest-point distance with the sign of
+/// [`voxelize`]. Points farther than `band` mm from the surface get ±`band` (pass
+/// `f32::INFINITY` for the full grid); a narrow band makes thin shells cheap.
+///
+/// Blocks of 6³ points share the work of the search: the distance d_c of the block's centre
+/// bounds every point's distance by d_c + r (r: the block's half-diagonal), so only triangles
+/// whose box lies that close to the block's box can matter. Each point scans that list in
+/// order of its lower bound and stops when the bound passes its best distance — the same
+/// minimum over the same f32 triangle distances as a brute-force search, so the same value.
 pub fn sdf(bvh: &MeshBvh, origin: Vec3, spacing: f32, dims: [usize; 3], band: f32) -> Grid3<f32> {
     let inside = voxelize(bvh, origin, spacing, dims);
     let [xs, ys, zs] = Grid3::<f32>::axes(origin, spacing, dims);
-    let nx = dims[0];
+    let [nx, ny, nz] = dims;
+    let b = SDF_BLOCK;
+    let slab = nx * ny * b;
     let mut data = vec![0f32; inside.data.len()];
-    data.par_chunks_mut(nx.max(1))
+    data.par_chunks_mut(slab.max(1))
         .enumerate()
-        .for_each(|(row, out)| {
-            let (j, k) = (row % dims[1], row / dims[1]);
-            // Neighbouring points usually share their closest triangle: its distance is an upper
-            // bound that is nearly always exact, so the BVH search only has to confirm it.
+        .for_each(|(bk, out)| {
+            let k0 = bk * b;
+            let k1 = (k0 + b).min(nz);
+            let mut cands: Vec<(f32, u32)> = Vec::new();
+            let mut local: Vec<(f32, obvhs::aabb::Aabb, Triangle)> = Vec::new();
             let mut stack = Vec::with_capacity(64);
-            let mut prev: Option<u32> = None;
-            for (i, o) in out.iter_mut().enumerate() {
-                let p = Vec3::new(xs[i], ys[j], zs[k]);
-                // A little slack: the bound is squared again inside the search, which may round down.
-                let limit = prev.map_or(band, |t| {
-                    (bvh.distance_to_triangle(p, t) * (1.0 + 1e-5)).min(band)
-                });
-                let mut c = bvh.closest_with(p, limit, &mut stack);
-                if c.is_none() && limit < band {
-                    c = bvh.closest_with(p, band, &mut stack);
+            for j0 in (0..ny).step_by(b) {
+                for i0 in (0..nx).step_by(b) {
+                    let (i1, j1) = ((i0 + b).min(nx), (j0 + b).min(ny));
+                    let lo = Vec3::new(xs[i0], ys[j0], zs[k0]);
+                    let hi = Vec3::new(xs[i1 - 1], ys[j1 - 1], zs[k1 - 1]);
+                    let (c, r) = (0.5 * (lo + hi), 0.5 * (hi - lo).length());
+                    let dc = bvh
+                        .closest_with(c, band, &mut stack)
+                        .map_or(band, |c| c.distance);
+                    // Slack for f32 rounding of the bounds; it only adds candidates.
+                    let reach = ((dc + r) * (1.0 + 1e-5) + 1e-6).min(band);
+                    cands.clear();
+                    bvh.triangles_near_box(Aabb { min: lo, max: hi }, reach, &mut cands);
+                    cands.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+                    // Contiguous copies for the inner loop: bound, box, triangle.
+                    local.clear();
+                    local.extend(cands.iter().map(|&(lb, t)| {
+                        let tri = *bvh.triangle(t);
+                        (lb * (1.0 - 1e-5), tri.aabb(), tri)
+                    }));
+                    let mut warm: Option<usize> = None;
+                    for k in k0..k1 {
+                        for j in j0..j1 {
+                            for i in i0..i1 {
+                                let p = Vec3A::new(xs[i], ys[j], zs[k]);
+                                let dist2 = |tri: &Triangle| {
+                                    (closest_on_triangle(tri, p) - p).length_squared()
+                                };
+                                let mut best2 = warm.map_or(f32::INFINITY, |w| dist2(&local[w].2));
+                                for (n, (lb, bx, tri)) in local.iter().enumerate() {
+                                    if lb * lb > best2 {
+                                        break;
+                                    }
+                                    if box_dist2(bx, p) > best2 {
+                                        continue;
+                                    }
+                                    let d2 = dist2(tri);
+                                    if d2 < best2 {
+                                        best2 = d2;
+                                        warm = Some(n);
+                                    }
+                                }
+                                let d = best2.sqrt().min(band);
+                                let idx = ((k - k0) * ny + j) * nx + i;
+                                out[idx] = if inside.data[k0 * nx * ny + idx] {
+                                    -d
+                                } else {
+                                    d
+                                };
+                            }
+                        }
+                    }
                 }
-                prev = c.map(|c| c.triangle);
-                let d = c.map_or(band, |c| c.distance);
-                *o = if inside.data[row * nx + i] { -d } else { d };
             }
         });
     Grid3 {
