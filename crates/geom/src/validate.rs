@@ -227,3 +227,48 @@ pub fn load_valid(
     let report = validate(&mut mesh, path, opts)?;
     Ok((mesh, report))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::tests_support::cube;
+
+    #[test]
+    fn degenerate_faces_are_refused_or_dropped() {
+        let mut m = cube(1.0);
+        m.triangles.push([0, 1, 1]); // repeated vertex
+        let p = Path::new("t.obj");
+        assert!(matches!(
+            validate(&mut m.clone(), p, &Default::default()),
+            Err(MeshError::Degenerate {
+                count: 1,
+                first: 12,
+                ..
+            })
+        ));
+        let r = validate(
+            &mut m,
+            p,
+            &ValidateOptions {
+                repair: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!(r.is_watertight() && m.triangles.len() == 12);
+    }
+
+    #[test]
+    fn non_finite_coordinates_are_refused() {
+        let mut m = cube(1.0);
+        m.positions[3].y = f32::NAN;
+        assert!(matches!(
+            validate(&mut m, Path::new("t"), &Default::default()),
+            Err(MeshError::NonFinite {
+                count: 1,
+                first: 3,
+                ..
+            })
+        ));
+    }
+}

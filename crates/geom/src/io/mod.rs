@@ -172,3 +172,40 @@ pub(crate) fn mesh_from(positions: Vec<glam::Vec3>, indices: &[u32]) -> Result<M
         .collect();
     Ok(Mesh::new(positions, triangles))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::tests_support::cube;
+
+    #[test]
+    fn ascii_stl_and_unit_override() {
+        let m = cube(2.0);
+        let mut s = String::from("solid cube\n");
+        for t in 0..m.triangles.len() {
+            s.push_str(" facet normal 0 0 0\n  outer loop\n");
+            for v in m.corners(t) {
+                s.push_str(&format!("   vertex {} {} {}\n", v.x, v.y, v.z));
+            }
+            s.push_str("  endloop\n endfacet\n");
+        }
+        s.push_str("endsolid cube\n");
+        let p = Path::new("cube.stl");
+        let mm = load_bytes(s.as_bytes(), Format::Stl, p, &LoadOptions::default()).unwrap();
+        assert_eq!(mm.positions.len(), 8); // welded
+        assert!((mm.signed_volume() - 8.0).abs() < 1e-12);
+        let inch = load_bytes(
+            s.as_bytes(),
+            Format::Stl,
+            p,
+            &LoadOptions {
+                units: Some(Units::Inch),
+            },
+        )
+        .unwrap();
+        assert!((inch.signed_volume() - 8.0 * 25.4f64.powi(3)).abs() < 1e-6 * inch.signed_volume());
+        // Binary round trip.
+        let back = load_bytes(&write_stl(&mm), Format::Stl, p, &LoadOptions::default()).unwrap();
+        assert_eq!(back, mm);
+    }
+}
