@@ -1,0 +1,380 @@
+//! The matrix-free stiffness operator of a voxel grid, and its multigrid hierarchy.
+//!
+//! y = K x is computed node by node (gathering the 8 elements around each node), so rows are
+//! independent and run in parallel without atomics. Elements carry an index into a small table
+//! of 24×24 matrices (one per distinct material); fixed DOFs have identity rows.
+
+use crate::hex8::{Mat24, lame, stiffness};
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+pub const VOID: u32 = u32::MAX;
+
+/// One grid level: element dims, element size, per-element matrix index, fixed DOFs.
+#[derive(Clone)]
+pub struct Level {
+    /// Elements per axis.
+    pub dims: [usize; 3],
+    pub h: f64,
+    /// Per element: index into `mats`, or [`VOID`].
+    pub id: Vec<u32>,
+    pub mats: Vec<Mat24>,
+    /// Per matrix: the assembled 27-point stencil (27 blocks of 3×3) of a node whose eight
+    /// elements all use that matrix — the common interior case, 2.4× fewer operations.
+    pub stencils: Vec<[f64; 243]>,
+    /// Per element (λ, μ), kept to build coarser levels.
+    pub lam_mu: Vec<(f64, f64)>,
+    /// Per DOF: 1.0 free, 0.0 fixed.
+    pub free: Vec<f64>,
+    pub diag: Vec<f64>,
+}
+
+impl Level {
+    pub fn nodes(&self) -> [usize; 3] {
+        self.dims.map(|d| d + 1)
+    }
+    pub fn n_nodes(&self) -> usize {
+        self.nodes().iter().product()
+    }
+    pub fn n_dofs(&self) -> usize {
+        3 * self.n_nodes()
+    }
+
+    /// A level from per-element Lamé pairs (`None` = void); `fixed` per DOF.
+    pub fn new(dims: [usize; 3], h: f64, lam_mu: Vec<(f64, f64)>, mut fixed: Vec<bool>) -> Level {
+        let mut table: HashMap<(u64, u64), u32> = HashMap::new();
+        let mut mats = Vec::new();
+        let id = lam_mu
+            .iter()
+            .map(|&(l, m)| {
+                if m <= 0.0 {
+                    return VOID;
+                }
+                *table.entry((l.to_bits(), m.to_bits())).or_insert_with(|| {
+                    mats.push(stiffness(h, l, m));
+                    (mats.len() - 1) as u32
+                })
+            })
+            .collect();
+        let stencils = mats.iter().map(stencil).collect();
+        let mut lv = Level {
+            dims,
+            h,
+            id,
+            mats,
+            stencils,
+            lam_mu,
+            free: vec![],
+            diag: vec![],
+        };
+        let diag = lv.diagonal();
+        // DOFs that no element touches would make K singular: hold them.
+        for (f, d) in fixed.iter_mut().zip(&diag) {
+            if *d == 0.0 {
+                *f = true;
+            }
+        }
+        lv.free = fixed.iter().map(|&f| if f { 0.0 } else { 1.0 }).collect();
+        lv.diag = diag
+            .iter()
+            .zip(&lv.free)
+            .map(|(&d, &f)| if f == 0.0 { 1.0 } else { d })
+            .collect();
+        lv
+    }
+
+    #[inline]
+    fn elem(&self, i: usize, j: usize, k: usize) -> usize {
+        (k * self.dims[1] + j) * self.dims[0] + i
+    }
+
+    fn diagonal(&self) -> Vec<f64> {
+        let [nx, ny, _] = self.nodes();
+        let mut d = vec![0.0; self.n_dofs()];
+        d.par_chunks_mut(3 * nx).enumerate().for_each(|(row, out)| {
+            let (j, k) = (row % ny, row / ny);
+            for i in 0..nx {
+                self.for_each_element(i, j, k, |e, c| {
+                    let m = &self.mats[self.id[e] as usize];
+                    for r in 0..3 {
+                        out[3 * i + r] += m[(3 * c + r) * 25];
+                    }
+                });
+            }
+        });
+        d
+    }
+
+    /// Calls `f(element, corner of the node in it)` for the solid elements around node (i, j, k).
+    #[inline]
+    fn for_each_element(&self, i: usize, j: usize, k: usize, mut f: impl FnMut(usize, usize)) {
+        let [ex, ey, ez] = self.dims;
+        for c in 0..8 {
+            let (di, dj, dk) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
+            if i < di || j < dj || k < dk || i - di >= ex || j - dj >= ey || k - dk >= ez {
+                continue;
+            }
+            let e = self.elem(i - di, j - dj, k - dk);
+            if self.id[e] != VOID {
+                f(e, c);
+            }
+        }
+    }
+
+    /// y = K x. With `masked`, fixed DOFs get identity rows (the operator PCG sees); `x` must
+    /// then be zero on them, which every vector of the Krylov and multigrid iterations is, so
+    /// no column masking is needed. Without, the full stiffness (to move prescribed
+    /// displacements to the right-hand side).
+    pub fn apply(&self, x: &[f64], y: &mut [f64], masked: bool) {
+        let [nx, ny, nz] = self.nodes();
+        let [ex, ey, _] = self.dims;
+        y.par_chunks_mut(3 * nx).enumerate().for_each(|(row, out)| {
+            let (j, k) = (row % ny, row / ny);
+            let interior_row = j > 0 && k > 0 && j + 1 < ny && k + 1 < nz;
+            for i in 0..nx {
+                let n = row * nx + i;
+                let xv = |n2: usize| [x[3 * n2], x[3 * n2 + 1], x[3 * n2 + 2]];
+                let mut acc = [0.0f64; 3];
+                let uniform = if interior_row && i > 0 && i + 1 < nx {
+                    let e0 = self.elem(i - 1, j - 1, k - 1);
+                    let m = self.id[e0];
+                    let same = [
+                        1,
+                        ex,
+                        ex + 1,
+                        ex * ey,
+                        ex * ey + 1,
+                        ex * ey + ex,
+                        ex * ey + ex + 1,
+                    ]
+                    .iter()
+                    .all(|&d| self.id[e0 + d] == m);
+                    (same && m != VOID).then_some(m)
+                } else {
+                    None
+                };
+                if let Some(m) = uniform {
+                    // Per (dk, dj) a 3×9 block against the 9 contiguous values of the three
+                    // neighbours along x.
+                    let st = &self.stencils[m as usize];
+                    for (p, blk) in st.chunks_exact(27).enumerate() {
+                        let base = 3 * (n + (p / 3) * nx * ny + (p % 3) * nx - nx * ny - nx - 1);
+                        let xs: &[f64; 9] = x[base..base + 9].try_into().unwrap();
+                        for (r, a) in acc.iter_mut().enumerate() {
+                            let row: &[f64; 9] = blk[9 * r..9 * r + 9].try_into().unwrap();
+                            *a += row.iter().zip(xs).map(|(s, x)| s * x).sum::<f64>();
+                        }
+                    }
+                } else {
+                    self.for_each_element(i, j, k, |e, c| {
+                        let m = &self.mats[self.id[e] as usize];
+                        let (ei, ej, ek) = (i - (c & 1), j - ((c >> 1) & 1), k - ((c >> 2) & 1));
+                        for c2 in 0..8 {
+                            let n2 = ((ek + ((c2 >> 2) & 1)) * ny + ej + ((c2 >> 1) & 1)) * nx
+                                + ei
+                                + (c2 & 1);
+                            let v = xv(n2);
+                            for (r, a) in acc.iter_mut().enumerate() {
+                                let kr =
+                                    &m[(3 * c + r) * 24 + 3 * c2..(3 * c + r) * 24 + 3 * c2 + 3];
+                                *a += kr[0] * v[0] + kr[1] * v[1] + kr[2] * v[2];
+                            }
+                        }
+                    });
+                }
+                for r in 0..3 {
+                    out[3 * i + r] = if masked && self.free[3 * n + r] == 0.0 {
+                        x[3 * n + r]
+                    } else {
+                        acc[r]
+                    };
+                }
+            }
+        });
+    }
+
+    /// The next coarser level: 2×2×2 elements merged with averaged (λ, μ) (rediscretisation),
+    /// a coarse DOF fixed when any fine DOF it interpolates to is fixed.
+    pub fn coarsen(&self) -> Level {
+        let cd = self.dims.map(|d| d.div_ceil(2));
+        let mut lm = vec![(0.0, 0.0); cd.iter().product()];
+        lm.par_iter_mut().enumerate().for_each(|(ce, out)| {
+            let (ci, cj, ck) = (ce % cd[0], ce / cd[0] % cd[1], ce / (cd[0] * cd[1]));
+            let mut s = (0.0, 0.0);
+            for c in 0..8 {
+                let (i, j, k) = (
+                    2 * ci + (c & 1),
+                    2 * cj + ((c >> 1) & 1),
+                    2 * ck + ((c >> 2) & 1),
+                );
+                if i < self.dims[0] && j < self.dims[1] && k < self.dims[2] {
+                    let e = self.elem(i, j, k);
+                    if self.id[e] != VOID {
+                        s.0 += self.lam_mu[e].0;
+                        s.1 += self.lam_mu[e].1;
+                    }
+                }
+            }
+            *out = (s.0 / 8.0, s.1 / 8.0);
+        });
+        let [fx, fy, fz] = self.nodes();
+        let cn = cd.map(|d| d + 1);
+        let mut fixed = vec![false; 3 * cn.iter().product::<usize>()];
+        fixed
+            .par_chunks_mut(3)
+            .enumerate()
+            .for_each(|(cnode, out)| {
+                let (ci, cj, ck) = (
+                    cnode % cn[0],
+                    cnode / cn[0] % cn[1],
+                    cnode / (cn[0] * cn[1]),
+                );
+                for dk in -1i64..=1 {
+                    for dj in -1i64..=1 {
+                        for di in -1i64..=1 {
+                            let (i, j, k) =
+                                (2 * ci as i64 + di, 2 * cj as i64 + dj, 2 * ck as i64 + dk);
+                            if i < 0
+                                || j < 0
+                                || k < 0
+                                || i >= fx as i64
+                                || j >= fy as i64
+                                || k >= fz as i64
+                            {
+                                continue;
+                            }
+                            let n = ((k as usize * fy + j as usize) * fx + i as usize) * 3;
+                            for r in 0..3 {
+                                out[r] |= self.free[n + r] == 0.0 && self.diag_raw_nonzero(n + r);
+                            }
+                        }
+                    }
+                }
+            });
+        Level::new(cd, 2.0 * self.h, lm, fixed)
+    }
+
+    /// A fixed DOF that carries stiffness (a real support, not an unattached node).
+    fn diag_raw_nonzero(&self, dof: usize) -> bool {
+        let n = dof / 3;
+        let [nx, ny, _] = self.nodes();
+        let (i, j, k) = (n % nx, n / nx % ny, n / (nx * ny));
+        let mut any = false;
+        self.for_each_element(i, j, k, |_, _| any = true);
+        any
+    }
+}
+
+/// The 27-point stencil of a node surrounded by eight elements of matrix `m`, as nine 3×9
+/// blocks: block p = 3·(dk+1) + (dj+1), row r (output component), column 3·(di+1) + q
+/// (component q of the neighbour at offset (di, dj, dk)).
+fn stencil(m: &Mat24) -> [f64; 243] {
+    let mut s = [0.0; 243];
+    for c in 0..8 {
+        for c2 in 0..8 {
+            let off = |a: usize| (((c2 >> a) & 1) as i64 - ((c >> a) & 1) as i64 + 1) as usize;
+            let p = 3 * off(2) + off(1);
+            for r in 0..3 {
+                for q in 0..3 {
+                    s[27 * p + 9 * r + 3 * off(0) + q] += m[(3 * c + r) * 24 + 3 * c2 + q];
+                }
+            }
+        }
+    }
+    s
+}
+
+/// Per-element Lamé pairs from materials (E, ν) by index; index 0 = void.
+pub fn lam_mu_of(material: &[u8], table: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let lm: Vec<(f64, f64)> = table.iter().map(|&(e, nu)| lame(e, nu)).collect();
+    material
+        .iter()
+        .map(|&m| {
+            if m == 0 {
+                (0.0, 0.0)
+            } else {
+                lm[m as usize - 1]
+            }
+        })
+        .collect()
+}
+
+/// Trilinear prolongation from `coarse` nodes to `fine` nodes (fine node 2i ↔ coarse i).
+pub fn prolong(fine: &Level, coarse: &Level, xc: &[f64], xf: &mut [f64]) {
+    let [fx, fy, _] = fine.nodes();
+    let [cx, cy, _] = coarse.nodes();
+    xf.par_chunks_mut(3 * fx)
+        .enumerate()
+        .for_each(|(row, out)| {
+            let (j, k) = (row % fy, row / fy);
+            let (js, ks) = (split(j), split(k));
+            for i in 0..fx {
+                let is = split(i);
+                let mut v = [0.0; 3];
+                for &(ck, wk) in &ks {
+                    for &(cj, wj) in &js {
+                        for &(ci, wi) in &is {
+                            let n = ((ck * cy + cj) * cx + ci) * 3;
+                            let w = wi * wj * wk;
+                            for r in 0..3 {
+                                v[r] += w * xc[n + r];
+                            }
+                        }
+                    }
+                }
+                let n = (row * fx + i) * 3;
+                for r in 0..3 {
+                    out[3 * i + r] = v[r] * fine.free[n + r];
+                }
+            }
+        });
+}
+
+/// Restriction, the transpose of [`prolong`].
+pub fn restrict(fine: &Level, coarse: &Level, rf: &[f64], rc: &mut [f64]) {
+    let [fx, fy, fz] = fine.nodes();
+    let [cx, cy, _] = coarse.nodes();
+    rc.par_chunks_mut(3 * cx)
+        .enumerate()
+        .for_each(|(row, out)| {
+            let (cj, ck) = (row % cy, row / cy);
+            for ci in 0..cx {
+                let mut v = [0.0; 3];
+                for (k, wk) in spread(ck, fz) {
+                    for (j, wj) in spread(cj, fy) {
+                        for (i, wi) in spread(ci, fx) {
+                            let n = ((k * fy + j) * fx + i) * 3;
+                            let w = wi * wj * wk;
+                            for r in 0..3 {
+                                v[r] += w * rf[n + r] * fine.free[n + r];
+                            }
+                        }
+                    }
+                }
+                let n = (row * cx + ci) * 3;
+                for r in 0..3 {
+                    out[3 * ci + r] = v[r] * coarse.free[n + r];
+                }
+            }
+        });
+}
+
+/// Coarse nodes (and weights) that fine node i interpolates from.
+#[inline]
+fn split(i: usize) -> Vec<(usize, f64)> {
+    if i % 2 == 0 {
+        vec![(i / 2, 1.0)]
+    } else {
+        vec![(i / 2, 0.5), (i / 2 + 1, 0.5)]
+    }
+}
+
+/// Fine nodes (and weights) that coarse node c spreads to, within `n` fine nodes.
+#[inline]
+fn spread(c: usize, n: usize) -> impl Iterator<Item = (usize, f64)> {
+    let f = 2 * c as i64;
+    [(f - 1, 0.5), (f, 1.0), (f + 1, 0.5)]
+        .into_iter()
+        .filter(move |&(i, _)| i >= 0 && (i as usize) < n)
+        .map(|(i, w)| (i as usize, w))
+}

@@ -1,0 +1,274 @@
+//! Conjugate gradients preconditioned by a geometric multigrid V-cycle (Chebyshev smoothing,
+//! dense Cholesky on the coarsest grid), on the operators of [`crate::operator`].
+
+use crate::operator::{Level, prolong, restrict};
+use rayon::prelude::*;
+
+/// Which preconditioner PCG uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Preconditioner {
+    /// One geometric multigrid V-cycle.
+    Multigrid,
+    /// Diagonal scaling.
+    Jacobi,
+    /// None: plain CG (the slow reference).
+    Identity,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct SolveOptions {
+    /// Stop when ‖f − K u‖ ≤ tol·‖f‖.
+    pub tol: f64,
+    pub max_iter: usize,
+    pub preconditioner: Preconditioner,
+    /// Chebyshev smoothing steps before and after each coarse correction.
+    pub smoothing: usize,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        SolveOptions {
+            tol: 1e-6,
+            max_iter: 2000,
+            preconditioner: Preconditioner::Multigrid,
+            smoothing: 2,
+        }
+    }
+}
+
+/// What a solve reports.
+#[derive(Clone, Debug, Default)]
+pub struct SolveStats {
+    pub iterations: usize,
+    pub rel_residual: f64,
+    pub converged: bool,
+    pub levels: usize,
+    pub setup_s: f64,
+    pub solve_s: f64,
+}
+
+struct MgLevel {
+    op: Level,
+    /// Chebyshev bounds of D⁻¹K.
+    lmax: f64,
+}
+
+/// The hierarchy: fine level first; the coarsest is factored densely.
+pub struct Multigrid {
+    levels: Vec<MgLevel>,
+    coarse: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    smoothing: usize,
+}
+
+const COARSEST_DOFS: usize = 1500;
+
+impl Multigrid {
+    pub fn new(fine: Level, smoothing: usize) -> Result<Multigrid, String> {
+        let mut ops = vec![fine];
+        loop {
+            let l = ops.last().unwrap();
+            if l.n_dofs() <= COARSEST_DOFS || l.dims.iter().any(|&d| d < 2) {
+                break;
+            }
+            let c = l.coarsen();
+            ops.push(c);
+        }
+        let coarse = dense_cholesky(ops.last().unwrap())?;
+        let levels = ops
+            .into_iter()
+            .map(|op| MgLevel {
+                lmax: max_eig_jacobi(&op),
+                op,
+            })
+            .collect();
+        Ok(Multigrid {
+            levels,
+            coarse,
+            smoothing,
+        })
+    }
+
+    pub fn levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// z = M⁻¹ r: one V-cycle from zero.
+    pub fn apply(&self, r: &[f64], z: &mut [f64]) {
+        self.vcycle(0, r, z);
+    }
+
+    fn vcycle(&self, l: usize, b: &[f64], x: &mut [f64]) {
+        if l + 1 == self.levels.len() {
+            let v = self.coarse.solve(&nalgebra::DVector::from_column_slice(b));
+            x.copy_from_slice(v.as_slice());
+            return;
+        }
+        let lv = &self.levels[l];
+        let n = b.len();
+        x.fill(0.0);
+        chebyshev(lv, b, x, self.smoothing, true);
+        let mut r = vec![0.0; n];
+        lv.op.apply(x, &mut r, true);
+        r.par_iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
+        let next = &self.levels[l + 1];
+        let mut rc = vec![0.0; next.op.n_dofs()];
+        restrict(&lv.op, &next.op, &r, &mut rc);
+        let mut xc = vec![0.0; rc.len()];
+        self.vcycle(l + 1, &rc, &mut xc);
+        let mut corr = vec![0.0; n];
+        prolong(&lv.op, &next.op, &xc, &mut corr);
+        x.par_iter_mut().zip(&corr).for_each(|(x, c)| *x += c);
+        chebyshev(lv, b, x, self.smoothing, false);
+    }
+}
+
+/// `steps` Chebyshev iterations on D⁻¹K x = D⁻¹b over [λmax/15, λmax] (Adams et al. 2003),
+/// from the current x (`from_zero`: x is zero, so its residual is b, one product saved).
+/// A fixed polynomial, so the V-cycle stays symmetric for PCG.
+fn chebyshev(lv: &MgLevel, b: &[f64], x: &mut [f64], steps: usize, from_zero: bool) {
+    let (hi, lo) = (lv.lmax, lv.lmax / 15.0);
+    let (theta, delta) = (0.5 * (hi + lo), 0.5 * (hi - lo));
+    let sigma = theta / delta;
+    let mut rho = 1.0 / sigma;
+    let n = b.len();
+    let (mut r, mut d) = (vec![0.0; n], vec![0.0; n]);
+    let diag = &lv.op.diag;
+    let residual = |x: &[f64], r: &mut [f64]| {
+        lv.op.apply(x, r, true);
+        r.par_iter_mut()
+            .zip(b)
+            .zip(diag)
+            .for_each(|((r, b), dg)| *r = (b - *r) / dg);
+    };
+    if from_zero {
+        r.par_iter_mut()
+            .zip(b)
+            .zip(diag)
+            .for_each(|((r, b), dg)| *r = b / dg);
+    } else {
+        residual(x, &mut r);
+    }
+    d.par_iter_mut().zip(&r).for_each(|(d, r)| *d = r / theta);
+    for s in 0..steps {
+        x.par_iter_mut().zip(&d).for_each(|(x, d)| *x += d);
+        if s + 1 == steps {
+            break;
+        }
+        residual(x, &mut r);
+        let rho_new = 1.0 / (2.0 * sigma - rho);
+        d.par_iter_mut()
+            .zip(&r)
+            .for_each(|(d, r)| *d = rho_new * rho * *d + 2.0 * rho_new / delta * r);
+        rho = rho_new;
+    }
+}
+
+/// An upper bound of the largest eigenvalue of D⁻¹K without touching the grid: since
+/// xᵀKx = Σₑ xₑᵀKₑxₑ ≤ Σₑ λₑ xₑᵀDₑxₑ ≤ maxₑ λₑ · xᵀDx with D = Σₑ Dₑ, it is the largest
+/// λmax(Dₑ⁻¹Kₑ) over the level's element matrices (at least 1, the held DOFs' value).
+fn max_eig_jacobi(op: &Level) -> f64 {
+    op.mats
+        .iter()
+        .map(|m| {
+            let d: Vec<f64> = (0..24).map(|i| m[i * 25].sqrt()).collect();
+            let s = nalgebra::DMatrix::from_fn(24, 24, |i, j| m[i * 24 + j] / (d[i] * d[j]));
+            s.symmetric_eigenvalues().max()
+        })
+        .fold(1.0, f64::max)
+}
+
+/// Dense Cholesky of the (masked) coarsest operator, built column by column.
+fn dense_cholesky(op: &Level) -> Result<nalgebra::Cholesky<f64, nalgebra::Dyn>, String> {
+    let n = op.n_dofs();
+    let mut a = nalgebra::DMatrix::<f64>::zeros(n, n);
+    let mut e = vec![0.0; n];
+    let mut col = vec![0.0; n];
+    for j in 0..n {
+        if op.free[j] == 0.0 {
+            a[(j, j)] = 1.0; // held DOF: identity row and column
+            continue;
+        }
+        e[j] = 1.0;
+        op.apply(&e, &mut col, true);
+        col.iter_mut().zip(&op.free).for_each(|(c, f)| *c *= f);
+        a.column_mut(j).copy_from_slice(&col);
+        e[j] = 0.0;
+    }
+    a.cholesky().ok_or_else(|| "the coarsest grid operator is not positive definite (a part of the model is not held by any support)".into())
+}
+
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    // Chunked so the sum is the same whatever the thread count.
+    a.par_chunks(4096)
+        .zip(b.par_chunks(4096))
+        .map(|(x, y)| x.iter().zip(y).map(|(a, b)| a * b).sum::<f64>())
+        .collect::<Vec<_>>()
+        .iter()
+        .sum()
+}
+
+pub fn norm(a: &[f64]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// Solves K u = b (masked operator of `op`) from u = 0.
+pub fn pcg(
+    op: &Level,
+    mg: Option<&Multigrid>,
+    b: &[f64],
+    u: &mut [f64],
+    opts: &SolveOptions,
+) -> SolveStats {
+    let t = std::time::Instant::now();
+    let n = b.len();
+    u.fill(0.0);
+    let bn = norm(b);
+    let mut stats = SolveStats {
+        levels: mg.map_or(1, |m| m.levels()),
+        ..Default::default()
+    };
+    if bn == 0.0 {
+        stats.converged = true;
+        return stats;
+    }
+    let precond = |r: &[f64], z: &mut [f64]| match (opts.preconditioner, mg) {
+        (Preconditioner::Multigrid, Some(m)) => m.apply(r, z),
+        (Preconditioner::Jacobi, _) | (Preconditioner::Multigrid, None) => z
+            .par_iter_mut()
+            .zip(r)
+            .zip(&op.diag)
+            .for_each(|((z, r), d)| *z = r / d),
+        (Preconditioner::Identity, _) => z.copy_from_slice(r),
+    };
+    let mut r = b.to_vec();
+    let mut z = vec![0.0; n];
+    precond(&r, &mut z);
+    let mut p = z.clone();
+    let mut q = vec![0.0; n];
+    let mut rz = dot(&r, &z);
+    for it in 1..=opts.max_iter {
+        op.apply(&p, &mut q, true);
+        let alpha = rz / dot(&p, &q);
+        u.par_iter_mut().zip(&p).for_each(|(u, p)| *u += alpha * p);
+        r.par_iter_mut().zip(&q).for_each(|(r, q)| *r -= alpha * q);
+        stats.iterations = it;
+        stats.rel_residual = norm(&r) / bn;
+        if stats.rel_residual <= opts.tol {
+            stats.converged = true;
+            break;
+        }
+        precond(&r, &mut z);
+        let rz_new = dot(&r, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        p.par_iter_mut()
+            .zip(&z)
+            .for_each(|(p, z)| *p = z + beta * *p);
+    }
+    // The true residual, not the recurrence's.
+    op.apply(u, &mut q, true);
+    let rr: Vec<f64> = b.iter().zip(&q).map(|(b, q)| b - q).collect();
+    stats.rel_residual = norm(&rr) / bn;
+    stats.solve_s = t.elapsed().as_secs_f64();
+    stats
+}

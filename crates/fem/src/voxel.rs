@@ -1,0 +1,442 @@
+//! Linear elasticity on a voxel grid: the model (materials, supports, loads), the solve, and
+//! what comes out (displacement, strain, stress, von Mises, compliance, VTK).
+//!
+//! Units: mm, N, MPa. Element (i, j, k) spans origin + h·[i, i+1] × …; node (i, j, k) sits at
+//! origin + h·(i, j, k).
+
+use crate::hex8::{b_matrix, d_matrix, lame};
+use crate::operator::{Level, lam_mu_of};
+use crate::solver::{Multigrid, Preconditioner, SolveOptions, SolveStats, pcg};
+use std::io::Write;
+use std::path::Path;
+
+/// An isotropic material. E and yield in MPa, density in g/cm³.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Material {
+    pub name: String,
+    pub e: f64,
+    pub nu: f64,
+    pub density: f64,
+    pub yield_mpa: Option<f64>,
+}
+
+impl Material {
+    pub fn new(name: &str, e: f64, nu: f64) -> Material {
+        Material {
+            name: name.into(),
+            e,
+            nu,
+            density: 1.0,
+            yield_mpa: None,
+        }
+    }
+    /// PLA as printed: E = 1.2 GPa, ν = 0.35, 1.24 g/cm³.
+    pub fn pla() -> Material {
+        Material {
+            name: "PLA".into(),
+            e: 1200.0,
+            nu: 0.35,
+            density: 1.24,
+            yield_mpa: Some(50.0),
+        }
+    }
+    /// Injected epoxy: E = 2.4 GPa, ν = 0.35, 1.15 g/cm³.
+    pub fn epoxy() -> Material {
+        Material {
+            name: "epoxy".into(),
+            e: 2400.0,
+            nu: 0.35,
+            density: 1.15,
+            yield_mpa: None,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FemError {
+    #[error("the model has no supports: fix some nodes, or the body floats freely")]
+    NoSupports,
+    #[error("the model has no solid voxels")]
+    Empty,
+    #[error("{what} is not a finite number at node {node}")]
+    NonFinite { what: &'static str, node: usize },
+    #[error("a load acts on node {node} at {pos_mm:?} mm, which no solid voxel holds")]
+    LoadOnVoid { node: usize, pos_mm: [f64; 3] },
+    #[error("material {index} ({name}): E must be > 0 and −1 < ν < 0.5, got E = {e}, ν = {nu}")]
+    BadMaterial {
+        index: usize,
+        name: String,
+        e: f64,
+        nu: f64,
+    },
+    #[error("{count} solid voxels (e.g. near {near_mm:?} mm) are not connected to any support")]
+    Disconnected { count: usize, near_mm: [f64; 3] },
+    #[error("the stiffness is singular: {0}")]
+    Singular(String),
+    #[error(
+        "the solver did not converge: relative residual {rel_residual:.3e} after {iterations} iterations"
+    )]
+    NotConverged {
+        iterations: usize,
+        rel_residual: f64,
+    },
+    #[error("grid sizes do not match: {0}")]
+    Shape(String),
+}
+
+/// A voxel elasticity problem.
+#[derive(Clone, Debug)]
+pub struct VoxelModel {
+    /// Elements per axis.
+    pub dims: [usize; 3],
+    /// Voxel edge, mm.
+    pub h: f64,
+    pub origin: [f64; 3],
+    /// Per element: 0 = void, m ≥ 1 = `materials[m − 1]`.
+    pub material: Vec<u8>,
+    pub materials: Vec<Material>,
+    /// Per DOF (3 per node): held?
+    pub fixed: Vec<bool>,
+    /// Per DOF: the displacement of held DOFs (mm; zero unless prescribed).
+    pub prescribed: Vec<f64>,
+    /// Per DOF: nodal force, N.
+    pub force: Vec<f64>,
+}
+
+impl VoxelModel {
+    /// A grid of `dims` voxels of side `h`, every voxel of material 1.
+    pub fn solid(dims: [usize; 3], h: f64, material: Material) -> VoxelModel {
+        let n = dims.iter().map(|d| d + 1).product::<usize>() * 3;
+        VoxelModel {
+            dims,
+            h,
+            origin: [0.0; 3],
+            material: vec![1; dims.iter().product()],
+            materials: vec![material],
+            fixed: vec![false; n],
+            prescribed: vec![0.0; n],
+            force: vec![0.0; n],
+        }
+    }
+
+    pub fn nodes(&self) -> [usize; 3] {
+        self.dims.map(|d| d + 1)
+    }
+    pub fn node(&self, i: usize, j: usize, k: usize) -> usize {
+        let [nx, ny, _] = self.nodes();
+        (k * ny + j) * nx + i
+    }
+    pub fn node_ijk(&self, n: usize) -> [usize; 3] {
+        let [nx, ny, _] = self.nodes();
+        [n % nx, n / nx % ny, n / (nx * ny)]
+    }
+    pub fn node_position(&self, n: usize) -> [f64; 3] {
+        let ijk = self.node_ijk(n);
+        std::array::from_fn(|a| self.origin[a] + self.h * ijk[a] as f64)
+    }
+    pub fn element(&self, i: usize, j: usize, k: usize) -> usize {
+        (k * self.dims[1] + j) * self.dims[0] + i
+    }
+
+    /// Holds node `n` in the components where `mask` is true, at displacement `value`.
+    pub fn fix(&mut self, n: usize, mask: [bool; 3], value: [f64; 3]) {
+        for r in 0..3 {
+            if mask[r] {
+                self.fixed[3 * n + r] = true;
+                self.prescribed[3 * n + r] = value[r];
+            }
+        }
+    }
+
+    pub fn add_force(&mut self, n: usize, f: [f64; 3]) {
+        for r in 0..3 {
+            self.force[3 * n + r] += f[r];
+        }
+    }
+
+    /// Self-weight under acceleration `g` (m/s²; (0, 0, −9.81) on Earth), lumped to nodes.
+    pub fn add_gravity(&mut self, g: [f64; 3]) {
+        let v = self.h.powi(3);
+        for e in 0..self.material.len() {
+            let m = self.material[e];
+            if m == 0 {
+                continue;
+            }
+            // mm³ · g/cm³ · 1e-6 = kg; kg · m/s² = N.
+            let mass = v * self.materials[m as usize - 1].density * 1e-6;
+            let [ex, ey] = [self.dims[0], self.dims[1]];
+            let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
+            for c in 0..8 {
+                let n = self.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
+                self.add_force(n, g.map(|gr| mass * gr / 8.0));
+            }
+        }
+    }
+
+    fn check(&self) -> Result<(), FemError> {
+        let nd = 3 * self.nodes().iter().product::<usize>();
+        if self.material.len() != self.dims.iter().product::<usize>()
+            || self.fixed.len() != nd
+            || self.force.len() != nd
+            || self.prescribed.len() != nd
+        {
+            return Err(FemError::Shape(format!(
+                "dims {:?} need {} voxels and {nd} DOFs",
+                self.dims,
+                self.dims.iter().product::<usize>()
+            )));
+        }
+        for (index, m) in self.materials.iter().enumerate() {
+            if !(m.e > 0.0 && m.e.is_finite() && m.nu > -1.0 && m.nu < 0.5) {
+                return Err(FemError::BadMaterial {
+                    index: index + 1,
+                    name: m.name.clone(),
+                    e: m.e,
+                    nu: m.nu,
+                });
+            }
+        }
+        if let Some(&m) = self
+            .material
+            .iter()
+            .find(|&&m| m as usize > self.materials.len())
+        {
+            return Err(FemError::Shape(format!(
+                "voxel material {m} but only {} materials",
+                self.materials.len()
+            )));
+        }
+        if self.material.iter().all(|&m| m == 0) {
+            return Err(FemError::Empty);
+        }
+        for (d, (f, p)) in self.force.iter().zip(&self.prescribed).enumerate() {
+            if !f.is_finite() {
+                return Err(FemError::NonFinite {
+                    what: "a force",
+                    node: d / 3,
+                });
+            }
+            if !p.is_finite() {
+                return Err(FemError::NonFinite {
+                    what: "a prescribed displacement",
+                    node: d / 3,
+                });
+            }
+        }
+        if !self.fixed.iter().any(|&f| f) {
+            return Err(FemError::NoSupports);
+        }
+        self.check_connected()
+    }
+
+    /// Every face-connected group of solid voxels must touch a held node.
+    fn check_connected(&self) -> Result<(), FemError> {
+        let [ex, ey, ez] = self.dims;
+        let mut seen = vec![false; self.material.len()];
+        let held = |e: usize| {
+            let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
+            (0..8).any(|c| {
+                let n = self.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
+                self.fixed[3 * n..3 * n + 3].iter().any(|&f| f)
+            })
+        };
+        for start in 0..self.material.len() {
+            if seen[start] || self.material[start] == 0 {
+                continue;
+            }
+            let mut stack = vec![start];
+            seen[start] = true;
+            let (mut count, mut ok) = (0usize, false);
+            while let Some(e) = stack.pop() {
+                count += 1;
+                ok |= held(e);
+                let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
+                let nb = [
+                    (i > 0).then(|| e - 1),
+                    (i + 1 < ex).then(|| e + 1),
+                    (j > 0).then(|| e - ex),
+                    (j + 1 < ey).then(|| e + ex),
+                    (k > 0).then(|| e - ex * ey),
+                    (k + 1 < ez).then(|| e + ex * ey),
+                ];
+                for n in nb.into_iter().flatten() {
+                    if !seen[n] && self.material[n] != 0 {
+                        seen[n] = true;
+                        stack.push(n);
+                    }
+                }
+            }
+            if !ok {
+                let (i, j, k) = (start % ex, start / ex % ey, start / (ex * ey));
+                let near_mm = [i, j, k]
+                    .map(|x| x as f64)
+                    .iter()
+                    .zip(&self.origin)
+                    .map(|(x, o)| o + self.h * (x + 0.5))
+                    .collect::<Vec<_>>();
+                return Err(FemError::Disconnected {
+                    count,
+                    near_mm: [near_mm[0], near_mm[1], near_mm[2]],
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn level(&self) -> Level {
+        let table: Vec<(f64, f64)> = self.materials.iter().map(|m| (m.e, m.nu)).collect();
+        Level::new(
+            self.dims,
+            self.h,
+            lam_mu_of(&self.material, &table),
+            self.fixed.clone(),
+        )
+    }
+}
+
+/// A solved model.
+#[derive(Clone, Debug)]
+pub struct Solution {
+    /// Displacement per DOF, mm.
+    pub u: Vec<f64>,
+    pub stats: SolveStats,
+    /// fᵀu, N·mm.
+    pub compliance: f64,
+}
+
+/// Solves the model. Errors, not a diverging solve, for ill-posed input.
+pub fn solve(model: &VoxelModel, opts: &SolveOptions) -> Result<Solution, FemError> {
+    model.check()?;
+    let t = std::time::Instant::now();
+    let op = model.level();
+    for (d, &f) in model.force.iter().enumerate() {
+        if f != 0.0 && op.free[d] == 0.0 && !model.fixed[d] {
+            return Err(FemError::LoadOnVoid {
+                node: d / 3,
+                pos_mm: model.node_position(d / 3),
+            });
+        }
+    }
+    // Prescribed displacements move to the right-hand side.
+    let mut b = model.force.clone();
+    if model.prescribed.iter().any(|&p| p != 0.0) {
+        let up: Vec<f64> = model
+            .prescribed
+            .iter()
+            .zip(&model.fixed)
+            .map(|(&p, &f)| if f { p } else { 0.0 })
+            .collect();
+        let mut kup = vec![0.0; b.len()];
+        op.apply(&up, &mut kup, false);
+        b.iter_mut().zip(&kup).for_each(|(b, k)| *b -= k);
+    }
+    b.iter_mut().zip(&op.free).for_each(|(b, f)| *b *= f);
+    let mg = match opts.preconditioner {
+        Preconditioner::Multigrid => {
+            Some(Multigrid::new(op.clone(), opts.smoothing).map_err(FemError::Singular)?)
+        }
+        _ => None,
+    };
+    let setup_s = t.elapsed().as_secs_f64();
+    let mut u = vec![0.0; b.len()];
+    let mut stats = pcg(&op, mg.as_ref(), &b, &mut u, opts);
+    stats.setup_s = setup_s;
+    if !stats.converged || !stats.rel_residual.is_finite() {
+        return Err(FemError::NotConverged {
+            iterations: stats.iterations,
+            rel_residual: stats.rel_residual,
+        });
+    }
+    for (d, u) in u.iter_mut().enumerate() {
+        if model.fixed[d] {
+            *u = model.prescribed[d];
+        }
+    }
+    let compliance = model.force.iter().zip(&u).map(|(f, u)| f * u).sum();
+    Ok(Solution {
+        u,
+        stats,
+        compliance,
+    })
+}
+
+impl Solution {
+    /// Strain (Voigt, engineering shears) at the centre of element e.
+    pub fn strain(&self, model: &VoxelModel, e: usize) -> [f64; 6] {
+        let [ex, ey] = [model.dims[0], model.dims[1]];
+        let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
+        let b = b_matrix([0.5; 3]);
+        let mut s = [0.0; 6];
+        for c in 0..8 {
+            let n = model.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
+            for a in 0..3 {
+                let u = self.u[3 * n + a] / model.h;
+                for (r, sr) in s.iter_mut().enumerate() {
+                    *sr += b[r * 24 + 3 * c + a] * u;
+                }
+            }
+        }
+        s
+    }
+
+    /// Stress (MPa, Voigt) at the centre of element e; zero in void.
+    pub fn stress(&self, model: &VoxelModel, e: usize) -> [f64; 6] {
+        let m = model.material[e];
+        if m == 0 {
+            return [0.0; 6];
+        }
+        let mat = &model.materials[m as usize - 1];
+        let (l, mu) = lame(mat.e, mat.nu);
+        let d = d_matrix(l, mu);
+        let eps = self.strain(model, e);
+        std::array::from_fn(|r| (0..6).map(|c| d[r][c] * eps[c]).sum())
+    }
+
+    pub fn von_mises(&self, model: &VoxelModel, e: usize) -> f64 {
+        von_mises(self.stress(model, e))
+    }
+
+    /// Legacy VTK (ParaView): displacement per node, material and von Mises per voxel.
+    pub fn write_vtk(&self, model: &VoxelModel, path: &Path) -> std::io::Result<()> {
+        let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+        let [nx, ny, nz] = model.nodes();
+        writeln!(
+            w,
+            "# vtk DataFile Version 3.0\nTrabecula voxel elasticity (mm, N, MPa)\nASCII\nDATASET STRUCTURED_POINTS"
+        )?;
+        writeln!(
+            w,
+            "DIMENSIONS {nx} {ny} {nz}\nORIGIN {} {} {}\nSPACING {} {} {}",
+            model.origin[0], model.origin[1], model.origin[2], model.h, model.h, model.h
+        )?;
+        writeln!(
+            w,
+            "POINT_DATA {}\nVECTORS displacement double",
+            nx * ny * nz
+        )?;
+        for u in self.u.chunks(3) {
+            writeln!(w, "{} {} {}", u[0], u[1], u[2])?;
+        }
+        writeln!(
+            w,
+            "CELL_DATA {}\nSCALARS material int 1\nLOOKUP_TABLE default",
+            model.material.len()
+        )?;
+        for m in &model.material {
+            writeln!(w, "{m}")?;
+        }
+        writeln!(w, "SCALARS von_mises double 1\nLOOKUP_TABLE default")?;
+        for e in 0..model.material.len() {
+            writeln!(w, "{}", self.von_mises(model, e))?;
+        }
+        w.flush()
+    }
+}
+
+/// Von Mises equivalent stress of a Voigt stress vector.
+pub fn von_mises(s: [f64; 6]) -> f64 {
+    let [xx, yy, zz, yz, zx, xy] = s;
+    (0.5 * ((xx - yy).powi(2) + (yy - zz).powi(2) + (zz - xx).powi(2))
+        + 3.0 * (yz * yz + zx * zx + xy * xy))
+        .sqrt()
+}

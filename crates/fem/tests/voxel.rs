@@ -1,0 +1,272 @@
+//! Voxel elasticity against closed forms, reference values and the plain CG solve.
+
+use fem::{FemError, Material, Preconditioner, SolveOptions, VoxelModel, solve};
+
+/// The cantilever of ../shared/peers/README.md: beam along x, x = 0 clamped, 1 N in −z over
+/// the end face with tributary weights.
+fn cantilever(nx: usize, ny: usize, nz: usize, mat: Material) -> VoxelModel {
+    let mut m = VoxelModel::solid([nx, ny, nz], 1.0, mat);
+    for k in 0..=nz {
+        for j in 0..=ny {
+            let n0 = m.node(0, j, k);
+            m.fix(n0, [true; 3], [0.0; 3]);
+            let w = |i: usize, n: usize| if i == 0 || i == n { 0.5 } else { 1.0 };
+            let n1 = m.node(nx, j, k);
+            m.add_force(n1, [0.0, 0.0, -w(j, ny) * w(k, nz) / (ny * nz) as f64]);
+        }
+    }
+    m
+}
+
+fn tip(m: &VoxelModel, u: &[f64]) -> f64 {
+    let [nx, ny, nz] = m.dims;
+    let s: f64 = (0..=nz)
+        .flat_map(|k| (0..=ny).map(move |j| (j, k)))
+        .map(|(j, k)| u[3 * m.node(nx, j, k) + 2])
+        .sum();
+    s / ((ny + 1) * (nz + 1)) as f64
+}
+
+fn tight() -> SolveOptions {
+    SolveOptions {
+        tol: 1e-11,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn cantilever_tip_within_3_percent_of_timoshenko() {
+    // 10 × 10 × 100 mm, E = 1000 MPa, ν = 0.3, P = 1 N.
+    let (e, nu, p, l, b): (f64, f64, f64, f64, f64) = (1000.0, 0.3, 1.0, 100.0, 10.0);
+    let m = cantilever(100, 10, 10, Material::new("m", e, nu));
+    let sol = solve(&m, &tight()).unwrap();
+    let i = b * b * b * b / 12.0;
+    let (g, a, kappa) = (
+        e / (2.0 * (1.0 + nu)),
+        b * b,
+        10.0 * (1.0 + nu) / (12.0 + 11.0 * nu),
+    );
+    let timoshenko = p * l.powi(3) / (3.0 * e * i) + p * l / (kappa * g * a);
+    let fem = -tip(&m, &sol.u);
+    assert!(
+        (fem / timoshenko - 1.0).abs() < 0.03,
+        "tip {fem} vs Timoshenko {timoshenko}"
+    );
+}
+
+#[test]
+fn matches_the_peers_direct_solution() {
+    // ../shared/peers/BASELINE.md: CHOLMOD on the same problem, 16³.
+    let m = cantilever(16, 16, 16, Material::new("m", 1000.0, 0.3));
+    let sol = solve(&m, &tight()).unwrap();
+    let (t, c) = (tip(&m, &sol.u), sol.compliance);
+    assert!((t / -4.257163693499e-4 - 1.0).abs() < 1e-8, "tip {t}");
+    assert!((c / 4.250093920585e-4 - 1.0).abs() < 1e-8, "compliance {c}");
+    assert!(sol.stats.iterations < 30 && sol.stats.levels >= 3);
+}
+
+#[test]
+fn multigrid_and_plain_cg_agree() {
+    let mut m = cantilever(12, 6, 8, Material::new("m", 1000.0, 0.3));
+    // A second, stiffer material in part of the beam, and a void hole.
+    m.materials.push(Material::epoxy());
+    for k in 0..8 {
+        for j in 0..6 {
+            for i in 6..9 {
+                let e = m.element(i, j, k);
+                m.material[e] = 2;
+            }
+        }
+    }
+    let e = m.element(3, 3, 4);
+    m.material[e] = 0;
+    let mg = solve(&m, &tight()).unwrap();
+    let cg = solve(
+        &m,
+        &SolveOptions {
+            tol: 1e-12,
+            max_iter: 100_000,
+            preconditioner: Preconditioner::Identity,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let jac = solve(
+        &m,
+        &SolveOptions {
+            tol: 1e-12,
+            max_iter: 100_000,
+            preconditioner: Preconditioner::Jacobi,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let n = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    for other in [&cg, &jac] {
+        let d: Vec<f64> = mg.u.iter().zip(&other.u).map(|(a, b)| a - b).collect();
+        assert!(
+            n(&d) <= 1e-6 * n(&other.u),
+            "differ by {}",
+            n(&d) / n(&other.u)
+        );
+    }
+    assert!(
+        mg.stats.iterations * 5 < cg.stats.iterations,
+        "multigrid {} vs CG {}",
+        mg.stats.iterations,
+        cg.stats.iterations
+    );
+}
+
+#[test]
+fn uniform_strain_patch_test() {
+    // Every boundary node moved by u = ε·x: the interior must follow exactly.
+    let eps = [1e-3, -4e-4, 2e-4, 3e-4, -1e-4, 5e-4]; // xx yy zz yz zx xy (engineering)
+    let grad = [
+        [eps[0], eps[5] / 2.0, eps[4] / 2.0],
+        [eps[5] / 2.0, eps[1], eps[3] / 2.0],
+        [eps[4] / 2.0, eps[3] / 2.0, eps[2]],
+    ];
+    let mut m = VoxelModel::solid([5, 4, 6], 0.7, Material::new("m", 2000.0, 0.33));
+    m.origin = [1.0, -2.0, 0.5];
+    let disp = |p: [f64; 3]| -> [f64; 3] {
+        std::array::from_fn(|r| (0..3).map(|c| grad[r][c] * p[c]).sum())
+    };
+    let [nx, ny, nz] = m.nodes();
+    for n in 0..nx * ny * nz {
+        let [i, j, k] = m.node_ijk(n);
+        if i == 0 || j == 0 || k == 0 || i + 1 == nx || j + 1 == ny || k + 1 == nz {
+            let d = disp(m.node_position(n));
+            m.fix(n, [true; 3], d);
+        }
+    }
+    let sol = solve(&m, &tight()).unwrap();
+    for n in 0..nx * ny * nz {
+        let d = disp(m.node_position(n));
+        for r in 0..3 {
+            assert!(
+                (sol.u[3 * n + r] - d[r]).abs() < 1e-9 * 1e-3 + 1e-15,
+                "node {n}: {} vs {}",
+                sol.u[3 * n + r],
+                d[r]
+            );
+        }
+    }
+    for e in 0..m.material.len() {
+        let s = sol.strain(&m, e);
+        for r in 0..6 {
+            assert!(
+                (s[r] - eps[r]).abs() < 1e-9 * 1e-3,
+                "element {e} strain {r}: {} vs {}",
+                s[r],
+                eps[r]
+            );
+        }
+    }
+}
+
+#[test]
+fn two_materials_in_series_under_uniaxial_stress() {
+    // ν = 0 and symmetry rollers: the stress is exactly uniaxial, so the end moves by
+    // F (L₁/E₁ + L₂/E₂) / A.
+    let (e1, e2, f, a) = (1200.0, 2400.0, 50.0, 4.0 * 3.0);
+    let mut m = VoxelModel::solid([10, 4, 3], 1.0, Material::new("PLA", e1, 0.0));
+    m.materials.push(Material::new("epoxy", e2, 0.0));
+    for k in 0..3 {
+        for j in 0..4 {
+            for i in 6..10 {
+                let e = m.element(i, j, k);
+                m.material[e] = 2;
+            }
+        }
+    }
+    let [nx, ny, nz] = m.nodes();
+    for n in 0..nx * ny * nz {
+        let [i, j, k] = m.node_ijk(n);
+        m.fix(n, [i == 0, j == 0, k == 0], [0.0; 3]);
+        if i + 1 == nx {
+            let w = |x: usize, n: usize| if x == 0 || x + 1 == n { 0.5 } else { 1.0 };
+            m.add_force(n, [f * w(j, ny) * w(k, nz) / a, 0.0, 0.0]);
+        }
+    }
+    let sol = solve(&m, &tight()).unwrap();
+    let want = f * (6.0 / e1 + 4.0 / e2) / a;
+    for n in (0..nx * ny * nz).filter(|&n| m.node_ijk(n)[0] + 1 == nx) {
+        assert!(
+            (sol.u[3 * n] - want).abs() < 1e-9 * want,
+            "{} vs {want}",
+            sol.u[3 * n]
+        );
+    }
+    let sigma = f / a;
+    for e in [m.element(0, 0, 0), m.element(9, 3, 2)] {
+        assert!((sol.stress(&m, e)[0] - sigma).abs() < 1e-9 * sigma);
+        assert!((sol.von_mises(&m, e) - sigma).abs() < 1e-9 * sigma);
+    }
+    // Compliance equals Fᵀu = F · end displacement.
+    assert!((sol.compliance - f * want).abs() < 1e-9 * f * want);
+}
+
+#[test]
+fn ill_posed_problems_are_errors() {
+    let base = cantilever(6, 3, 3, Material::new("m", 1000.0, 0.3));
+    let mut free = base.clone();
+    free.fixed.iter_mut().for_each(|f| *f = false);
+    assert_eq!(
+        solve(&free, &Default::default()).unwrap_err(),
+        FemError::NoSupports
+    );
+
+    let mut nan = base.clone();
+    nan.force[10] = f64::NAN;
+    assert!(matches!(
+        solve(&nan, &Default::default()),
+        Err(FemError::NonFinite { .. })
+    ));
+
+    let mut island = base.clone();
+    // Cut the beam: a void layer at i = 3 leaves the tip floating.
+    for k in 0..3 {
+        for j in 0..3 {
+            let e = island.element(3, j, k);
+            island.material[e] = 0;
+        }
+    }
+    assert!(matches!(
+        solve(&island, &Default::default()),
+        Err(FemError::Disconnected { count: 18, .. })
+    ));
+
+    let mut on_void = base.clone();
+    let e = on_void.element(5, 2, 2);
+    on_void.material[e] = 0;
+    let n = on_void.node(6, 3, 3);
+    on_void.add_force(n, [0.0, 1.0, 0.0]);
+    assert!(matches!(
+        solve(&on_void, &Default::default()),
+        Err(FemError::LoadOnVoid { .. })
+    ));
+
+    let mut bad = base.clone();
+    bad.materials[0].nu = 0.5;
+    assert!(matches!(
+        solve(&bad, &Default::default()),
+        Err(FemError::BadMaterial { .. })
+    ));
+}
+
+#[test]
+fn vtk_export_opens_as_structured_points() {
+    let m = cantilever(4, 2, 2, Material::new("m", 1000.0, 0.3));
+    let sol = solve(&m, &Default::default()).unwrap();
+    let p = std::env::temp_dir().join(format!("trabecula-fem-{}.vtk", std::process::id()));
+    sol.write_vtk(&m, &p).unwrap();
+    let t = std::fs::read_to_string(&p).unwrap();
+    assert!(
+        t.starts_with("# vtk DataFile Version 3.0")
+            && t.contains("DIMENSIONS 5 3 3")
+            && t.contains("POINT_DATA 45")
+            && t.contains("CELL_DATA 16")
+    );
+    let _ = std::fs::remove_file(&p);
+}
