@@ -8,10 +8,12 @@
 //! analytic derivatives, sparse eigen-solvers, Frame3DD input.
 
 pub mod hex8;
+pub mod homogenize;
 pub mod operator;
 pub mod solver;
 pub mod voxel;
 
 pub use hex8::lame;
+pub use homogenize::{Homogenized, homogenize};
 pub use solver::{Preconditioner, SolveOptions, SolveStats};
 pub use voxel::{FemError, Material, Solution, VoxelModel, solve};

@@ -27,11 +27,28 @@ pub struct Level {
     /// Per DOF: 1.0 free, 0.0 fixed.
     pub free: Vec<f64>,
     pub diag: Vec<f64>,
+    /// Periodic cell: node indices wrap, there are `dims` nodes per axis.
+    pub periodic: bool,
 }
 
 impl Level {
     pub fn nodes(&self) -> [usize; 3] {
-        self.dims.map(|d| d + 1)
+        if self.periodic {
+            self.dims
+        } else {
+            self.dims.map(|d| d + 1)
+        }
+    }
+
+    /// Node index of (i, j, k), wrapped on a periodic cell.
+    #[inline]
+    fn nid(&self, i: usize, j: usize, k: usize) -> usize {
+        let [nx, ny, nz] = self.nodes();
+        if self.periodic {
+            ((k % nz) * ny + j % ny) * nx + i % nx
+        } else {
+            (k * ny + j) * nx + i
+        }
     }
     pub fn n_nodes(&self) -> usize {
         self.nodes().iter().product()
@@ -40,8 +57,28 @@ impl Level {
         3 * self.n_nodes()
     }
 
-    /// A level from per-element Lamé pairs (`None` = void); `fixed` per DOF.
-    pub fn new(dims: [usize; 3], h: f64, lam_mu: Vec<(f64, f64)>, mut fixed: Vec<bool>) -> Level {
+    /// A level from per-element Lamé pairs (μ = 0: void); `fixed` per DOF.
+    pub fn new(dims: [usize; 3], h: f64, lam_mu: Vec<(f64, f64)>, fixed: Vec<bool>) -> Level {
+        Level::build(dims, h, lam_mu, fixed, false)
+    }
+
+    /// A periodic cell (`dims` nodes per axis, wrapping).
+    pub fn new_periodic(
+        dims: [usize; 3],
+        h: f64,
+        lam_mu: Vec<(f64, f64)>,
+        fixed: Vec<bool>,
+    ) -> Level {
+        Level::build(dims, h, lam_mu, fixed, true)
+    }
+
+    fn build(
+        dims: [usize; 3],
+        h: f64,
+        lam_mu: Vec<(f64, f64)>,
+        mut fixed: Vec<bool>,
+        periodic: bool,
+    ) -> Level {
         let mut table: HashMap<(u64, u64), u32> = HashMap::new();
         let mut mats = Vec::new();
         let id = lam_mu
@@ -66,6 +103,7 @@ impl Level {
             lam_mu,
             free: vec![],
             diag: vec![],
+            periodic,
         };
         let diag = lv.diagonal();
         // DOFs that no element touches would make K singular: hold them.
@@ -111,10 +149,14 @@ impl Level {
         let [ex, ey, ez] = self.dims;
         for c in 0..8 {
             let (di, dj, dk) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
-            if i < di || j < dj || k < dk || i - di >= ex || j - dj >= ey || k - dk >= ez {
-                continue;
-            }
-            let e = self.elem(i - di, j - dj, k - dk);
+            let e = if self.periodic {
+                self.elem((i + ex - di) % ex, (j + ey - dj) % ey, (k + ez - dk) % ez)
+            } else {
+                if i < di || j < dj || k < dk || i - di >= ex || j - dj >= ey || k - dk >= ez {
+                    continue;
+                }
+                self.elem(i - di, j - dj, k - dk)
+            };
             if self.id[e] != VOID {
                 f(e, c);
             }
@@ -168,11 +210,10 @@ impl Level {
                 } else {
                     self.for_each_element(i, j, k, |e, c| {
                         let m = &self.mats[self.id[e] as usize];
-                        let (ei, ej, ek) = (i - (c & 1), j - ((c >> 1) & 1), k - ((c >> 2) & 1));
+                        let (ei, ej, ek) = (e % ex, e / ex % ey, e / (ex * ey));
                         for c2 in 0..8 {
-                            let n2 = ((ek + ((c2 >> 2) & 1)) * ny + ej + ((c2 >> 1) & 1)) * nx
-                                + ei
-                                + (c2 & 1);
+                            let n2 =
+                                self.nid(ei + (c2 & 1), ej + ((c2 >> 1) & 1), ek + ((c2 >> 2) & 1));
                             let v = xv(n2);
                             for (r, a) in acc.iter_mut().enumerate() {
                                 let kr =
@@ -195,6 +236,13 @@ impl Level {
 
     /// The next coarser level: 2×2×2 elements merged with averaged (λ, μ) (rediscretisation),
     /// a coarse DOF fixed when any fine DOF it interpolates to is fixed.
+    /// Whether [`Self::coarsen`] applies (a periodic cell needs even sizes).
+    pub fn can_coarsen(&self) -> bool {
+        self.dims
+            .iter()
+            .all(|&d| d >= 2 && (!self.periodic || d % 2 == 0))
+    }
+
     pub fn coarsen(&self) -> Level {
         let cd = self.dims.map(|d| d.div_ceil(2));
         let mut lm = vec![(0.0, 0.0); cd.iter().product()];
@@ -218,7 +266,7 @@ impl Level {
             *out = (s.0 / 8.0, s.1 / 8.0);
         });
         let [fx, fy, fz] = self.nodes();
-        let cn = cd.map(|d| d + 1);
+        let cn = if self.periodic { cd } else { cd.map(|d| d + 1) };
         let mut fixed = vec![false; 3 * cn.iter().product::<usize>()];
         fixed
             .par_chunks_mut(3)
@@ -232,9 +280,15 @@ impl Level {
                 for dk in -1i64..=1 {
                     for dj in -1i64..=1 {
                         for di in -1i64..=1 {
-                            let (i, j, k) =
+                            let (mut i, mut j, mut k) =
                                 (2 * ci as i64 + di, 2 * cj as i64 + dj, 2 * ck as i64 + dk);
-                            if i < 0
+                            if self.periodic {
+                                (i, j, k) = (
+                                    i.rem_euclid(fx as i64),
+                                    j.rem_euclid(fy as i64),
+                                    k.rem_euclid(fz as i64),
+                                );
+                            } else if i < 0
                                 || j < 0
                                 || k < 0
                                 || i >= fx as i64
@@ -251,7 +305,7 @@ impl Level {
                     }
                 }
             });
-        Level::new(cd, 2.0 * self.h, lm, fixed)
+        Level::build(cd, 2.0 * self.h, lm, fixed, self.periodic)
     }
 
     /// A fixed DOF that carries stiffness (a real support, not an unattached node).
@@ -261,7 +315,7 @@ impl Level {
         let (i, j, k) = (n % nx, n / nx % ny, n / (nx * ny));
         let mut any = false;
         self.for_each_element(i, j, k, |_, _| any = true);
-        any
+        any && self.free[dof] == 0.0
     }
 }
 
@@ -302,14 +356,21 @@ pub fn lam_mu_of(material: &[u8], table: &[(f64, f64)]) -> Vec<(f64, f64)> {
 /// Trilinear prolongation from `coarse` nodes to `fine` nodes (fine node 2i ↔ coarse i).
 pub fn prolong(fine: &Level, coarse: &Level, xc: &[f64], xf: &mut [f64]) {
     let [fx, fy, _] = fine.nodes();
-    let [cx, cy, _] = coarse.nodes();
+    let [cx, cy, cz] = coarse.nodes();
+    let split = |i: usize, n: usize| {
+        let mut s = split(i);
+        if coarse.periodic {
+            s.iter_mut().for_each(|(c, _)| *c %= n);
+        }
+        s
+    };
     xf.par_chunks_mut(3 * fx)
         .enumerate()
         .for_each(|(row, out)| {
             let (j, k) = (row % fy, row / fy);
-            let (js, ks) = (split(j), split(k));
+            let (js, ks) = (split(j, cy), split(k, cz));
             for i in 0..fx {
-                let is = split(i);
+                let is = split(i, cx);
                 let mut v = [0.0; 3];
                 for &(ck, wk) in &ks {
                     for &(cj, wj) in &js {
@@ -340,9 +401,10 @@ pub fn restrict(fine: &Level, coarse: &Level, rf: &[f64], rc: &mut [f64]) {
             let (cj, ck) = (row % cy, row / cy);
             for ci in 0..cx {
                 let mut v = [0.0; 3];
-                for (k, wk) in spread(ck, fz) {
-                    for (j, wj) in spread(cj, fy) {
-                        for (i, wi) in spread(ci, fx) {
+                let p = coarse.periodic;
+                for (k, wk) in spread(ck, fz, p) {
+                    for (j, wj) in spread(cj, fy, p) {
+                        for (i, wi) in spread(ci, fx, p) {
                             let n = ((k * fy + j) * fx + i) * 3;
                             let w = wi * wj * wk;
                             for r in 0..3 {
@@ -369,12 +431,18 @@ fn split(i: usize) -> Vec<(usize, f64)> {
     }
 }
 
-/// Fine nodes (and weights) that coarse node c spreads to, within `n` fine nodes.
+/// Fine nodes (and weights) that coarse node c spreads to, within `n` fine nodes (wrapping
+/// on a periodic cell).
 #[inline]
-fn spread(c: usize, n: usize) -> impl Iterator<Item = (usize, f64)> {
+fn spread(c: usize, n: usize, periodic: bool) -> impl Iterator<Item = (usize, f64)> {
     let f = 2 * c as i64;
     [(f - 1, 0.5), (f, 1.0), (f + 1, 0.5)]
         .into_iter()
-        .filter(move |&(i, _)| i >= 0 && (i as usize) < n)
-        .map(|(i, w)| (i as usize, w))
+        .filter_map(move |(i, w)| {
+            if periodic {
+                Some((i.rem_euclid(n as i64) as usize, w))
+            } else {
+                (i >= 0 && (i as usize) < n).then_some((i as usize, w))
+            }
+        })
 }

@@ -53,10 +53,17 @@ struct MgLevel {
     lmax: f64,
 }
 
-/// The hierarchy: fine level first; the coarsest is factored densely.
+/// The coarsest grid's solver: dense Cholesky when small, else a long fixed Chebyshev
+/// polynomial (still a fixed symmetric operator, as PCG needs).
+enum Coarsest {
+    Dense(nalgebra::Cholesky<f64, nalgebra::Dyn>),
+    Chebyshev(usize),
+}
+
+/// The hierarchy, fine level first.
 pub struct Multigrid {
     levels: Vec<MgLevel>,
-    coarse: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    coarse: Coarsest,
     smoothing: usize,
 }
 
@@ -67,13 +74,18 @@ impl Multigrid {
         let mut ops = vec![fine];
         loop {
             let l = ops.last().unwrap();
-            if l.n_dofs() <= COARSEST_DOFS || l.dims.iter().any(|&d| d < 2) {
+            if l.n_dofs() <= COARSEST_DOFS || !l.can_coarsen() {
                 break;
             }
             let c = l.coarsen();
             ops.push(c);
         }
-        let coarse = dense_cholesky(ops.last().unwrap())?;
+        let last = ops.last().unwrap();
+        let coarse = if last.n_dofs() <= COARSEST_DOFS {
+            Coarsest::Dense(dense_cholesky(last)?)
+        } else {
+            Coarsest::Chebyshev(40)
+        };
         let levels = ops
             .into_iter()
             .map(|op| MgLevel {
@@ -99,8 +111,15 @@ impl Multigrid {
 
     fn vcycle(&self, l: usize, b: &[f64], x: &mut [f64]) {
         if l + 1 == self.levels.len() {
-            let v = self.coarse.solve(&nalgebra::DVector::from_column_slice(b));
-            x.copy_from_slice(v.as_slice());
+            match &self.coarse {
+                Coarsest::Dense(c) => {
+                    x.copy_from_slice(c.solve(&nalgebra::DVector::from_column_slice(b)).as_slice())
+                }
+                Coarsest::Chebyshev(steps) => {
+                    x.fill(0.0);
+                    chebyshev(&self.levels[l], b, x, *steps, true);
+                }
+            }
             return;
         }
         let lv = &self.levels[l];
