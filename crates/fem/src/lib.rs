@@ -7,6 +7,7 @@
 //! Planned (issue "fem crate"): load-case files, periodic homogenization, 3-D beam frames with
 //! analytic derivatives, sparse eigen-solvers, Frame3DD input.
 
+pub mod beam;
 pub mod hex8;
 pub mod homogenize;
 pub mod operator;
