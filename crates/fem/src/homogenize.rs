@@ -135,27 +135,42 @@ pub fn homogenize(
     }
     let fields: Vec<[f64; 24]> = (0..6).map(affine).collect();
     let v = n as f64 * h.powi(3);
+    // Per element: the six total fields, K_e times each, then all 36 products at once.
+    let sums: Vec<[[f64; 6]; 6]> = (0..n)
+        .into_par_iter()
+        .with_min_len(256)
+        .map(|e| {
+            let cs = corners(e);
+            let u: [[f64; 24]; 6] = std::array::from_fn(|a| {
+                std::array::from_fn(|q| fields[a][q] + chi[a][3 * cs[q / 3] + q % 3])
+            });
+            let k = &ke[e];
+            let w: [[f64; 24]; 6] = std::array::from_fn(|b| {
+                std::array::from_fn(|i| (0..24).map(|j| k[i * 24 + j] * u[b][j]).sum())
+            });
+            std::array::from_fn(|a| {
+                std::array::from_fn(|b| (0..24).map(|i| u[a][i] * w[b][i]).sum())
+            })
+        })
+        .collect();
     let mut c = [[0.0; 6]; 6];
+    for s in &sums {
+        for a in 0..6 {
+            for b in 0..6 {
+                c[a][b] += s[a][b];
+            }
+        }
+    }
     for a in 0..6 {
-        for b in a..6 {
-            let s: f64 = (0..n)
-                .into_par_iter()
-                .map(|e| {
-                    let cs = corners(e);
-                    let ua: [f64; 24] =
-                        std::array::from_fn(|q| fields[a][q] + chi[a][3 * cs[q / 3] + q % 3]);
-                    let ub: [f64; 24] =
-                        std::array::from_fn(|q| fields[b][q] + chi[b][3 * cs[q / 3] + q % 3]);
-                    let k = &ke[e];
-                    (0..24)
-                        .map(|i| ua[i] * (0..24).map(|j| k[i * 24 + j] * ub[j]).sum::<f64>())
-                        .sum::<f64>()
-                })
-                .collect::<Vec<_>>()
-                .iter()
-                .sum();
-            c[a][b] = s / v;
-            c[b][a] = s / v;
+        for b in 0..6 {
+            c[a][b] /= v;
+        }
+    }
+    // Exactly symmetric (the two halves differ by rounding only).
+    for a in 0..6 {
+        for b in a + 1..6 {
+            let m = 0.5 * (c[a][b] + c[b][a]);
+            (c[a][b], c[b][a]) = (m, m);
         }
     }
     let (e_iso, nu_iso, isotropy_error) = nearest_isotropic(&c);

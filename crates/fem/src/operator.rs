@@ -357,13 +357,7 @@ pub fn lam_mu_of(material: &[u8], table: &[(f64, f64)]) -> Vec<(f64, f64)> {
 pub fn prolong(fine: &Level, coarse: &Level, xc: &[f64], xf: &mut [f64]) {
     let [fx, fy, _] = fine.nodes();
     let [cx, cy, cz] = coarse.nodes();
-    let split = |i: usize, n: usize| {
-        let mut s = split(i);
-        if coarse.periodic {
-            s.iter_mut().for_each(|(c, _)| *c %= n);
-        }
-        s
-    };
+    let split = |i: usize, n: usize| split(i, n, coarse.periodic);
     xf.par_chunks_mut(3 * fx)
         .enumerate()
         .for_each(|(row, out)| {
@@ -421,13 +415,15 @@ pub fn restrict(fine: &Level, coarse: &Level, rf: &[f64], rc: &mut [f64]) {
         });
 }
 
-/// Coarse nodes (and weights) that fine node i interpolates from.
+/// Coarse nodes (and weights) that fine node i interpolates from, within `n` coarse nodes
+/// (wrapping on a periodic cell); an even node has one (the second weight is zero).
 #[inline]
-fn split(i: usize) -> Vec<(usize, f64)> {
+fn split(i: usize, n: usize, periodic: bool) -> [(usize, f64); 2] {
+    let wrap = |c: usize| if periodic { c % n } else { c };
     if i % 2 == 0 {
-        vec![(i / 2, 1.0)]
+        [(wrap(i / 2), 1.0), (wrap(i / 2), 0.0)]
     } else {
-        vec![(i / 2, 0.5), (i / 2 + 1, 0.5)]
+        [(wrap(i / 2), 0.5), (wrap(i / 2 + 1), 0.5)]
     }
 }
 
