@@ -56,16 +56,7 @@ fn main() {
     };
 
     let t = Instant::now();
-    let mut m = VoxelModel::solid([nx, ny, nz], 1.0, Material::new("peer", 1000.0, 0.3));
-    for k in 0..=nz {
-        for j in 0..=ny {
-            let n0 = m.node(0, j, k);
-            m.fix(n0, [true; 3], [0.0; 3]);
-            let w = |i: usize, n: usize| if i == 0 || i == n { 0.5 } else { 1.0 };
-            let n1 = m.node(nx, j, k);
-            m.add_force(n1, [0.0, 0.0, -w(j, ny) * w(k, nz) / (ny * nz) as f64]);
-        }
-    }
+    let m = VoxelModel::peer_cantilever([nx, ny, nz], Material::new("peer", 1000.0, 0.3));
     let assembly = t.elapsed().as_secs_f64();
     let sol = solve(
         &m,
@@ -79,11 +70,7 @@ fn main() {
         eprintln!("error: {e}");
         std::process::exit(1)
     });
-    let tip: f64 = (0..=nz)
-        .flat_map(|k| (0..=ny).map(move |j| (j, k)))
-        .map(|(j, k)| sol.u[3 * m.node(nx, j, k) + 2])
-        .sum::<f64>()
-        / ((ny + 1) * (nz + 1)) as f64;
+    let tip = m.mean_end_deflection(&sol.u);
     let dofs = 3 * nx * (ny + 1) * (nz + 1);
     let out = format!(
         "{{\n  \"problem\": \"cantilever_hex8\", \"solver\": \"trabecula matrix-free PCG + geometric multigrid\",\n  \"nx\": {nx}, \"ny\": {ny}, \"nz\": {nz}, \"dofs\": {dofs}, \"tol\": {tol:e},\n  \"assembly_time_s\": {assembly:.4}, \"setup_time_s\": {:.4}, \"solve_time_s\": {:.4},\n  \"iterations\": {}, \"rel_residual\": {:.3e}, \"levels\": {},\n  \"tip_deflection\": {:.10e}, \"compliance\": {:.10e},\n  \"threads\": {}, \"peak_rss_mb\": {:.1}\n}}",

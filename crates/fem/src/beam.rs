@@ -112,24 +112,25 @@ fn axis(p1: [f64; 3], p2: [f64; 3]) -> ([f64; 3], f64) {
     (d.map(|x| x / l), l)
 }
 
+/// The direction matrices of axis e₁: e₁e₁ᵀ, 1 − e₁e₁ᵀ and [e₁]×.
+fn pieces(e1: [f64; 3]) -> (M3, M3, M3) {
+    let ax = outer(e1, e1);
+    let bend = std::array::from_fn(|i| std::array::from_fn(|j| (i == j) as u8 as f64 - ax[i][j]));
+    (ax, bend, cross_matrix(e1))
+}
+
 /// Global stiffness of the beam p1–p2 of radius r.
 pub fn stiffness(m: BeamMaterial, p1: [f64; 3], p2: [f64; 3], r: f64) -> Mat12 {
     let (e1, l) = axis(p1, p2);
-    let (c, _, _) = coefficients(m, l, r);
-    let ax = outer(e1, e1);
-    let bend: M3 =
-        std::array::from_fn(|i| std::array::from_fn(|j| (i == j) as u8 as f64 - ax[i][j]));
-    assemble(&c, &ax, &bend, &cross_matrix(e1))
+    let (ax, bend, cross) = pieces(e1);
+    assemble(&coefficients(m, l, r).0, &ax, &bend, &cross)
 }
 
 /// ∂K/∂r.
 pub fn d_stiffness_d_radius(m: BeamMaterial, p1: [f64; 3], p2: [f64; 3], r: f64) -> Mat12 {
     let (e1, l) = axis(p1, p2);
-    let (_, _, dr) = coefficients(m, l, r);
-    let ax = outer(e1, e1);
-    let bend: M3 =
-        std::array::from_fn(|i| std::array::from_fn(|j| (i == j) as u8 as f64 - ax[i][j]));
-    assemble(&dr, &ax, &bend, &cross_matrix(e1))
+    let (ax, bend, cross) = pieces(e1);
+    assemble(&coefficients(m, l, r).2, &ax, &bend, &cross)
 }
 
 /// ∂K/∂(end position) along direction `d`: `end` 0 moves p1, 1 moves p2.
@@ -146,12 +147,10 @@ pub fn d_stiffness_d_position(
     let (c, dl, _) = coefficients(m, l, r);
     let dlen = dot3(e1, d);
     let de1: [f64; 3] = std::array::from_fn(|i| (d[i] - e1[i] * dlen) / l);
-    let ax = outer(e1, e1);
-    let bend: M3 =
-        std::array::from_fn(|i| std::array::from_fn(|j| (i == j) as u8 as f64 - ax[i][j]));
+    let (ax, bend, cross) = pieces(e1);
     let dax: M3 = std::array::from_fn(|i| std::array::from_fn(|j| de1[i] * e1[j] + e1[i] * de1[j]));
     let dbend: M3 = dax.map(|row| row.map(|x| -x));
-    let k1 = assemble(&dl.map(|x| x * dlen), &ax, &bend, &cross_matrix(e1));
+    let k1 = assemble(&dl.map(|x| x * dlen), &ax, &bend, &cross);
     let k2 = assemble(&c, &dax, &dbend, &cross_matrix(de1));
     std::array::from_fn(|i| std::array::from_fn(|j| k1[i][j] + k2[i][j]))
 }

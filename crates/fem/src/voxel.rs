@@ -119,6 +119,34 @@ impl VoxelModel {
         }
     }
 
+    /// The benchmark cantilever of `../shared/peers/README.md`: `dims` voxels of 1 mm, beam
+    /// along x, every node of x = 0 held, 1 N in −z spread over the end face x = nx with
+    /// tributary weights (corners ¼, edges ½) — the consistent load of a uniform shear traction.
+    pub fn peer_cantilever(dims: [usize; 3], material: Material) -> VoxelModel {
+        let [nx, ny, nz] = dims;
+        let mut m = VoxelModel::solid(dims, 1.0, material);
+        let w = |i: usize, n: usize| if i == 0 || i == n { 0.5 } else { 1.0 };
+        for k in 0..=nz {
+            for j in 0..=ny {
+                let n0 = m.node(0, j, k);
+                m.fix(n0, [true; 3], [0.0; 3]);
+                let n1 = m.node(nx, j, k);
+                m.add_force(n1, [0.0, 0.0, -w(j, ny) * w(k, nz) / (ny * nz) as f64]);
+            }
+        }
+        m
+    }
+
+    /// Mean z-displacement of the nodes on the face x = nx (the peer's `tip_deflection`).
+    pub fn mean_end_deflection(&self, u: &[f64]) -> f64 {
+        let [nx, ny, nz] = self.dims;
+        let s: f64 = (0..=nz)
+            .flat_map(|k| (0..=ny).map(move |j| (j, k)))
+            .map(|(j, k)| u[3 * self.node(nx, j, k) + 2])
+            .sum();
+        s / ((ny + 1) * (nz + 1)) as f64
+    }
+
     pub fn nodes(&self) -> [usize; 3] {
         self.dims.map(|d| d + 1)
     }

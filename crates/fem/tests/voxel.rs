@@ -2,29 +2,12 @@
 
 use fem::{FemError, Material, Preconditioner, SolveOptions, VoxelModel, solve};
 
-/// The cantilever of ../shared/peers/README.md: beam along x, x = 0 clamped, 1 N in −z over
-/// the end face with tributary weights.
 fn cantilever(nx: usize, ny: usize, nz: usize, mat: Material) -> VoxelModel {
-    let mut m = VoxelModel::solid([nx, ny, nz], 1.0, mat);
-    for k in 0..=nz {
-        for j in 0..=ny {
-            let n0 = m.node(0, j, k);
-            m.fix(n0, [true; 3], [0.0; 3]);
-            let w = |i: usize, n: usize| if i == 0 || i == n { 0.5 } else { 1.0 };
-            let n1 = m.node(nx, j, k);
-            m.add_force(n1, [0.0, 0.0, -w(j, ny) * w(k, nz) / (ny * nz) as f64]);
-        }
-    }
-    m
+    VoxelModel::peer_cantilever([nx, ny, nz], mat)
 }
 
 fn tip(m: &VoxelModel, u: &[f64]) -> f64 {
-    let [nx, ny, nz] = m.dims;
-    let s: f64 = (0..=nz)
-        .flat_map(|k| (0..=ny).map(move |j| (j, k)))
-        .map(|(j, k)| u[3 * m.node(nx, j, k) + 2])
-        .sum();
-    s / ((ny + 1) * (nz + 1)) as f64
+    m.mean_end_deflection(u)
 }
 
 fn tight() -> SolveOptions {
