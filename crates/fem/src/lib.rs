@@ -2,10 +2,12 @@
 //!
 //! Built: voxel linear elasticity on 8-node hexahedra ([`voxel`]), solved by matrix-free
 //! conjugate gradients preconditioned with a geometric multigrid V-cycle ([`solver`]) over the
-//! operators of [`operator`]; the element in [`hex8`].
+//! operators of [`operator`] (the element in [`hex8`]); periodic homogenization
+//! ([`homogenize`]); 3-D circular beams with analytic derivatives and small frames solved
+//! densely ([`beam`]).
 //!
-//! Planned (issue "fem crate"): load-case files, periodic homogenization, 3-D beam frames with
-//! analytic derivatives, sparse eigen-solvers, Frame3DD input.
+//! Planned (issue "fem crate"): load-case files, sparse eigen-solvers with rigid-mode
+//! deflation, sparse frame solves, Timoshenko beams, Frame3DD input.
 
 pub mod beam;
 pub mod hex8;
