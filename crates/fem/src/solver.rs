@@ -93,10 +93,11 @@ impl Multigrid {
                 op,
             })
             .collect();
+        // Without smoothing the V-cycle is a rank-deficient coarse correction only.
         Ok(Multigrid {
             levels,
             coarse,
-            smoothing,
+            smoothing: smoothing.max(1),
         })
     }
 
@@ -284,10 +285,14 @@ pub fn pcg(
             .zip(&z)
             .for_each(|(p, z)| *p = z + beta * *p);
     }
-    // The true residual, not the recurrence's.
+    // The true residual, not the recurrence's, is reported. The recurrence can drift from it:
+    // near the f64 floor (tol ≲ 1e-10) by a small factor, which is accepted; by more than
+    // 100× it means the iteration went wrong, and the solve is not called converged.
     op.apply(u, &mut q, true);
     let rr: Vec<f64> = b.iter().zip(&q).map(|(b, q)| b - q).collect();
     stats.rel_residual = norm(&rr) / bn;
+    stats.converged = stats.rel_residual <= opts.tol
+        || (stats.converged && stats.rel_residual <= 100.0 * opts.tol);
     stats.solve_s = t.elapsed().as_secs_f64();
     stats
 }

@@ -19,7 +19,9 @@ pub struct LayerPlan {
 
 impl LayerPlan {
     pub fn new(z_min: f64, z_max: f64, layer_height: f64) -> LayerPlan {
-        let count = ((z_max - z_min) / layer_height).ceil().max(1.0) as usize;
+        // ⌈height / h⌉, forgiving the f32 rounding of the model's bounds (0.3 mm in f32 is
+        // 0.30000001: six 0.05 mm layers, not seven).
+        let count = ((z_max - z_min) / layer_height - 1e-6).ceil().max(1.0) as usize;
         LayerPlan {
             z_min,
             layer_height,

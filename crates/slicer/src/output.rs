@@ -74,25 +74,14 @@ impl Stage {
             path: path.into(),
             reason,
         };
-        if target.exists() {
-            let entries = std::fs::read_dir(target)
-                .map_err(|e| err(target, format!("exists and cannot be read: {e}")))?;
-            for e in entries.flatten() {
-                let name = e.file_name().to_string_lossy().into_owned();
-                if !is_ours(&name) {
-                    return Err(err(
-                        target,
-                        format!(
-                            "holds {name:?}, which is not a slice: choose a new or empty directory"
-                        ),
-                    ));
-                }
-            }
-        }
-        let name = target
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "slices".into());
+        // A named directory: `.` or `..` would put the staging area inside the target.
+        let Some(name) = target.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+            return Err(err(
+                target,
+                "give the output directory a name (e.g. -o slices)".into(),
+            ));
+        };
+        check_only_slices(target)?;
         let dir = target.with_file_name(format!(".{name}.partial-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).map_err(|e| err(&dir, e.to_string()))?;
@@ -111,20 +100,54 @@ impl Stage {
         })
     }
 
-    /// Moves the complete stack into place.
+    /// Moves the complete stack into place: the old output is renamed aside, the new one
+    /// renamed in, and only then the old one deleted; on failure the old one is put back.
     pub fn commit(&self) -> Result<(), SliceError> {
         let err = |reason: String| SliceError::Output {
             path: self.target.clone(),
             reason,
         };
-        if self.target.exists() {
-            std::fs::remove_dir_all(&self.target)
-                .map_err(|e| err(format!("cannot replace: {e}")))?;
+        check_only_slices(&self.target)?; // again: files may have appeared while slicing
+        let backup = self.dir.with_extension("old");
+        let had_old = self.target.exists();
+        if had_old {
+            std::fs::rename(&self.target, &backup)
+                .map_err(|e| err(format!("cannot move the old output aside: {e}")))?;
         }
-        std::fs::rename(&self.dir, &self.target).map_err(|e| err(e.to_string()))?;
+        if let Err(e) = std::fs::rename(&self.dir, &self.target) {
+            if had_old {
+                let _ = std::fs::rename(&backup, &self.target);
+            }
+            return Err(err(e.to_string()));
+        }
         self.committed.set(true);
+        if had_old {
+            let _ = std::fs::remove_dir_all(&backup);
+        }
         Ok(())
     }
+}
+
+/// Refuses a target that holds anything but a previous slice stack.
+fn check_only_slices(target: &Path) -> Result<(), SliceError> {
+    let err = |reason: String| SliceError::Output {
+        path: target.into(),
+        reason,
+    };
+    if !target.exists() {
+        return Ok(());
+    }
+    let entries =
+        std::fs::read_dir(target).map_err(|e| err(format!("exists and cannot be read: {e}")))?;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !is_ours(&name) {
+            return Err(err(format!(
+                "holds {name:?}, which is not a slice: choose a new or empty directory"
+            )));
+        }
+    }
+    Ok(())
 }
 
 impl Drop for Stage {

@@ -189,3 +189,33 @@ fn bad_options_and_paths_are_clear_errors() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn an_unnamed_output_directory_is_refused() {
+    let spot = assets().join("spot.obj");
+    let o = slicer(&[spot.to_str().unwrap(), "--layer-height", "5", "-o", "."]);
+    assert!(
+        !o.status.success()
+            && String::from_utf8_lossy(&o.stderr).contains("give the output directory a name")
+    );
+}
+
+#[test]
+fn a_second_run_replaces_a_previous_stack() {
+    let out = tmp("replace");
+    let dir = out.join("s");
+    let spot = assets().join("spot.obj");
+    let d = dir.to_str().unwrap();
+    for lh in ["5", "10"] {
+        let o = slicer(&[spot.to_str().unwrap(), "--layer-height", lh, "-q", "-o", d]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    // 60 mm at 10 mm: 6 slices + manifest + run.json, nothing left of the 12-slice stack.
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 8);
+    assert_eq!(
+        std::fs::read_dir(&out).unwrap().count(),
+        1,
+        "staging or backup left behind"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
