@@ -299,7 +299,7 @@ impl Level {
                             }
                             let n = ((k as usize * fy + j as usize) * fx + i as usize) * 3;
                             for r in 0..3 {
-                                out[r] |= self.free[n + r] == 0.0 && self.diag_raw_nonzero(n + r);
+                                out[r] |= self.is_support(n + r);
                             }
                         }
                     }
@@ -308,14 +308,18 @@ impl Level {
         Level::build(cd, 2.0 * self.h, lm, fixed, self.periodic)
     }
 
-    /// A fixed DOF that carries stiffness (a real support, not an unattached node).
-    fn diag_raw_nonzero(&self, dof: usize) -> bool {
+    /// A held DOF of a node that some solid element touches: a real support, not a node held
+    /// only because nothing is attached to it (those must not constrain coarser grids).
+    fn is_support(&self, dof: usize) -> bool {
+        if self.free[dof] != 0.0 {
+            return false;
+        }
         let n = dof / 3;
         let [nx, ny, _] = self.nodes();
         let (i, j, k) = (n % nx, n / nx % ny, n / (nx * ny));
         let mut any = false;
         self.for_each_element(i, j, k, |_, _| any = true);
-        any && self.free[dof] == 0.0
+        any
     }
 }
 

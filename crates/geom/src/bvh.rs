@@ -146,12 +146,6 @@ impl MeshBvh {
         self.closest_with(p, max_dist, &mut Vec::new())
     }
 
-    /// Distance from `p` to triangle `t`.
-    pub fn distance_to_triangle(&self, p: Vec3, t: u32) -> f32 {
-        let pa = Vec3A::from(p);
-        (closest_on_triangle(&self.tris[t as usize], pa) - pa).length()
-    }
-
     /// [`Self::closest`] with a caller-owned traversal stack (no allocation per query).
     /// A triangle at exactly `max_dist` is found, so a known triangle's distance is a valid bound.
     pub fn closest_with(
@@ -440,4 +434,39 @@ pub fn closest_distance_brute(mesh: &Mesh, p: Vec3) -> f32 {
         })
         .fold(f32::INFINITY, f32::min)
         .sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::tests_support::cube;
+
+    #[test]
+    fn ray_cast_closest_and_inside_on_a_cube() {
+        let bvh = MeshBvh::new(cube(2.0));
+        let (t, tri) = bvh
+            .ray_cast(Vec3::new(0.5, 0.7, -3.0), Vec3::Z, 100.0)
+            .unwrap();
+        assert!((t - 3.0).abs() < 1e-6);
+        assert!(
+            bvh.mesh().corners(tri as usize).iter().all(|c| c.z == 0.0),
+            "hit the bottom face"
+        );
+        assert!(
+            bvh.ray_cast(Vec3::new(5.0, 0.7, -3.0), Vec3::Z, 100.0)
+                .is_none()
+        );
+        assert!(
+            bvh.ray_cast(Vec3::new(0.5, 0.7, -3.0), Vec3::Z, 2.0)
+                .is_none(),
+            "beyond t_max"
+        );
+        let c = bvh
+            .closest(Vec3::new(1.0, 1.0, 5.0), f32::INFINITY)
+            .unwrap();
+        assert_eq!((c.distance, c.point), (3.0, Vec3::new(1.0, 1.0, 2.0)));
+        assert!(bvh.closest(Vec3::new(1.0, 1.0, 5.0), 2.9).is_none());
+        assert!(bvh.inside(Vec3::splat(1.0)) && !bvh.inside(Vec3::splat(2.5)));
+        assert_eq!(bvh.signed_distance(Vec3::new(1.0, 1.0, 0.5)), -0.5);
+    }
 }
