@@ -10,6 +10,7 @@
 //! deflation, sparse frame solves, Timoshenko beams, Frame3DD input.
 
 pub mod beam;
+pub mod eigen;
 pub mod hex8;
 pub mod homogenize;
 pub mod operator;

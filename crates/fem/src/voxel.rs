@@ -311,6 +311,33 @@ impl VoxelModel {
         Ok(())
     }
 
+    /// The assembled stiffness of all DOFs, supports ignored (CSR, both triangles): for
+    /// direct methods such as the eigen-solver on a free-floating body.
+    pub fn assembled_stiffness(&self) -> sprs::CsMat<f64> {
+        let nd = 3 * self.nodes().iter().product::<usize>();
+        let table: Vec<(f64, f64)> = self.materials.iter().map(|m| (m.e, m.nu)).collect();
+        let lm = lam_mu_of(&self.material, &table);
+        let [ex, ey, _] = self.dims;
+        let mut tri = sprs::TriMat::new((nd, nd));
+        for (e, &(l, mu)) in lm.iter().enumerate() {
+            if self.material[e] == 0 {
+                continue;
+            }
+            let k = crate::hex8::stiffness(self.h, l, mu);
+            let (i, j, kk) = (e % ex, e / ex % ey, e / (ex * ey));
+            let dof = |a: usize| {
+                let c = a / 3;
+                3 * self.node(i + (c & 1), j + ((c >> 1) & 1), kk + ((c >> 2) & 1)) + a % 3
+            };
+            for a in 0..24 {
+                for b in 0..24 {
+                    tri.add_triplet(dof(a), dof(b), k[a * 24 + b]);
+                }
+            }
+        }
+        tri.to_csr()
+    }
+
     fn level(&self) -> Level {
         let table: Vec<(f64, f64)> = self.materials.iter().map(|m| (m.e, m.nu)).collect();
         Level::new(
