@@ -4,10 +4,11 @@
 //! conjugate gradients preconditioned with a geometric multigrid V-cycle ([`solver`]) over the
 //! operators of [`operator`] (the element in [`hex8`]); periodic homogenization
 //! ([`homogenize`]); 3-D circular beams with analytic derivatives and small frames solved
-//! densely ([`beam`]).
+//! densely ([`beam`]); the smallest positive eigenpairs of free-floating stiffness matrices
+//! (frames or voxels) by shift-invert Lanczos with rigid-mode deflation ([`eigen`]).
 //!
-//! Planned (issue "fem crate"): load-case files, sparse eigen-solvers with rigid-mode
-//! deflation, sparse frame solves, Timoshenko beams, Frame3DD input.
+//! Planned (issue "fem crate"): load-case files, sparse frame static solves, Timoshenko
+//! beams, Frame3DD input.
 
 pub mod beam;
 pub mod eigen;
