@@ -220,24 +220,26 @@ impl Frame {
         Ok(tri.to_csr())
     }
 
-    /// Static solve: `held` DOFs are zero, `f` the nodal loads (N, N·mm). Dense Cholesky on the
-    /// free DOFs (frames of up to a few thousand DOFs; larger frames need the sparse solver
-    /// this crate does not have yet).
+    /// Static solve: `held` DOFs are zero, `f` the nodal loads (N, N·mm); sparse Cholesky of
+    /// the free-DOF stiffness.
     pub fn solve(&self, held: &[bool], f: &[f64]) -> Result<Vec<f64>, FrameError> {
         let k = self.stiffness()?;
-        let free: Vec<usize> = (0..self.n_dofs()).filter(|&d| !held[d]).collect();
         let mut index = vec![usize::MAX; self.n_dofs()];
-        for (a, &d) in free.iter().enumerate() {
-            index[d] = a;
+        let mut free = Vec::new();
+        for d in (0..self.n_dofs()).filter(|&d| !held[d]) {
+            index[d] = free.len();
+            free.push(d);
         }
-        let mut a = nalgebra::DMatrix::<f64>::zeros(free.len(), free.len());
-        for (v, (r, c)) in k.iter() {
-            if index[r] != usize::MAX && index[c] != usize::MAX {
-                a[(index[r], index[c])] += *v;
-            }
-        }
-        let b = nalgebra::DVector::from_iterator(free.len(), free.iter().map(|&d| f[d]));
-        let x = a.cholesky().ok_or(FrameError::Singular)?.solve(&b);
+        let lower: Vec<(usize, usize, f64)> = k
+            .iter()
+            .filter(|&(_, (r, c))| {
+                index[r] != usize::MAX && index[c] != usize::MAX && index[c] <= index[r]
+            })
+            .map(|(v, (r, c))| (index[r], index[c], *v))
+            .collect();
+        let chol = crate::sparse::SparseCholesky::new(free.len(), &lower)
+            .map_err(|_| FrameError::Singular)?;
+        let x = chol.solve(&free.iter().map(|&d| f[d]).collect::<Vec<_>>());
         let mut u = vec![0.0; self.n_dofs()];
         for (a, &d) in free.iter().enumerate() {
             u[d] = x[a];

@@ -8,8 +8,7 @@
 //! θ = 1/(0 − σ), and deflating them explicitly keeps them from swamping the iteration.
 //! Full reorthogonalisation; λ = σ + 1/θ.
 
-use faer::linalg::solvers::Solve;
-use faer::sparse::{SparseColMat, Triplet};
+use crate::sparse::SparseCholesky;
 use rayon::prelude::*;
 
 #[derive(Clone, Copy, Debug)]
@@ -160,21 +159,13 @@ pub fn smallest_positive(
     for (r, row) in k.outer_iterator().enumerate() {
         for (c, &v) in row.iter() {
             if c <= r {
-                tri.push(Triplet::new(r, c, if c == r { v - sigma } else { v }));
+                tri.push((r, c, if c == r { v - sigma } else { v }));
             }
         }
     }
-    let a = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &tri)
-        .map_err(|e| EigenError::Factor(format!("{e:?}")))?;
-    let llt = a
-        .sp_cholesky(faer::Side::Lower)
-        .map_err(|e| EigenError::Factor(e.to_string()))?;
+    let chol = SparseCholesky::new(n, &tri).map_err(EigenError::Factor)?;
     let factor_s = t.elapsed().as_secs_f64();
-    let solve = |b: &[f64]| -> Vec<f64> {
-        let mut x = faer::Mat::<f64>::from_fn(n, 1, |i, _| b[i]);
-        llt.solve_in_place(&mut x);
-        (0..n).map(|i| x[(i, 0)]).collect()
-    };
+    let solve = |b: &[f64]| chol.solve(b);
 
     let t = std::time::Instant::now();
     // Orthonormal rigid basis.

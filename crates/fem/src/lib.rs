@@ -3,11 +3,11 @@
 //! Built: voxel linear elasticity on 8-node hexahedra ([`voxel`]), solved by matrix-free
 //! conjugate gradients preconditioned with a geometric multigrid V-cycle ([`solver`]) over the
 //! operators of [`operator`] (the element in [`hex8`]); periodic homogenization
-//! ([`homogenize`]); 3-D circular beams with analytic derivatives and small frames solved
-//! densely ([`beam`]); the smallest positive eigenpairs of free-floating stiffness matrices
+//! ([`homogenize`]); 3-D circular beams with analytic derivatives and frames solved
+//! sparsely ([`beam`]); the smallest positive eigenpairs of free-floating stiffness matrices
 //! (frames or voxels) by shift-invert Lanczos with rigid-mode deflation ([`eigen`]).
 //!
-//! Planned (issue "fem crate"): load-case files, sparse frame static solves, Timoshenko
+//! Planned (issue "fem crate"): load-case files, Timoshenko
 //! beams, Frame3DD input.
 
 pub mod beam;
@@ -16,6 +16,7 @@ pub mod hex8;
 pub mod homogenize;
 pub mod operator;
 pub mod solver;
+pub mod sparse;
 pub mod voxel;
 
 pub use hex8::lame;
