@@ -12,6 +12,7 @@
 
 pub mod beam;
 pub mod eigen;
+pub mod frame3dd;
 pub mod hex8;
 pub mod homogenize;
 pub mod operator;
