@@ -70,6 +70,12 @@ pub struct Frame3dd {
     pub cases: Vec<LoadCase>,
     /// What the file holds that is not analysed.
     pub skipped: Vec<String>,
+    /// Internal concentrated loads as Frame3DD 20140514 turns them into fixed-end forces,
+    /// where it departs from statics: the axial part is split P·x/L to the first node (the
+    /// mirror image of statics), and with shear deformation each plane's fixed-end forces use
+    /// the other plane's shear factor. Off by default (statics and the exact shear-deformable
+    /// fixed-end forces); on, our results reproduce Frame3DD's engine.
+    pub frame3dd_member_loads: bool,
 }
 
 /// Displacements (per node, 6) and reactions (per restrained node, 6) of one load case.
@@ -315,17 +321,23 @@ impl Frame3dd {
         (r, l)
     }
 
-    /// Local 12×12 stiffness (elastic, plus geometric for axial force `t`, tension > 0).
-    fn local_k(&self, m: &Member, l: f64, t: f64) -> [[f64; 12]; 12] {
-        let mut k = [[0.0; 12]; 12];
-        let (ksy, ksz) = if self.shear {
+    /// Shear-deformation parameters φ_y = 12 E I_z / (G A_sy L²) and φ_z = 12 E I_y / (G A_sz L²)
+    /// (zero when shear deformation is neglected).
+    fn shear_factors(&self, m: &Member, l: f64) -> (f64, f64) {
+        if self.shear {
             (
                 12.0 * m.e * m.izz / (m.g * m.asy * l * l),
                 12.0 * m.e * m.iyy / (m.g * m.asz * l * l),
             )
         } else {
             (0.0, 0.0)
-        };
+        }
+    }
+
+    /// Local 12×12 stiffness (elastic, plus geometric for axial force `t`, tension > 0).
+    fn local_k(&self, m: &Member, l: f64, t: f64) -> [[f64; 12]; 12] {
+        let mut k = [[0.0; 12]; 12];
+        let (ksy, ksz) = self.shear_factors(m, l);
         let mut put = |i: usize, j: usize, v: f64| {
             k[i][j] += v;
             if i != j {
@@ -434,26 +446,45 @@ impl Frame3dd {
         let m = &self.members[mi];
         let mut f = [0.0; 12];
         // Shape functions at ξ = x/L: (axial1, v1, θz1, axial2, v2, θz2) and w uses −θ.
-        let shape = |x: f64| {
+        // Transverse shape functions of the shear-deformable member (interdependent
+        // interpolation; Hermite when φ = 0): exact homogeneous solutions, so the consistent
+        // loads are the exact fixed-end forces, with or without shear deformation.
+        let (phi_y, phi_z) = self.shear_factors(m, l);
+        let transverse = |x: f64, phi: f64| {
             let s = x / l;
-            let h1 = 1.0 - 3.0 * s * s + 2.0 * s.powi(3);
-            let h2 = l * (s - 2.0 * s * s + s.powi(3));
-            let h3 = 3.0 * s * s - 2.0 * s.powi(3);
-            let h4 = l * (s.powi(3) - s * s);
-            (1.0 - s, s, h1, h2, h3, h4)
+            let d = 1.0 + phi;
+            [
+                (1.0 - 3.0 * s * s + 2.0 * s.powi(3) + phi * (1.0 - s)) / d,
+                l * (s - 2.0 * s * s + s.powi(3) + 0.5 * phi * (s - s * s)) / d,
+                (3.0 * s * s - 2.0 * s.powi(3) + phi * s) / d,
+                l * (s.powi(3) - s * s - 0.5 * phi * (s - s * s)) / d,
+            ]
         };
-        let point = |f: &mut [f64; 12], x: f64, p: [f64; 3]| {
-            let (a1, a2, h1, h2, h3, h4) = shape(x);
+        let compat = self.frame3dd_member_loads;
+        let point = |f: &mut [f64; 12], x: f64, p: [f64; 3], concentrated: bool| {
+            let s = x / l;
+            // Statics gives the nearer end the larger axial share; for internal concentrated
+            // loads Frame3DD mirrors it, and takes each plane's shear factor from the other
+            // plane (see `frame3dd_member_loads`).
+            let quirks = concentrated && compat;
+            let (a1, a2) = if quirks { (s, 1.0 - s) } else { (1.0 - s, s) };
+            let (phi_y, phi_z) = if quirks {
+                (phi_z, phi_y)
+            } else {
+                (phi_y, phi_z)
+            };
             f[0] += a1 * p[0];
             f[6] += a2 * p[0];
-            f[1] += h1 * p[1];
-            f[5] += h2 * p[1];
-            f[7] += h3 * p[1];
-            f[11] += h4 * p[1];
-            f[2] += h1 * p[2];
-            f[4] -= h2 * p[2];
-            f[8] += h3 * p[2];
-            f[10] -= h4 * p[2];
+            let h = transverse(x, phi_y);
+            f[1] += h[0] * p[1];
+            f[5] += h[1] * p[1];
+            f[7] += h[2] * p[1];
+            f[11] += h[3] * p[1];
+            let h = transverse(x, phi_z);
+            f[2] += h[0] * p[2];
+            f[4] -= h[1] * p[2];
+            f[8] += h[2] * p[2];
+            f[10] -= h[3] * p[2];
         };
         // ∫ N q over [x1, x2] for linear q, by 4-point Gauss (exact for these degrees).
         let gauss = [
@@ -471,7 +502,7 @@ impl Frame3dd {
                 let s = (x - x1) / (x2 - x1);
                 let q: [f64; 3] =
                     std::array::from_fn(|a| (w1[a] + s * (w2[a] - w1[a])) * 0.5 * (x2 - x1) * wt);
-                point(f, x, q);
+                point(f, x, q, false);
             }
         };
         if c.gravity != [0.0; 3] {
@@ -492,7 +523,7 @@ impl Frame3dd {
                         distributed(&mut f, s[0], s[1], w1, w2);
                     }
                 }
-                MemberLoad::Point { member, p, x } if member == mi => point(&mut f, x, p),
+                MemberLoad::Point { member, p, x } if member == mi => point(&mut f, x, p, true),
                 MemberLoad::Temperature {
                     member,
                     alpha,

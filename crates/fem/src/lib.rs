@@ -5,10 +5,11 @@
 //! operators of [`operator`] (the element in [`hex8`]); periodic homogenization
 //! ([`homogenize`]); 3-D circular beams with analytic derivatives and frames solved
 //! sparsely ([`beam`]); the smallest positive eigenpairs of free-floating stiffness matrices
-//! (frames or voxels) by shift-invert Lanczos with rigid-mode deflation ([`eigen`]).
+//! (frames or voxels) by shift-invert Lanczos with rigid-mode deflation ([`eigen`]);
+//! Frame3DD input files with shear-deformable general sections ([`frame3dd`]).
 //!
-//! Planned (issue "fem crate"): load-case files, Timoshenko
-//! beams, Frame3DD input.
+//! Planned (issue "fem crate"): load-case files; Timoshenko shear in the circular-beam
+//! element of [`beam`] (the Frame3DD members have it).
 
 pub mod beam;
 pub mod eigen;

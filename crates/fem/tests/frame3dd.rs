@@ -123,3 +123,50 @@ fn malformed_input_is_an_error_with_its_line() {
     assert!(e.to_string().contains("line 4"), "{e}");
     assert!(Frame3dd::parse("title\n3\n1 0 0 0 0\n").is_err());
 }
+
+/// Random frames (roll angles, member loads, gravity, shear, geometric stiffness) against the
+/// numbers Frame3DD's engine computed for them (tests/data/frame3dd_peer/README.md). With
+/// Frame3DD's internal-concentrated-load convention switched on, they must agree to 1e-4 of each
+/// component's largest magnitude; our default (statics) differs exactly by that convention.
+#[test]
+fn random_frames_match_frame3dds_engine() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/frame3dd_peer");
+    for seed in [1, 5, 11, 12] {
+        let mut f =
+            Frame3dd::parse(&std::fs::read_to_string(dir.join(format!("seed{seed}.3dd"))).unwrap())
+                .unwrap();
+        f.frame3dd_member_loads = true;
+        let results = f.solve().unwrap();
+        let want: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(format!("seed{seed}.json"))).unwrap(),
+        )
+        .unwrap();
+        for (c, r) in results.iter().enumerate() {
+            let table = |key: &str| -> Vec<(usize, [f64; 6])> {
+                want["cases"][c][key]
+                    .as_object()
+                    .unwrap()
+                    .iter()
+                    .map(|(n, v)| {
+                        (
+                            n.parse::<usize>().unwrap() - 1,
+                            std::array::from_fn(|a| v[a].as_f64().unwrap()),
+                        )
+                    })
+                    .collect()
+            };
+            let wd = worst(&table("displacements"), 0.0, |n| r.displacements[n]);
+            let wr = worst(&table("reactions"), 0.0, |n| {
+                r.reactions
+                    .iter()
+                    .find(|(j, _)| *j == n)
+                    .map_or([0.0; 6], |x| x.1)
+            });
+            assert!(
+                wd <= 1e-4 && wr <= 1e-4,
+                "seed {seed} case {}: displacements {wd:.2e}, reactions {wr:.2e}",
+                c + 1
+            );
+        }
+    }
+}
