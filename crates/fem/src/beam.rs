@@ -1,4 +1,5 @@
-//! 3-D Euler–Bernoulli beams of circular section: the 12×12 element stiffness in global
+//! 3-D beams of circular section (Euler–Bernoulli, or Timoshenko with
+//! [`BeamMaterial::isotropic_timoshenko`]): the 12×12 element stiffness in global
 //! coordinates, its analytic derivatives with respect to the radius and the end positions,
 //! frames assembled with sprs, and static solves.
 //!
@@ -14,29 +15,44 @@ type M3 = [[f64; 3]; 3];
 /// A 12×12 element matrix, row-major.
 pub type Mat12 = [[f64; 12]; 12];
 
-/// Beam material: Young's modulus and shear modulus, MPa.
+/// Beam material: Young's modulus and shear modulus, MPa, and the section's shear
+/// correction factor κ for Timoshenko beams (`None`: Euler–Bernoulli).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BeamMaterial {
     pub e: f64,
     pub g: f64,
+    pub timoshenko: Option<f64>,
 }
 
 impl BeamMaterial {
+    /// Euler–Bernoulli beams of an isotropic material.
     pub fn isotropic(e: f64, nu: f64) -> BeamMaterial {
         BeamMaterial {
             e,
             g: e / (2.0 * (1.0 + nu)),
+            timoshenko: None,
+        }
+    }
+
+    /// Timoshenko beams of an isotropic material, with the circular section's shear
+    /// correction κ = 6(1 + ν)/(7 + 6ν).
+    pub fn isotropic_timoshenko(e: f64, nu: f64) -> BeamMaterial {
+        BeamMaterial {
+            timoshenko: Some(6.0 * (1.0 + nu) / (7.0 + 6.0 * nu)),
+            ..BeamMaterial::isotropic(e, nu)
         }
     }
 }
 
-/// The six stiffness coefficients (EA/L, GJ/L, 12EI/L³, 6EI/L², 4EI/L, 2EI/L) and their
-/// derivatives with respect to L and r.
+/// The six stiffness coefficients (EA/L, GJ/L, 12EI/L³, 6EI/L², 4EI/L, 2EI/L, the last four
+/// with the Timoshenko factors 1/(1+Φ), 1/(1+Φ), (4+Φ)/(4(1+Φ)), (2−Φ)/(2(1+Φ)) where
+/// Φ = 12EI/(κGAL²) = 3Er²/(κGL²)) and their derivatives with respect to L and r.
 fn coefficients(m: BeamMaterial, l: f64, r: f64) -> ([f64; 6], [f64; 6], [f64; 6]) {
     use std::f64::consts::PI;
     let (a, i, j) = (PI * r * r, PI * r.powi(4) / 4.0, PI * r.powi(4) / 2.0);
     let (da, di, dj) = (2.0 * PI * r, PI * r.powi(3), 2.0 * PI * r.powi(3));
-    let c = [
+    // Euler–Bernoulli parts b and their derivatives.
+    let b = [
         m.e * a / l,
         m.g * j / l,
         12.0 * m.e * i / l.powi(3),
@@ -44,15 +60,15 @@ fn coefficients(m: BeamMaterial, l: f64, r: f64) -> ([f64; 6], [f64; 6], [f64; 6
         4.0 * m.e * i / l,
         2.0 * m.e * i / l,
     ];
-    let dl = [
-        -c[0] / l,
-        -c[1] / l,
-        -3.0 * c[2] / l,
-        -2.0 * c[3] / l,
-        -c[4] / l,
-        -c[5] / l,
+    let bl = [
+        -b[0] / l,
+        -b[1] / l,
+        -3.0 * b[2] / l,
+        -2.0 * b[3] / l,
+        -b[4] / l,
+        -b[5] / l,
     ];
-    let dr = [
+    let br = [
         m.e * da / l,
         m.g * dj / l,
         12.0 * m.e * di / l.powi(3),
@@ -60,6 +76,30 @@ fn coefficients(m: BeamMaterial, l: f64, r: f64) -> ([f64; 6], [f64; 6], [f64; 6
         4.0 * m.e * di / l,
         2.0 * m.e * di / l,
     ];
+    let phi = m
+        .timoshenko
+        .map_or(0.0, |k| 3.0 * m.e * r * r / (k * m.g * l * l));
+    let d = 1.0 + phi;
+    // Shear factors g(Φ) and g'(Φ); Φ_r = 2Φ/r, Φ_L = −2Φ/L.
+    let g = [
+        1.0,
+        1.0,
+        1.0 / d,
+        1.0 / d,
+        (4.0 + phi) / (4.0 * d),
+        (2.0 - phi) / (2.0 * d),
+    ];
+    let gp = [
+        0.0,
+        0.0,
+        -1.0 / (d * d),
+        -1.0 / (d * d),
+        -3.0 / (4.0 * d * d),
+        -3.0 / (2.0 * d * d),
+    ];
+    let c = std::array::from_fn(|k| b[k] * g[k]);
+    let dl = std::array::from_fn(|k| bl[k] * g[k] + b[k] * gp[k] * (-2.0 * phi / l));
+    let dr = std::array::from_fn(|k| br[k] * g[k] + b[k] * gp[k] * (2.0 * phi / r));
     (c, dl, dr)
 }
 

@@ -8,8 +8,7 @@
 //! (frames or voxels) by shift-invert Lanczos with rigid-mode deflation ([`eigen`]);
 //! Frame3DD input files with shear-deformable general sections ([`frame3dd`]).
 //!
-//! Planned (issue "fem crate"): load-case files; Timoshenko shear in the circular-beam
-//! element of [`beam`] (the Frame3DD members have it).
+//! Planned (issue "fem crate"): load-case files.
 
 pub mod beam;
 pub mod eigen;

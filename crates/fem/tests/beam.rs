@@ -6,6 +6,7 @@ use std::f64::consts::PI;
 const M: BeamMaterial = BeamMaterial {
     e: 2000.0,
     g: 750.0,
+    timoshenko: None,
 };
 
 /// A cantilever of one beam from p1 (clamped) to p2 with tip load f (6 components).
@@ -178,4 +179,59 @@ fn bad_frames_are_errors() {
         f.solve(&[false; 12], &[0.0; 12]),
         Err(fem::beam::FrameError::Singular)
     );
+}
+
+#[test]
+fn timoshenko_tip_deflection_and_its_derivatives() {
+    // Short, thick beam: shear matters. δ = PL³/3EI + PL/(κGA).
+    let m = BeamMaterial::isotropic_timoshenko(2000.0, 0.3);
+    let (r, l, p) = (2.0, 10.0, 3.0);
+    let frame = Frame {
+        nodes: vec![[0.0; 3], [0.0, l, 0.0]],
+        beams: vec![(0, 1, r)],
+        material: Some(m),
+    };
+    let held: Vec<bool> = (0..12).map(|d| d < 6).collect();
+    let mut f = vec![0.0; 12];
+    f[8] = p; // +z at the tip
+    let u = frame.solve(&held, &f).unwrap();
+    let (a, i, kappa) = (PI * r * r, PI * r.powi(4) / 4.0, m.timoshenko.unwrap());
+    let want = p * l.powi(3) / (3.0 * m.e * i) + p * l / (kappa * m.g * a);
+    close(u[8], want);
+    assert!(
+        want > 1.05 * p * l.powi(3) / (3.0 * m.e * i),
+        "shear should matter here"
+    );
+    // Derivatives still exact.
+    let (p1, p2, r) = ([0.3, 1.0, -0.7], [4.0, 2.5, 1.9], 0.9);
+    let h = 1e-5;
+    let fd = |f: &dyn Fn(f64) -> [[f64; 12]; 12]| -> [[f64; 12]; 12] {
+        let (a, b) = (f(h), f(-h));
+        std::array::from_fn(|i| std::array::from_fn(|j| (a[i][j] - b[i][j]) / (2.0 * h)))
+    };
+    assert!(
+        max_rel_diff(
+            &d_stiffness_d_radius(m, p1, p2, r),
+            &fd(&|e| stiffness(m, p1, p2, r + e))
+        ) < 1e-5
+    );
+    for end in 0..2 {
+        for ax in 0..3 {
+            let mut d = [0.0; 3];
+            d[ax] = 1.0;
+            let num = fd(&|e| {
+                let (mut q1, mut q2) = (p1, p2);
+                if end == 0 {
+                    q1[ax] += e
+                } else {
+                    q2[ax] += e
+                }
+                stiffness(m, q1, q2, r)
+            });
+            assert!(
+                max_rel_diff(&d_stiffness_d_position(m, p1, p2, r, end, d), &num) < 1e-5,
+                "end {end} axis {ax}"
+            );
+        }
+    }
 }
