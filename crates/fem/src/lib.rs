@@ -3,7 +3,8 @@
 //! Built: voxel linear elasticity on 8-node hexahedra ([`voxel`]), solved by matrix-free
 //! conjugate gradients preconditioned with a geometric multigrid V-cycle ([`solver`]) over the
 //! operators of [`operator`] (the element in [`hex8`]); periodic homogenization
-//! ([`homogenize`]); 3-D circular beams with analytic derivatives and frames solved
+//! ([`homogenize`]); 3-D circular beams (Euler–Bernoulli or Timoshenko) with analytic
+//! derivatives and frames solved
 //! sparsely ([`beam`]); the smallest positive eigenpairs of free-floating stiffness matrices
 //! (frames or voxels) by shift-invert Lanczos with rigid-mode deflation ([`eigen`]);
 //! Frame3DD input files with shear-deformable general sections ([`frame3dd`]).
