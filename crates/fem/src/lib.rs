@@ -9,13 +9,14 @@
 //! (frames or voxels) by shift-invert Lanczos with rigid-mode deflation ([`eigen`]);
 //! Frame3DD input files with shear-deformable general sections ([`frame3dd`]).
 //!
-//! Planned (issue "fem crate"): load-case files.
+//! Load cases (supports, loads, materials by region) come from one JSON format ([`loadcase`]).
 
 pub mod beam;
 pub mod eigen;
 pub mod frame3dd;
 pub mod hex8;
 pub mod homogenize;
+pub mod loadcase;
 pub mod operator;
 pub mod solver;
 pub mod sparse;
