@@ -102,12 +102,25 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Removes from `v` its components along the orthonormal `basis` (twice: "twice is enough").
+/// Classical Gram–Schmidt against the whole basis at once (all coefficients from one pass,
+/// then one update pass), parallel over chunks of the vector, so a step costs two sweeps
+/// instead of one thread hand-off per basis vector.
 fn project_out(v: &mut [f64], basis: &[Vec<f64>]) {
+    const CHUNK: usize = 8192;
     for _ in 0..2 {
-        for q in basis {
-            let c = dot(v, q);
-            v.par_iter_mut().zip(q).for_each(|(v, q)| *v -= c * q);
-        }
+        let parts: Vec<Vec<f64>> = v
+            .par_chunks(CHUNK)
+            .enumerate()
+            .map(|(ci, vc)| basis.iter().map(|q| vc.iter().zip(&q[ci * CHUNK..]).map(|(a, b)| a * b).sum()).collect())
+            .collect();
+        let coef: Vec<f64> = (0..basis.len()).map(|b| parts.iter().map(|p| p[b]).sum()).collect();
+        v.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, vc)| {
+            for (q, c) in basis.iter().zip(&coef) {
+                for (x, y) in vc.iter_mut().zip(&q[ci * CHUNK..]) {
+                    *x -= c * y;
+                }
+            }
+        });
     }
 }
 
