@@ -111,9 +111,16 @@ fn project_out(v: &mut [f64], basis: &[Vec<f64>]) {
         let parts: Vec<Vec<f64>> = v
             .par_chunks(CHUNK)
             .enumerate()
-            .map(|(ci, vc)| basis.iter().map(|q| vc.iter().zip(&q[ci * CHUNK..]).map(|(a, b)| a * b).sum()).collect())
+            .map(|(ci, vc)| {
+                basis
+                    .iter()
+                    .map(|q| vc.iter().zip(&q[ci * CHUNK..]).map(|(a, b)| a * b).sum())
+                    .collect()
+            })
             .collect();
-        let coef: Vec<f64> = (0..basis.len()).map(|b| parts.iter().map(|p| p[b]).sum()).collect();
+        let coef: Vec<f64> = (0..basis.len())
+            .map(|b| parts.iter().map(|p| p[b]).sum())
+            .collect();
         v.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, vc)| {
             for (q, c) in basis.iter().zip(&coef) {
                 for (x, y) in vc.iter_mut().zip(&q[ci * CHUNK..]) {

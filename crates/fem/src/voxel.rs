@@ -119,6 +119,16 @@ impl VoxelModel {
         }
     }
 
+    /// A model of the solid voxels of a `geom` inside mask (as [`geom::grid::voxelize`] gives:
+    /// samples at voxel centres), all of `material`, with no supports or loads yet.
+    pub fn from_mask(mask: &geom::grid::Grid3<bool>, material: Material) -> VoxelModel {
+        let h = mask.spacing as f64;
+        let mut m = VoxelModel::solid(mask.dims, h, material);
+        m.origin = std::array::from_fn(|a| mask.origin.to_array()[a] as f64 - 0.5 * h);
+        m.material = mask.data.iter().map(|&s| s as u8).collect();
+        m
+    }
+
     /// The benchmark cantilever of `../shared/peers/README.md`: `dims` voxels of 1 mm, beam
     /// along x, every node of x = 0 held, 1 N in −z spread over the end face x = nx with
     /// tributary weights (corners ¼, edges ½) — the consistent load of a uniform shear traction.

@@ -253,3 +253,54 @@ fn vtk_export_opens_as_structured_points() {
     );
     let _ = std::fs::remove_file(&p);
 }
+
+#[test]
+fn a_voxelised_mesh_becomes_a_model_in_place() {
+    // A 20 mm cube voxelised at 2 mm, held at its bottom, pressed on top via a load case.
+    let mesh = {
+        let p: Vec<geom::glam::Vec3> = (0..8)
+            .map(|i| {
+                geom::glam::Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32)
+                    * 20.0
+            })
+            .collect();
+        let q = |a, b, c, d| [[a, b, c], [a, c, d]];
+        geom::Mesh::new(
+            p,
+            [
+                q(0, 2, 3, 1),
+                q(4, 5, 7, 6),
+                q(0, 1, 5, 4),
+                q(2, 6, 7, 3),
+                q(0, 4, 6, 2),
+                q(1, 3, 7, 5),
+            ]
+            .concat(),
+        )
+    };
+    let b = mesh.bounds();
+    let bvh = geom::bvh::MeshBvh::new(mesh);
+    let (o, h, dims) = geom::grid::cell_centres(b, 10, 1);
+    let mask = geom::grid::voxelize(&bvh, o, h, dims);
+    let mut m = VoxelModel::from_mask(&mask, Material::pla());
+    assert_eq!(m.material.iter().filter(|&&x| x != 0).count(), 1000);
+    assert!(
+        (m.origin[0] + 2.0).abs() < 1e-6,
+        "one margin cell below the box: {:?}",
+        m.origin
+    );
+    let lc = fem::loadcase::LoadCase::from_json(
+        r#"{ "supports": [{ "name": "base", "region": { "box": { "min": [-1, -1, -0.1], "max": [21, 21, 0.1] } }, "fix": ["x", "y", "z"] }],
+             "loads": [{ "name": "top", "region": "all", "facing": { "direction": [0, 0, 1], "angle_deg": 1 }, "pressure_MPa": 1 }] }"#,
+        "t",
+    )
+    .unwrap();
+    lc.apply(&mut m).unwrap();
+    let sol = solve(&m, &Default::default()).unwrap();
+    // Uniaxial compression: free lateral expansion gives δ = pL/E; the clamped base stiffens
+    // the block a little (full lateral confinement would give 0.62 pL/E at ν = 0.35).
+    let top = m.node(6, 6, 11);
+    let d = -sol.u[3 * top + 2];
+    let e = Material::pla().e;
+    assert!(d > 0.8 * 20.0 / e && d < 1.0 * 20.0 / e * 1.01, "{d}");
+}
