@@ -1,6 +1,81 @@
-//! # foam — procedural Voronoi foams with controlled elasticity
+//! # foam — procedural Voronoi open-cell foams (Martínez, Dumas, Lefebvre 2016)
 //!
-//! Planned (Martínez, Dumas, Lefebvre 2016): aperiodic open-cell foams evaluated per slice in
-//! constant memory, density graded from a target Young's-modulus field, on WGSL with a CPU twin.
+//! The foam is the set of points within τ of the edges of the Voronoi diagram of seeds drawn
+//! on the fly from a virtual grid ([`seeds`]); nothing is stored, so any slice can be
+//! evaluated on its own. [`eval::eval_reference`] follows Algorithms 1–2 literally;
+//! [`fast`] builds each seed's edges once and tests a point against its closest seed's edges,
+//! with the same semantics; `shaders/foam.wgsl` runs the literal algorithm per pixel on the GPU
+//! ([`gpu`]).
 //!
-//! Built so far: nothing of the method; the slicer's `--infill foam` arrives with it.
+//! Built so far: seeds (constant or spatially varying density), the reference, the fast CPU
+//! path, the GPU kernel and their parity. Not yet: the elasticity → density table, graded
+//! E fields, the object frame, island filtering (see the issue notes).
+
+pub mod eval;
+pub mod fast;
+pub mod gpu;
+pub mod seeds;
+
+use glam::Vec3;
+
+/// Foam parameters (the paper's values where it gives them).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FoamParams {
+    /// Coarse grid cell, mm (2–5 mm; the paper's prints used 2–5).
+    pub cell: f32,
+    /// Beam radius τ, mm (τ_min = 0.25 mm by default, §4.2).
+    pub radius: f32,
+    /// Seeds per mm³ (at least 1/cell³, one seed per coarse cell).
+    pub density: f32,
+    /// Global seed of the hash.
+    pub seed: u32,
+}
+
+impl Default for FoamParams {
+    fn default() -> Self {
+        FoamParams {
+            cell: 5.0,
+            radius: 0.25,
+            density: 1.0 / 125.0,
+            seed: 1,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FoamError {
+    #[error("--foam-cell must be between 2 and 5 mm, got {0}")]
+    Cell(f32),
+    #[error("--foam-radius must be a positive number of mm, got {0}")]
+    Radius(f32),
+    #[error(
+        "--foam-density {got} seeds/mm³ is below the minimum {min:.5} (one seed per {cell} mm cell)"
+    )]
+    Density { got: f32, min: f32, cell: f32 },
+}
+
+impl FoamParams {
+    pub fn check(&self) -> Result<(), FoamError> {
+        if !(2.0..=5.0).contains(&self.cell) {
+            return Err(FoamError::Cell(self.cell));
+        }
+        if !(self.radius > 0.0 && self.radius.is_finite()) {
+            return Err(FoamError::Radius(self.radius));
+        }
+        let min = 1.0 / self.cell.powi(3);
+        if !(self.density >= min * (1.0 - 1e-6)) || !self.density.is_finite() {
+            return Err(FoamError::Density {
+                got: self.density,
+                min,
+                cell: self.cell,
+            });
+        }
+        Ok(())
+    }
+
+    /// ρ at a point (constant for now; graded fields will vary it).
+    #[inline]
+    pub fn density_at(&self, _p: Vec3) -> f32 {
+        self.density
+    }
+}

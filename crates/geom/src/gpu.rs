@@ -8,10 +8,13 @@ use std::sync::OnceLock;
 use wgpu::util::DeviceExt;
 
 /// Every WGSL file of the workspace, by name (for validation and for kernels).
-pub const SHADERS: &[(&str, &str)] = &[(
-    "schwarz_p.wgsl",
-    include_str!("../../../shaders/schwarz_p.wgsl"),
-)];
+pub const SHADERS: &[(&str, &str)] = &[
+    (
+        "schwarz_p.wgsl",
+        include_str!("../../../shaders/schwarz_p.wgsl"),
+    ),
+    ("foam.wgsl", include_str!("../../../shaders/foam.wgsl")),
+];
 
 /// A wgpu device and queue.
 pub struct Gpu {

@@ -1,0 +1,313 @@
+//! The fast path with Algorithm 1's semantics: each seed's Voronoi edges are built once (the
+//! bisector line of every pair of candidate neighbours, clipped to the interval where no
+//! other candidate is nearer), then a point tests only the edges of its closest seed:
+//! solid iff the foot of the perpendicular from q lies on an edge and within τ of q.
+//! Edges are cached per coarse cell and shared by all the slices that cross it.
+
+use crate::FoamParams;
+use crate::eval::coarse_cell;
+use crate::seeds::cell_seeds;
+use glam::{IVec3, Vec3};
+use rayon::prelude::*;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// One Voronoi edge of a seed, relative to the seed: points c + t·d (d unit), t ∈ [t0, t1].
+#[derive(Clone, Copy, Debug)]
+pub struct Edge {
+    pub c: Vec3,
+    pub d: Vec3,
+    pub t0: f32,
+    pub t1: f32,
+}
+
+/// A seed with its edges.
+#[derive(Debug)]
+pub struct Cell {
+    pub seed: Vec3,
+    pub edges: Vec<Edge>,
+}
+
+/// The seeds of the 2-ring of cell `c`.
+fn ring_seeds(p: &FoamParams, c: IVec3) -> Vec<Vec3> {
+    let rho = |x: Vec3| p.density_at(x);
+    let mut n = Vec::with_capacity(160);
+    for k in -2..=2 {
+        for j in -2..=2 {
+            for i in -2..=2 {
+                cell_seeds(c + IVec3::new(i, j, k), p.cell, p.seed, &rho, &mut n);
+            }
+        }
+    }
+    n
+}
+
+/// The Voronoi edges of seed `s0` among the candidates `others` (its 2-ring: a superset of
+/// its Voronoi neighbours, by the paper's shadow argument). The cell is built by clipping a
+/// box of half-size `reach` around the seed with the bisector half-spaces, nearest seeds
+/// first, stopping once the next bisector lies beyond the cell's farthest vertex; an edge is
+/// where the faces of two seeds meet — the points equidistant to s0 and both, nearer than any
+/// other seed: exactly the lines and intervals Algorithm 1 accepts.
+pub fn edges_of(s0: Vec3, others: &[Vec3], reach: f32) -> Vec<Edge> {
+    let mut a: Vec<Vec3> = others
+        .iter()
+        .map(|&s| s - s0)
+        .filter(|v| *v != Vec3::ZERO)
+        .collect();
+    a.sort_by(|x, y| x.length_squared().total_cmp(&y.length_squared()));
+    let mut poly = Poly::cube(reach);
+    for (k, ak) in a.iter().enumerate() {
+        let h = 0.5 * ak.length_squared();
+        // Plane p·a = |a|²/2 lies |a|/2 from the seed: beyond every vertex, it cuts nothing,
+        // and neither do the farther ones.
+        if 0.25 * ak.length_squared() > poly.max_r2() {
+            break;
+        }
+        poly.clip(*ak, h, k as u32);
+    }
+    poly.edges()
+}
+
+const BOX: u32 = u32::MAX - 8;
+
+/// A convex polyhedron: vertices and faces (plane id, vertex cycle).
+struct Poly {
+    verts: Vec<Vec3>,
+    faces: Vec<(u32, Vec<u32>)>,
+}
+
+impl Poly {
+    fn cube(r: f32) -> Poly {
+        let verts = (0..8)
+            .map(|i| {
+                Vec3::new(
+                    if i & 1 == 1 { r } else { -r },
+                    if i & 2 == 2 { r } else { -r },
+                    if i & 4 == 4 { r } else { -r },
+                )
+            })
+            .collect();
+        let faces = [
+            [0, 2, 6, 4],
+            [1, 5, 7, 3],
+            [0, 4, 5, 1],
+            [2, 3, 7, 6],
+            [0, 1, 3, 2],
+            [4, 6, 7, 5],
+        ];
+        Poly {
+            verts,
+            faces: faces
+                .iter()
+                .enumerate()
+                .map(|(f, v)| (BOX + f as u32, v.to_vec()))
+                .collect(),
+        }
+    }
+
+    fn max_r2(&self) -> f32 {
+        self.verts
+            .iter()
+            .map(|v| v.length_squared())
+            .fold(0.0, f32::max)
+    }
+
+    /// Keeps the part with p·n ≤ h; the cut face gets plane id `id`.
+    fn clip(&mut self, n: Vec3, h: f32, id: u32) {
+        let side: Vec<f32> = self.verts.iter().map(|v| v.dot(n) - h).collect();
+        if side.iter().all(|&s| s <= 0.0) {
+            return;
+        }
+        let mut cut: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut verts = self.verts.clone();
+        let mut point = |u: u32, v: u32, verts: &mut Vec<Vec3>| -> u32 {
+            *cut.entry((u.min(v), u.max(v))).or_insert_with(|| {
+                let (su, sv) = (side[u as usize], side[v as usize]);
+                let t = su / (su - sv);
+                verts.push(
+                    self.verts[u as usize] + t * (self.verts[v as usize] - self.verts[u as usize]),
+                );
+                (verts.len() - 1) as u32
+            })
+        };
+        let mut faces = Vec::with_capacity(self.faces.len() + 1);
+        let mut ring: Vec<u32> = Vec::new();
+        for (pid, f) in &self.faces {
+            let mut out = Vec::with_capacity(f.len() + 1);
+            for e in 0..f.len() {
+                let (u, v) = (f[e], f[(e + 1) % f.len()]);
+                let (iu, iv) = (side[u as usize] <= 0.0, side[v as usize] <= 0.0);
+                if iu {
+                    out.push(u);
+                }
+                if iu != iv {
+                    let w = point(u, v, &mut verts);
+                    out.push(w);
+                    ring.push(w);
+                }
+            }
+            if out.len() >= 3 {
+                faces.push((*pid, out));
+            }
+        }
+        ring.sort_unstable();
+        ring.dedup();
+        if ring.len() >= 3 {
+            // Order the new face around its centroid (it is convex).
+            let c = ring.iter().map(|&i| verts[i as usize]).sum::<Vec3>() / ring.len() as f32;
+            let u = (verts[ring[0] as usize] - c).normalize();
+            let w = n.normalize().cross(u);
+            ring.sort_by(|&x, &y| {
+                let (px, py) = (verts[x as usize] - c, verts[y as usize] - c);
+                px.dot(w)
+                    .atan2(px.dot(u))
+                    .total_cmp(&py.dot(w).atan2(py.dot(u)))
+            });
+            faces.push((id, ring));
+        }
+        // Drop vertices no face uses (the clipped-off ones).
+        let mut used = vec![u32::MAX; verts.len()];
+        let mut kept = Vec::new();
+        for (_, f) in faces.iter_mut() {
+            for v in f.iter_mut() {
+                if used[*v as usize] == u32::MAX {
+                    used[*v as usize] = kept.len() as u32;
+                    kept.push(verts[*v as usize]);
+                }
+                *v = used[*v as usize];
+            }
+        }
+        self.verts = kept;
+        self.faces = faces;
+    }
+
+    /// Edges between two seed faces (box faces excluded), once each.
+    fn edges(&self) -> Vec<Edge> {
+        let mut owner: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut out = Vec::new();
+        for (pid, f) in &self.faces {
+            for e in 0..f.len() {
+                let (u, v) = (f[e], f[(e + 1) % f.len()]);
+                let key = (u.min(v), u.max(v));
+                match owner.remove(&key) {
+                    Some(other) if other < BOX && *pid < BOX => {
+                        let (p, q) = (self.verts[key.0 as usize], self.verts[key.1 as usize]);
+                        let len = (q - p).length();
+                        if len > 0.0 {
+                            out.push(Edge {
+                                c: p,
+                                d: (q - p) / len,
+                                t0: 0.0,
+                                t1: len,
+                            });
+                        }
+                    }
+                    Some(_) => {}
+                    None => {
+                        owner.insert(key, *pid);
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Cached cells (seeds with their edges) by coarse cell; a window that slides with z.
+#[derive(Default)]
+pub struct EdgeCache {
+    cells: HashMap<IVec3, Arc<Vec<Cell>>>,
+}
+
+impl EdgeCache {
+    /// Makes sure every coarse cell in [lo, hi] is built (in parallel), dropping cells whose
+    /// z is below `lo.z`.
+    pub fn ensure(&mut self, p: &FoamParams, lo: IVec3, hi: IVec3) {
+        self.cells.retain(|c, _| c.z >= lo.z - 2);
+        let missing: Vec<IVec3> = (lo.z..=hi.z)
+            .flat_map(|z| {
+                (lo.y..=hi.y).flat_map(move |y| (lo.x..=hi.x).map(move |x| IVec3::new(x, y, z)))
+            })
+            .filter(|c| !self.cells.contains_key(c))
+            .collect();
+        let rho = |x: Vec3| p.density_at(x);
+        let built: Vec<(IVec3, Arc<Vec<Cell>>)> = missing
+            .par_iter()
+            .map(|&c| {
+                let mut own = Vec::new();
+                cell_seeds(c, p.cell, p.seed, &rho, &mut own);
+                let ring = ring_seeds(p, c);
+                (
+                    c,
+                    Arc::new(
+                        own.into_iter()
+                            .map(|s| Cell {
+                                seed: s,
+                                edges: edges_of(s, &ring, 3.5 * p.cell),
+                            })
+                            .collect(),
+                    ),
+                )
+            })
+            .collect();
+        self.cells.extend(built);
+    }
+
+    pub fn get(&self, c: IVec3) -> Option<&Arc<Vec<Cell>>> {
+        self.cells.get(&c)
+    }
+
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+}
+
+/// Is q solid, given the cells that may hold its closest seed (those of the 2-ring of its
+/// coarse cell)?
+#[inline]
+pub fn eval_cells(cands: &[&Cell], q: Vec3, tau2: f32) -> bool {
+    let mut best = f32::INFINITY;
+    let mut cell: Option<&Cell> = None;
+    for c in cands {
+        let d = (c.seed - q).length_squared();
+        if d < best {
+            best = d;
+            cell = Some(c);
+        }
+    }
+    let Some(cell) = cell else { return false };
+    let qr = q - cell.seed;
+    cell.edges.iter().any(|e| {
+        let t = (qr - e.c).dot(e.d);
+        t >= e.t0 && t <= e.t1 && (qr - e.c - t * e.d).length_squared() <= tau2
+    })
+}
+
+/// Candidates for the closest seed of any point in the box [lo, hi]: the seeds whose nearest
+/// distance to the box is at most the smallest farthest distance.
+pub fn candidates<'a>(cache: &'a EdgeCache, p: &FoamParams, lo: Vec3, hi: Vec3) -> Vec<&'a Cell> {
+    let (c0, c1) = (
+        coarse_cell(lo, p.cell) - IVec3::splat(2),
+        coarse_cell(hi, p.cell) + IVec3::splat(2),
+    );
+    let mut all: Vec<&Cell> = Vec::new();
+    for z in c0.z..=c1.z {
+        for y in c0.y..=c1.y {
+            for x in c0.x..=c1.x {
+                if let Some(cells) = cache.get(IVec3::new(x, y, z)) {
+                    all.extend(cells.iter());
+                }
+            }
+        }
+    }
+    let far = |s: Vec3| (s - lo).abs().max((s - hi).abs()).length_squared();
+    let near = |s: Vec3| (lo - s).max(s - hi).max(Vec3::ZERO).length_squared();
+    let bound = all
+        .iter()
+        .map(|c| far(c.seed))
+        .fold(f32::INFINITY, f32::min);
+    all.into_iter().filter(|c| near(c.seed) <= bound).collect()
+}

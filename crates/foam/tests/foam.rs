@@ -1,0 +1,183 @@
+//! Reference, fast path and GPU agree; density and solid fraction behave.
+
+use foam::FoamParams;
+use foam::eval::{coarse_cell, eval_reference};
+use foam::fast::{EdgeCache, candidates, eval_cells};
+use foam::seeds::cell_seeds;
+use geom::glam::{IVec3, Vec3};
+
+/// The fast path over a slice grid (x fastest), candidates per 8×8-pixel tile.
+fn fast_slice(p: &FoamParams, xs: &[f32], ys: &[f32], z: f32) -> Vec<bool> {
+    let mut cache = EdgeCache::default();
+    let lo = coarse_cell(Vec3::new(xs[0], ys[0], z), p.cell) - IVec3::splat(3);
+    let hi = coarse_cell(
+        Vec3::new(*xs.last().unwrap(), *ys.last().unwrap(), z),
+        p.cell,
+    ) + IVec3::splat(3);
+    cache.ensure(p, lo, hi);
+    let mut out = vec![false; xs.len() * ys.len()];
+    for ty in (0..ys.len()).step_by(8) {
+        for tx in (0..xs.len()).step_by(8) {
+            let (x1, y1) = ((tx + 8).min(xs.len()) - 1, (ty + 8).min(ys.len()) - 1);
+            let c = candidates(
+                &cache,
+                p,
+                Vec3::new(xs[tx], ys[ty], z),
+                Vec3::new(xs[x1], ys[y1], z),
+            );
+            for j in ty..=y1 {
+                for i in tx..=x1 {
+                    out[j * xs.len() + i] =
+                        eval_cells(&c, Vec3::new(xs[i], ys[j], z), p.radius * p.radius);
+                }
+            }
+        }
+    }
+    out
+}
+
+fn grid(x0: f32, n: usize, h: f32) -> Vec<f32> {
+    (0..n).map(|i| x0 + (i as f32 + 0.5) * h).collect()
+}
+
+fn gpu() -> Option<&'static geom::gpu::Gpu> {
+    match geom::gpu::Gpu::get() {
+        Ok(g) => Some(g),
+        Err(e) if std::env::var_os("REQUIRE_GPU").is_some_and(|v| v != "0") => {
+            panic!("REQUIRE_GPU is set: {e}")
+        }
+        Err(e) => {
+            eprintln!("note: {e}; GPU foam parity not checked");
+            None
+        }
+    }
+}
+
+#[test]
+fn reference_fast_path_and_gpu_agree_on_test_slices() {
+    for (density, z) in [(1.0 / 27.0, 1.37f32), (0.06, -4.21)] {
+        let p = FoamParams {
+            cell: 3.0,
+            radius: 0.25,
+            density,
+            seed: 9,
+        };
+        let (xs, ys) = (grid(-2.0, 64, 0.1), grid(10.3, 64, 0.1));
+        let reference: Vec<bool> = ys
+            .iter()
+            .flat_map(|&y| xs.iter().map(move |&x| (x, y)))
+            .map(|(x, y)| eval_reference(&p, Vec3::new(x, y, z)))
+            .collect();
+        let solid = reference.iter().filter(|&&s| s).count();
+        assert!(
+            solid > 50 && solid < reference.len() / 2,
+            "ρ={density}: {solid} solid pixels: not a foam slice"
+        );
+        let fast = fast_slice(&p, &xs, &ys, z);
+        let allowed = (reference.len() as f64 * 1e-4).ceil() as usize; // 0.01 %
+        let diff = reference.iter().zip(&fast).filter(|(a, b)| a != b).count();
+        assert!(
+            diff <= allowed,
+            "ρ={density}: fast path differs on {diff} pixels"
+        );
+        if let Some(g) = gpu() {
+            let on_gpu = foam::gpu::eval_slice(g, &p, &xs, &ys, z).unwrap();
+            let diff = reference
+                .iter()
+                .zip(&on_gpu)
+                .filter(|(a, b)| a != b)
+                .count();
+            assert!(diff <= allowed, "ρ={density}: GPU differs on {diff} pixels");
+            assert_eq!(
+                on_gpu,
+                foam::gpu::eval_slice(g, &p, &xs, &ys, z).unwrap(),
+                "GPU not deterministic"
+            );
+        }
+    }
+}
+
+#[test]
+fn seed_count_matches_the_density() {
+    for rho in [0.2f32, 0.55, 1.3] {
+        let mut n = 0;
+        let mut s = Vec::new();
+        for z in 0..12 {
+            for y in 0..12 {
+                for x in 0..12 {
+                    s.clear();
+                    cell_seeds(IVec3::new(x, y, z), 3.0, 5, &|_| rho, &mut s);
+                    n += s.len();
+                }
+            }
+        }
+        let got = n as f32 / (36.0f32).powi(3);
+        assert!((got / rho - 1.0).abs() < 0.03, "ρ={rho}: {got} seeds/mm³");
+    }
+}
+
+#[test]
+fn solid_fraction_grows_with_radius_and_density() {
+    let fraction = |p: &FoamParams| {
+        let (xs, ys) = (grid(0.0, 48, 0.25), grid(0.0, 48, 0.25));
+        let mut solid = 0;
+        for z in [0.3f32, 2.1, 4.6] {
+            solid += fast_slice(p, &xs, &ys, z).iter().filter(|&&s| s).count();
+        }
+        solid as f64 / (3 * 48 * 48) as f64
+    };
+    let base = FoamParams {
+        cell: 3.0,
+        radius: 0.2,
+        density: 1.0 / 27.0,
+        seed: 3,
+    };
+    let by_tau: Vec<f64> = [0.2, 0.3, 0.45]
+        .iter()
+        .map(|&r| {
+            fraction(&FoamParams {
+                radius: r,
+                ..base.clone()
+            })
+        })
+        .collect();
+    let by_rho: Vec<f64> = [1.0 / 27.0, 0.08, 0.16]
+        .iter()
+        .map(|&d| {
+            fraction(&FoamParams {
+                density: d,
+                ..base.clone()
+            })
+        })
+        .collect();
+    assert!(by_tau.windows(2).all(|w| w[0] < w[1]), "τ: {by_tau:?}");
+    assert!(by_rho.windows(2).all(|w| w[0] < w[1]), "ρ: {by_rho:?}");
+}
+
+#[test]
+fn bad_parameters_are_refused() {
+    assert!(
+        FoamParams {
+            cell: 1.0,
+            ..Default::default()
+        }
+        .check()
+        .is_err()
+    );
+    assert!(
+        FoamParams {
+            radius: 0.0,
+            ..Default::default()
+        }
+        .check()
+        .is_err()
+    );
+    let e = FoamParams {
+        cell: 3.0,
+        density: 0.01,
+        ..Default::default()
+    }
+    .check()
+    .unwrap_err();
+    assert!(e.to_string().contains("0.03704"), "{e}");
+}
