@@ -311,3 +311,54 @@ pub fn candidates<'a>(cache: &'a EdgeCache, p: &FoamParams, lo: Vec3, hi: Vec3) 
         .fold(f32::INFINITY, f32::min);
     all.into_iter().filter(|c| near(c.seed) <= bound).collect()
 }
+
+/// Evaluates the foam along rows of slices, sharing one edge cache (prepare it for the z
+/// range of the slices first, then evaluate rows from any number of threads).
+pub struct SliceFoam {
+    pub params: FoamParams,
+    cache: EdgeCache,
+}
+
+impl SliceFoam {
+    pub fn new(params: FoamParams) -> SliceFoam {
+        SliceFoam {
+            params,
+            cache: EdgeCache::default(),
+        }
+    }
+
+    /// Builds the cells that points of the box [lo, hi] can need (and drops those below it).
+    pub fn prepare(&mut self, lo: Vec3, hi: Vec3) {
+        let r = IVec3::splat(3);
+        let (a, b) = (
+            coarse_cell(lo, self.params.cell) - r,
+            coarse_cell(hi, self.params.cell) + r,
+        );
+        self.cache.ensure(&self.params, a, b);
+    }
+
+    /// Solid flags of the points (xs[i], y, z), xs increasing. Candidates for the closest
+    /// seed are found once per stretch of one cell (measured: a quarter cell was 1.5× slower,
+    /// finding candidates dominating; two cells gained nothing).
+    pub fn eval_row(&self, y: f32, z: f32, xs: &[f32], out: &mut [bool]) {
+        let tau2 = self.params.radius * self.params.radius;
+        let span = self.params.cell;
+        let mut i = 0;
+        while i < xs.len() {
+            let mut j = i + 1;
+            while j < xs.len() && xs[j] - xs[i] <= span {
+                j += 1;
+            }
+            let c = candidates(
+                &self.cache,
+                &self.params,
+                Vec3::new(xs[i], y, z),
+                Vec3::new(xs[j - 1], y, z),
+            );
+            for k in i..j {
+                out[k] = eval_cells(&c, Vec3::new(xs[k], y, z), tau2);
+            }
+            i = j;
+        }
+    }
+}

@@ -112,6 +112,42 @@ impl PixelGrid {
         out
     }
 
+    /// As [`Self::coverage`], counting only the samples inside the section for which
+    /// `keep(y, xs, out)` sets `out[i]` (the infill's solid test along a sample row).
+    pub fn coverage_filtered<F>(&self, section: &Section, keep: &F) -> Vec<u16>
+    where
+        F: Fn(f64, &[f64], &mut [bool]) + Sync,
+    {
+        let s = self.supersample;
+        let sub = self.pixel / s as f64;
+        let rows = section.row_intervals(self.origin.y + 0.5 * sub, sub, self.height * s);
+        let mut out = vec![0u16; self.width * self.height];
+        let ncols = (self.width * s) as f64;
+        out.par_chunks_mut(self.width)
+            .enumerate()
+            .for_each(|(r, px)| {
+                let (mut xs, mut flags) = (Vec::new(), Vec::new());
+                for (k, iv) in rows[r * s..(r + 1) * s].iter().enumerate() {
+                    let y = self.origin.y + ((r * s + k) as f64 + 0.5) * sub;
+                    for &(a, b) in iv {
+                        let c0 =
+                            ((a - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as usize;
+                        let c1 =
+                            ((b - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as usize;
+                        xs.clear();
+                        xs.extend((c0..c1).map(|c| self.origin.x + (c as f64 + 0.5) * sub));
+                        flags.clear();
+                        flags.resize(xs.len(), false);
+                        keep(y, &xs, &mut flags);
+                        for (c, &f) in (c0..c1).zip(&flags) {
+                            px[c / s] += f as u16;
+                        }
+                    }
+                }
+            });
+        out
+    }
+
     /// 8-bit grey image of the coverage, PNG row order (row 0 = largest y).
     pub fn grey(&self, coverage: &[u16]) -> Vec<u8> {
         let full = (self.supersample * self.supersample) as u32;

@@ -14,10 +14,26 @@ pub struct Args {
     /// The model file (.obj, .stl, .gltf, .glb or .3mf).
     pub model: PathBuf,
 
-    /// What fills the inside of the part. Only `solid` exists yet; foam, tpms, octet and frame
-    /// infills join as their methods land.
+    /// What fills the inside of the part: `solid`, or `foam` (a procedural Voronoi open-cell
+    /// foam, no skin yet). tpms, octet and frame infills join as their methods land.
     #[arg(long, value_enum, default_value_t = Infill::Solid)]
     pub infill: Infill,
+
+    /// Foam: coarse cell size in mm (2–5); each cell holds at least one seed.
+    #[arg(long, default_value_t = 5.0, value_name = "MM")]
+    pub foam_cell: f32,
+
+    /// Foam: beam radius τ in mm.
+    #[arg(long, default_value_t = 0.25, value_name = "MM")]
+    pub foam_radius: f32,
+
+    /// Foam: seeds per mm³ (default and minimum: one per coarse cell, 1/cell³).
+    #[arg(long, value_name = "SEEDS_PER_MM3")]
+    pub foam_density: Option<f32>,
+
+    /// Seed of the foam's random field (same seed, same foam).
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub seed: u32,
 
     /// Layer height in mm; each slice samples the middle of its layer.
     #[arg(long, default_value_t = 0.05, value_name = "MM")]
@@ -58,12 +74,15 @@ pub struct Args {
 pub enum Infill {
     /// The whole inside is solid material.
     Solid,
+    /// A Voronoi open-cell foam of constant density (Martínez et al. 2016).
+    Foam,
 }
 
 impl Infill {
     pub fn name(self) -> &'static str {
         match self {
             Infill::Solid => "solid",
+            Infill::Foam => "foam",
         }
     }
 }
@@ -95,6 +114,11 @@ impl Args {
         };
         positive("layer-height", self.layer_height)?;
         positive("pixel-size", self.pixel_size)?;
+        if self.infill == Infill::Foam {
+            self.foam_params()
+                .check()
+                .map_err(|e| SliceError::Option(e.to_string()))?;
+        }
         if !(1..=16).contains(&self.supersample) {
             return Err(SliceError::Option(format!(
                 "--supersample must be 1 to 16, got {}",
@@ -102,6 +126,15 @@ impl Args {
             )));
         }
         Ok(())
+    }
+
+    pub fn foam_params(&self) -> foam::FoamParams {
+        foam::FoamParams {
+            cell: self.foam_cell,
+            radius: self.foam_radius,
+            density: self.foam_density.unwrap_or(1.0 / self.foam_cell.powi(3)),
+            seed: self.seed,
+        }
     }
 
     pub fn output_dir(&self) -> PathBuf {

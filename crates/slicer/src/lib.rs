@@ -57,12 +57,35 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     let window = 2 * rayon::current_num_threads().max(1);
     let t_slice = Instant::now();
     let mut solid_px = 0f64;
+    let mut foam =
+        (args.infill == Infill::Foam).then(|| foam::fast::SliceFoam::new(args.foam_params()));
     for chunk in (0..plan.count).collect::<Vec<_>>().chunks(window) {
+        if let Some(f) = foam.as_mut() {
+            let (z0, z1) = (
+                plan.z(chunk[0]) as f32,
+                plan.z(*chunk.last().unwrap()) as f32,
+            );
+            f.prepare(
+                geom::glam::Vec3::new(bounds.min.x, bounds.min.y, z0),
+                geom::glam::Vec3::new(bounds.max.x, bounds.max.y, z1),
+            );
+        }
+        let foam = foam.as_ref();
         let images: Vec<(usize, Vec<u8>, f64)> = chunk
             .par_iter()
             .map(|&i| {
-                let section = bvh.section(plan.z(i));
-                let grey = grid.grey(&grid.coverage(&section));
+                let z = plan.z(i);
+                let section = bvh.section(z);
+                let coverage = match foam {
+                    None => grid.coverage(&section),
+                    Some(f) => {
+                        grid.coverage_filtered(&section, &|y: f64, xs: &[f64], out: &mut [bool]| {
+                            let xs: Vec<f32> = xs.iter().map(|&x| x as f32).collect();
+                            f.eval_row(y as f32, z as f32, &xs, out)
+                        })
+                    }
+                };
+                let grey = grid.grey(&coverage);
                 let sum: f64 = grey.iter().map(|&g| g as f64).sum::<f64>() / 255.0;
                 (i, output::png(&grey, grid.width, grid.height), sum)
             })
@@ -91,6 +114,13 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         supersample: grid.supersample,
         slices: plan.count,
         slice_files: "slice_%05d.png".into(),
+        infill_params: match args.infill {
+            Infill::Solid => serde_json::Value::Null,
+            Infill::Foam => {
+                let p = args.foam_params();
+                serde_json::json!({ "cell_mm": p.cell, "radius_mm": p.radius, "density_per_mm3": p.density, "seed": p.seed })
+            }
+        },
         model_volume_mm3: report.signed_volume,
         sliced_volume_mm3: solid_px * grid.pixel_area() * plan.layer_height,
     };

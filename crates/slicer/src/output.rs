@@ -20,6 +20,8 @@ pub struct Manifest {
     pub supersample: usize,
     pub slices: usize,
     pub slice_files: String,
+    /// The infill's parameters (null for solid).
+    pub infill_params: serde_json::Value,
     pub model_volume_mm3: f64,
     /// Σ grey/255 · pixel area · layer height over all slices.
     pub sliced_volume_mm3: f64,

@@ -219,3 +219,72 @@ fn a_second_run_replaces_a_previous_stack() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn foam_infill_lies_inside_the_solid_and_is_deterministic() {
+    let out = tmp("foam");
+    let cube = assets().join("cube20.stl");
+    let c = cube.to_str().unwrap();
+    let common = ["--layer-height", "4", "--pixel-size", "0.2", "-q"];
+    let run = |dir: &str, extra: &[&str]| {
+        let mut a = vec![c];
+        a.extend(common);
+        a.extend(extra);
+        a.extend(["-o", dir]);
+        let o = slicer(&a);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let (solid, f1, f2) = (out.join("solid"), out.join("f1"), out.join("f2"));
+    run(solid.to_str().unwrap(), &[]);
+    let foam_args = [
+        "--infill",
+        "foam",
+        "--foam-cell",
+        "3",
+        "--foam-radius",
+        "0.4",
+        "--seed",
+        "7",
+    ];
+    run(f1.to_str().unwrap(), &foam_args);
+    run(f2.to_str().unwrap(), &foam_args);
+    let mut foam_total = 0u64;
+    for i in 0..5 {
+        let name = format!("slice_{i:05}.png");
+        let s = image::open(solid.join(&name)).unwrap().into_luma8();
+        let f = image::open(f1.join(&name)).unwrap().into_luma8();
+        assert!(
+            s.pixels().zip(f.pixels()).all(|(a, b)| b.0[0] <= a.0[0]),
+            "slice {i}: foam outside the part"
+        );
+        foam_total += f.pixels().map(|p| p.0[0] as u64).sum::<u64>();
+        assert_eq!(
+            std::fs::read(f1.join(&name)).unwrap(),
+            std::fs::read(f2.join(&name)).unwrap(),
+            "slice {i} differs between runs"
+        );
+    }
+    assert!(foam_total > 0, "no foam at all");
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(f1.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["infill"], "foam");
+    assert_eq!(m["infill_params"]["seed"], 7);
+    // A density below one seed per coarse cell is refused, naming the minimum.
+    let o = slicer(&[
+        c,
+        "--infill",
+        "foam",
+        "--foam-cell",
+        "3",
+        "--foam-density",
+        "0.01",
+        "-o",
+        out.join("bad").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("minimum 0.03704"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
