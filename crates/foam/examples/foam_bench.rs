@@ -14,9 +14,19 @@ use std::time::Instant;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let get = |k: &str, d: f32| args.iter().position(|a| a == k).and_then(|i| args.get(i + 1)?.parse().ok()).unwrap_or(d);
+    let get = |k: &str, d: f32| {
+        args.iter()
+            .position(|a| a == k)
+            .and_then(|i| args.get(i + 1)?.parse().ok())
+            .unwrap_or(d)
+    };
     let cell = get("--cell", 3.0);
-    let p = FoamParams { cell, radius: get("--radius", 0.25), density: get("--density", 1.0 / (cell * cell * cell)), seed: 1 };
+    let p = FoamParams {
+        cell,
+        radius: get("--radius", 0.25),
+        density: get("--density", 1.0 / (cell * cell * cell)),
+        seed: 1,
+    };
     p.check().unwrap();
     let n = get("--size", 2000.0) as usize;
     let px = 0.05f32;
@@ -24,7 +34,10 @@ fn main() {
     let xs: Vec<f32> = (0..n).map(|i| (i as f32 + 0.5) * px).collect();
     let t = Instant::now();
     let mut f = SliceFoam::new(p.clone());
-    f.prepare(Vec3::new(0.0, 0.0, z), Vec3::new(n as f32 * px, n as f32 * px, z));
+    f.prepare(
+        Vec3::new(0.0, 0.0, z),
+        Vec3::new(n as f32 * px, n as f32 * px, z),
+    );
     let prep = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let solid: usize = (0..n)
@@ -50,15 +63,29 @@ fn main() {
     let tile: Vec<f32> = xs[..64].to_vec();
     let t = Instant::now();
     let pr = &p;
-    let _: usize = tile.par_iter().flat_map(|&y| tile.par_iter().map(move |&x| foam::eval::eval_reference(pr, Vec3::new(x, y, z)) as usize)).sum();
+    let _: usize = tile
+        .par_iter()
+        .flat_map(|&y| {
+            tile.par_iter()
+                .map(move |&x| foam::eval::eval_reference(pr, Vec3::new(x, y, z)) as usize)
+        })
+        .sum();
     let r = t.elapsed().as_secs_f64();
-    println!("reference (Algorithm 1 literally, {} threads): {:.3} M px/s on a 64×64 tile", rayon::current_num_threads(), 4096.0 / r / 1e6);
+    println!(
+        "reference (Algorithm 1 literally, {} threads): {:.3} M px/s on a 64×64 tile",
+        rayon::current_num_threads(),
+        4096.0 / r / 1e6
+    );
     match geom::gpu::Gpu::get() {
         Ok(g) => {
             let _ = foam::gpu::eval_slice(g, &p, &tile, &tile, z); // compile the pipeline
             let t = Instant::now();
             match foam::gpu::eval_slice(g, &p, &tile, &tile, z) {
-                Ok(_) => println!("GPU literal kernel on {}: {:.3} M px/s on a 64×64 tile", g.info.name, 4096.0 / t.elapsed().as_secs_f64() / 1e6),
+                Ok(_) => println!(
+                    "GPU literal kernel on {}: {:.3} M px/s on a 64×64 tile",
+                    g.info.name,
+                    4096.0 / t.elapsed().as_secs_f64() / 1e6
+                ),
                 Err(e) => println!("GPU literal kernel: {e}"),
             }
         }

@@ -288,3 +288,40 @@ fn foam_infill_lies_inside_the_solid_and_is_deterministic() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn peak_memory_does_not_grow_with_the_number_of_slices() {
+    let out = tmp("mem");
+    let cube = assets().join("cube20.stl");
+    let rss = |layer: &str, name: &str| -> (f64, u64) {
+        let dir = out.join(name);
+        let o = slicer(&[
+            cube.to_str().unwrap(),
+            "--layer-height",
+            layer,
+            "--pixel-size",
+            "0.1",
+            "-q",
+            "-o",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let run: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("run.json")).unwrap()).unwrap();
+        let m: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        (
+            run["peak_rss_mb"].as_f64().unwrap(),
+            m["slices"].as_u64().unwrap(),
+        )
+    };
+    let (small, n_small) = rss("0.1", "a");
+    let (large, n_large) = rss("0.01", "b");
+    assert_eq!((n_small, n_large), (200, 2000));
+    assert!(
+        large <= 1.1 * small,
+        "peak RSS {large:.1} MiB for 2000 slices vs {small:.1} MiB for 200"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
