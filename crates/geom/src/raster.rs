@@ -189,3 +189,82 @@ mod tests {
         assert_eq!(img[5 * 6], 64); // bottom-left pixel is the last PNG row
     }
 }
+
+/// Island filtering between consecutive slices: the 8-connected regions of `coverage` that
+/// touch no covered pixel of the slice `below` (a region with nothing under it would print in
+/// mid-air) are cleared. Returns the coverage removed (in samples) and this slice's mask of
+/// covered pixels, the `below` of the next slice. The first slice (`below` = None) rests on
+/// the build plate and keeps everything.
+pub fn drop_unsupported(
+    coverage: &mut [u16],
+    width: usize,
+    below: Option<&[bool]>,
+) -> (u64, Vec<bool>) {
+    let mut mask: Vec<bool> = coverage.iter().map(|&c| c > 0).collect();
+    let Some(below) = below else { return (0, mask) };
+    let height = coverage.len() / width.max(1);
+    let mut seen = vec![false; mask.len()];
+    let mut removed = 0u64;
+    let (mut stack, mut region) = (Vec::new(), Vec::new());
+    for start in 0..mask.len() {
+        if !mask[start] || seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        stack.push(start);
+        region.clear();
+        let mut supported = false;
+        while let Some(p) = stack.pop() {
+            region.push(p);
+            supported |= below[p];
+            let (x, y) = ((p % width) as i64, (p / width) as i64);
+            for dy in -1..=1i64 {
+                for dx in -1..=1i64 {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if (dx, dy) == (0, 0)
+                        || nx < 0
+                        || ny < 0
+                        || nx >= width as i64
+                        || ny >= height as i64
+                    {
+                        continue;
+                    }
+                    let q = ny as usize * width + nx as usize;
+                    if mask[q] && !seen[q] {
+                        seen[q] = true;
+                        stack.push(q);
+                    }
+                }
+            }
+        }
+        if !supported {
+            for &p in &region {
+                removed += coverage[p] as u64;
+                coverage[p] = 0;
+                mask[p] = false;
+            }
+        }
+    }
+    (removed, mask)
+}
+
+#[cfg(test)]
+mod island_tests {
+    use super::drop_unsupported;
+
+    #[test]
+    fn regions_without_support_are_dropped() {
+        // 6×3: a supported bar on the left, a floating dot on the right.
+        let mut cov = vec![16, 16, 0, 0, 0, 0, 16, 16, 0, 0, 8, 0, 0, 0, 0, 0, 0, 0];
+        let below = [
+            true, false, false, false, false, false, false, false, false, false, false, false,
+            false, false, false, false, false, false,
+        ];
+        let (removed, mask) = drop_unsupported(&mut cov, 6, Some(&below));
+        assert_eq!(removed, 8);
+        assert_eq!(cov[10], 0);
+        assert_eq!(mask.iter().filter(|&&m| m).count(), 4);
+        let (removed, _) = drop_unsupported(&mut cov.clone(), 6, None);
+        assert_eq!(removed, 0);
+    }
+}

@@ -59,6 +59,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     let mut solid_px = 0f64;
     let mut foam =
         (args.infill == Infill::Foam).then(|| foam::fast::SliceFoam::new(args.foam_params()));
+    let (mut below, mut filtered, mut infill_total): (Option<Vec<bool>>, u64, u64) = (None, 0, 0);
     for chunk in (0..plan.count).collect::<Vec<_>>().chunks(window) {
         if let Some(f) = foam.as_mut() {
             let (z0, z1) = (
@@ -71,7 +72,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             );
         }
         let foam = foam.as_ref();
-        let images: Vec<(usize, Vec<u8>, f64)> = chunk
+        let mut coverages: Vec<(usize, Vec<u16>)> = chunk
             .par_iter()
             .map(|&i| {
                 let z = plan.z(i);
@@ -85,9 +86,26 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
                         })
                     }
                 };
-                let grey = grid.grey(&coverage);
+                (i, coverage)
+            })
+            .collect();
+        // Islands of the infill structure with nothing below them are dropped, slice after
+        // slice (the model's own solid parts are never dropped: solid infill is not filtered).
+        if foam.is_some() {
+            for (_, cov) in coverages.iter_mut() {
+                infill_total += cov.iter().map(|&c| c as u64).sum::<u64>();
+                let (removed, mask) =
+                    geom::raster::drop_unsupported(cov, grid.width, below.as_deref());
+                filtered += removed;
+                below = Some(mask);
+            }
+        }
+        let images: Vec<(usize, Vec<u8>, f64)> = coverages
+            .par_iter()
+            .map(|(i, coverage)| {
+                let grey = grid.grey(coverage);
                 let sum: f64 = grey.iter().map(|&g| g as f64).sum::<f64>() / 255.0;
-                (i, output::png(&grey, grid.width, grid.height), sum)
+                (*i, output::png(&grey, grid.width, grid.height), sum)
             })
             .collect();
         for (i, png, sum) in images {
@@ -121,6 +139,11 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
                 serde_json::json!({ "cell_mm": p.cell, "radius_mm": p.radius, "density_per_mm3": p.density, "seed": p.seed })
             }
         },
+        filtered_percent: if infill_total > 0 {
+            100.0 * filtered as f64 / infill_total as f64
+        } else {
+            0.0
+        },
         model_volume_mm3: report.signed_volume,
         sliced_volume_mm3: solid_px * grid.pixel_area() * plan.layer_height,
     };
@@ -140,7 +163,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     stage.commit()?;
     if !args.quiet {
         eprintln!(
-            "{} slices of {}×{} px in {:.2} s ({:.1} Mpx/s) → {}\n  model {:.1} mm³, sliced {:.1} mm³ ({:+.3} %)",
+            "{} slices of {}×{} px in {:.2} s ({:.1} Mpx/s) → {}\n  model {:.1} mm³, sliced {:.1} mm³ ({:+.3} %), unsupported infill islands removed: {:.3} %",
             plan.count,
             grid.width,
             grid.height,
@@ -149,7 +172,8 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             out_dir.display(),
             manifest.model_volume_mm3,
             manifest.sliced_volume_mm3,
-            100.0 * (manifest.sliced_volume_mm3 / manifest.model_volume_mm3 - 1.0)
+            100.0 * (manifest.sliced_volume_mm3 / manifest.model_volume_mm3 - 1.0),
+            manifest.filtered_percent
         );
     }
     Ok(Summary {

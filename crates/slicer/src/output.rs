@@ -22,6 +22,9 @@ pub struct Manifest {
     pub slice_files: String,
     /// The infill's parameters (null for solid).
     pub infill_params: serde_json::Value,
+    /// Share of the infill's coverage removed as unsupported islands (Table 1 of the foam
+    /// paper: "% filtered").
+    pub filtered_percent: f64,
     pub model_volume_mm3: f64,
     /// Σ grey/255 · pixel area · layer height over all slices.
     pub sliced_volume_mm3: f64,

@@ -325,3 +325,82 @@ fn peak_memory_does_not_grow_with_the_number_of_slices() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn foam_islands_without_support_are_removed() {
+    let out = tmp("islands");
+    let dir = out.join("s");
+    let cube = assets().join("cube20.stl");
+    let o = slicer(&[
+        cube.to_str().unwrap(),
+        "--infill",
+        "foam",
+        "--foam-cell",
+        "3",
+        "--layer-height",
+        "0.2",
+        "--pixel-size",
+        "0.2",
+        "--supersample",
+        "2",
+        "-q",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+    let filtered = m["filtered_percent"].as_f64().unwrap();
+    assert!(filtered > 0.0 && filtered < 20.0, "filtered {filtered} %");
+    // Every 8-connected region of a slice touches a covered pixel of the slice below.
+    let (w, h) = (
+        m["width_px"].as_u64().unwrap() as usize,
+        m["height_px"].as_u64().unwrap() as usize,
+    );
+    let load = |i: usize| -> Vec<bool> {
+        image::open(dir.join(format!("slice_{i:05}.png")))
+            .unwrap()
+            .into_luma8()
+            .pixels()
+            .map(|p| p.0[0] > 0)
+            .collect()
+    };
+    let mut below = load(0);
+    for i in 1..m["slices"].as_u64().unwrap() as usize {
+        let cur = load(i);
+        let mut seen = vec![false; cur.len()];
+        for s in 0..cur.len() {
+            if !cur[s] || seen[s] {
+                continue;
+            }
+            let (mut stack, mut ok) = (vec![s], false);
+            seen[s] = true;
+            while let Some(p) = stack.pop() {
+                ok |= below[p];
+                let (x, y) = ((p % w) as i64, (p / w) as i64);
+                for (dx, dy) in [
+                    (-1, -1),
+                    (0, -1),
+                    (1, -1),
+                    (-1, 0),
+                    (1, 0),
+                    (-1, 1),
+                    (0, 1),
+                    (1, 1),
+                ] {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h {
+                        let q = ny as usize * w + nx as usize;
+                        if cur[q] && !seen[q] {
+                            seen[q] = true;
+                            stack.push(q);
+                        }
+                    }
+                }
+            }
+            assert!(ok, "slice {i}: a region floats");
+        }
+        below = cur;
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
