@@ -26,6 +26,7 @@ fn main() {
         radius: get("--radius", 0.25),
         density: get("--density", 1.0 / (cell * cell * cell)),
         seed: 1,
+        period: None,
     };
     p.check().unwrap();
     let n = get("--size", 2000.0) as usize;

@@ -2,7 +2,6 @@
 //! the fast path and the WGSL kernel are checked against.
 
 use crate::FoamParams;
-use crate::seeds::cell_seeds;
 use glam::{IVec3, Vec3};
 
 /// Relative tolerance of the "no other seed claims pl" test: pl is equidistant to N[0], N[i]
@@ -18,7 +17,6 @@ pub fn coarse_cell(p: Vec3, l0: f32) -> IVec3 {
 /// Algorithm 2: the seeds of the 2-ring around q's cell, then of the 2-ring around the
 /// closest seed's cell; the closest seed first.
 pub fn gather_seeds(p: &FoamParams, q: Vec3) -> Vec<Vec3> {
-    let rho = |x: Vec3| p.density_at(x);
     let cq = coarse_cell(q, p.cell);
     let mut n = Vec::with_capacity(256);
     let ring = |c: IVec3| {
@@ -27,7 +25,7 @@ pub fn gather_seeds(p: &FoamParams, q: Vec3) -> Vec<Vec3> {
         })
     };
     for c in ring(cq) {
-        cell_seeds(c, p.cell, p.seed, &rho, &mut n);
+        p.cell_seeds(c, &mut n);
     }
     // The first of equally near seeds, as the kernel's strict `<` scan picks it.
     let mut closest = 0;
@@ -39,7 +37,7 @@ pub fn gather_seeds(p: &FoamParams, q: Vec3) -> Vec<Vec3> {
     let cs = coarse_cell(n[closest], p.cell);
     for c in ring(cs) {
         if (c - cq).abs().max_element() > 2 {
-            cell_seeds(c, p.cell, p.seed, &rho, &mut n);
+            p.cell_seeds(c, &mut n);
         }
     }
     n.swap(0, closest);

@@ -6,7 +6,6 @@
 
 use crate::FoamParams;
 use crate::eval::coarse_cell;
-use crate::seeds::cell_seeds;
 use glam::{IVec3, Vec3};
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -30,12 +29,11 @@ pub struct Cell {
 
 /// The seeds of the 2-ring of cell `c`.
 fn ring_seeds(p: &FoamParams, c: IVec3) -> Vec<Vec3> {
-    let rho = |x: Vec3| p.density_at(x);
     let mut n = Vec::with_capacity(160);
     for k in -2..=2 {
         for j in -2..=2 {
             for i in -2..=2 {
-                cell_seeds(c + IVec3::new(i, j, k), p.cell, p.seed, &rho, &mut n);
+                p.cell_seeds(c + IVec3::new(i, j, k), &mut n);
             }
         }
     }
@@ -230,12 +228,11 @@ impl EdgeCache {
             })
             .filter(|c| !self.cells.contains_key(c))
             .collect();
-        let rho = |x: Vec3| p.density_at(x);
         let built: Vec<(IVec3, Arc<Vec<Cell>>)> = missing
             .par_iter()
             .map(|&c| {
                 let mut own = Vec::new();
-                cell_seeds(c, p.cell, p.seed, &rho, &mut own);
+                p.cell_seeds(c, &mut own);
                 let ring = ring_seeds(p, c);
                 (
                     c,

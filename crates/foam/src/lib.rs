@@ -8,13 +8,16 @@
 //! ([`gpu`]).
 //!
 //! Built so far: seeds (constant or spatially varying density), the reference, the fast CPU
-//! path, the GPU kernel and their parity. Not yet: the elasticity → density table, graded
-//! E fields, the object frame, island filtering (see the issue notes).
+//! path, the GPU kernel and their parity; periodic cells and the elasticity → density
+//! calibration ([`calibrate`], [`table`]). Not yet: graded E fields, the object frame (see
+//! the issue notes).
 
+pub mod calibrate;
 pub mod eval;
 pub mod fast;
 pub mod gpu;
 pub mod seeds;
+pub mod table;
 
 use glam::Vec3;
 
@@ -29,6 +32,9 @@ pub struct FoamParams {
     pub density: f32,
     /// Global seed of the hash.
     pub seed: u32,
+    /// Make the foam periodic with this many coarse cells per period along each axis (for
+    /// homogenizing unit cells); `None` for the aperiodic foam. CPU paths only.
+    pub period: Option<i32>,
 }
 
 impl Default for FoamParams {
@@ -38,12 +44,17 @@ impl Default for FoamParams {
             radius: 0.25,
             density: 1.0 / 125.0,
             seed: 1,
+            period: None,
         }
     }
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum FoamError {
+    #[error(
+        "relative modulus {got} is outside the printable range {lo:.4}–{hi:.4} of the foam table"
+    )]
+    Modulus { got: f64, lo: f64, hi: f64 },
     #[error("--foam-cell must be between 2 and 5 mm, got {0}")]
     Cell(f32),
     #[error("--foam-radius must be a positive number of mm, got {0}")]
@@ -71,6 +82,23 @@ impl FoamParams {
             });
         }
         Ok(())
+    }
+
+    /// The seeds of coarse cell `c` (Algorithm 3), wrapped onto the period if there is one.
+    pub fn cell_seeds(&self, c: glam::IVec3, out: &mut Vec<Vec3>) {
+        let rho = |x: Vec3| self.density_at(x);
+        match self.period {
+            None => seeds::cell_seeds(c, self.cell, self.seed, &rho, out),
+            Some(n) => {
+                let w = glam::IVec3::new(c.x.rem_euclid(n), c.y.rem_euclid(n), c.z.rem_euclid(n));
+                let shift = (c - w).as_vec3() * self.cell;
+                let start = out.len();
+                seeds::cell_seeds(w, self.cell, self.seed, &rho, out);
+                for s in &mut out[start..] {
+                    *s += shift;
+                }
+            }
+        }
     }
 
     /// ρ at a point (constant for now; graded fields will vary it).

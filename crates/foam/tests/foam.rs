@@ -61,6 +61,7 @@ fn reference_fast_path_and_gpu_agree_on_test_slices() {
             radius: 0.25,
             density,
             seed: 9,
+            period: None,
         };
         let (xs, ys) = (grid(-2.0, 64, 0.1), grid(10.3, 64, 0.1));
         let reference: Vec<bool> = ys
@@ -131,6 +132,7 @@ fn solid_fraction_grows_with_radius_and_density() {
         radius: 0.2,
         density: 1.0 / 27.0,
         seed: 3,
+        period: None,
     };
     let by_tau: Vec<f64> = [0.2, 0.3, 0.45]
         .iter()
@@ -180,4 +182,47 @@ fn bad_parameters_are_refused() {
     .check()
     .unwrap_err();
     assert!(e.to_string().contains("0.03704"), "{e}");
+}
+
+/// The shipped table: foams built from it reach the requested modulus (checked by
+/// homogenizing them again, at other seeds), and the Gibson–Ashby exponent is plausible.
+#[test]
+fn foams_from_the_table_have_the_requested_modulus() {
+    let json: serde_json::Value = serde_json::from_str(foam::table::DEFAULT_TABLE).unwrap();
+    let n = json["gibson_ashby"]["n"].as_f64().unwrap();
+    assert!((1.7..=2.2).contains(&n), "fitted Gibson–Ashby n = {n}");
+    let t = foam::table::ModulusTable::shipped();
+    let (lo, hi) = t.range();
+    assert!(t.density_for(lo * 0.5).is_err() && t.density_for(hi * 1.5).is_err());
+    let voxels = json["voxels"].as_u64().unwrap() as usize;
+    let (cell, period) = (
+        json["cell_mm"].as_f64().unwrap() as f32,
+        json["period_cells"].as_i64().unwrap() as i32,
+    );
+    for e in [0.02, 0.1] {
+        let rho = t.density_for(e).unwrap();
+        // Two realizations not used by the calibration; their mean must be within 10 %.
+        let mean = [7u32, 8]
+            .iter()
+            .map(|&seed| {
+                foam::calibrate::homogenize_cell(
+                    &FoamParams {
+                        cell,
+                        radius: t.tau_min,
+                        density: rho,
+                        seed,
+                        period: Some(period),
+                    },
+                    voxels,
+                )
+                .unwrap()
+                .e_rel
+            })
+            .sum::<f64>()
+            / 2.0;
+        assert!(
+            (mean / e - 1.0).abs() < 0.10,
+            "asked E/Es = {e}, got {mean} at ρ = {rho}"
+        );
+    }
 }

@@ -77,6 +77,7 @@ fn open_cells_and_one_solid_piece() {
         radius: 0.25,
         density: 1.0 / 27.0,
         seed: 11,
+        period: None,
     };
     let v = voxels(&p, n, h);
     let solid = v.iter().filter(|&&s| s).count();

@@ -28,8 +28,14 @@ pub struct Args {
     pub foam_radius: f32,
 
     /// Foam: seeds per mm³ (default and minimum: one per coarse cell, 1/cell³).
-    #[arg(long, value_name = "SEEDS_PER_MM3")]
+    #[arg(long, value_name = "SEEDS_PER_MM3", conflicts_with = "foam_modulus")]
     pub foam_density: Option<f32>,
+
+    /// Foam: target Young's modulus relative to the printed material's, E/E_s; the density
+    /// comes from the shipped calibration table (assets/foam_modulus_table.json) at the
+    /// table's beam radius τ_min, which then replaces --foam-radius.
+    #[arg(long, value_name = "REL")]
+    pub foam_modulus: Option<f64>,
 
     /// Seed of the foam's random field (same seed, same foam).
     #[arg(long, default_value_t = 1, value_name = "N")]
@@ -115,7 +121,7 @@ impl Args {
         positive("layer-height", self.layer_height)?;
         positive("pixel-size", self.pixel_size)?;
         if self.infill == Infill::Foam {
-            self.foam_params()
+            self.foam_params()?
                 .check()
                 .map_err(|e| SliceError::Option(e.to_string()))?;
         }
@@ -128,13 +134,28 @@ impl Args {
         Ok(())
     }
 
-    pub fn foam_params(&self) -> foam::FoamParams {
-        foam::FoamParams {
+    /// The foam's parameters from the flags (the modulus through the calibration table).
+    pub fn foam_params(&self) -> Result<foam::FoamParams, SliceError> {
+        let (radius, density) = match self.foam_modulus {
+            Some(e) => {
+                let t = foam::table::ModulusTable::shipped();
+                let rho = t
+                    .density_for(e)
+                    .map_err(|e| SliceError::Option(format!("--foam-modulus: {e}")))?;
+                (t.tau_min, rho)
+            }
+            None => (
+                self.foam_radius,
+                self.foam_density.unwrap_or(1.0 / self.foam_cell.powi(3)),
+            ),
+        };
+        Ok(foam::FoamParams {
             cell: self.foam_cell,
-            radius: self.foam_radius,
-            density: self.foam_density.unwrap_or(1.0 / self.foam_cell.powi(3)),
+            radius,
+            density,
             seed: self.seed,
-        }
+            period: None,
+        })
     }
 
     pub fn output_dir(&self) -> PathBuf {

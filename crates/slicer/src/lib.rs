@@ -57,8 +57,10 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     let window = 2 * rayon::current_num_threads().max(1);
     let t_slice = Instant::now();
     let mut solid_px = 0f64;
-    let mut foam =
-        (args.infill == Infill::Foam).then(|| foam::fast::SliceFoam::new(args.foam_params()));
+    let mut foam = match args.infill {
+        Infill::Foam => Some(foam::fast::SliceFoam::new(args.foam_params()?)),
+        Infill::Solid => None,
+    };
     let (mut below, mut filtered, mut infill_total): (Option<Vec<bool>>, u64, u64) = (None, 0, 0);
     for chunk in (0..plan.count).collect::<Vec<_>>().chunks(window) {
         if let Some(f) = foam.as_mut() {
@@ -135,8 +137,8 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         infill_params: match args.infill {
             Infill::Solid => serde_json::Value::Null,
             Infill::Foam => {
-                let p = args.foam_params();
-                serde_json::json!({ "cell_mm": p.cell, "radius_mm": p.radius, "density_per_mm3": p.density, "seed": p.seed })
+                let p = args.foam_params()?;
+                serde_json::json!({ "cell_mm": p.cell, "radius_mm": p.radius, "density_per_mm3": p.density, "seed": p.seed, "modulus_rel": args.foam_modulus })
             }
         },
         filtered_percent: if infill_total > 0 {

@@ -404,3 +404,50 @@ fn foam_islands_without_support_are_removed() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn foam_modulus_goes_through_the_table_and_outside_it_is_an_error() {
+    let out = tmp("modulus");
+    let cube = assets().join("cube20.stl");
+    let dir = out.join("s");
+    let o = slicer(&[
+        cube.to_str().unwrap(),
+        "--infill",
+        "foam",
+        "--foam-modulus",
+        "0.05",
+        "--foam-cell",
+        "3",
+        "--layer-height",
+        "5",
+        "--pixel-size",
+        "0.5",
+        "-q",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+    let want = foam::table::ModulusTable::shipped()
+        .density_for(0.05)
+        .unwrap() as f64;
+    assert!((m["infill_params"]["density_per_mm3"].as_f64().unwrap() - want).abs() < 1e-6 * want);
+    assert_eq!(m["infill_params"]["modulus_rel"], 0.05);
+    let o = slicer(&[
+        cube.to_str().unwrap(),
+        "--infill",
+        "foam",
+        "--foam-modulus",
+        "0.001",
+        "-o",
+        out.join("bad").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("outside the printable range"),
+        "{err}"
+    );
+    assert!(!out.join("bad").exists());
+    let _ = std::fs::remove_dir_all(&out);
+}

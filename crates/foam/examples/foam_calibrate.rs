@@ -1,0 +1,110 @@
+//! Regenerates `assets/foam_modulus_table.json` (§4 of the foam paper): homogenize periodic
+//! foam cells over (ρ, τ) and realizations, fit E(ρ, τ), invert at τ_min.
+//!
+//! ```sh
+//! cargo run --release -p foam --example foam_calibrate -- [--voxels 60] [--period 3] [--cell 3] \
+//!     [--realizations 2] [--out assets/foam_modulus_table.json]
+//! ```
+
+use foam::FoamParams;
+use foam::calibrate::{eval_polynomial, fit_polynomial, gibson_ashby, homogenize_cell};
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let get = |k: &str, d: f64| {
+        args.iter()
+            .position(|a| a == k)
+            .and_then(|i| args.get(i + 1)?.parse().ok())
+            .unwrap_or(d)
+    };
+    let voxels = get("--voxels", 60.0) as usize;
+    let period = get("--period", 3.0) as i32;
+    let cell = get("--cell", 3.0) as f32;
+    let reals = get("--realizations", 2.0) as u32;
+    let tau_min = get("--tau-min", 0.25) as f32;
+    let out = args
+        .iter()
+        .position(|a| a == "--out")
+        .and_then(|i| args.get(i + 1).cloned())
+        .unwrap_or_else(|| "assets/foam_modulus_table.json".into());
+    let rho_min = 1.0 / (cell * cell * cell);
+    let rho_max = 1.0 / (2.0 * tau_min).powi(3);
+    let rhos: Vec<f32> = (0..4)
+        .map(|i| rho_min * (rho_max / 8.0 / rho_min).powf(i as f32 / 3.0))
+        .collect();
+    let taus = [tau_min, 1.5 * tau_min, 2.0 * tau_min];
+    let mut samples = Vec::new();
+    let t = std::time::Instant::now();
+    for &rho in &rhos {
+        for &tau in &taus {
+            for r in 0..reals {
+                let p = FoamParams {
+                    cell,
+                    radius: tau,
+                    density: rho,
+                    seed: 1000 + r,
+                    period: Some(period),
+                };
+                match homogenize_cell(&p, voxels) {
+                    Ok(s) => {
+                        eprintln!(
+                            "ρ={rho:.4} τ={tau:.3} seed={}: E/Es={:.5} ω={:.4} isotropy error {:.3} ({:.0} s)",
+                            s.seed,
+                            s.e_rel,
+                            s.volume_fraction,
+                            s.isotropy_error,
+                            t.elapsed().as_secs_f64()
+                        );
+                        samples.push(s);
+                    }
+                    Err(e) => eprintln!("ρ={rho} τ={tau}: {e}"),
+                }
+            }
+        }
+    }
+    let coef = fit_polynomial(&samples);
+    let ga = gibson_ashby(&samples);
+    // Spread between realizations: max relative deviation from the mean per (ρ, τ).
+    let mut spread = 0.0f64;
+    for &rho in &rhos {
+        for &tau in &taus {
+            let e: Vec<f64> = samples
+                .iter()
+                .filter(|s| s.density == rho && s.radius == tau)
+                .map(|s| s.e_rel)
+                .collect();
+            if e.len() > 1 {
+                let m = e.iter().sum::<f64>() / e.len() as f64;
+                spread = spread.max(e.iter().map(|x| (x - m).abs() / m).fold(0.0, f64::max));
+            }
+        }
+    }
+    // ρ(E) at τ_min: E along ρ on a fine grid, kept while it increases.
+    let mut table = Vec::new();
+    let mut last = f64::NEG_INFINITY;
+    for i in 0..=64 {
+        let rho = rho_min as f64 * (rho_max as f64 / rho_min as f64).powf(i as f64 / 64.0);
+        let e = eval_polynomial(&coef, rho, tau_min as f64);
+        if e > last && e > 0.0 {
+            table.push([e, rho]);
+            last = e;
+        }
+    }
+    let json = serde_json::json!({
+        "format": "trabecula-foam-modulus/1",
+        "command": format!("cargo run --release -p foam --example foam_calibrate -- --voxels {voxels} --period {period} --cell {cell} --realizations {reals}"),
+        "cell_mm": cell, "tau_min_mm": tau_min, "rho_min": rho_min, "rho_max": rho_max,
+        "solid": { "E": 1.0, "nu": 0.3 }, "voxels": voxels, "period_cells": period,
+        "samples": samples.iter().map(|s| serde_json::json!({ "rho": s.density, "tau": s.radius, "seed": s.seed, "E_rel": s.e_rel, "volume_fraction": s.volume_fraction, "isotropy_error": s.isotropy_error })).collect::<Vec<_>>(),
+        "polynomial_degree4_coefficients": coef,
+        "gibson_ashby": ga.map(|(c, n)| serde_json::json!({ "C": c, "n": n, "paper": { "C": 0.85, "n": 1.95 } })),
+        "realization_spread": spread,
+        "table_E_rel_to_rho_at_tau_min": table,
+    });
+    std::fs::write(&out, serde_json::to_string_pretty(&json).unwrap() + "\n")
+        .expect("write the table");
+    eprintln!(
+        "wrote {out}: Gibson–Ashby {ga:?}, realization spread {:.1} %",
+        100.0 * spread
+    );
+}
