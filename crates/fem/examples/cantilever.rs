@@ -8,14 +8,6 @@
 use fem::{Material, Preconditioner, SolveOptions, VoxelModel, solve};
 use std::time::Instant;
 
-fn peak_rss_mb() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    s.lines()
-        .find(|l| l.starts_with("VmHWM:"))
-        .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        .map_or(f64::NAN, |kb| kb / 1024.0)
-}
-
 fn arg<T: std::str::FromStr>(args: &[String], name: &str) -> Option<T> {
     let i = args.iter().position(|a| a == name)?;
     Some(
@@ -82,7 +74,7 @@ fn main() {
         tip,
         sol.compliance,
         rayon::current_num_threads(),
-        peak_rss_mb()
+        geom::process::peak_rss_mb()
     );
     println!("{out}");
     if let Some(p) = arg::<String>(&args, "--json") {

@@ -96,17 +96,7 @@ fn main() {
     );
     let mut eig = r.rigid.clone();
     eig.extend(&r.values);
-    let rss = std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))?
-                .split_whitespace()
-                .nth(1)?
-                .parse::<f64>()
-                .ok()
-        })
-        .map_or(f64::NAN, |kb| kb / 1024.0);
+    let rss = geom::process::peak_rss_mb();
     let out = serde_json::json!({
         "problem": "frame_eigsh", "solver": "trabecula shift-invert Lanczos + faer sparse Cholesky",
         "source": path, "nodes": frame.nodes.len(), "beams": frame.beams.len(), "dofs": frame.n_dofs(),

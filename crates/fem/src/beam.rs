@@ -264,27 +264,8 @@ impl Frame {
     /// the free-DOF stiffness.
     pub fn solve(&self, held: &[bool], f: &[f64]) -> Result<Vec<f64>, FrameError> {
         let k = self.stiffness()?;
-        let mut index = vec![usize::MAX; self.n_dofs()];
-        let mut free = Vec::new();
-        for d in (0..self.n_dofs()).filter(|&d| !held[d]) {
-            index[d] = free.len();
-            free.push(d);
-        }
-        let lower: Vec<(usize, usize, f64)> = k
-            .iter()
-            .filter(|&(_, (r, c))| {
-                index[r] != usize::MAX && index[c] != usize::MAX && index[c] <= index[r]
-            })
-            .map(|(v, (r, c))| (index[r], index[c], *v))
-            .collect();
-        let chol = crate::sparse::SparseCholesky::new(free.len(), &lower)
-            .map_err(|_| FrameError::Singular)?;
-        let x = chol.solve(&free.iter().map(|&d| f[d]).collect::<Vec<_>>());
-        let mut u = vec![0.0; self.n_dofs()];
-        for (a, &d) in free.iter().enumerate() {
-            u[d] = x[a];
-        }
-        Ok(u)
+        crate::sparse::solve_held(&k, held, f, &vec![0.0; f.len()])
+            .map_err(|_| FrameError::Singular)
     }
 
     fn element_dofs(&self, b: usize) -> [usize; 12] {

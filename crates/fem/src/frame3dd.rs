@@ -10,7 +10,7 @@
 //! Local axes follow Frame3DD's Z-vertical convention: x along the member, y horizontal for a
 //! non-vertical member with zero roll.
 
-use crate::sparse::SparseCholesky;
+use crate::sparse::{matvec, solve_held};
 
 /// One member.
 #[derive(Clone, Debug, PartialEq)]
@@ -584,7 +584,8 @@ impl Frame3dd {
             for it in 0..if self.geometric { 30 } else { 1 } {
                 iterations = it + 1;
                 let k = self.assemble(&geo, &axial);
-                let new = solve_held(&k, &held, &loads, &up)?;
+                let new =
+                    solve_held(&k, &held, &loads, &up).map_err(|_| Frame3ddError::Singular)?;
                 let change = new
                     .iter()
                     .zip(&u)
@@ -746,42 +747,4 @@ fn global12(r: &[[f64; 3]; 3], v: &[f64; 12]) -> [f64; 12] {
 /// Global 12-vector → local (T v).
 fn local12(r: &[[f64; 3]; 3], v: &[f64]) -> [f64; 12] {
     std::array::from_fn(|a| (0..3).map(|q| r[a % 3][q] * v[3 * (a / 3) + q]).sum())
-}
-
-fn matvec(k: &sprs::CsMat<f64>, x: &[f64]) -> Vec<f64> {
-    k.outer_iterator()
-        .map(|row| row.iter().map(|(c, v)| v * x[c]).sum())
-        .collect()
-}
-
-/// K u = f with u = `up` on held DOFs.
-fn solve_held(
-    k: &sprs::CsMat<f64>,
-    held: &[bool],
-    f: &[f64],
-    up: &[f64],
-) -> Result<Vec<f64>, Frame3ddError> {
-    let n = f.len();
-    let mut index = vec![usize::MAX; n];
-    let mut free = Vec::new();
-    for d in (0..n).filter(|&d| !held[d]) {
-        index[d] = free.len();
-        free.push(d);
-    }
-    let uh: Vec<f64> = (0..n).map(|d| if held[d] { up[d] } else { 0.0 }).collect();
-    let kuh = matvec(k, &uh);
-    let lower: Vec<(usize, usize, f64)> = k
-        .iter()
-        .filter(|&(_, (r, c))| {
-            index[r] != usize::MAX && index[c] != usize::MAX && index[c] <= index[r]
-        })
-        .map(|(v, (r, c))| (index[r], index[c], *v))
-        .collect();
-    let chol = SparseCholesky::new(free.len(), &lower).map_err(|_| Frame3ddError::Singular)?;
-    let x = chol.solve(&free.iter().map(|&d| f[d] - kuh[d]).collect::<Vec<_>>());
-    let mut u = uh;
-    for (a, &d) in free.iter().enumerate() {
-        u[d] = x[a];
-    }
-    Ok(u)
 }

@@ -31,3 +31,44 @@ impl SparseCholesky {
         (0..self.n).map(|i| x[(i, 0)]).collect()
     }
 }
+
+/// y = K x for a CSR matrix.
+pub fn matvec(k: &sprs::CsMat<f64>, x: &[f64]) -> Vec<f64> {
+    k.outer_iterator()
+        .map(|row| row.iter().map(|(c, v)| v * x[c]).sum())
+        .collect()
+}
+
+/// Solves K u = f for the DOFs that are not `held`, with u = `up` on the held ones (their
+/// couplings moved to the right-hand side); sparse Cholesky of the free block. Errors when the
+/// free block is not positive definite (the structure is not held).
+pub fn solve_held(
+    k: &sprs::CsMat<f64>,
+    held: &[bool],
+    f: &[f64],
+    up: &[f64],
+) -> Result<Vec<f64>, String> {
+    let n = f.len();
+    let mut index = vec![usize::MAX; n];
+    let mut free = Vec::new();
+    for d in (0..n).filter(|&d| !held[d]) {
+        index[d] = free.len();
+        free.push(d);
+    }
+    let uh: Vec<f64> = (0..n).map(|d| if held[d] { up[d] } else { 0.0 }).collect();
+    let kuh = matvec(k, &uh);
+    let lower: Vec<(usize, usize, f64)> = k
+        .iter()
+        .filter(|&(_, (r, c))| {
+            index[r] != usize::MAX && index[c] != usize::MAX && index[c] <= index[r]
+        })
+        .map(|(v, (r, c))| (index[r], index[c], *v))
+        .collect();
+    let chol = SparseCholesky::new(free.len(), &lower)?;
+    let x = chol.solve(&free.iter().map(|&d| f[d] - kuh[d]).collect::<Vec<_>>());
+    let mut u = uh;
+    for (a, &d) in free.iter().enumerate() {
+        u[d] = x[a];
+    }
+    Ok(u)
+}

@@ -12,14 +12,6 @@ use geom::field::SchwarzP;
 use geom::glam::Vec3;
 use std::time::Instant;
 
-fn peak_rss_mb() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    s.lines()
-        .find(|l| l.starts_with("VmHWM:"))
-        .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        .map_or(f64::NAN, |kb| kb / 1024.0)
-}
-
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let usage = "usage: bench sdf MODEL N | bench schwarz-p N";
@@ -48,7 +40,7 @@ fn main() {
                 g.len(),
                 g.len() as f64 / s,
                 inside as f64 * (h as f64).powi(3),
-                peak_rss_mb()
+                geom::process::peak_rss_mb()
             );
         }
         Some("schwarz-p") if args.len() == 2 => {
@@ -67,7 +59,7 @@ fn main() {
                 mesh.triangles.len(),
                 mesh.area(),
                 mesh.triangles.len() as f64 / s,
-                peak_rss_mb()
+                geom::process::peak_rss_mb()
             );
         }
         _ => {

@@ -15,6 +15,7 @@ pub mod grid;
 pub mod io;
 pub mod isosurface;
 pub mod mesh;
+pub mod process;
 pub mod raster;
 pub mod section;
 pub mod validate;

@@ -156,7 +156,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         "load_s": t_load, "slice_s": slice_s, "total_s": total,
         "pixels_per_s": px / slice_s.max(1e-9), "slices_per_s": plan.count as f64 / slice_s.max(1e-9),
         "threads": rayon::current_num_threads(),
-        "peak_rss_mb": output::peak_rss_mb(),
+        "peak_rss_mb": geom::process::peak_rss_mb(),
     });
     stage.write(
         "run.json",

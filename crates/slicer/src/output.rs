@@ -178,12 +178,3 @@ pub fn progress(n: u64, quiet: bool) -> indicatif::ProgressBar {
     );
     bar
 }
-
-/// This process's peak resident memory in MiB (Linux `VmHWM`; NaN elsewhere).
-pub fn peak_rss_mb() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    s.lines()
-        .find(|l| l.starts_with("VmHWM:"))
-        .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        .map_or(f64::NAN, |kb| kb / 1024.0)
-}
