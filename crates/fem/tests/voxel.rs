@@ -257,27 +257,7 @@ fn vtk_export_opens_as_structured_points() {
 #[test]
 fn a_voxelised_mesh_becomes_a_model_in_place() {
     // A 20 mm cube voxelised at 2 mm, held at its bottom, pressed on top via a load case.
-    let mesh = {
-        let p: Vec<geom::glam::Vec3> = (0..8)
-            .map(|i| {
-                geom::glam::Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32)
-                    * 20.0
-            })
-            .collect();
-        let q = |a, b, c, d| [[a, b, c], [a, c, d]];
-        geom::Mesh::new(
-            p,
-            [
-                q(0, 2, 3, 1),
-                q(4, 5, 7, 6),
-                q(0, 1, 5, 4),
-                q(2, 6, 7, 3),
-                q(0, 4, 6, 2),
-                q(1, 3, 7, 5),
-            ]
-            .concat(),
-        )
-    };
+    let mesh = geom::Mesh::cube(20.0);
     let b = mesh.bounds();
     let bvh = geom::bvh::MeshBvh::new(mesh);
     let (o, h, dims) = geom::grid::cell_centres(b, 10, 1);

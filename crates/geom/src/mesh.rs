@@ -127,6 +127,24 @@ impl Mesh {
         self.positions = positions;
     }
 
+    /// The axis cube [0, s]³ (12 outward-oriented triangles): a test and calibration solid.
+    pub fn cube(s: f32) -> Mesh {
+        let p = (0..8)
+            .map(|i| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32) * s)
+            .collect();
+        let q = |a, b, c, d| [[a, b, c], [a, c, d]];
+        let t = [
+            q(0, 2, 3, 1),
+            q(4, 5, 7, 6),
+            q(0, 1, 5, 4),
+            q(2, 6, 7, 3),
+            q(0, 4, 6, 2),
+            q(1, 3, 7, 5),
+        ]
+        .concat();
+        Mesh::new(p, t)
+    }
+
     /// Appends another mesh.
     pub fn append(&mut self, other: &Mesh) {
         let off = self.positions.len() as u32;
@@ -159,24 +177,9 @@ pub fn triangle_area([a, b, c]: [Vec3; 3]) -> f64 {
 /// Small meshes for unit tests.
 #[cfg(test)]
 pub(crate) mod tests_support {
-    use super::*;
-
     /// The axis cube [0, s]³, outward-oriented.
-    pub(crate) fn cube(s: f32) -> Mesh {
-        let p = (0..8)
-            .map(|i| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32) * s)
-            .collect();
-        let q = |a, b, c, d| [[a, b, c], [a, c, d]];
-        let t = [
-            q(0, 2, 3, 1),
-            q(4, 5, 7, 6),
-            q(0, 1, 5, 4),
-            q(2, 6, 7, 3),
-            q(0, 4, 6, 2),
-            q(1, 3, 7, 5),
-        ]
-        .concat();
-        Mesh::new(p, t)
+    pub(crate) fn cube(s: f32) -> super::Mesh {
+        super::Mesh::cube(s)
     }
 }
 
