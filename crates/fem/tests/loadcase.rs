@@ -17,7 +17,11 @@ fn a_load_case_file_reproduces_the_peer_cantilever_exactly() {
         }}"#
     );
     let lc = LoadCase::from_json(&json, "test").unwrap();
-    let mut m = VoxelModel::solid([nx, ny, nz], 1.0, Material::new("placeholder", 1.0, 0.1));
+    let mut m = VoxelModel::solid(
+        [nx, ny, nz],
+        1.0,
+        Material::new("replaced by the load case", 1.0, 0.1),
+    );
     let applied = lc.apply(&mut m).unwrap();
     assert_eq!(
         applied.supported_nodes,
