@@ -37,6 +37,15 @@ pub struct Args {
     #[arg(long, value_name = "REL")]
     pub foam_modulus: Option<f64>,
 
+    /// Foam: what holds the surface. `none`: the foam is cut by the surface; `skin`: a solid
+    /// skin of --skin-mm under it (no drain holes yet: SLA resin stays inside).
+    #[arg(long, value_enum, default_value_t = Frame::None)]
+    pub frame: Frame,
+
+    /// Skin thickness in mm for --frame skin.
+    #[arg(long, default_value_t = 0.8, value_name = "MM")]
+    pub skin_mm: f32,
+
     /// Seed of the foam's random field (same seed, same foam).
     #[arg(long, default_value_t = 1, value_name = "N")]
     pub seed: u32,
@@ -74,6 +83,14 @@ pub struct Args {
     /// No progress bar or summary.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Frame {
+    /// No frame.
+    None,
+    /// A solid skin under the surface.
+    Skin,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -120,6 +137,12 @@ impl Args {
         };
         positive("layer-height", self.layer_height)?;
         positive("pixel-size", self.pixel_size)?;
+        if self.frame == Frame::Skin && !(self.skin_mm > 0.0 && self.skin_mm.is_finite()) {
+            return Err(SliceError::Option(format!(
+                "--skin-mm must be a positive number of mm, got {}",
+                self.skin_mm
+            )));
+        }
         if self.infill == Infill::Foam {
             self.foam_params()?
                 .check()

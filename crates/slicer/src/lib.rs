@@ -5,7 +5,7 @@
 mod cli;
 mod output;
 
-pub use cli::{Args, Infill};
+pub use cli::{Args, Frame, Infill};
 pub use output::Manifest;
 
 use geom::bvh::MeshBvh;
@@ -74,7 +74,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             );
         }
         let foam = foam.as_ref();
-        let mut coverages: Vec<(usize, Vec<u16>)> = chunk
+        let mut coverages: Vec<(usize, Vec<u16>, Option<Vec<u16>>)> = chunk
             .par_iter()
             .map(|&i| {
                 let z = plan.z(i);
@@ -82,29 +82,57 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
                 let coverage = match foam {
                     None => grid.coverage(&section),
                     Some(f) => {
-                        grid.coverage_filtered(&section, &|y: f64, xs: &[f64], out: &mut [bool]| {
+                        let foam_at = |y: f64, xs: &[f64], out: &mut [bool]| {
                             let xs: Vec<f32> = xs.iter().map(|&x| x as f32).collect();
                             f.eval_row(y as f32, z as f32, &xs, out)
-                        })
+                        };
+                        grid.coverage_filtered(&section, &foam_at)
                     }
                 };
-                (i, coverage)
+                // The skin (model solid, never filtered): samples within --skin-mm of the
+                // surface that the foam does not already cover.
+                let skin = (foam.is_some() && args.frame == Frame::Skin).then(|| {
+                    grid.coverage_filtered(&section, &|y: f64, xs: &[f64], out: &mut [bool]| {
+                        let f = foam.unwrap();
+                        let xs32: Vec<f32> = xs.iter().map(|&x| x as f32).collect();
+                        let mut in_foam = vec![false; xs.len()];
+                        f.eval_row(y as f32, z as f32, &xs32, &mut in_foam);
+                        for ((o, &x), &fo) in out.iter_mut().zip(&xs32).zip(&in_foam) {
+                            *o = !fo
+                                && bvh
+                                    .closest(
+                                        geom::glam::Vec3::new(x, y as f32, z as f32),
+                                        args.skin_mm,
+                                    )
+                                    .is_some();
+                        }
+                    })
+                });
+                (i, coverage, skin)
             })
             .collect();
         // Islands of the infill structure with nothing below them are dropped, slice after
         // slice (the model's own solid parts are never dropped: solid infill is not filtered).
         if foam.is_some() {
-            for (_, cov) in coverages.iter_mut() {
+            for (_, cov, skin) in coverages.iter_mut() {
                 infill_total += cov.iter().map(|&c| c as u64).sum::<u64>();
                 let (removed, mask) =
                     geom::raster::drop_unsupported(cov, grid.width, below.as_deref());
                 filtered += removed;
                 below = Some(mask);
+                // The skin is the model's own solid: added after filtering, never dropped, and
+                // it supports the foam above it.
+                if let Some(sk) = skin.as_ref() {
+                    for (c, s) in cov.iter_mut().zip(sk) {
+                        *c += s;
+                    }
+                    below = Some(cov.iter().map(|&c| c > 0).collect());
+                }
             }
         }
         let images: Vec<(usize, Vec<u8>, f64)> = coverages
             .par_iter()
-            .map(|(i, coverage)| {
+            .map(|(i, coverage, _)| {
                 let grey = grid.grey(coverage);
                 let sum: f64 = grey.iter().map(|&g| g as f64).sum::<f64>() / 255.0;
                 (*i, output::png(&grey, grid.width, grid.height), sum)
@@ -138,7 +166,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             Infill::Solid => serde_json::Value::Null,
             Infill::Foam => {
                 let p = args.foam_params()?;
-                serde_json::json!({ "cell_mm": p.cell, "radius_mm": p.radius, "density_per_mm3": p.density, "seed": p.seed, "modulus_rel": args.foam_modulus })
+                serde_json::json!({ "cell_mm": p.cell, "radius_mm": p.radius, "density_per_mm3": p.density, "seed": p.seed, "modulus_rel": args.foam_modulus, "frame": format!("{:?}", args.frame).to_lowercase(), "skin_mm": (args.frame == Frame::Skin).then_some(args.skin_mm) })
             }
         },
         filtered_percent: if infill_total > 0 {

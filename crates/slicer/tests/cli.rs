@@ -451,3 +451,81 @@ fn foam_modulus_goes_through_the_table_and_outside_it_is_an_error() {
     assert!(!out.join("bad").exists());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn a_skin_adds_solid_under_the_surface_and_only_there() {
+    let out = tmp("skin");
+    let cube = assets().join("cube20.stl");
+    let c = cube.to_str().unwrap();
+    let args = [
+        "--infill",
+        "foam",
+        "--foam-cell",
+        "3",
+        "--layer-height",
+        "5",
+        "--pixel-size",
+        "0.25",
+        "-q",
+    ];
+    let run = |dir: &std::path::Path, extra: &[&str]| {
+        let mut a = vec![c];
+        a.extend(args);
+        a.extend(extra);
+        a.extend(["-o", dir.to_str().unwrap()]);
+        let o = slicer(&a);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let (bare, skin, solid) = (out.join("bare"), out.join("skin"), out.join("solid"));
+    run(&bare, &[]);
+    run(&skin, &["--frame", "skin", "--skin-mm", "0.8"]);
+    let o = slicer(&[
+        c,
+        "--layer-height",
+        "5",
+        "--pixel-size",
+        "0.25",
+        "-q",
+        "-o",
+        solid.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    for i in 0..4 {
+        let name = format!("slice_{i:05}.png");
+        let load = |d: &std::path::Path| {
+            image::open(d.join(&name))
+                .unwrap()
+                .into_luma8()
+                .pixels()
+                .map(|p| p.0[0])
+                .collect::<Vec<u8>>()
+        };
+        let (b, s, full) = (load(&bare), load(&skin), load(&solid));
+        assert!(
+            b.iter().zip(&s).all(|(b, s)| s >= b),
+            "slice {i}: the skin removed foam"
+        );
+        assert!(
+            s.iter().zip(&full).all(|(s, f)| s <= f),
+            "slice {i}: the skin leaves the part"
+        );
+        let (sb, ss): (u64, u64) = (
+            b.iter().map(|&x| x as u64).sum(),
+            s.iter().map(|&x| x as u64).sum(),
+        );
+        assert!(ss > sb + 1000, "slice {i}: no skin");
+    }
+    let o = slicer(&[
+        c,
+        "--infill",
+        "foam",
+        "--frame",
+        "skin",
+        "--skin-mm",
+        "0",
+        "-o",
+        out.join("bad").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--skin-mm"));
+    let _ = std::fs::remove_dir_all(&out);
+}
