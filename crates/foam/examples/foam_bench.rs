@@ -27,6 +27,7 @@ fn main() {
         density: get("--density", 1.0 / (cell * cell * cell)),
         seed: 1,
         period: None,
+        grading: None,
     };
     p.check().unwrap();
     let n = get("--size", 2000.0) as usize;
@@ -40,6 +41,35 @@ fn main() {
         Vec3::new(n as f32 * px, n as f32 * px, z),
     );
     let prep = t.elapsed().as_secs_f64();
+    let pixels = (n * n) as f64;
+    // The slicer's tiled path, with every sample inside the part: one sample per pixel, then
+    // 4×4 supersampled grey levels.
+    for s in [1usize, 4] {
+        let grid = geom::raster::PixelGrid {
+            origin: geom::glam::DVec2::ZERO,
+            pixel: px as f64,
+            width: n,
+            height: n,
+            supersample: s,
+        };
+        let inside = geom::raster::SampleRows {
+            width: n,
+            supersample: s,
+            runs: vec![vec![(0, (n * s) as u32)]; n * s],
+        };
+        let t = Instant::now();
+        let c = f.coverage(&grid, z as f64, &inside, &foam::slice::Frame::None, None);
+        let eval = t.elapsed().as_secs_f64();
+        let solid = c.infill.iter().map(|&v| v as f64).sum::<f64>() / (s * s) as f64;
+        println!(
+            "fast CPU tiled ({} threads), {s}×{s} samples/pixel: ρ = {:.4}/mm³, {n}×{n} px: cells {prep:.3} s + pixels {eval:.3} s = {:.1} M px/s overall, {:.1} M px/s per-pixel phase; solid {:.1} %",
+            rayon::current_num_threads(),
+            p.density,
+            pixels / (prep + eval) / 1e6,
+            pixels / eval / 1e6,
+            100.0 * solid / pixels
+        );
+    }
     let t = Instant::now();
     let solid: usize = (0..n)
         .into_par_iter()
@@ -50,14 +80,8 @@ fn main() {
         })
         .sum();
     let eval = t.elapsed().as_secs_f64();
-    let pixels = (n * n) as f64;
     println!(
-        "fast CPU ({} threads): ρ = {:.4}/mm³, {}×{} px: cells {prep:.3} s + pixels {eval:.3} s = {:.1} M px/s overall, {:.1} M px/s per-pixel phase; solid {:.1} %",
-        rayon::current_num_threads(),
-        p.density,
-        n,
-        n,
-        pixels / (prep + eval) / 1e6,
+        "fast CPU per point (eval_row): {:.1} M px/s per-pixel phase; solid {:.1} %",
         pixels / eval / 1e6,
         100.0 * solid as f64 / pixels
     );

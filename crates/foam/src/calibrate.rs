@@ -62,15 +62,21 @@ fn monomials(rho: f64, tau: f64) -> Vec<f64> {
         .collect()
 }
 
-/// Least-squares coefficients of E(ρ, τ) over the monomials of degree ≤ 4 (fewer samples than
-/// terms fit the lower degrees only, through the pseudo-inverse).
+/// Least-squares coefficients of E(ρ, τ) over the monomials of degree ≤ 4, each sample
+/// weighted by 1/E so the fit is good in *relative* terms (E spans two decades, and the light
+/// foams matter as much as the dense ones). Fewer distinct samples than terms fit through the
+/// pseudo-inverse.
 pub fn fit_polynomial(samples: &[Sample]) -> Vec<f64> {
+    let w: Vec<f64> = samples.iter().map(|s| 1.0 / s.e_rel.max(1e-6)).collect();
     let rows: Vec<Vec<f64>> = samples
         .iter()
         .map(|s| monomials(s.density as f64, s.radius as f64))
         .collect();
-    let a = nalgebra::DMatrix::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j]);
-    let b = nalgebra::DVector::from_iterator(samples.len(), samples.iter().map(|s| s.e_rel));
+    let a = nalgebra::DMatrix::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j] * w[i]);
+    let b = nalgebra::DVector::from_iterator(
+        samples.len(),
+        samples.iter().zip(&w).map(|(s, w)| s.e_rel * w),
+    );
     let svd = a.svd(true, true);
     svd.solve(&b, 1e-12)
         .expect("SVD solve")

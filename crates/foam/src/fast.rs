@@ -20,11 +20,14 @@ pub struct Edge {
     pub t1: f32,
 }
 
-/// A seed with its edges.
+/// A seed with its edges and the planes of its faces.
 #[derive(Debug)]
 pub struct Cell {
     pub seed: Vec3,
     pub edges: Vec<Edge>,
+    /// Each face's bisector plane relative to the seed: points p with n·p = h (n unit,
+    /// pointing to the neighbour); the cell is n·p ≤ h.
+    pub faces: Vec<(Vec3, f32)>,
 }
 
 /// The seeds of the 2-ring of cell `c`.
@@ -47,23 +50,58 @@ fn ring_seeds(p: &FoamParams, c: IVec3) -> Vec<Vec3> {
 /// where the faces of two seeds meet — the points equidistant to s0 and both, nearer than any
 /// other seed: exactly the lines and intervals Algorithm 1 accepts.
 pub fn edges_of(s0: Vec3, others: &[Vec3], reach: f32) -> Vec<Edge> {
-    let mut a: Vec<Vec3> = others
+    cell_of(s0, others, reach).edges
+}
+
+/// The Voronoi cell of `s0` among `others`: its edges and faces (see [`edges_of`]).
+pub fn cell_of(s0: Vec3, others: &[Vec3], reach: f32) -> Cell {
+    let mut a: Vec<(f32, Vec3)> = others
         .iter()
         .map(|&s| s - s0)
         .filter(|v| *v != Vec3::ZERO)
+        .map(|v| (v.length_squared(), v))
         .collect();
-    a.sort_by(|x, y| x.length_squared().total_cmp(&y.length_squared()));
+    // Only the nearest few usually cut the cell: sort those first, the rest if needed.
+    let head = a.len().min(48);
+    if head < a.len() {
+        a.select_nth_unstable_by(head, |x, y| x.0.total_cmp(&y.0));
+    }
+    a[..head].sort_unstable_by(|x, y| {
+        x.0.total_cmp(&y.0)
+            .then(x.1.to_array().partial_cmp(&y.1.to_array()).unwrap())
+    });
     let mut poly = Poly::cube(reach);
-    for (k, ak) in a.iter().enumerate() {
-        let h = 0.5 * ak.length_squared();
+    let mut k = 0;
+    while k < a.len() {
+        if k == head {
+            a[head..].sort_unstable_by(|x, y| {
+                x.0.total_cmp(&y.0)
+                    .then(x.1.to_array().partial_cmp(&y.1.to_array()).unwrap())
+            });
+        }
+        let (l2, ak) = a[k];
         // Plane p·a = |a|²/2 lies |a|/2 from the seed: beyond every vertex, it cuts nothing,
         // and neither do the farther ones.
-        if 0.25 * ak.length_squared() > poly.max_r2() {
+        if 0.25 * l2 > poly.max_r2() {
             break;
         }
-        poly.clip(*ak, h, k as u32);
+        poly.clip(ak, 0.5 * l2, k as u32);
+        k += 1;
     }
-    poly.edges()
+    let faces = poly
+        .faces
+        .iter()
+        .filter(|(pid, _)| *pid < BOX)
+        .map(|(pid, _)| {
+            let a = a[*pid as usize].1;
+            (a.normalize(), 0.5 * a.length())
+        })
+        .collect();
+    Cell {
+        seed: s0,
+        edges: poly.edges(),
+        faces,
+    }
 }
 
 const BOX: u32 = u32::MAX - 8;
@@ -238,10 +276,7 @@ impl EdgeCache {
                     c,
                     Arc::new(
                         own.into_iter()
-                            .map(|s| Cell {
-                                seed: s,
-                                edges: edges_of(s, &ring, 3.5 * p.cell),
-                            })
+                            .map(|s| cell_of(s, &ring, 3.5 * p.cell))
                             .collect(),
                     ),
                 )
@@ -300,20 +335,33 @@ pub fn candidates<'a>(cache: &'a EdgeCache, p: &FoamParams, lo: Vec3, hi: Vec3) 
             }
         }
     }
+    let mut out = Vec::new();
+    closest_candidates(&all, lo, hi, &mut out);
+    out
+}
+
+/// The cells of `pool` whose seed can be the closest somewhere in the box [lo, hi]: the seeds
+/// whose nearest distance to the box is at most the smallest farthest distance.
+pub(crate) fn closest_candidates<'a>(
+    pool: &[&'a Cell],
+    lo: Vec3,
+    hi: Vec3,
+    out: &mut Vec<&'a Cell>,
+) {
     let far = |s: Vec3| (s - lo).abs().max((s - hi).abs()).length_squared();
     let near = |s: Vec3| (lo - s).max(s - hi).max(Vec3::ZERO).length_squared();
-    let bound = all
+    let bound = pool
         .iter()
         .map(|c| far(c.seed))
         .fold(f32::INFINITY, f32::min);
-    all.into_iter().filter(|c| near(c.seed) <= bound).collect()
+    out.extend(pool.iter().filter(|c| near(c.seed) <= bound));
 }
 
 /// Evaluates the foam along rows of slices, sharing one edge cache (prepare it for the z
 /// range of the slices first, then evaluate rows from any number of threads).
 pub struct SliceFoam {
     pub params: FoamParams,
-    cache: EdgeCache,
+    pub(crate) cache: EdgeCache,
 }
 
 impl SliceFoam {
@@ -326,7 +374,8 @@ impl SliceFoam {
 
     /// Builds the cells that points of the box [lo, hi] can need (and drops those below it).
     pub fn prepare(&mut self, lo: Vec3, hi: Vec3) {
-        let r = IVec3::splat(3);
+        // A point's closest seed lies in the 2-ring of its coarse cell.
+        let r = IVec3::splat(2);
         let (a, b) = (
             coarse_cell(lo, self.params.cell) - r,
             coarse_cell(hi, self.params.cell) + r,

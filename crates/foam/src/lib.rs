@@ -7,19 +7,21 @@
 //! with the same semantics; `shaders/foam.wgsl` runs the literal algorithm per pixel on the GPU
 //! ([`gpu`]).
 //!
-//! Built so far: seeds (constant or spatially varying density), the reference, the fast CPU
-//! path, the GPU kernel and their parity; periodic cells and the elasticity → density
-//! calibration ([`calibrate`], [`table`]). Not yet: graded E fields, the object frame (see
-//! the issue notes).
+//! [`slice`] is the slicer's path: a whole slice's supersampled coverage by tiles, with the
+//! object frame (§5.3). [`field`] grades the foam from a target modulus field through the
+//! calibration table ([`calibrate`], [`table`]).
 
 pub mod calibrate;
 pub mod eval;
 pub mod fast;
+pub mod field;
 pub mod gpu;
 pub mod seeds;
+pub mod slice;
 pub mod table;
 
 use glam::Vec3;
+use std::sync::Arc;
 
 /// Foam parameters (the paper's values where it gives them).
 #[derive(Clone, Debug, PartialEq)]
@@ -28,8 +30,11 @@ pub struct FoamParams {
     pub cell: f32,
     /// Beam radius τ, mm (τ_min = 0.25 mm by default, §4.2).
     pub radius: f32,
-    /// Seeds per mm³ (at least 1/cell³, one seed per coarse cell).
+    /// Seeds per mm³ (at least 1/cell³, one seed per coarse cell); the nominal value when
+    /// `grading` is set.
     pub density: f32,
+    /// A spatially varying density, replacing `density` (CPU paths only).
+    pub grading: Option<Grading>,
     /// Global seed of the hash.
     pub seed: u32,
     /// Make the foam periodic with this many coarse cells per period along each axis (for
@@ -43,6 +48,7 @@ impl Default for FoamParams {
             cell: 5.0,
             radius: 0.25,
             density: 1.0 / 125.0,
+            grading: None,
             seed: 1,
             period: None,
         }
@@ -101,9 +107,28 @@ impl FoamParams {
         }
     }
 
-    /// ρ at a point (constant for now; graded fields will vary it).
+    /// ρ at a point, seeds/mm³.
     #[inline]
-    pub fn density_at(&self, _p: Vec3) -> f32 {
-        self.density
+    pub fn density_at(&self, p: Vec3) -> f32 {
+        match &self.grading {
+            Some(g) => (g.0)(p),
+            None => self.density,
+        }
+    }
+}
+
+/// ρ(x) in seeds/mm³: a graded foam's density (see [`field`]).
+#[derive(Clone)]
+pub struct Grading(pub Arc<dyn Fn(Vec3) -> f32 + Send + Sync>);
+
+impl std::fmt::Debug for Grading {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Grading(..)")
+    }
+}
+
+impl PartialEq for Grading {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
     }
 }

@@ -62,6 +62,7 @@ fn reference_fast_path_and_gpu_agree_on_test_slices() {
             density,
             seed: 9,
             period: None,
+            grading: None,
         };
         let (xs, ys) = (grid(-2.0, 64, 0.1), grid(10.3, 64, 0.1));
         let reference: Vec<bool> = ys
@@ -133,6 +134,7 @@ fn solid_fraction_grows_with_radius_and_density() {
         density: 1.0 / 27.0,
         seed: 3,
         period: None,
+        grading: None,
     };
     let by_tau: Vec<f64> = [0.2, 0.3, 0.45]
         .iter()
@@ -212,6 +214,7 @@ fn foams_from_the_table_have_the_requested_modulus() {
                         density: rho,
                         seed,
                         period: Some(period),
+                        grading: None,
                     },
                     voxels,
                 )
@@ -225,4 +228,140 @@ fn foams_from_the_table_have_the_requested_modulus() {
             "asked E/Es = {e}, got {mean} at ρ = {rho}"
         );
     }
+}
+
+/// Every sample of an `nx`×`ny` grid inside (the slicer's section of a part that covers it).
+fn all_inside(nx: usize, ny: usize, s: usize) -> geom::raster::SampleRows {
+    geom::raster::SampleRows {
+        width: nx,
+        supersample: s,
+        runs: vec![vec![(0, (nx * s) as u32)]; ny * s],
+    }
+}
+
+/// The slicer's tiled coverage is the supersampled count of Algorithm 1 (fast path per
+/// sample): at 1 and at 4×4 samples per pixel, with margins deciding most pixels from their
+/// centre; and partial inside coverage counts only the inside samples.
+#[test]
+fn tiled_slice_coverage_counts_exactly_the_solid_samples() {
+    for (density, z) in [(1.0 / 27.0, 3.37f32), (0.2, -1.21)] {
+        let p = FoamParams {
+            cell: 3.0,
+            radius: 0.25,
+            density,
+            seed: 5,
+            period: None,
+            grading: None,
+        };
+        let (nx, ny) = (150, 130);
+        for s in [1usize, 4] {
+            let grid = geom::raster::PixelGrid {
+                origin: geom::glam::DVec2::new(-3.1, 4.2),
+                pixel: 0.05,
+                width: nx,
+                height: ny,
+                supersample: s,
+            };
+            let mut f = foam::fast::SliceFoam::new(p.clone());
+            f.prepare(Vec3::new(-4.0, 3.0, z), Vec3::new(5.0, 12.0, z));
+            // Half of the samples inside: a disc of the part's section.
+            let mut inside = all_inside(nx, ny, s);
+            for (r, runs) in inside.runs.iter_mut().enumerate() {
+                let keep = (r * 7) % (nx * s);
+                runs[0] = (keep as u32 / 2, (keep + nx * s) as u32 / 2);
+            }
+            let cov = f.coverage(&grid, z as f64, &inside, &foam::slice::Frame::None, None);
+            let mut expected = vec![0u16; nx * ny];
+            let mut pixels_decided = 0;
+            for row in 0..ny * s {
+                let y = grid.sample_xy(0, row).y as f32;
+                let xs: Vec<f32> = (0..nx * s)
+                    .map(|c| grid.sample_xy(c, row).x as f32)
+                    .collect();
+                let mut out = vec![false; xs.len()];
+                f.eval_row(y, z, &xs, &mut out);
+                for (c, &o) in out.iter().enumerate() {
+                    expected[(row / s) * nx + c / s] += (o && inside.inside(c, row)) as u16;
+                }
+            }
+            let diff = cov
+                .infill
+                .iter()
+                .zip(&expected)
+                .filter(|(a, b)| a != b)
+                .count();
+            for &c in &cov.infill {
+                pixels_decided += (c as usize == s * s) as usize;
+            }
+            assert_eq!(diff, 0, "ρ={density}, {s}×{s}: {diff} pixels differ");
+            assert!(pixels_decided > 0 && cov.skin.is_empty());
+        }
+    }
+}
+
+/// The flat surface z = 0 above the foam, for frame tests.
+struct Ceiling;
+impl foam::slice::Surface for Ceiling {
+    fn near(&self, q: Vec3, r: f32) -> Option<(f32, Vec3)> {
+        (-q.z <= r).then_some((-q.z, Vec3::Z))
+    }
+}
+
+/// The foam frame keeps the Voronoi faces just under the surface: a slice 0.2 mm under it
+/// holds more solid than the bare foam (a web of beams along the faces), the same slice
+/// 3 mm down none extra; a skin is solid up to its thickness, except in a drain hole.
+#[test]
+fn frames_add_material_only_under_the_surface() {
+    let p = FoamParams {
+        cell: 3.0,
+        radius: 0.25,
+        density: 1.0 / 27.0,
+        seed: 3,
+        period: None,
+        grading: None,
+    };
+    let (n, s) = (200, 2);
+    let grid = geom::raster::PixelGrid {
+        origin: geom::glam::DVec2::new(0.0, 0.0),
+        pixel: 0.05,
+        width: n,
+        height: n,
+        supersample: s,
+    };
+    let inside = all_inside(n, n, s);
+    let mut f = foam::fast::SliceFoam::new(p.clone());
+    f.prepare(Vec3::new(0.0, 0.0, -4.0), Vec3::new(10.0, 10.0, 0.0));
+    let total = |c: &[u16]| c.iter().map(|&c| c as u64).sum::<u64>();
+    let frame = foam::slice::Frame::Foam { t: 0.25 };
+    for (z, extra) in [(-0.2f64, true), (-3.0, false)] {
+        let bare = f.coverage(&grid, z, &inside, &foam::slice::Frame::None, Some(&Ceiling));
+        let framed = f.coverage(&grid, z, &inside, &frame, Some(&Ceiling));
+        assert!(framed.infill.iter().zip(&bare.infill).all(|(a, b)| a >= b));
+        let (a, b) = (total(&framed.infill), total(&bare.infill));
+        assert_eq!(a > b + b / 10, extra, "z={z}: framed {a} vs bare {b}");
+    }
+    let hole = foam::slice::DrainHole {
+        at: Vec3::new(5.0, 5.0, 0.0),
+        axis: Vec3::Z,
+        radius: 1.0,
+    };
+    let skin = foam::slice::Frame::Skin {
+        thickness: 0.8,
+        holes: vec![hole],
+    };
+    let full = (s * s) as u16;
+    let c = f.coverage(&grid, -0.5, &inside, &skin, Some(&Ceiling));
+    for (k, (&i, &sk)) in c.infill.iter().zip(&c.skin).enumerate() {
+        let q = grid.pixel_centre(k % n, k / n);
+        let in_hole = (q - geom::glam::DVec2::new(5.0, 5.0)).length() < 0.95;
+        let out_hole = (q - geom::glam::DVec2::new(5.0, 5.0)).length() > 1.05;
+        assert!(i + sk <= full);
+        if in_hole {
+            assert_eq!(sk, 0, "skin in the drain hole at {q}");
+        } else if out_hole {
+            assert_eq!(i + sk, full, "skin missing at {q}");
+        }
+    }
+    let deep = f.coverage(&grid, -1.0, &inside, &skin, Some(&Ceiling));
+    assert_eq!(total(&deep.skin), 0, "skin below its thickness");
 }

@@ -78,6 +78,7 @@ fn open_cells_and_one_solid_piece() {
         density: 1.0 / 27.0,
         seed: 11,
         period: None,
+        grading: None,
     };
     let v = voxels(&p, n, h);
     let solid = v.iter().filter(|&&s| s).count();

@@ -67,6 +67,12 @@ impl Mesh {
         ]
     }
 
+    /// Unit normal of triangle t (outward for a well-oriented mesh; zero if degenerate).
+    pub fn triangle_normal(&self, t: usize) -> Vec3 {
+        let [a, b, c] = self.corners(t);
+        (b - a).cross(c - a).normalize_or_zero()
+    }
+
     pub fn bounds(&self) -> Aabb {
         Aabb::from_points(&self.positions)
     }

@@ -65,87 +65,56 @@ impl PixelGrid {
         self.pixel * self.pixel
     }
 
-    /// Coverage of the section's inside in samples per pixel (0 ..= supersample²), bottom
-    /// row first. Samples sit at the centres of an s×s sub-grid of each pixel; along x the
-    /// count comes from the exact crossing intervals, so a row costs O(crossings + width).
-    pub fn coverage(&self, section: &Section) -> Vec<u16> {
+    /// The section's inside at every sample, as runs of sample columns per sample row.
+    /// Samples sit at the centres of an s×s sub-grid of each pixel; the runs come from the
+    /// exact crossing intervals, so a row costs O(crossings).
+    pub fn samples(&self, section: &Section) -> SampleRows {
         let s = self.supersample;
         let sub = self.pixel / s as f64;
-        let rows = section.row_intervals(self.origin.y + 0.5 * sub, sub, self.height * s);
-        let mut out = vec![0u16; self.width * self.height];
-        out.par_chunks_mut(self.width)
-            .enumerate()
-            .for_each(|(r, px)| {
-                // Difference array over pixels, in sample columns.
-                let mut diff = vec![0i32; self.width + 2];
-                let ncols = (self.width * s) as f64;
-                for iv in &rows[r * s..(r + 1) * s] {
-                    for &(a, b) in iv {
-                        let c0 =
-                            ((a - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as usize;
-                        let c1 =
-                            ((b - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as usize;
-                        if c1 <= c0 {
-                            continue;
-                        }
-                        // Pixels p0..p1 get samples [lo, hi) of `s` each: a run of columns.
-                        let mut run = |p0: usize, p1: usize, n: usize| {
-                            diff[p0] += n as i32;
-                            diff[p1] -= n as i32;
+        let ncols = (self.width * s) as f64;
+        let runs = section
+            .row_intervals(self.origin.y + 0.5 * sub, sub, self.height * s)
+            .into_iter()
+            .map(|iv| {
+                iv.iter()
+                    .filter_map(|&(a, b)| {
+                        let col = |x: f64| {
+                            ((x - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as u32
                         };
-                        let (p0, p1) = (c0 / s, c1 / s);
-                        if p0 == p1 {
-                            run(p0, p0 + 1, c1 - c0);
-                        } else {
-                            run(p0, p0 + 1, s - c0 % s);
-                            run(p0 + 1, p1, s);
-                            run(p1, p1 + 1, c1 % s);
-                        }
-                    }
-                }
-                let mut acc = 0i32;
-                for (o, d) in px.iter_mut().zip(&diff) {
-                    acc += d;
-                    *o = acc as u16;
-                }
-            });
-        out
+                        let (c0, c1) = (col(a), col(b));
+                        (c1 > c0).then_some((c0, c1))
+                    })
+                    .collect()
+            })
+            .collect();
+        SampleRows {
+            width: self.width,
+            supersample: s,
+            runs,
+        }
     }
 
-    /// As [`Self::coverage`], counting only the samples inside the section for which
-    /// `keep(y, xs, out)` sets `out[i]` (the infill's solid test along a sample row).
-    pub fn coverage_filtered<F>(&self, section: &Section, keep: &F) -> Vec<u16>
-    where
-        F: Fn(f64, &[f64], &mut [bool]) + Sync,
-    {
-        let s = self.supersample;
-        let sub = self.pixel / s as f64;
-        let rows = section.row_intervals(self.origin.y + 0.5 * sub, sub, self.height * s);
-        let mut out = vec![0u16; self.width * self.height];
-        let ncols = (self.width * s) as f64;
-        out.par_chunks_mut(self.width)
-            .enumerate()
-            .for_each(|(r, px)| {
-                let (mut xs, mut flags) = (Vec::new(), Vec::new());
-                for (k, iv) in rows[r * s..(r + 1) * s].iter().enumerate() {
-                    let y = self.origin.y + ((r * s + k) as f64 + 0.5) * sub;
-                    for &(a, b) in iv {
-                        let c0 =
-                            ((a - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as usize;
-                        let c1 =
-                            ((b - self.origin.x) / sub - 0.5).ceil().clamp(0.0, ncols) as usize;
-                        xs.clear();
-                        xs.extend((c0..c1).map(|c| self.origin.x + (c as f64 + 0.5) * sub));
-                        flags.clear();
-                        flags.resize(xs.len(), false);
-                        keep(y, &xs, &mut flags);
-                        for (c, &f) in (c0..c1).zip(&flags) {
-                            px[c / s] += f as u16;
-                        }
-                    }
-                }
-            });
-        out
+    /// Coverage of the section's inside in samples per pixel (0 ..= supersample²), bottom
+    /// row first.
+    pub fn coverage(&self, section: &Section) -> Vec<u16> {
+        self.samples(section).coverage()
+    }
+
+    /// Where sample (column, row) of the grid lies, mm.
+    #[inline]
+    pub fn sample_xy(&self, col: usize, row: usize) -> DVec2 {
+        let sub = self.pixel / self.supersample as f64;
+        self.origin + DVec2::new((col as f64 + 0.5) * sub, (row as f64 + 0.5) * sub)
+    }
+
+    /// The centre of pixel (column, row), mm.
+    #[inline]
+    pub fn pixel_centre(&self, col: usize, row: usize) -> DVec2 {
+        self.origin
+            + DVec2::new(
+                (col as f64 + 0.5) * self.pixel,
+                (row as f64 + 0.5) * self.pixel,
+            )
     }
 
     /// 8-bit grey image of the coverage, PNG row order (row 0 = largest y).
@@ -159,6 +128,59 @@ impl PixelGrid {
             }
         }
         img
+    }
+}
+
+/// Which samples of a slice's pixel grid are inside the part: sorted runs [c0, c1) of sample
+/// columns for each sample row (bottom row first).
+#[derive(Clone, Debug, Default)]
+pub struct SampleRows {
+    pub width: usize,
+    pub supersample: usize,
+    pub runs: Vec<Vec<(u32, u32)>>,
+}
+
+impl SampleRows {
+    /// Is sample (column, row) inside?
+    #[inline]
+    pub fn inside(&self, col: usize, row: usize) -> bool {
+        let runs = &self.runs[row];
+        let i = runs.partition_point(|r| r.1 as usize <= col);
+        i < runs.len() && runs[i].0 as usize <= col
+    }
+
+    /// Inside samples per pixel (0 ..= s²), bottom row first.
+    pub fn coverage(&self) -> Vec<u16> {
+        let s = self.supersample;
+        let mut out = vec![0u16; self.width * (self.runs.len() / s)];
+        out.par_chunks_mut(self.width)
+            .enumerate()
+            .for_each(|(r, px)| {
+                // Difference array over pixels, in sample columns.
+                let mut diff = vec![0i32; self.width + 2];
+                for &(c0, c1) in self.runs[r * s..(r + 1) * s].iter().flatten() {
+                    let (c0, c1) = (c0 as usize, c1 as usize);
+                    // Pixels p0..p1 get samples [lo, hi) of `s` each: a run of columns.
+                    let mut run = |p0: usize, p1: usize, n: usize| {
+                        diff[p0] += n as i32;
+                        diff[p1] -= n as i32;
+                    };
+                    let (p0, p1) = (c0 / s, c1 / s);
+                    if p0 == p1 {
+                        run(p0, p0 + 1, c1 - c0);
+                    } else {
+                        run(p0, p0 + 1, s - c0 % s);
+                        run(p0 + 1, p1, s);
+                        run(p1, p1 + 1, c1 % s);
+                    }
+                }
+                let mut acc = 0i32;
+                for (o, d) in px.iter_mut().zip(&diff) {
+                    acc += d;
+                    *o = acc as u16;
+                }
+            });
+        out
     }
 }
 
@@ -203,42 +225,62 @@ pub fn drop_unsupported(
     let mut mask: Vec<bool> = coverage.iter().map(|&c| c > 0).collect();
     let Some(below) = below else { return (0, mask) };
     let height = coverage.len() / width.max(1);
-    let mut seen = vec![false; mask.len()];
-    let mut removed = 0u64;
-    let (mut stack, mut region) = (Vec::new(), Vec::new());
-    for start in 0..mask.len() {
-        if !mask[start] || seen[start] {
-            continue;
-        }
-        seen[start] = true;
-        stack.push(start);
-        region.clear();
-        let mut supported = false;
-        while let Some(p) = stack.pop() {
-            region.push(p);
-            supported |= below[p];
-            let (x, y) = ((p % width) as i64, (p / width) as i64);
-            for dy in -1..=1i64 {
-                for dx in -1..=1i64 {
-                    let (nx, ny) = (x + dx, y + dy);
-                    if (dx, dy) == (0, 0)
-                        || nx < 0
-                        || ny < 0
-                        || nx >= width as i64
-                        || ny >= height as i64
-                    {
-                        continue;
-                    }
-                    let q = ny as usize * width + nx as usize;
-                    if mask[q] && !seen[q] {
-                        seen[q] = true;
-                        stack.push(q);
-                    }
+    // Runs of covered pixels, row by row; runs of neighbouring rows that overlap or touch at
+    // a corner are joined (union-find), so the work is per run, not per pixel.
+    let mut runs: Vec<(usize, usize, usize)> = Vec::new(); // (row, x0, x1)
+    let mut row_start = Vec::with_capacity(height + 1);
+    for r in 0..height {
+        row_start.push(runs.len());
+        let row = &mask[r * width..(r + 1) * width];
+        let mut x = 0;
+        while x < width {
+            if row[x] {
+                let x0 = x;
+                while x < width && row[x] {
+                    x += 1;
                 }
+                runs.push((r, x0, x));
+            } else {
+                x += 1;
             }
         }
-        if !supported {
-            for &p in &region {
+    }
+    row_start.push(runs.len());
+    let mut parent: Vec<usize> = (0..runs.len()).collect();
+    fn find(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for r in 1..height {
+        let (mut i, mut j) = (row_start[r - 1], row_start[r]);
+        let (ie, je) = (row_start[r], row_start[r + 1]);
+        while i < ie && j < je {
+            let ((_, a0, a1), (_, b0, b1)) = (runs[i], runs[j]);
+            if a0 <= b1 && b0 <= a1 {
+                let (pi, pj) = (find(&mut parent, i), find(&mut parent, j));
+                parent[pi.max(pj)] = pi.min(pj);
+            }
+            if a1 < b1 {
+                i += 1;
+            } else {
+                j += 1;
+            }
+        }
+    }
+    let mut supported = vec![false; runs.len()];
+    for (k, &(r, x0, x1)) in runs.iter().enumerate() {
+        if below[r * width + x0..r * width + x1].iter().any(|&b| b) {
+            let root = find(&mut parent, k);
+            supported[root] = true;
+        }
+    }
+    let mut removed = 0u64;
+    for (k, &(r, x0, x1)) in runs.iter().enumerate() {
+        if !supported[find(&mut parent, k)] {
+            for p in r * width + x0..r * width + x1 {
                 removed += coverage[p] as u64;
                 coverage[p] = 0;
                 mask[p] = false;
@@ -266,5 +308,118 @@ mod island_tests {
         assert_eq!(mask.iter().filter(|&&m| m).count(), 4);
         let (removed, _) = drop_unsupported(&mut cov.clone(), 6, None);
         assert_eq!(removed, 0);
+    }
+}
+
+/// Contours of a grey image at level `iso` (marching squares between pixel centres, linear
+/// interpolation), as closed or open polylines in pixel units: x to the right, y down the
+/// image rows (PNG order), pixel centres at half-integers. The image border counts as 0, so
+/// every contour closes.
+pub fn contours(grey: &[u8], width: usize, height: usize, iso: f32) -> Vec<Vec<DVec2>> {
+    use std::collections::HashMap;
+    let at = |x: i64, y: i64| -> f32 {
+        if x < 0 || y < 0 || x >= width as i64 || y >= height as i64 {
+            0.0
+        } else {
+            grey[y as usize * width + x as usize] as f32
+        }
+    };
+    // An edge point is keyed by its lattice edge: (x, y, horizontal?) from centre (x, y).
+    type Key = (i64, i64, bool);
+    let point = |k: Key| -> DVec2 {
+        let (x, y, horiz) = k;
+        let (a, b) = if horiz {
+            (at(x, y), at(x + 1, y))
+        } else {
+            (at(x, y), at(x, y + 1))
+        };
+        let t = ((iso - a) / (b - a)) as f64;
+        let (x, y) = (x as f64 + 0.5, y as f64 + 0.5);
+        if horiz {
+            DVec2::new(x + t, y)
+        } else {
+            DVec2::new(x, y + t)
+        }
+    };
+    let mut next: HashMap<Key, Key> = HashMap::new();
+    for y in -1..height as i64 {
+        for x in -1..width as i64 {
+            let v = [at(x, y), at(x + 1, y), at(x + 1, y + 1), at(x, y + 1)];
+            let case = v
+                .iter()
+                .enumerate()
+                .fold(0, |c, (i, &g)| c | (((g >= iso) as u8) << i));
+            // Edges of the square: top (x,y)-(x+1,y), right, bottom, left.
+            let (top, right, bottom, left) = (
+                (x, y, true),
+                (x + 1, y, false),
+                (x, y + 1, true),
+                (x, y, false),
+            );
+            // Segments oriented with the material on their left (image rows grow down).
+            let segs: &[(Key, Key)] = match case {
+                0 | 15 => &[],
+                1 => &[(left, top)],
+                2 => &[(top, right)],
+                3 => &[(left, right)],
+                4 => &[(right, bottom)],
+                5 => &[(left, top), (right, bottom)],
+                6 => &[(top, bottom)],
+                7 => &[(left, bottom)],
+                8 => &[(bottom, left)],
+                9 => &[(bottom, top)],
+                10 => &[(top, right), (bottom, left)],
+                11 => &[(bottom, right)],
+                12 => &[(right, left)],
+                13 => &[(right, top)],
+                14 => &[(top, left)],
+                _ => unreachable!(),
+            };
+            for &(a, b) in segs {
+                next.insert(a, b);
+            }
+        }
+    }
+    // Chain: follow `next` from each unvisited start (in a fixed order: deterministic).
+    let mut starts: Vec<Key> = next.keys().copied().collect();
+    starts.sort_unstable();
+    let mut out = Vec::new();
+    for s in starts {
+        let Some(mut k) = next.remove(&s) else {
+            continue;
+        };
+        let mut line = vec![point(s)];
+        loop {
+            line.push(point(k));
+            match next.remove(&k) {
+                Some(n) => k = n,
+                None => break,
+            }
+        }
+        out.push(line);
+    }
+    out
+}
+
+#[cfg(test)]
+mod contour_tests {
+    #[test]
+    fn a_square_gives_one_closed_loop_of_the_right_area() {
+        // 6×6 with a 2×2 block of full pixels: the 50 % contour is a diamond-cornered square.
+        let mut g = vec![0u8; 36];
+        for (x, y) in [(2, 2), (3, 2), (2, 3), (3, 3)] {
+            g[y * 6 + x] = 255;
+        }
+        let c = super::contours(&g, 6, 6, 127.5);
+        assert_eq!(c.len(), 1);
+        let l = &c[0];
+        assert_eq!(l.first(), l.last(), "closed");
+        let area: f64 = l
+            .windows(2)
+            .map(|w| w[0].x * w[1].y - w[1].x * w[0].y)
+            .sum::<f64>()
+            / 2.0;
+        // Sides at 1.5 + 0.5 = 2 and 4 with corners cut: 2×2 square less four half-triangles.
+        assert!((area.abs() - 3.5).abs() < 1e-9, "area {area}");
     }
 }

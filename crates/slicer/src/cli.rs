@@ -2,8 +2,11 @@
 
 use crate::SliceError;
 use clap::{Parser, ValueEnum};
+use foam::field::{DepthFn, ModulusField, ModulusGrid};
+use foam::table::ModulusTable;
 use geom::io::Units;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// Slices a triangle mesh (OBJ, STL, glTF/GLB or 3MF, in millimetres) into an 8-bit PNG stack
 /// for mask-based printers (SLA/DLP/LCD), with a JSON manifest. Grey levels are each pixel's
@@ -14,9 +17,10 @@ pub struct Args {
     /// The model file (.obj, .stl, .gltf, .glb or .3mf).
     pub model: PathBuf,
 
-    /// What fills the inside of the part: `solid`, or `foam` (a procedural Voronoi open-cell
-    /// foam, no skin yet). tpms, octet and frame infills join as their methods land.
-    #[arg(long, value_enum, default_value_t = Infill::Solid)]
+    /// What fills the inside of the part: `foam` (a procedural Voronoi open-cell foam of
+    /// controlled stiffness) or `solid`. tpms, octet and frame infills join as their methods
+    /// land.
+    #[arg(long, value_enum, default_value_t = Infill::Foam)]
     pub infill: Infill,
 
     /// Foam: coarse cell size in mm (2–5); each cell holds at least one seed.
@@ -27,24 +31,71 @@ pub struct Args {
     #[arg(long, default_value_t = 0.25, value_name = "MM")]
     pub foam_radius: f32,
 
-    /// Foam: seeds per mm³ (default and minimum: one per coarse cell, 1/cell³).
-    #[arg(long, value_name = "SEEDS_PER_MM3", conflicts_with = "foam_modulus")]
+    /// Foam: a constant seed density in seeds per mm³ (at least one per coarse cell,
+    /// 1/cell³), with --foam-radius as the beam radius; replaces the modulus.
+    #[arg(long, value_name = "SEEDS_PER_MM3", conflicts_with_all = ["foam_modulus", "foam_field"])]
     pub foam_density: Option<f32>,
 
-    /// Foam: target Young's modulus relative to the printed material's, E/E_s; the density
-    /// comes from the shipped calibration table (assets/foam_modulus_table.json) at the
-    /// table's beam radius τ_min, which then replaces --foam-radius.
+    /// Foam: target Young's modulus relative to the printed material's, E/E_s (default
+    /// 0.01 when neither --foam-density nor --foam-field is given). The density comes from the
+    /// shipped calibration table (assets/foam_modulus_table.json) at the table's beam radius
+    /// τ_min, which then replaces --foam-radius. With --foam-crust, the core's modulus.
     #[arg(long, value_name = "REL")]
     pub foam_modulus: Option<f64>,
 
-    /// Foam: what holds the surface. `none`: the foam is cut by the surface; `skin`: a solid
-    /// skin of --skin-mm under it (no drain holes yet: SLA resin stays inside).
-    #[arg(long, value_enum, default_value_t = Frame::None)]
+    /// Foam: graded E/E_s from a grid file: a JSON header (`dims`, `origin_mm`,
+    /// `spacing_mm`, `data`) naming a raw little-endian f32 file of cell-centred values, x
+    /// fastest; trilinear, clamped at the border. Every value must be printable.
+    #[arg(long, value_name = "FILE", conflicts_with = "foam_modulus")]
+    pub foam_field: Option<PathBuf>,
+
+    /// Foam: dense crust, light core — E/E_s at the surface, falling (log-linearly) to
+    /// --foam-modulus at --foam-crust-mm under it.
+    #[arg(long, value_name = "REL", conflicts_with = "foam_field")]
+    pub foam_crust: Option<f64>,
+
+    /// Depth in mm over which --foam-crust falls to the core's modulus.
+    #[arg(long, default_value_t = 3.0, value_name = "MM")]
+    pub foam_crust_mm: f32,
+
+    /// Foam: what holds the surface. `foam`: the Voronoi faces are kept in a shell of beams
+    /// under the surface (Martínez et al. §5.3), flexible and open; `skin`: a solid skin of
+    /// --skin-mm with --drain-holes; `none`: the foam is cut by the surface.
+    #[arg(long, value_enum, default_value_t = Frame::Foam)]
     pub frame: Frame,
 
     /// Skin thickness in mm for --frame skin.
     #[arg(long, default_value_t = 0.8, value_name = "MM")]
     pub skin_mm: f32,
+
+    /// Drain holes through the skin (--frame skin), so SLA resin leaves the foam: 0, 1 (at
+    /// the lowest point of the surface) or 2 (also at the highest, for air).
+    #[arg(long, default_value_t = 2, value_name = "N")]
+    pub drain_holes: usize,
+
+    /// Drain hole diameter, mm.
+    #[arg(long, default_value_t = 2.0, value_name = "MM")]
+    pub drain_mm: f32,
+
+    /// Printer bed (build volume) in mm, X,Y,Z; a part larger than it is refused. Default:
+    /// the Prusa SL1's display, 67.5 × 120 mm, and 150 mm of height.
+    #[arg(long, value_parser = parse_triple, default_value = "67.5,120,150", value_name = "X,Y,Z")]
+    pub bed_mm: [f64; 3],
+
+    /// Orientation: rotations about x, then y, then z, in degrees, applied to the model
+    /// before slicing (the part then rests on the bed at its lowest point).
+    #[arg(long, value_parser = parse_triple, default_value = "0,0,0", value_name = "X,Y,Z")]
+    pub rotate: [f64; 3],
+
+    /// Also write a Prusa SL1/SL1S archive (PNG slices on the printer's native 1440×2560
+    /// grid of 0.046875 mm, part centred, with config.ini, prusaslicer.ini and thumbnails),
+    /// readable by the printer and UVtools.
+    #[arg(long, value_name = "FILE.sl1", conflicts_with = "pixel_size")]
+    pub sl1: Option<PathBuf>,
+
+    /// Also write each slice's contours as SVG polylines (mm), for SLS and inspection.
+    #[arg(long)]
+    pub svg: bool,
 
     /// Seed of the foam's random field (same seed, same foam).
     #[arg(long, default_value_t = 1, value_name = "N")]
@@ -87,10 +138,12 @@ pub struct Args {
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Frame {
-    /// No frame.
+    /// No frame: the foam is cut by the surface.
     None,
-    /// A solid skin under the surface.
+    /// A solid skin under the surface, with drain holes.
     Skin,
+    /// The foam's own frame: Voronoi faces kept under the surface.
+    Foam,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -107,6 +160,21 @@ impl Infill {
             Infill::Solid => "solid",
             Infill::Foam => "foam",
         }
+    }
+}
+
+fn parse_triple(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| {
+            x.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("{x:?} is not a number"))
+        })
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [a, b, c] if v.iter().all(|x| x.is_finite()) => Ok([a, b, c]),
+        _ => Err(format!("expected three numbers X,Y,Z, got {s:?}")),
     }
 }
 
@@ -144,9 +212,29 @@ impl Args {
             )));
         }
         if self.infill == Infill::Foam {
-            self.foam_params()?
-                .check()
-                .map_err(|e| SliceError::Option(e.to_string()))?;
+            // Validates the field's range and density (the crust rule's depth is not needed
+            // for that: a stand-in).
+            self.foam_params(Arc::new(|_| 0.0))?;
+            if self.frame == Frame::Skin && !(self.drain_mm > 0.0 && self.drain_mm.is_finite()) {
+                return Err(SliceError::Option(format!(
+                    "--drain-mm must be a positive number of mm, got {}",
+                    self.drain_mm
+                )));
+            }
+            if self.drain_holes > 2 {
+                return Err(SliceError::Option(format!(
+                    "--drain-holes must be 0, 1 or 2, got {}",
+                    self.drain_holes
+                )));
+            }
+            if self.foam_crust.is_some()
+                && !(self.foam_crust_mm > 0.0 && self.foam_crust_mm.is_finite())
+            {
+                return Err(SliceError::Option(format!(
+                    "--foam-crust-mm must be a positive number of mm, got {}",
+                    self.foam_crust_mm
+                )));
+            }
         }
         if !(1..=16).contains(&self.supersample) {
             return Err(SliceError::Option(format!(
@@ -154,31 +242,81 @@ impl Args {
                 self.supersample
             )));
         }
+        if self.bed_mm.iter().any(|&b| b <= 0.0) {
+            return Err(SliceError::Option(format!(
+                "--bed-mm must be three positive sizes in mm, got {:?}",
+                self.bed_mm
+            )));
+        }
         Ok(())
     }
 
-    /// The foam's parameters from the flags (the modulus through the calibration table).
-    pub fn foam_params(&self) -> Result<foam::FoamParams, SliceError> {
-        let (radius, density) = match self.foam_modulus {
-            Some(e) => {
-                let t = foam::table::ModulusTable::shipped();
-                let rho = t
-                    .density_for(e)
-                    .map_err(|e| SliceError::Option(format!("--foam-modulus: {e}")))?;
-                (t.tau_min, rho)
-            }
-            None => (
-                self.foam_radius,
-                self.foam_density.unwrap_or(1.0 / self.foam_cell.powi(3)),
-            ),
+    /// The target modulus field, if the foam is set by its stiffness (the default: 0.01).
+    pub fn modulus_field(&self) -> Result<Option<ModulusField>, SliceError> {
+        if self.foam_density.is_some() {
+            return Ok(None);
+        }
+        if let Some(path) = &self.foam_field {
+            let g = ModulusGrid::load(path)
+                .map_err(|e| SliceError::Option(format!("--foam-field {e}")))?;
+            return Ok(Some(ModulusField::Grid(g)));
+        }
+        let core = self.foam_modulus.unwrap_or(0.01);
+        Ok(Some(match self.foam_crust {
+            Some(crust) => ModulusField::Crust {
+                crust,
+                core,
+                depth: self.foam_crust_mm,
+            },
+            None => ModulusField::Constant(core),
+        }))
+    }
+
+    /// The foam's parameters from the flags (a modulus through the calibration table, at its
+    /// τ_min). `depth`: distance to the part's surface, for the crust rule.
+    pub fn foam_params(&self, depth: DepthFn) -> Result<foam::FoamParams, SliceError> {
+        let table = ModulusTable::shipped();
+        let what = if self.foam_field.is_some() {
+            "--foam-field"
+        } else if self.foam_crust.is_some() {
+            "--foam-crust/--foam-modulus"
+        } else {
+            "--foam-modulus"
         };
-        Ok(foam::FoamParams {
+        let (radius, density, grading) = match self.modulus_field()? {
+            None => (self.foam_radius, self.foam_density.unwrap(), None),
+            Some(field) => {
+                let opt = |e: String| SliceError::Option(e);
+                let (lo, _) = field.range();
+                // The lightest foam the field asks for must still have a seed per cell.
+                let rho_min = table
+                    .density_for(lo)
+                    .map_err(|e| opt(format!("{what}: {e}")))?;
+                let grading = match field {
+                    ModulusField::Constant(_) => None,
+                    f => Some(
+                        f.grading(what, &table, Some(depth))
+                            .map_err(|e| opt(e.to_string()))?,
+                    ),
+                };
+                (table.tau_min, rho_min, grading)
+            }
+        };
+        let p = foam::FoamParams {
             cell: self.foam_cell,
             radius,
             density,
             seed: self.seed,
             period: None,
-        })
+            grading,
+        };
+        p.check().map_err(|e| match e {
+            foam::FoamError::Density { got, min, cell } if self.foam_density.is_none() => SliceError::Option(format!(
+                "{what}: the lightest foam asked for needs {got:.5} seeds/mm³, below one seed per {cell} mm cell ({min:.5}); use a larger --foam-cell or a stiffer foam"
+            )),
+            e => SliceError::Option(e.to_string()),
+        })?;
+        Ok(p)
     }
 
     pub fn output_dir(&self) -> PathBuf {

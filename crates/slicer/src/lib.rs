@@ -3,15 +3,19 @@
 //! plans, streams slices to files and reports.
 
 mod cli;
+mod islands;
 mod output;
+mod sl1;
 
 pub use cli::{Args, Frame, Infill};
+use islands::Islands;
 pub use output::Manifest;
 
 use geom::bvh::MeshBvh;
 use geom::raster::{LayerPlan, PixelGrid};
 use rayon::prelude::*;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 #[derive(Debug, thiserror::Error)]
@@ -22,6 +26,63 @@ pub enum SliceError {
     Option(String),
     #[error("{path}: {reason}")]
     Output { path: PathBuf, reason: String },
+}
+
+/// The mesh's surface as the foam's narrow-band distance field.
+struct BvhSurface<'a>(&'a MeshBvh);
+
+impl foam::slice::Surface for BvhSurface<'_> {
+    fn near(&self, q: geom::glam::Vec3, r: f32) -> Option<(f32, geom::glam::Vec3)> {
+        let c = self.0.closest(q, r)?;
+        let n = (c.point - q).normalize_or_zero();
+        Some((
+            c.distance,
+            if n == geom::glam::Vec3::ZERO {
+                self.0.mesh().triangle_normal(c.triangle as usize)
+            } else {
+                n
+            },
+        ))
+    }
+}
+
+/// Rotates the model about x, then y, then z (degrees).
+fn orient(mesh: &mut geom::Mesh, deg: [f64; 3]) {
+    if deg == [0.0; 3] {
+        return;
+    }
+    let r = geom::glam::DQuat::from_rotation_z(deg[2].to_radians())
+        * geom::glam::DQuat::from_rotation_y(deg[1].to_radians())
+        * geom::glam::DQuat::from_rotation_x(deg[0].to_radians());
+    for p in &mut mesh.positions {
+        *p = (r * p.as_dvec3()).as_vec3();
+    }
+}
+
+/// Drain holes through the skin: at the lowest point of the surface, then the highest
+/// (centroids of the lowest and highest triangles, along their normals).
+fn drain_holes(mesh: &geom::Mesh, n: usize, radius: f32) -> Vec<foam::slice::DrainHole> {
+    let centroid = |t: usize| mesh.corners(t).iter().sum::<geom::glam::Vec3>() / 3.0;
+    let by_z = |a: &usize, b: &usize| centroid(*a).z.total_cmp(&centroid(*b).z);
+    let ts = 0..mesh.triangles.len();
+    let (lo, hi) = (ts.clone().min_by(by_z), ts.max_by(by_z));
+    [lo, hi]
+        .into_iter()
+        .flatten()
+        .take(n)
+        .map(|t| foam::slice::DrainHole {
+            at: centroid(t),
+            axis: mesh.triangle_normal(t),
+            radius,
+        })
+        .collect()
+}
+
+fn model_stem(args: &Args) -> String {
+    args.model
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "model".into())
 }
 
 /// What a run produced.
@@ -43,25 +104,66 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         repair: args.repair,
         allow_open: args.allow_open,
     };
-    let (mesh, report) = geom::validate::load_valid(&args.model, &load, &opts)?;
+    let (mut mesh, report) = geom::validate::load_valid(&args.model, &load, &opts)?;
+    orient(&mut mesh, args.rotate);
     let bounds = mesh.bounds();
+    let size = bounds.size().as_dvec3();
+    let bed = if args.sl1.is_some() {
+        sl1::bed(args.bed_mm[2])
+    } else {
+        args.bed_mm
+    };
+    if size.x > bed[0] || size.y > bed[1] || size.z > bed[2] {
+        return Err(SliceError::Option(format!(
+            "{}: the model is {:.1} × {:.1} × {:.1} mm, larger than the bed {} × {} × {} mm (--bed-mm); rotate it (--rotate) or scale it (--units)",
+            args.model.display(),
+            size.x,
+            size.y,
+            size.z,
+            bed[0],
+            bed[1],
+            bed[2]
+        )));
+    }
     let t_load = t0.elapsed().as_secs_f64();
-    let bvh = MeshBvh::new(mesh);
+    let bvh = Arc::new(MeshBvh::new(mesh));
+    let params = match args.infill {
+        Infill::Foam => {
+            let b = bvh.clone();
+            Some(args.foam_params(Arc::new(move |p| {
+                b.closest(p, f32::INFINITY).map_or(0.0, |c| c.distance)
+            }))?)
+        }
+        Infill::Solid => None,
+    };
 
     let plan = LayerPlan::new(bounds.min.z as f64, bounds.max.z as f64, args.layer_height);
-    let grid = PixelGrid::covering(bounds, args.pixel_size, 2, args.supersample);
+    let grid = match &args.sl1 {
+        Some(_) => sl1::grid(bounds, args.supersample),
+        None => PixelGrid::covering(bounds, args.pixel_size, 2, args.supersample),
+    };
     let out_dir = args.output_dir();
     let stage = output::Stage::new(&out_dir)?;
+    let mut archive = match &args.sl1 {
+        Some(path) => Some(sl1::Writer::new(path, &model_stem(args), &plan)?),
+        None => None,
+    };
 
     let progress = output::progress(plan.count as u64, args.quiet);
     let window = 2 * rayon::current_num_threads().max(1);
     let t_slice = Instant::now();
     let mut solid_px = 0f64;
-    let mut foam = match args.infill {
-        Infill::Foam => Some(foam::fast::SliceFoam::new(args.foam_params()?)),
-        Infill::Solid => None,
+    let mut foam = params.clone().map(foam::fast::SliceFoam::new);
+    let frame = match (args.frame, &params) {
+        (_, None) | (Frame::None, _) => foam::slice::Frame::None,
+        (Frame::Foam, Some(p)) => foam::slice::Frame::Foam { t: p.radius },
+        (Frame::Skin, Some(_)) => foam::slice::Frame::Skin {
+            thickness: args.skin_mm,
+            holes: drain_holes(bvh.mesh(), args.drain_holes, 0.5 * args.drain_mm),
+        },
     };
-    let (mut below, mut filtered, mut infill_total): (Option<Vec<bool>>, u64, u64) = (None, 0, 0);
+    let surface = BvhSurface(&bvh);
+    let mut islands = Islands::default();
     for chunk in (0..plan.count).collect::<Vec<_>>().chunks(window) {
         if let Some(f) = foam.as_mut() {
             let (z0, z1) = (
@@ -74,72 +176,47 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             );
         }
         let foam = foam.as_ref();
-        let mut coverages: Vec<(usize, Vec<u16>, Option<Vec<u16>>)> = chunk
+        let mut coverages: Vec<(usize, Vec<u16>, Vec<u16>, Vec<u16>)> = chunk
             .par_iter()
             .map(|&i| {
                 let z = plan.z(i);
-                let section = bvh.section(z);
-                let coverage = match foam {
-                    None => grid.coverage(&section),
-                    Some(f) => {
-                        let foam_at = |y: f64, xs: &[f64], out: &mut [bool]| {
-                            let xs: Vec<f32> = xs.iter().map(|&x| x as f32).collect();
-                            f.eval_row(y as f32, z as f32, &xs, out)
-                        };
-                        grid.coverage_filtered(&section, &foam_at)
-                    }
+                let samples = grid.samples(&bvh.section(z));
+                let inside = samples.coverage();
+                let c = match foam {
+                    None => foam::slice::Coverage::default(),
+                    Some(f) => f.coverage(&grid, z, &samples, &frame, Some(&surface)),
                 };
-                // The skin (model solid, never filtered): samples within --skin-mm of the
-                // surface that the foam does not already cover.
-                let skin = (foam.is_some() && args.frame == Frame::Skin).then(|| {
-                    grid.coverage_filtered(&section, &|y: f64, xs: &[f64], out: &mut [bool]| {
-                        let f = foam.unwrap();
-                        let xs32: Vec<f32> = xs.iter().map(|&x| x as f32).collect();
-                        let mut in_foam = vec![false; xs.len()];
-                        f.eval_row(y as f32, z as f32, &xs32, &mut in_foam);
-                        for ((o, &x), &fo) in out.iter_mut().zip(&xs32).zip(&in_foam) {
-                            *o = !fo
-                                && bvh
-                                    .closest(
-                                        geom::glam::Vec3::new(x, y as f32, z as f32),
-                                        args.skin_mm,
-                                    )
-                                    .is_some();
-                        }
-                    })
-                });
-                (i, coverage, skin)
+                (i, inside, c.infill, c.skin)
             })
             .collect();
-        // Islands of the infill structure with nothing below them are dropped, slice after
-        // slice (the model's own solid parts are never dropped: solid infill is not filtered).
-        if foam.is_some() {
-            for (_, cov, skin) in coverages.iter_mut() {
-                infill_total += cov.iter().map(|&c| c as u64).sum::<u64>();
-                let (removed, mask) =
-                    geom::raster::drop_unsupported(cov, grid.width, below.as_deref());
-                filtered += removed;
-                below = Some(mask);
-                // The skin is the model's own solid: added after filtering, never dropped, and
-                // it supports the foam above it.
-                if let Some(sk) = skin.as_ref() {
-                    for (c, s) in cov.iter_mut().zip(sk) {
-                        *c += s;
-                    }
-                    below = Some(cov.iter().map(|&c| c > 0).collect());
-                }
-            }
+        let mut done = Vec::with_capacity(coverages.len());
+        for (i, inside, infill, skin) in coverages.iter_mut() {
+            done.push((
+                *i,
+                islands.next(plan.z(*i), inside, infill, skin, foam.is_some(), grid.width),
+            ));
         }
-        let images: Vec<(usize, Vec<u8>, f64)> = coverages
+        coverages.clear();
+        let images: Vec<(usize, Vec<u8>, f64, Vec<u8>)> = done
             .par_iter()
-            .map(|(i, coverage, _)| {
+            .map(|(i, coverage)| {
                 let grey = grid.grey(coverage);
                 let sum: f64 = grey.iter().map(|&g| g as f64).sum::<f64>() / 255.0;
-                (*i, output::png(&grey, grid.width, grid.height), sum)
+                (*i, output::png(&grey, grid.width, grid.height), sum, grey)
             })
             .collect();
-        for (i, png, sum) in images {
+        for (i, png, sum, grey) in images {
             stage.write(&output::slice_name(i), &png)?;
+            if args.svg {
+                let svg = output::svg(&grey, grid.width, grid.height, grid.pixel);
+                stage.write(
+                    &output::slice_name(i).replace(".png", ".svg"),
+                    svg.as_bytes(),
+                )?;
+            }
+            if let Some(a) = archive.as_mut() {
+                a.slice(i, &png, &grey)?;
+            }
             solid_px += sum;
             progress.inc(1);
         }
@@ -162,18 +239,23 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         supersample: grid.supersample,
         slices: plan.count,
         slice_files: "slice_%05d.png".into(),
-        infill_params: match args.infill {
-            Infill::Solid => serde_json::Value::Null,
-            Infill::Foam => {
-                let p = args.foam_params()?;
-                serde_json::json!({ "cell_mm": p.cell, "radius_mm": p.radius, "density_per_mm3": p.density, "seed": p.seed, "modulus_rel": args.foam_modulus, "frame": format!("{:?}", args.frame).to_lowercase(), "skin_mm": (args.frame == Frame::Skin).then_some(args.skin_mm) })
+        infill_params: match &params {
+            None => serde_json::Value::Null,
+            Some(p) => {
+                let field = args.modulus_field()?.map(|f| match f {
+                    foam::field::ModulusField::Constant(e) => serde_json::json!({ "constant": e }),
+                    foam::field::ModulusField::Grid(g) => serde_json::json!({ "grid": args.foam_field.as_ref().map(|p| p.display().to_string()), "dims": g.dims, "range": g.range() }),
+                    foam::field::ModulusField::Crust { crust, core, depth } => serde_json::json!({ "crust": crust, "core": core, "depth_mm": depth }),
+                });
+                let holes = match &frame {
+                    foam::slice::Frame::Skin { holes, .. } => holes.iter().map(|h| serde_json::json!({ "at_mm": h.at.to_array(), "axis": h.axis.to_array(), "diameter_mm": 2.0 * h.radius })).collect(),
+                    _ => vec![],
+                };
+                serde_json::json!({ "cell_mm": p.cell, "radius_mm": p.radius, "density_per_mm3": p.density, "graded": p.grading.is_some(), "seed": p.seed, "modulus_rel": field, "frame": format!("{:?}", args.frame).to_lowercase(), "skin_mm": (args.frame == Frame::Skin).then_some(args.skin_mm), "drain_holes": holes })
             }
         },
-        filtered_percent: if infill_total > 0 {
-            100.0 * filtered as f64 / infill_total as f64
-        } else {
-            0.0
-        },
+        filtered_percent: islands.filtered_percent(),
+        model_islands_needing_supports: islands.model_islands,
         model_volume_mm3: report.signed_volume,
         sliced_volume_mm3: solid_px * grid.pixel_area() * plan.layer_height,
     };
@@ -190,6 +272,9 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         "run.json",
         serde_json::to_string_pretty(&run).unwrap().as_bytes(),
     )?;
+    if let Some(a) = archive.take() {
+        a.finish(&grid, &manifest)?;
+    }
     stage.commit()?;
     if !args.quiet {
         eprintln!(
@@ -205,6 +290,13 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             100.0 * (manifest.sliced_volume_mm3 / manifest.model_volume_mm3 - 1.0),
             manifest.filtered_percent
         );
+        if islands.model_islands > 0 {
+            eprintln!(
+                "  warning: {} slice(s) start model regions in mid-air (lowest at z = {:.2} mm): the part needs supports there",
+                islands.model_islands,
+                islands.first_model_island_z.unwrap_or(0.0)
+            );
+        }
     }
     Ok(Summary {
         output: out_dir,

@@ -25,6 +25,8 @@ pub struct Manifest {
     /// Share of the infill's coverage removed as unsupported islands (Table 1 of the foam
     /// paper: "% filtered").
     pub filtered_percent: f64,
+    /// Regions of the model itself that start in mid-air (overhangs): they need supports.
+    pub model_islands_needing_supports: usize,
     pub model_volume_mm3: f64,
     /// Σ grey/255 · pixel area · layer height over all slices.
     pub sliced_volume_mm3: f64,
@@ -38,6 +40,24 @@ impl Manifest {
 
 pub fn slice_name(i: usize) -> String {
     format!("slice_{i:05}.png")
+}
+
+/// Slice i's contours (50 % grey) as SVG polylines, in mm, in the PNG's frame: x to the
+/// right from the image's left edge, y down from its top edge.
+pub fn svg(grey: &[u8], width: usize, height: usize, pixel: f64) -> String {
+    let (w, h) = (width as f64 * pixel, height as f64 * pixel);
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}mm\" height=\"{h}mm\" viewBox=\"0 0 {w} {h}\">\n<path fill-rule=\"nonzero\" fill=\"black\" stroke=\"none\" d=\""
+    );
+    for line in geom::raster::contours(grey, width, height, 127.5) {
+        for (k, p) in line.iter().enumerate() {
+            let c = if k == 0 { 'M' } else { 'L' };
+            s += &format!("{c}{:.4} {:.4} ", p.x * pixel, p.y * pixel);
+        }
+        s += "Z ";
+    }
+    s += "\"/>\n</svg>\n";
+    s
 }
 
 /// 8-bit greyscale PNG, fast deflate (deterministic).
@@ -70,7 +90,7 @@ pub struct Stage {
 fn is_ours(name: &str) -> bool {
     name == "manifest.json"
         || name == "run.json"
-        || (name.starts_with("slice_") && name.ends_with(".png"))
+        || (name.starts_with("slice_") && (name.ends_with(".png") || name.ends_with(".svg")))
 }
 
 impl Stage {

@@ -30,6 +30,8 @@ fn slice_areas_match_exact_sections() {
         let path = assets().join(model);
         let args = slicer::Args::from_args([
             path.to_str().unwrap(),
+            "--infill",
+            "solid",
             "--layer-height",
             "0.7",
             "--pixel-size",
@@ -235,7 +237,7 @@ fn foam_infill_lies_inside_the_solid_and_is_deterministic() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     let (solid, f1, f2) = (out.join("solid"), out.join("f1"), out.join("f2"));
-    run(solid.to_str().unwrap(), &[]);
+    run(solid.to_str().unwrap(), &["--infill", "solid"]);
     let foam_args = [
         "--infill",
         "foam",
@@ -433,7 +435,7 @@ fn foam_modulus_goes_through_the_table_and_outside_it_is_an_error() {
         .density_for(0.05)
         .unwrap() as f64;
     assert!((m["infill_params"]["density_per_mm3"].as_f64().unwrap() - want).abs() < 1e-6 * want);
-    assert_eq!(m["infill_params"]["modulus_rel"], 0.05);
+    assert_eq!(m["infill_params"]["modulus_rel"]["constant"], 0.05);
     let o = slicer(&[
         cube.to_str().unwrap(),
         "--infill",
@@ -477,10 +479,12 @@ fn a_skin_adds_solid_under_the_surface_and_only_there() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     let (bare, skin, solid) = (out.join("bare"), out.join("skin"), out.join("solid"));
-    run(&bare, &[]);
+    run(&bare, &["--frame", "none"]);
     run(&skin, &["--frame", "skin", "--skin-mm", "0.8"]);
     let o = slicer(&[
         c,
+        "--infill",
+        "solid",
         "--layer-height",
         "5",
         "--pixel-size",
@@ -527,5 +531,431 @@ fn a_skin_adds_solid_under_the_surface_and_only_there() {
         out.join("bad").to_str().unwrap(),
     ]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--skin-mm"));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+fn manifest(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap()
+}
+
+/// `slicer MODEL` alone: a foam of E/E_s = 0.01 from the table, held by the foam frame.
+#[test]
+fn the_default_is_a_light_foam_with_its_frame() {
+    let out = tmp("default");
+    let dir = out.join("s");
+    let cube = assets().join("cube20.stl");
+    let o = slicer(&[
+        cube.to_str().unwrap(),
+        "--layer-height",
+        "1",
+        "--pixel-size",
+        "0.1",
+        "-q",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = manifest(&dir);
+    assert_eq!(m["infill"], "foam");
+    assert_eq!(m["infill_params"]["frame"], "foam");
+    assert_eq!(m["infill_params"]["modulus_rel"]["constant"], 0.01);
+    let fraction =
+        m["sliced_volume_mm3"].as_f64().unwrap() / m["model_volume_mm3"].as_f64().unwrap();
+    assert!(
+        (0.03..0.4).contains(&fraction),
+        "volume fraction {fraction}"
+    );
+    // The frame adds material at the surface: the same foam without it is lighter.
+    let bare = out.join("bare");
+    let o = slicer(&[
+        cube.to_str().unwrap(),
+        "--layer-height",
+        "1",
+        "--pixel-size",
+        "0.1",
+        "--frame",
+        "none",
+        "-q",
+        "-o",
+        bare.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    let b = manifest(&bare)["sliced_volume_mm3"].as_f64().unwrap();
+    assert!(
+        m["sliced_volume_mm3"].as_f64().unwrap() > 1.05 * b,
+        "frame adds nothing"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_model_larger_than_the_bed_is_refused() {
+    let out = tmp("bed");
+    let dir = out.join("s");
+    let cube = assets().join("cube20.stl");
+    let o = slicer(&[
+        cube.to_str().unwrap(),
+        "--bed-mm",
+        "50,15,50",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("larger than the bed"),
+        "{err}"
+    );
+    assert!(!dir.exists());
+    // Turned by 90° about z it still does not fit 15 mm; a bed that fits takes it.
+    let o = slicer(&[
+        cube.to_str().unwrap(),
+        "--bed-mm",
+        "0,15,50",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--bed-mm"));
+    let o = slicer(&[
+        cube.to_str().unwrap(),
+        "--infill",
+        "solid",
+        "--rotate",
+        "0,0,45",
+        "--bed-mm",
+        "30,30,30",
+        "--layer-height",
+        "5",
+        "-q",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Rotated 45° about z, the 20 mm cube's footprint is 20√2 wide.
+    let w = manifest(&dir)["width_px"].as_u64().unwrap() as f64 * 0.05;
+    assert!((w - 20.0 * 2f64.sqrt()).abs() < 0.5, "rotated width {w}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// The SL1 archive: the printer's files, 1440×2560 slices with the part centred, the same
+/// bytes twice.
+#[test]
+fn an_sl1_archive_is_complete_and_byte_deterministic() {
+    let out = tmp("sl1");
+    let cube = assets().join("cube20.stl");
+    let mut bytes = Vec::new();
+    for k in 0..2 {
+        let (dir, sl1) = (out.join(format!("s{k}")), out.join(format!("cube{k}.sl1")));
+        let o = slicer(&[
+            cube.to_str().unwrap(),
+            "--infill",
+            "solid",
+            "--layer-height",
+            "4",
+            "--sl1",
+            sl1.to_str().unwrap(),
+            "-q",
+            "-o",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        bytes.push(std::fs::read(&sl1).unwrap());
+        assert!(!out.join(format!("cube{k}.sl1.partial")).exists());
+    }
+    assert!(bytes[0] == bytes[1], "two archives differ");
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(&bytes[0])).unwrap();
+    let names: Vec<String> = zip.file_names().map(String::from).collect();
+    for want in [
+        "config.ini",
+        "prusaslicer.ini",
+        "thumbnail/thumbnail400x400.png",
+        "thumbnail/thumbnail800x480.png",
+        "cube00000.png",
+        "cube00004.png",
+    ] {
+        assert!(
+            names.iter().any(|n| n == want),
+            "{want} missing from {names:?}"
+        );
+    }
+    assert_eq!(
+        names
+            .iter()
+            .filter(|n| n.starts_with("cube") && n.ends_with(".png"))
+            .count(),
+        5
+    );
+    let mut ini = String::new();
+    std::io::Read::read_to_string(&mut zip.by_name("config.ini").unwrap(), &mut ini).unwrap();
+    assert!(
+        ini.contains("layerHeight = 4")
+            && ini.contains("printerModel = SL1")
+            && ini.contains("numFast = 5"),
+        "{ini}"
+    );
+    let mut png = Vec::new();
+    std::io::Read::read_to_end(&mut zip.by_name("cube00002.png").unwrap(), &mut png).unwrap();
+    let img = image::load_from_memory(&png).unwrap().into_luma8();
+    assert_eq!((img.width(), img.height()), (1440, 2560));
+    // The 20 mm square sits in the middle: its area, and its centre at the display's.
+    let (mut area, mut cx, mut cy) = (0.0, 0.0, 0.0);
+    for (x, y, p) in img.enumerate_pixels() {
+        let g = p.0[0] as f64 / 255.0;
+        area += g;
+        cx += g * x as f64;
+        cy += g * y as f64;
+    }
+    let px = 0.046875f64;
+    let mesh = geom::io::load(&cube, &Default::default()).unwrap();
+    let exact = MeshBvh::new(mesh.clone())
+        .section(mesh.bounds().min.z as f64 + 10.0)
+        .area();
+    assert!(
+        (area * px * px - exact).abs() < 0.01 * exact,
+        "area {} vs {exact}",
+        area * px * px
+    );
+    assert!((cx / area - 720.0).abs() < 2.0 && (cy / area - 1280.0).abs() < 2.0);
+    // The archive's grid is fixed: a pixel size of one's own is refused.
+    let o = slicer(&[
+        cube.to_str().unwrap(),
+        "--sl1",
+        out.join("x.sl1").to_str().unwrap(),
+        "--pixel-size",
+        "0.1",
+        "-o",
+        out.join("x").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn svg_contours_enclose_the_slice_area() {
+    let out = tmp("svg");
+    let dir = out.join("s");
+    let cube = assets().join("cube20.stl");
+    let o = slicer(&[
+        cube.to_str().unwrap(),
+        "--infill",
+        "solid",
+        "--layer-height",
+        "5",
+        "--pixel-size",
+        "0.1",
+        "--svg",
+        "-q",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let svg = std::fs::read_to_string(dir.join("slice_00001.svg")).unwrap();
+    // Shoelace area of the path's polylines.
+    let d = &svg[svg.find(" d=\"").unwrap() + 4..];
+    let d = &d[..d.find('"').unwrap()];
+    let mut area = 0.0;
+    for poly in d.split('Z').filter(|p| !p.trim().is_empty()) {
+        let pts: Vec<(f64, f64)> = poly
+            .split(['M', 'L'])
+            .filter(|p| !p.trim().is_empty())
+            .map(|p| {
+                let v: Vec<f64> = p.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                (v[0], v[1])
+            })
+            .collect();
+        area += pts
+            .windows(2)
+            .map(|w| w[0].0 * w[1].1 - w[1].0 * w[0].1)
+            .sum::<f64>()
+            / 2.0;
+    }
+    let mesh = geom::io::load(&cube, &Default::default()).unwrap();
+    let exact = MeshBvh::new(mesh.clone())
+        .section(mesh.bounds().min.z as f64 + 7.5)
+        .area();
+    assert!(
+        (area.abs() - exact).abs() < 0.01 * exact,
+        "contour area {area} vs {exact}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Graded foams: a grid file stiff on one side and light on the other puts more material on
+/// the stiff side; the crust rule puts more under the surface than in the core; values
+/// outside the table are refused before any slice is written.
+#[test]
+fn graded_foams_follow_their_modulus_field() {
+    let out = tmp("graded");
+    let cube = assets().join("cube20.stl");
+    let c = cube.to_str().unwrap();
+    let b = geom::io::load(&cube, &Default::default()).unwrap().bounds();
+    let (lo, hi) = foam::table::ModulusTable::shipped().range();
+    let (soft, stiff) = (lo.max(0.01) * 1.01, (0.2f64).min(hi));
+    let field = |name: &str, a: f64, z: f64| {
+        let g = foam::field::ModulusGrid {
+            dims: [2, 1, 1],
+            origin: b.min,
+            spacing: geom::glam::Vec3::new(b.size().x / 2.0, b.size().y, b.size().z),
+            values: vec![a as f32, z as f32],
+        };
+        let p = out.join(name);
+        g.save(&p).unwrap();
+        p
+    };
+    let grid = field("e.json", soft, stiff);
+    let dir = out.join("g");
+    let o = slicer(&[
+        c,
+        "--foam-field",
+        grid.to_str().unwrap(),
+        "--frame",
+        "none",
+        "--layer-height",
+        "2",
+        "--pixel-size",
+        "0.1",
+        "-q",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = manifest(&dir);
+    assert_eq!(m["infill_params"]["graded"], true);
+    let (w, mut left, mut right) = (m["width_px"].as_u64().unwrap() as usize, 0.0, 0.0);
+    for i in 2..8 {
+        let img = image::open(dir.join(format!("slice_{i:05}.png")))
+            .unwrap()
+            .into_luma8();
+        for (x, _, p) in img.enumerate_pixels() {
+            let g = p.0[0] as f64;
+            if (x as usize) < w / 2 {
+                left += g
+            } else {
+                right += g
+            }
+        }
+    }
+    assert!(
+        right > 2.0 * left,
+        "stiff side {right} vs light side {left}"
+    );
+    // Crust rule: the outer 3 mm ring of a mid slice against its core.
+    let crust = out.join("c");
+    let o = slicer(&[
+        c,
+        "--foam-crust",
+        &stiff.to_string(),
+        "--foam-modulus",
+        &soft.to_string(),
+        "--foam-crust-mm",
+        "3",
+        "--frame",
+        "none",
+        "--layer-height",
+        "2",
+        "--pixel-size",
+        "0.1",
+        "-q",
+        "-o",
+        crust.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let img = image::open(crust.join("slice_00005.png"))
+        .unwrap()
+        .into_luma8();
+    let (mut ring, mut nring, mut core, mut ncore) = (0.0, 0.0, 0.0, 0.0);
+    for (x, y, p) in img.enumerate_pixels() {
+        // Pixel centres in mm from the part's corner (the image has a 2-pixel margin).
+        let (u, v) = ((x as f64 + 0.5 - 2.0) * 0.1, (y as f64 + 0.5 - 2.0) * 0.1);
+        if !(0.0..20.0).contains(&u) || !(0.0..20.0).contains(&v) {
+            continue;
+        }
+        let d = u.min(v).min(20.0 - u).min(20.0 - v);
+        let g = p.0[0] as f64;
+        if d < 2.0 {
+            ring += g;
+            nring += 1.0
+        } else if d > 4.0 {
+            core += g;
+            ncore += 1.0
+        }
+    }
+    assert!(
+        ring / nring > 1.5 * core / ncore,
+        "crust {} vs core {}",
+        ring / nring,
+        core / ncore
+    );
+    // Out of range, and broken files: refused, nothing written.
+    let bad = field("bad.json", soft, 10.0);
+    let d = out.join("bad");
+    let o = slicer(&[
+        c,
+        "--foam-field",
+        bad.to_str().unwrap(),
+        "-o",
+        d.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("outside the printable range"),
+        "{err}"
+    );
+    std::fs::write(out.join("bad.f32"), [0u8; 5]).unwrap();
+    let o = slicer(&[
+        c,
+        "--foam-field",
+        bad.to_str().unwrap(),
+        "-o",
+        d.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("bad.json") && err.contains("need 8"),
+        "{err}"
+    );
+    let o = slicer(&[
+        c,
+        "--foam-field",
+        out.join("none.json").to_str().unwrap(),
+        "-o",
+        d.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("none.json"));
+    assert!(!d.exists());
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// A part that starts in mid-air (a second cube above the first) keeps all of its solid and
+/// is reported as needing supports.
+#[test]
+fn model_islands_are_kept_and_reported() {
+    let out = tmp("overhang");
+    let mut m = geom::Mesh::cube(10.0);
+    let mut top = geom::Mesh::cube(10.0);
+    for p in &mut top.positions {
+        p.z += 15.0;
+        p.x += 3.0;
+    }
+    m.append(&top);
+    let path = out.join("two.stl");
+    geom::io::save(&m, &path).unwrap();
+    let dir = out.join("s");
+    let o = slicer(&[
+        path.to_str().unwrap(),
+        "--infill",
+        "solid",
+        "--layer-height",
+        "1",
+        "--pixel-size",
+        "0.1",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("needs supports"));
+    let man = manifest(&dir);
+    assert_eq!(man["model_islands_needing_supports"], 1);
+    let v = man["sliced_volume_mm3"].as_f64().unwrap();
+    assert!((v - 2000.0).abs() < 20.0, "sliced {v} mm³ of 2000");
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -1,0 +1,241 @@
+//! Graded foams (§5.3): a target relative Young's modulus E/E_s over space, turned into a seed
+//! density ρ(x) through the calibration table at τ_min on lookup.
+//!
+//! The grid file format (the viewer writes the same): a JSON header
+//! ```json
+//! { "dims": [nx, ny, nz], "origin_mm": [x, y, z], "spacing_mm": [dx, dy, dz], "data": "e.f32" }
+//! ```
+//! (`spacing_mm` may be one number), values at cell centres — value i, j, k sits at
+//! origin + (i + ½, j + ½, k + ½)·spacing — in the raw little-endian f32 file `data` (relative
+//! to the header's folder), x fastest, then y, then z; read with trilinear interpolation,
+//! clamped at the border.
+
+use crate::Grading;
+use crate::table::ModulusTable;
+use glam::Vec3;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+#[derive(Debug, thiserror::Error)]
+pub enum FieldError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {reason}")]
+    Format { path: PathBuf, reason: String },
+    #[error(
+        "{what}: E/E_s spans {min:.5}–{max:.5}, outside the printable range {lo:.5}–{hi:.5} of the foam table"
+    )]
+    Range {
+        what: String,
+        min: f64,
+        max: f64,
+        lo: f64,
+        hi: f64,
+    },
+}
+
+/// E/E_s on a regular grid of cell-centred values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModulusGrid {
+    pub dims: [usize; 3],
+    pub origin: Vec3,
+    pub spacing: Vec3,
+    /// x fastest, then y, then z.
+    pub values: Vec<f32>,
+}
+
+impl ModulusGrid {
+    /// Reads a header and its data file.
+    pub fn load(header: &Path) -> Result<ModulusGrid, FieldError> {
+        let io = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| FieldError::Io { path, source }
+        };
+        let text = std::fs::read_to_string(header).map_err(io(header))?;
+        let bad = |reason: String| FieldError::Format {
+            path: header.to_path_buf(),
+            reason,
+        };
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
+        let vec3 = |key: &str, scalar_ok: bool| -> Result<Vec3, FieldError> {
+            match &v[key] {
+                serde_json::Value::Number(n) if scalar_ok => {
+                    Ok(Vec3::splat(n.as_f64().unwrap() as f32))
+                }
+                serde_json::Value::Array(a) if a.len() == 3 => {
+                    let f: Option<Vec<f32>> =
+                        a.iter().map(|x| x.as_f64().map(|x| x as f32)).collect();
+                    f.map(|f| Vec3::new(f[0], f[1], f[2]))
+                        .ok_or_else(|| bad(format!("`{key}` must hold three numbers")))
+                }
+                _ => Err(bad(format!("`{key}` must be three numbers"))),
+            }
+        };
+        let dims = v["dims"]
+            .as_array()
+            .filter(|a| a.len() == 3)
+            .and_then(|a| {
+                a.iter()
+                    .map(|d| d.as_u64().map(|d| d as usize))
+                    .collect::<Option<Vec<_>>>()
+            })
+            .filter(|d| d.iter().all(|&d| d > 0))
+            .ok_or_else(|| bad("`dims` must be three positive integers".into()))?;
+        let origin = vec3("origin_mm", false)?;
+        let spacing = vec3("spacing_mm", true)?;
+        if !(spacing.min_element() > 0.0) || !spacing.is_finite() || !origin.is_finite() {
+            return Err(bad(
+                "`spacing_mm` must be positive and `origin_mm` finite".into()
+            ));
+        }
+        let data = v["data"]
+            .as_str()
+            .ok_or_else(|| bad("`data` must name the raw f32 file".into()))?;
+        let data_path = header.parent().unwrap_or(Path::new(".")).join(data);
+        let bytes = std::fs::read(&data_path).map_err(io(&data_path))?;
+        let n = dims[0] * dims[1] * dims[2];
+        if bytes.len() != 4 * n {
+            return Err(bad(format!(
+                "{} holds {} bytes; dims {:?} need {} (little-endian f32)",
+                data_path.display(),
+                bytes.len(),
+                dims,
+                4 * n
+            )));
+        }
+        let values: Vec<f32> = bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        if let Some(i) = values.iter().position(|x| !x.is_finite()) {
+            return Err(bad(format!("value {i} is not a finite number")));
+        }
+        Ok(ModulusGrid {
+            dims: [dims[0], dims[1], dims[2]],
+            origin,
+            spacing,
+            values,
+        })
+    }
+
+    /// Writes the header and its data file beside it (`<stem>.f32`).
+    pub fn save(&self, header: &Path) -> std::io::Result<()> {
+        let data_name = format!(
+            "{}.f32",
+            header.file_stem().unwrap_or_default().to_string_lossy()
+        );
+        let json = serde_json::json!({
+            "dims": self.dims, "origin_mm": self.origin.to_array(),
+            "spacing_mm": self.spacing.to_array(), "data": data_name,
+        });
+        let bytes: Vec<u8> = self.values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        std::fs::write(header.with_file_name(&data_name), bytes)?;
+        std::fs::write(header, serde_json::to_string_pretty(&json).unwrap() + "\n")
+    }
+
+    /// Trilinear interpolation of the cell-centred values, clamped at the border.
+    pub fn sample(&self, p: Vec3) -> f32 {
+        let g = (p - self.origin) / self.spacing - Vec3::splat(0.5);
+        let [nx, ny, nz] = self.dims;
+        let axis = |x: f32, n: usize| -> (usize, usize, f32) {
+            let x = x.clamp(0.0, (n - 1) as f32);
+            let i = (x.floor() as usize).min(n.saturating_sub(2));
+            let j = (i + 1).min(n - 1);
+            (i, j, x - i as f32)
+        };
+        let ((x0, x1, fx), (y0, y1, fy), (z0, z1, fz)) =
+            (axis(g.x, nx), axis(g.y, ny), axis(g.z, nz));
+        let at = |x: usize, y: usize, z: usize| self.values[(z * ny + y) * nx + x];
+        let lerp = |a: f32, b: f32, t: f32| a + t * (b - a);
+        let plane = |z: usize| {
+            lerp(
+                lerp(at(x0, y0, z), at(x1, y0, z), fx),
+                lerp(at(x0, y1, z), at(x1, y1, z), fx),
+                fy,
+            )
+        };
+        lerp(plane(z0), plane(z1), fz)
+    }
+
+    /// Smallest and largest value.
+    pub fn range(&self) -> (f64, f64) {
+        self.values
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v as f64), b.max(v as f64))
+            })
+    }
+}
+
+/// A target relative Young's modulus E/E_s over space.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ModulusField {
+    Constant(f64),
+    Grid(ModulusGrid),
+    /// Dense crust, light core: `crust` at the surface, `core` from `depth` mm inward, and
+    /// log-linear in between (depth = distance to the surface).
+    Crust {
+        crust: f64,
+        core: f64,
+        depth: f32,
+    },
+}
+
+/// Distance from a point inside the part to its surface, mm (for [`ModulusField::Crust`]).
+pub type DepthFn = Arc<dyn Fn(Vec3) -> f32 + Send + Sync>;
+
+impl ModulusField {
+    /// The smallest and largest E/E_s the field asks for.
+    pub fn range(&self) -> (f64, f64) {
+        match self {
+            ModulusField::Constant(e) => (*e, *e),
+            ModulusField::Grid(g) => g.range(),
+            ModulusField::Crust { crust, core, .. } => (crust.min(*core), crust.max(*core)),
+        }
+    }
+
+    /// ρ(x) through the table; an error if any value the field can take is not printable.
+    /// `depth` is needed by the crust rule only.
+    pub fn grading(
+        &self,
+        what: &str,
+        table: &ModulusTable,
+        depth: Option<DepthFn>,
+    ) -> Result<Grading, FieldError> {
+        let (min, max) = self.range();
+        let (lo, hi) = table.range();
+        if !(min >= lo && max <= hi) {
+            return Err(FieldError::Range {
+                what: what.into(),
+                min,
+                max,
+                lo,
+                hi,
+            });
+        }
+        let t = table.clone();
+        let rho = move |e: f64| t.density_for(e.clamp(lo, hi)).expect("clamped into range");
+        Ok(Grading(match self.clone() {
+            ModulusField::Constant(e) => {
+                let r = rho(e);
+                Arc::new(move |_| r)
+            }
+            ModulusField::Grid(g) => Arc::new(move |p| rho(g.sample(p) as f64)),
+            ModulusField::Crust {
+                crust,
+                core,
+                depth: dmax,
+            } => {
+                let depth = depth.expect("the crust rule needs the distance to the surface");
+                Arc::new(move |p| {
+                    let s = (depth(p) / dmax).clamp(0.0, 1.0) as f64;
+                    rho((crust.ln() + s * (core.ln() - crust.ln())).exp())
+                })
+            }
+        }))
+    }
+}

@@ -1,0 +1,431 @@
+//! A whole slice's foam coverage, tile by tile: the fast path the slicer uses.
+//!
+//! Each tile of 8×8 pixels gathers once the seeds that can be closest anywhere in it and, of
+//! their Voronoi edges, the few that pass within τ of it; a tile with none is void at once.
+//! A pixel is then classified from its centre with margins: if its closest seed cannot
+//! change within the pixel (the centre is farther than the pixel's half-diagonal h from
+//! every bisector) and every edge is clearly in (foot inside the edge by h, distance ≤ τ − h)
+//! or clearly out, all its samples agree and it costs one evaluation; otherwise its s×s
+//! samples are evaluated one by one, each exactly as [`crate::fast::eval_cells`] does. The
+//! result is therefore the supersampled coverage of Algorithm 1 (§3.2's grey levels), at the
+//! price of one sample for most pixels.
+//!
+//! Near the part's surface the [`Frame`] adds material: a solid skin (with drain holes) or
+//! the Voronoi faces cut by a shell under the surface (§5.3, Fig. 11a).
+
+use crate::fast::{Cell, Edge, SliceFoam, candidates, closest_candidates};
+use geom::raster::{PixelGrid, SampleRows};
+use glam::Vec3;
+use rayon::prelude::*;
+
+/// Tile side in pixels.
+const TILE: usize = 8;
+/// Tiles per candidate block along x (candidates of a block are gathered from the cache once).
+const BLOCK: usize = 8;
+/// Slack for float rounding in the conservative tests, mm.
+const SLACK: f32 = 1e-4;
+
+/// What holds the part's surface (§5.3).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Frame {
+    /// The foam is cut by the surface.
+    None,
+    /// Solid within `thickness` mm of the surface, except in the drain holes.
+    Skin {
+        thickness: f32,
+        holes: Vec<DrainHole>,
+    },
+    /// The Voronoi faces are kept where they cross a shell of beams of radius `t` whose axes
+    /// lie at depth t under the surface (Fig. 11a): a web of beams on the surface that joins
+    /// the foam's own beams.
+    Foam { t: f32 },
+}
+
+impl Frame {
+    /// How deep under the surface the frame reaches, mm.
+    pub fn band(&self) -> f32 {
+        match self {
+            Frame::None => 0.0,
+            Frame::Skin { thickness, .. } => *thickness,
+            Frame::Foam { t } => 2.0 * t,
+        }
+    }
+}
+
+/// A cylinder through the skin: resin drains out of it, air in.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DrainHole {
+    /// Where the axis meets the surface, mm.
+    pub at: Vec3,
+    /// Outward unit normal of the surface there.
+    pub axis: Vec3,
+    pub radius: f32,
+}
+
+impl DrainHole {
+    #[inline]
+    fn contains(&self, q: Vec3, depth: f32) -> bool {
+        let v = q - self.at;
+        let along = v.dot(self.axis);
+        along >= -depth && (v - along * self.axis).length_squared() <= self.radius * self.radius
+    }
+}
+
+/// The part's surface as a narrow-band distance field.
+pub trait Surface: Sync {
+    /// Distance from q to the surface and the outward unit normal at the closest point (the
+    /// distance's gradient), when the distance is at most r.
+    fn near(&self, q: Vec3, r: f32) -> Option<(f32, Vec3)>;
+}
+
+/// A slice's coverage in samples per pixel (bottom row first): the infill structure (foam
+/// and foam frame), and the solid skin apart (model solid: never filtered as an island).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Coverage {
+    pub infill: Vec<u16>,
+    /// Empty unless the frame is a skin.
+    pub skin: Vec<u16>,
+}
+
+/// The seeds that can be closest to q somewhere in a tile, with their edges near the tile.
+#[derive(Default)]
+struct TileCands<'a> {
+    cells: Vec<&'a Cell>,
+    /// Edges of cells[i] passing within τ of the tile: edges[ranges[i].0 .. ranges[i].1].
+    edges: Vec<Edge>,
+    ranges: Vec<(u32, u32)>,
+    /// 1 / (2 |s_i − s_k|), row-major: turns squared-distance gaps into bisector distances.
+    inv_gap: Vec<f32>,
+}
+
+impl<'a> TileCands<'a> {
+    fn gather(&mut self, pool: &[&'a Cell], lo: Vec3, hi: Vec3, reach: f32) {
+        self.cells.clear();
+        self.edges.clear();
+        self.ranges.clear();
+        closest_candidates(pool, lo, hi, &mut self.cells);
+        let n = self.cells.len();
+        self.inv_gap.clear();
+        self.inv_gap.extend(self.cells.iter().flat_map(|a| {
+            self.cells
+                .iter()
+                .map(move |b| 0.5 / (b.seed - a.seed).length())
+        }));
+        debug_assert_eq!(self.inv_gap.len(), n * n);
+        let c = 0.5 * (lo + hi);
+        let r = 0.5 * (hi - lo).length() + reach + SLACK;
+        for cell in &self.cells {
+            let start = self.edges.len() as u32;
+            let cr = c - cell.seed;
+            self.edges.extend(cell.edges.iter().filter(|e| {
+                let t = (cr - e.c).dot(e.d).clamp(e.t0, e.t1);
+                (cr - e.c - t * e.d).length_squared() <= r * r
+            }));
+            self.ranges.push((start, self.edges.len() as u32));
+        }
+    }
+
+    #[inline]
+    fn closest(&self, q: Vec3) -> (usize, f32) {
+        let mut best = (0, f32::INFINITY);
+        for (i, c) in self.cells.iter().enumerate() {
+            let d = (c.seed - q).length_squared();
+            if d < best.1 {
+                best = (i, d);
+            }
+        }
+        best
+    }
+
+    #[inline]
+    fn edges_of(&self, i: usize) -> &[Edge] {
+        let (a, b) = self.ranges[i];
+        &self.edges[a as usize..b as usize]
+    }
+
+    /// Algorithm 1 at q: the closest seed's cell and whether q is on one of its beams.
+    #[inline]
+    fn solid(&self, q: Vec3, tau2: f32) -> (usize, bool) {
+        let (i, _) = self.closest(q);
+        let qr = q - self.cells[i].seed;
+        let on = self.edges_of(i).iter().any(|e| {
+            let t = (qr - e.c).dot(e.d);
+            t >= e.t0 && t <= e.t1 && (qr - e.c - t * e.d).length_squared() <= tau2
+        });
+        (i, on)
+    }
+
+    /// The answer shared by every point within h of q, if there is one.
+    #[inline]
+    fn uniform(&self, q: Vec3, tau: f32, h: f32) -> Option<bool> {
+        let (i, d0) = self.closest(q);
+        let s0 = self.cells[i].seed;
+        let n = self.cells.len();
+        for (k, c) in self.cells.iter().enumerate() {
+            if k != i {
+                // Distance from q to the bisector of s0 and this seed.
+                let gap = ((c.seed - q).length_squared() - d0) * self.inv_gap[i * n + k];
+                if gap <= h {
+                    return None;
+                }
+            }
+        }
+        let qr = q - s0;
+        let (inner, outer) = ((tau - h).max(0.0), tau + h);
+        let mut all_out = true;
+        for e in self.edges_of(i) {
+            let t = (qr - e.c).dot(e.d);
+            let d2 = (qr - e.c - t * e.d).length_squared();
+            if t >= e.t0 + h && t <= e.t1 - h && tau > h && d2 <= inner * inner {
+                return Some(true);
+            }
+            if t >= e.t0 - h && t <= e.t1 + h && d2 <= outer * outer {
+                all_out = false;
+            }
+        }
+        all_out.then_some(false)
+    }
+}
+
+/// Is q on the frame's beam along a face of its cell (Fig. 11a)? d: q's depth, n: the
+/// outward normal there, assuming the surface planar near q as the paper does. The beam's
+/// axis is where the face's bisector plane meets the plane at depth t; q is on it iff within
+/// t of that line.
+#[inline]
+fn on_frame_face(cell: &Cell, qr: Vec3, d: f32, n: Vec3, t: f32) -> bool {
+    let b = t - d;
+    cell.faces.iter().any(|&(nb, hb)| {
+        let a = nb.dot(qr) - hb;
+        if a.abs() > t {
+            return false;
+        }
+        let c = nb.dot(n);
+        let s2 = 1.0 - c * c;
+        // Faces almost parallel to the surface would make a sheet: the paper leaves them out.
+        s2 > 1e-3 && (a * a + b * b - 2.0 * a * b * c) <= t * t * s2
+    })
+}
+
+impl SliceFoam {
+    /// The foam's coverage of a slice at height z over `grid`, inside the samples `inside`
+    /// (the part's section), with the frame near `surface`. Prepare the cache for z first.
+    pub fn coverage(
+        &self,
+        grid: &PixelGrid,
+        z: f64,
+        inside: &SampleRows,
+        frame: &Frame,
+        surface: Option<&dyn Surface>,
+    ) -> Coverage {
+        let (w, h) = (grid.width, grid.height);
+        let inside_cov = inside.coverage();
+        let strips: Vec<(Vec<u16>, Vec<u16>)> = (0..h.div_ceil(TILE))
+            .into_par_iter()
+            .map(|tr| self.strip(grid, z, inside, &inside_cov, tr, frame, surface))
+            .collect();
+        let mut out = Coverage {
+            infill: Vec::with_capacity(w * h),
+            skin: Vec::new(),
+        };
+        for (f, s) in strips {
+            out.infill.extend(f);
+            out.skin.extend(s);
+        }
+        out
+    }
+
+    /// One strip of TILE pixel rows.
+    #[allow(clippy::too_many_arguments)]
+    fn strip(
+        &self,
+        grid: &PixelGrid,
+        z: f64,
+        inside: &SampleRows,
+        inside_cov: &[u16],
+        tr: usize,
+        frame: &Frame,
+        surface: Option<&dyn Surface>,
+    ) -> (Vec<u16>, Vec<u16>) {
+        let p = &self.params;
+        let (w, s) = (grid.width, grid.supersample);
+        let full = (s * s) as u16;
+        let (r0, r1) = (tr * TILE, ((tr + 1) * TILE).min(grid.height));
+        let mut infill = vec![0u16; w * (r1 - r0)];
+        let skin_on = matches!(frame, Frame::Skin { .. });
+        let mut skin = if skin_on {
+            vec![0u16; infill.len()]
+        } else {
+            Vec::new()
+        };
+        let surface = surface.filter(|_| *frame != Frame::None);
+        let px = grid.pixel as f32;
+        let hp = 0.5 * std::f32::consts::SQRT_2 * px * 1.001 + SLACK;
+        let tau = p.radius;
+        let tau2 = tau * tau;
+        let band = frame.band();
+        let zf = z as f32;
+        let corner = |col: usize, row: usize| {
+            let v = grid.origin + geom::glam::DVec2::new(col as f64, row as f64) * grid.pixel;
+            Vec3::new(v.x as f32, v.y as f32, zf)
+        };
+        let sample = |col: usize, row: usize| {
+            let v = grid.sample_xy(col, row);
+            Vec3::new(v.x as f32, v.y as f32, zf)
+        };
+        let mut tile = TileCands::default();
+        let block_px = TILE * BLOCK;
+        for b0 in (0..w).step_by(block_px) {
+            let b1 = (b0 + block_px).min(w);
+            let any = |c0: usize, c1: usize| {
+                (r0..r1).any(|r| inside_cov[r * w + c0..r * w + c1].iter().any(|&c| c > 0))
+            };
+            if !any(b0, b1) {
+                continue;
+            }
+            // The block's pool: seeds that can be closest in it (one pixel of margin, for
+            // the pixels' margins of h).
+            let (lo, hi) = (
+                corner(b0, r0) - Vec3::new(px, px, 0.0),
+                corner(b1, r1) + Vec3::new(px, px, 0.0),
+            );
+            let pool = candidates(&self.cache, p, lo, hi);
+            for t0 in (b0..b1).step_by(TILE) {
+                let t1 = (t0 + TILE).min(w);
+                if !any(t0, t1) {
+                    continue;
+                }
+                let (lo, hi) = (
+                    corner(t0, r0) - Vec3::new(px, px, 0.0),
+                    corner(t1, r1) + Vec3::new(px, px, 0.0),
+                );
+                tile.gather(&pool, lo, hi, tau);
+                if tile.cells.is_empty() {
+                    continue; // the cache was not prepared here
+                }
+                let centre = 0.5 * (lo + hi);
+                let hd = 0.5 * (hi - lo).length();
+                let near = surface.and_then(|sf| sf.near(centre, band + hd + SLACK));
+                if near.is_none() && tile.edges.is_empty() {
+                    continue; // no beam comes near: void
+                }
+                // Skin: a tile deep in the skin and away from the holes is skin throughout.
+                let (holes, thick) = match frame {
+                    Frame::Skin { thickness, holes } => (holes.as_slice(), *thickness),
+                    _ => (&[][..], 0.0),
+                };
+                let hole_near = holes
+                    .iter()
+                    .any(|hl| (hl.at - centre).length() <= thick + hl.radius + hd + SLACK);
+                let tile_skin = near.is_some_and(|(d, _)| d + hd <= thick) && !hole_near;
+                for row in r0..r1 {
+                    for col in t0..t1 {
+                        let k = row * w + col;
+                        let icov = inside_cov[k];
+                        if icov == 0 {
+                            continue;
+                        }
+                        let q = grid.pixel_centre(col, row);
+                        let q = Vec3::new(q.x as f32, q.y as f32, zf);
+                        let li = (row - r0) * w + col;
+                        // Frame at this pixel: None (not near), or the surface there.
+                        let here = near.and_then(|(dc, _)| {
+                            if tile_skin {
+                                return Some((0.0, Vec3::Z));
+                            }
+                            // The distance is 1-Lipschitz: most pixels of a tile that only
+                            // grazes the band are out of it without a query.
+                            if dc - (q - centre).length() > band + hp {
+                                return None;
+                            }
+                            surface.unwrap().near(q, band + hp)
+                        });
+                        let each_sample = |f: &mut dyn FnMut(Vec3)| {
+                            for sy in 0..s {
+                                for sx in 0..s {
+                                    let (c, r) = (col * s + sx, row * s + sy);
+                                    if icov == full || inside.inside(c, r) {
+                                        f(sample(c, r));
+                                    }
+                                }
+                            }
+                        };
+                        match (frame, here) {
+                            (_, None) | (Frame::None, _) => {
+                                if tile.edges.is_empty() {
+                                    continue;
+                                }
+                                infill[li] = match tile.uniform(q, tau, hp) {
+                                    Some(true) => icov,
+                                    Some(false) => 0,
+                                    None => {
+                                        let mut n = 0;
+                                        each_sample(&mut |x| n += tile.solid(x, tau2).1 as u16);
+                                        n
+                                    }
+                                };
+                            }
+                            (Frame::Skin { .. }, Some((d, _))) => {
+                                let foam_u = if tile.edges.is_empty() {
+                                    Some(false)
+                                } else {
+                                    tile.uniform(q, tau, hp)
+                                };
+                                let skin_u = if tile_skin || (d + hp <= thick && !hole_near) {
+                                    Some(true)
+                                } else {
+                                    None
+                                };
+                                match (foam_u, skin_u) {
+                                    (Some(true), _) => infill[li] = icov,
+                                    (Some(false), Some(true)) => skin[li] = icov,
+                                    _ => {
+                                        let (mut nf, mut ns) = (0, 0);
+                                        each_sample(&mut |x| {
+                                            let f = match foam_u {
+                                                Some(v) => v,
+                                                None => tile.solid(x, tau2).1,
+                                            };
+                                            if f {
+                                                nf += 1;
+                                            } else if skin_u.unwrap_or_else(|| {
+                                                surface.unwrap().near(x, thick).is_some()
+                                                    && !holes
+                                                        .iter()
+                                                        .any(|hl| hl.contains(x, thick + hl.radius))
+                                            }) {
+                                                ns += 1;
+                                            }
+                                        });
+                                        infill[li] = nf;
+                                        skin[li] = ns;
+                                    }
+                                }
+                            }
+                            (Frame::Foam { t }, Some((d, n))) => {
+                                let mut nf = 0;
+                                each_sample(&mut |x| {
+                                    let (i, on) = tile.solid(x, tau2);
+                                    let ds = d - n.dot(x - q);
+                                    if on
+                                        || (ds <= 2.0 * t
+                                            && on_frame_face(
+                                                tile.cells[i],
+                                                x - tile.cells[i].seed,
+                                                ds,
+                                                n,
+                                                *t,
+                                            ))
+                                    {
+                                        nf += 1;
+                                    }
+                                });
+                                infill[li] = nf;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        (infill, skin)
+    }
+}

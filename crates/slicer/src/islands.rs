@@ -1,0 +1,63 @@
+//! Islands from one slice to the next: infill regions with nothing printed under them are
+//! dropped (Table 1 of the foam paper, "% filtered"); the model's own solid (and the skin) is
+//! never dropped, and a model region that starts in mid-air is reported as needing supports.
+
+use geom::raster::drop_unsupported;
+
+#[derive(Default)]
+pub struct Islands {
+    /// What the previous slice printed, and where the model was.
+    below: Option<Vec<bool>>,
+    below_model: Option<Vec<bool>>,
+    /// Infill coverage seen and removed, in samples.
+    pub infill_total: u64,
+    pub filtered: u64,
+    /// Model regions with no model under them: how many, and the lowest z where one starts.
+    pub model_islands: usize,
+    pub first_model_island_z: Option<f64>,
+}
+
+impl Islands {
+    /// The slice's final coverage from the part's inside, its infill and skin coverages (the
+    /// infill of a solid part is the inside itself).
+    pub fn next(
+        &mut self,
+        z: f64,
+        inside: &mut Vec<u16>,
+        infill: &mut [u16],
+        skin: &[u16],
+        has_infill: bool,
+        width: usize,
+    ) -> Vec<u16> {
+        let (removed, model) =
+            drop_unsupported(&mut inside.clone(), width, self.below_model.as_deref());
+        if removed > 0 {
+            self.model_islands += 1;
+            self.first_model_island_z.get_or_insert(z);
+        }
+        self.below_model = Some(model);
+        let out = if has_infill {
+            self.infill_total += infill.iter().map(|&c| c as u64).sum::<u64>();
+            let (removed, _) = drop_unsupported(infill, width, self.below.as_deref());
+            self.filtered += removed;
+            let mut out = infill.to_vec();
+            for (o, s) in out.iter_mut().zip(skin) {
+                *o += s;
+            }
+            out
+        } else {
+            std::mem::take(inside)
+        };
+        self.below = Some(out.iter().map(|&c| c > 0).collect());
+        out
+    }
+
+    /// Share of the infill removed, %.
+    pub fn filtered_percent(&self) -> f64 {
+        if self.infill_total > 0 {
+            100.0 * self.filtered as f64 / self.infill_total as f64
+        } else {
+            0.0
+        }
+    }
+}
