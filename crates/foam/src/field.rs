@@ -97,7 +97,11 @@ impl ModulusGrid {
             .ok_or_else(|| bad("`data` must name the raw f32 file".into()))?;
         let data_path = header.parent().unwrap_or(Path::new(".")).join(data);
         let bytes = std::fs::read(&data_path).map_err(io(&data_path))?;
-        let n = dims[0] * dims[1] * dims[2];
+        let n = dims[0]
+            .checked_mul(dims[1])
+            .and_then(|n| n.checked_mul(dims[2]))
+            .filter(|&n| n <= usize::MAX / 4)
+            .ok_or_else(|| bad(format!("dims {dims:?} are too large")))?;
         if bytes.len() != 4 * n {
             return Err(bad(format!(
                 "{} holds {} bytes; dims {:?} need {} (little-endian f32)",

@@ -67,14 +67,15 @@ impl DrainHole {
     fn contains(&self, q: Vec3, depth: f32) -> bool {
         let v = q - self.at;
         let along = v.dot(self.axis);
-        along >= -depth && (v - along * self.axis).length_squared() <= self.radius * self.radius
+        (-depth..=self.radius).contains(&along)
+            && (v - along * self.axis).length_squared() <= self.radius * self.radius
     }
 }
 
 /// The part's surface as a narrow-band distance field.
 pub trait Surface: Sync {
-    /// Distance from q to the surface and the outward unit normal at the closest point (the
-    /// distance's gradient), when the distance is at most r.
+    /// Signed depth of q under the surface (negative outside) and the outward unit normal at
+    /// the closest point (minus the depth's gradient), when the distance is at most r.
     fn near(&self, q: Vec3, r: f32) -> Option<(f32, Vec3)>;
 }
 
@@ -300,7 +301,8 @@ impl SliceFoam {
                 );
                 tile.gather(&pool, lo, hi, tau);
                 if tile.cells.is_empty() {
-                    continue; // the cache was not prepared here
+                    debug_assert!(false, "SliceFoam::prepare was not called for z = {z}");
+                    continue;
                 }
                 let centre = 0.5 * (lo + hi);
                 let hd = 0.5 * (hi - lo).length();

@@ -27,13 +27,14 @@ pub struct Args {
     #[arg(long, default_value_t = 5.0, value_name = "MM")]
     pub foam_cell: f32,
 
-    /// Foam: beam radius τ in mm.
-    #[arg(long, default_value_t = 0.25, value_name = "MM")]
-    pub foam_radius: f32,
+    /// Foam: beam radius τ in mm (default 0.25). Given without --foam-density, the foam has
+    /// one seed per coarse cell; a modulus (the default) sets τ = τ_min from the table instead.
+    #[arg(long, value_name = "MM", conflicts_with_all = ["foam_modulus", "foam_field", "foam_crust"])]
+    pub foam_radius: Option<f32>,
 
     /// Foam: a constant seed density in seeds per mm³ (at least one per coarse cell,
     /// 1/cell³), with --foam-radius as the beam radius; replaces the modulus.
-    #[arg(long, value_name = "SEEDS_PER_MM3", conflicts_with_all = ["foam_modulus", "foam_field"])]
+    #[arg(long, value_name = "SEEDS_PER_MM3", conflicts_with_all = ["foam_modulus", "foam_field", "foam_crust"])]
     pub foam_density: Option<f32>,
 
     /// Foam: target Young's modulus relative to the printed material's, E/E_s (default
@@ -227,6 +228,17 @@ impl Args {
                     self.drain_holes
                 )));
             }
+            for (name, v) in [
+                ("foam-modulus", self.foam_modulus),
+                ("foam-crust", self.foam_crust),
+            ] {
+                if v.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
+                    return Err(SliceError::Option(format!(
+                        "--{name} must be a positive relative modulus, got {}",
+                        v.unwrap()
+                    )));
+                }
+            }
             if self.foam_crust.is_some()
                 && !(self.foam_crust_mm > 0.0 && self.foam_crust_mm.is_finite())
             {
@@ -242,6 +254,12 @@ impl Args {
                 self.supersample
             )));
         }
+        if self.pixel_size < 1e-3 || self.layer_height < 1e-4 {
+            return Err(SliceError::Option(format!(
+                "--pixel-size must be at least 0.001 mm and --layer-height at least 0.0001 mm (got {} and {})",
+                self.pixel_size, self.layer_height
+            )));
+        }
         if self.bed_mm.iter().any(|&b| b <= 0.0) {
             return Err(SliceError::Option(format!(
                 "--bed-mm must be three positive sizes in mm, got {:?}",
@@ -253,7 +271,7 @@ impl Args {
 
     /// The target modulus field, if the foam is set by its stiffness (the default: 0.01).
     pub fn modulus_field(&self) -> Result<Option<ModulusField>, SliceError> {
-        if self.foam_density.is_some() {
+        if self.foam_density.is_some() || self.foam_radius.is_some() {
             return Ok(None);
         }
         if let Some(path) = &self.foam_field {
@@ -284,7 +302,11 @@ impl Args {
             "--foam-modulus"
         };
         let (radius, density, grading) = match self.modulus_field()? {
-            None => (self.foam_radius, self.foam_density.unwrap(), None),
+            None => (
+                self.foam_radius.unwrap_or(0.25),
+                self.foam_density.unwrap_or(1.0 / self.foam_cell.powi(3)),
+                None,
+            ),
             Some(field) => {
                 let opt = |e: String| SliceError::Option(e);
                 let (lo, _) = field.range();

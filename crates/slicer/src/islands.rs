@@ -24,26 +24,36 @@ impl Islands {
         &mut self,
         z: f64,
         inside: &mut Vec<u16>,
-        infill: &mut [u16],
+        infill: &[u16],
         skin: &[u16],
         has_infill: bool,
         width: usize,
     ) -> Vec<u16> {
-        let (removed, model) =
+        let (removed, _) =
             drop_unsupported(&mut inside.clone(), width, self.below_model.as_deref());
         if removed > 0 {
             self.model_islands += 1;
             self.first_model_island_z.get_or_insert(z);
         }
-        self.below_model = Some(model);
+        // The whole model supports the next slice, its islands included (they are kept).
+        self.below_model = Some(inside.iter().map(|&c| c > 0).collect());
         let out = if has_infill {
             self.infill_total += infill.iter().map(|&c| c as u64).sum::<u64>();
-            let (removed, _) = drop_unsupported(infill, width, self.below.as_deref());
-            self.filtered += removed;
+            // Infill and skin together: a region is held if it touches what was printed
+            // below, or this slice's skin (model solid, anchored by definition); what is
+            // removed is then infill only.
             let mut out = infill.to_vec();
             for (o, s) in out.iter_mut().zip(skin) {
                 *o += s;
             }
+            let anchors: Option<Vec<bool>> = self.below.as_ref().map(|b| {
+                b.iter()
+                    .enumerate()
+                    .map(|(k, &b)| b || skin.get(k).is_some_and(|&s| s > 0))
+                    .collect()
+            });
+            let (removed, _) = drop_unsupported(&mut out, width, anchors.as_deref());
+            self.filtered += removed;
             out
         } else {
             std::mem::take(inside)

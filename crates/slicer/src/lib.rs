@@ -34,29 +34,37 @@ struct BvhSurface<'a>(&'a MeshBvh);
 impl foam::slice::Surface for BvhSurface<'_> {
     fn near(&self, q: geom::glam::Vec3, r: f32) -> Option<(f32, geom::glam::Vec3)> {
         let c = self.0.closest(q, r)?;
-        let n = (c.point - q).normalize_or_zero();
-        Some((
-            c.distance,
-            if n == geom::glam::Vec3::ZERO {
-                self.0.mesh().triangle_normal(c.triangle as usize)
-            } else {
-                n
-            },
-        ))
+        let tri = self.0.mesh().triangle_normal(c.triangle as usize);
+        if c.distance <= 1e-6 * (1.0 + q.abs().max_element()) {
+            return Some((0.0, tri));
+        }
+        // Towards the closest point is outward from inside; from outside (a sample of an edge
+        // pixel whose centre is out) the depth is negative and the normal points back.
+        let v = (c.point - q) / c.distance;
+        Some(if v.dot(tri) >= 0.0 {
+            (c.distance, v)
+        } else {
+            (-c.distance, -v)
+        })
     }
 }
 
 /// Rotates the model about x, then y, then z (degrees).
 fn orient(mesh: &mut geom::Mesh, deg: [f64; 3]) {
-    if deg == [0.0; 3] {
-        return;
+    if let Some(r) = rotation(deg) {
+        for p in &mut mesh.positions {
+            *p = (r * p.as_dvec3()).as_vec3();
+        }
     }
-    let r = geom::glam::DQuat::from_rotation_z(deg[2].to_radians())
-        * geom::glam::DQuat::from_rotation_y(deg[1].to_radians())
-        * geom::glam::DQuat::from_rotation_x(deg[0].to_radians());
-    for p in &mut mesh.positions {
-        *p = (r * p.as_dvec3()).as_vec3();
-    }
+}
+
+/// The rotation of --rotate (none for 0,0,0).
+fn rotation(deg: [f64; 3]) -> Option<geom::glam::DQuat> {
+    (deg != [0.0; 3]).then(|| {
+        geom::glam::DQuat::from_rotation_z(deg[2].to_radians())
+            * geom::glam::DQuat::from_rotation_y(deg[1].to_radians())
+            * geom::glam::DQuat::from_rotation_x(deg[0].to_radians())
+    })
 }
 
 /// Drain holes through the skin: at the lowest point of the surface, then the highest
@@ -130,9 +138,21 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     let params = match args.infill {
         Infill::Foam => {
             let b = bvh.clone();
-            Some(args.foam_params(Arc::new(move |p| {
+            let mut p = args.foam_params(Arc::new(move |p| {
                 b.closest(p, f32::INFINITY).map_or(0.0, |c| c.distance)
-            }))?)
+            }))?;
+            // A grid field is given in the model's own frame: look it up before --rotate.
+            if let (Some(r), Some(g), true) = (
+                rotation(args.rotate),
+                p.grading.clone(),
+                args.foam_field.is_some(),
+            ) {
+                let inv = r.inverse();
+                p.grading = Some(foam::Grading(Arc::new(move |x| {
+                    (g.0)((inv * x.as_dvec3()).as_vec3())
+                })));
+            }
+            Some(p)
         }
         Infill::Solid => None,
     };
@@ -142,6 +162,13 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         Some(_) => sl1::grid(bounds, args.supersample),
         None => PixelGrid::covering(bounds, args.pixel_size, 2, args.supersample),
     };
+    let pixels = grid.width as u64 * grid.height as u64;
+    if pixels > 400_000_000 || plan.count > 10_000_000 {
+        return Err(SliceError::Option(format!(
+            "{} slices of {} × {} pixels is beyond what this slicer handles (at most 400 M pixels a slice); use a larger --pixel-size or --layer-height",
+            plan.count, grid.width, grid.height
+        )));
+    }
     let out_dir = args.output_dir();
     let stage = output::Stage::new(&out_dir)?;
     let mut archive = match &args.sl1 {
@@ -272,10 +299,13 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         "run.json",
         serde_json::to_string_pretty(&run).unwrap().as_bytes(),
     )?;
-    if let Some(a) = archive.take() {
+    if let Some(a) = archive.as_mut() {
         a.finish(&grid, &manifest)?;
     }
     stage.commit()?;
+    if let Some(a) = archive.take() {
+        a.place()?;
+    }
     if !args.quiet {
         eprintln!(
             "{} slices of {}×{} px in {:.2} s ({:.1} Mpx/s) → {}\n  model {:.1} mm³, sliced {:.1} mm³ ({:+.3} %), unsupported infill islands removed: {:.3} %",

@@ -62,10 +62,13 @@ impl Writer {
             zip: Some(zip::ZipWriter::new(std::io::BufWriter::new(file))),
             tmp: tmp.clone(),
             path: path.to_path_buf(),
-            job: job
-                .chars()
-                .filter(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == '-')
-                .collect(),
+            job: {
+                let j: String = job
+                    .chars()
+                    .filter(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == '-')
+                    .collect();
+                if j.is_empty() { "model".into() } else { j }
+            },
             layer_height: plan.layer_height,
             count: plan.count,
             shadow: vec![0; PIXELS[0] * PIXELS[1]],
@@ -96,8 +99,9 @@ impl Writer {
         self.entry(&name, png)
     }
 
-    /// Writes the ini files and thumbnails, closes the zip and moves it into place.
-    pub fn finish(mut self, grid: &PixelGrid, m: &Manifest) -> Result<(), SliceError> {
+    /// Writes the ini files and thumbnails and closes the zip, still under its temporary
+    /// name; [`Writer::place`] then moves it into place.
+    pub fn finish(&mut self, grid: &PixelGrid, m: &Manifest) -> Result<(), SliceError> {
         let used_ml = m.sliced_volume_mm3 / 1000.0;
         // Seconds per layer as PrusaSlicer estimates them for the SL1 (tilt ≈ 11 s + exposure).
         let (exp, exp_first, fade) = (6.0, 30.0, 10usize);
@@ -153,8 +157,11 @@ impl Writer {
         }
         let zip = self.zip.take().expect("an open archive");
         let mut file = zip.finish().map_err(|e| self.err(e))?;
-        file.flush().map_err(|e| self.err(e))?;
-        drop(file);
+        file.flush().map_err(|e| self.err(e))
+    }
+
+    /// Renames the finished archive to its own name.
+    pub fn place(mut self) -> Result<(), SliceError> {
         std::fs::rename(&self.tmp, &self.path).map_err(|e| self.err(e))?;
         self.done = true;
         Ok(())
@@ -198,7 +205,8 @@ impl Writer {
 impl Drop for Writer {
     fn drop(&mut self) {
         if !self.done {
-            // Nothing half-written is left behind.
+            // Nothing half-written is left behind (the zip closed first, for Windows).
+            drop(self.zip.take());
             let _ = std::fs::remove_file(&self.tmp);
         }
     }

@@ -174,6 +174,31 @@ fn bad_options_and_paths_are_clear_errors() {
         ),
         (vec!["model.xyz", "-o", d], "unknown mesh format"),
         (vec![spot, "--units", "furlong", "-o", d], "unknown unit"),
+        (
+            vec![spot, "--foam-modulus", "NaN", "-o", d],
+            "--foam-modulus must be a positive",
+        ),
+        (
+            vec![spot, "--foam-crust", "-0.1", "-o", d],
+            "--foam-crust must be a positive",
+        ),
+        (
+            vec![spot, "--pixel-size", "0.0001", "-o", d],
+            "at least 0.001",
+        ),
+        (
+            vec![
+                spot,
+                "--foam-density",
+                "0.1",
+                "--foam-crust",
+                "0.1",
+                "-o",
+                d,
+            ],
+            "cannot be used with",
+        ),
+        (vec![spot, "--bed-mm", "10,10", "-o", d], "three numbers"),
     ] {
         let o = slicer(&args);
         let err = String::from_utf8_lossy(&o.stderr);
@@ -339,6 +364,8 @@ fn foam_islands_without_support_are_removed() {
         "foam",
         "--foam-cell",
         "3",
+        "--foam-radius",
+        "0.25",
         "--layer-height",
         "0.2",
         "--pixel-size",
@@ -464,6 +491,8 @@ fn a_skin_adds_solid_under_the_surface_and_only_there() {
         "foam",
         "--foam-cell",
         "3",
+        "--foam-radius",
+        "0.25",
         "--layer-height",
         "5",
         "--pixel-size",
@@ -669,8 +698,8 @@ fn an_sl1_archive_is_complete_and_byte_deterministic() {
         "prusaslicer.ini",
         "thumbnail/thumbnail400x400.png",
         "thumbnail/thumbnail800x480.png",
-        "cube00000.png",
-        "cube00004.png",
+        "cube2000000.png",
+        "cube2000004.png",
     ] {
         assert!(
             names.iter().any(|n| n == want),
@@ -680,7 +709,7 @@ fn an_sl1_archive_is_complete_and_byte_deterministic() {
     assert_eq!(
         names
             .iter()
-            .filter(|n| n.starts_with("cube") && n.ends_with(".png"))
+            .filter(|n| n.starts_with("cube20") && n.ends_with(".png"))
             .count(),
         5
     );
@@ -693,7 +722,7 @@ fn an_sl1_archive_is_complete_and_byte_deterministic() {
         "{ini}"
     );
     let mut png = Vec::new();
-    std::io::Read::read_to_end(&mut zip.by_name("cube00002.png").unwrap(), &mut png).unwrap();
+    std::io::Read::read_to_end(&mut zip.by_name("cube2000002.png").unwrap(), &mut png).unwrap();
     let img = image::load_from_memory(&png).unwrap().into_luma8();
     assert_eq!((img.width(), img.height()), (1440, 2560));
     // The 20 mm square sits in the middle: its area, and its centre at the display's.
