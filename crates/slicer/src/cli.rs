@@ -213,6 +213,17 @@ impl Args {
             )));
         }
         if self.infill == Infill::Foam {
+            for (name, v) in [
+                ("foam-modulus", self.foam_modulus),
+                ("foam-crust", self.foam_crust),
+            ] {
+                if v.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
+                    return Err(SliceError::Option(format!(
+                        "--{name} must be a positive relative modulus, got {}",
+                        v.unwrap()
+                    )));
+                }
+            }
             // Validates the field's range and density (the crust rule's depth is not needed
             // for that: a stand-in).
             self.foam_params(Arc::new(|_| 0.0))?;
@@ -227,17 +238,6 @@ impl Args {
                     "--drain-holes must be 0, 1 or 2, got {}",
                     self.drain_holes
                 )));
-            }
-            for (name, v) in [
-                ("foam-modulus", self.foam_modulus),
-                ("foam-crust", self.foam_crust),
-            ] {
-                if v.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
-                    return Err(SliceError::Option(format!(
-                        "--{name} must be a positive relative modulus, got {}",
-                        v.unwrap()
-                    )));
-                }
             }
             if self.foam_crust.is_some()
                 && !(self.foam_crust_mm > 0.0 && self.foam_crust_mm.is_finite())
