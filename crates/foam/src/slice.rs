@@ -207,6 +207,115 @@ fn on_frame_face(cell: &Cell, qr: Vec3, d: f32, n: Vec3, t: f32) -> bool {
     })
 }
 
+/// Tiles for the GPU, flattened as `shaders/foam_tiles.wgsl` reads them.
+#[derive(Default)]
+struct Plan {
+    tiles: Vec<u32>,
+    cands: Vec<u32>,
+    edges: Vec<u32>,
+    masks: Vec<u32>,
+}
+
+impl Plan {
+    fn push(&mut self, t: &TileCands, x0: u32, y0: u32, masks: &[u32]) {
+        let c0 = (self.cands.len() / 8) as u32;
+        self.tiles.extend([x0, y0, c0, t.cells.len() as u32]);
+        for (i, cell) in t.cells.iter().enumerate() {
+            let e0 = (self.edges.len() / 8) as u32;
+            let es = t.edges_of(i);
+            let s = cell.seed.to_array().map(f32::to_bits);
+            self.cands
+                .extend([s[0], s[1], s[2], e0, es.len() as u32, 0, 0, 0]);
+            for e in es {
+                let (c, d) = (
+                    e.c.to_array().map(f32::to_bits),
+                    e.d.to_array().map(f32::to_bits),
+                );
+                self.edges.extend([
+                    c[0],
+                    c[1],
+                    c[2],
+                    e.t0.to_bits(),
+                    d[0],
+                    d[1],
+                    d[2],
+                    e.t1.to_bits(),
+                ]);
+            }
+        }
+        self.masks.extend_from_slice(masks);
+    }
+
+    /// Appends another strip's tiles, shifting its indices.
+    fn append(&mut self, o: Plan) {
+        let (dc, de) = ((self.cands.len() / 8) as u32, (self.edges.len() / 8) as u32);
+        self.tiles.extend(
+            o.tiles
+                .chunks(4)
+                .flat_map(|t| [t[0], t[1], t[2] + dc, t[3]]),
+        );
+        self.cands.extend(o.cands.chunks(8).flat_map(|c| {
+            let mut c: [u32; 8] = c.try_into().unwrap();
+            c[3] += de;
+            c
+        }));
+        self.edges.extend(o.edges);
+        self.masks.extend(o.masks);
+    }
+
+    /// Solid samples per pixel of every tile, TILE² per tile.
+    fn run(
+        &self,
+        gpu: &geom::gpu::Gpu,
+        grid: &PixelGrid,
+        z: f32,
+        tau: f32,
+    ) -> Result<Vec<f32>, geom::gpu::GpuError> {
+        use std::sync::OnceLock;
+        let n = (self.tiles.len() / 4) as u32;
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        static K: OnceLock<geom::gpu::Kernel> = OnceLock::new();
+        let k = K.get_or_init(|| geom::gpu::Kernel::new(gpu, geom::gpu::SHADERS[2].1, "tiles"));
+        let wg_x = n.min(65535);
+        let (off_cands, off_edges) = (
+            self.tiles.len() as u32,
+            (self.tiles.len() + self.cands.len()) as u32,
+        );
+        let off_masks = off_edges + self.edges.len() as u32;
+        let sub = (grid.pixel / grid.supersample as f64) as f32;
+        let params: [u32; 12] = [
+            (grid.origin.x as f32).to_bits(),
+            (grid.origin.y as f32).to_bits(),
+            sub.to_bits(),
+            z.to_bits(),
+            (tau * tau).to_bits(),
+            grid.supersample as u32,
+            n,
+            wg_x,
+            off_cands,
+            off_edges,
+            off_masks,
+            0,
+        ];
+        let data: Vec<u32> = [&self.tiles[..], &self.cands, &self.edges, &self.masks].concat();
+        if data.len() > gpu.max_f32_per_buffer() {
+            return Err(geom::gpu::GpuError::Readback(format!(
+                "the slice's tiles need {} MiB, more than one GPU buffer holds",
+                data.len() * 4 >> 20
+            )));
+        }
+        k.run(
+            gpu,
+            bytemuck::cast_slice(&params),
+            bytemuck::cast_slice(&data),
+            n as usize * TILE * TILE,
+            [wg_x, n.div_ceil(wg_x), 1],
+        )
+    }
+}
+
 impl SliceFoam {
     /// The foam's coverage of a slice at height z over `grid`, inside the samples `inside`
     /// (the part's section), with the frame near `surface`. Prepare the cache for z first.
@@ -218,21 +327,63 @@ impl SliceFoam {
         frame: &Frame,
         surface: Option<&dyn Surface>,
     ) -> Coverage {
+        self.coverage_on(None, grid, z, inside, frame, surface)
+            .expect("the CPU path does not fail")
+    }
+
+    /// As [`Self::coverage`], with the samples of tiles away from the frame counted by the
+    /// GPU when one is given (`shaders/foam_tiles.wgsl`; up to 5×5 samples per pixel, more
+    /// stay on the CPU). The counts equal the CPU's except where a sample lies within float
+    /// rounding of a beam's boundary.
+    pub fn coverage_on(
+        &self,
+        gpu: Option<&geom::gpu::Gpu>,
+        grid: &PixelGrid,
+        z: f64,
+        inside: &SampleRows,
+        frame: &Frame,
+        surface: Option<&dyn Surface>,
+    ) -> Result<Coverage, geom::gpu::GpuError> {
         let (w, h) = (grid.width, grid.height);
+        let gpu = gpu.filter(|_| grid.supersample <= 5);
         let inside_cov = inside.coverage();
-        let strips: Vec<(Vec<u16>, Vec<u16>)> = (0..h.div_ceil(TILE))
+        let strips: Vec<(Vec<u16>, Vec<u16>, Plan)> = (0..h.div_ceil(TILE))
             .into_par_iter()
-            .map(|tr| self.strip(grid, z, inside, &inside_cov, tr, frame, surface))
+            .map(|tr| {
+                self.strip(
+                    grid,
+                    z,
+                    inside,
+                    &inside_cov,
+                    tr,
+                    frame,
+                    surface,
+                    gpu.is_some(),
+                )
+            })
             .collect();
         let mut out = Coverage {
             infill: Vec::with_capacity(w * h),
             skin: Vec::new(),
         };
-        for (f, s) in strips {
+        let mut plan = Plan::default();
+        for (f, s, p) in strips {
             out.infill.extend(f);
             out.skin.extend(s);
+            plan.append(p);
         }
-        out
+        if let Some(gpu) = gpu {
+            let counts = plan.run(gpu, grid, z as f32, self.params.radius)?;
+            for (t, c) in plan.tiles.chunks(4).zip(counts.chunks(TILE * TILE)) {
+                for (l, &n) in c.iter().enumerate() {
+                    let (col, row) = (t[0] as usize + l % TILE, t[1] as usize + l / TILE);
+                    if col < w && row < h {
+                        out.infill[row * w + col] = n as u16;
+                    }
+                }
+            }
+        }
+        Ok(out)
     }
 
     /// One strip of TILE pixel rows.
@@ -246,7 +397,9 @@ impl SliceFoam {
         tr: usize,
         frame: &Frame,
         surface: Option<&dyn Surface>,
-    ) -> (Vec<u16>, Vec<u16>) {
+        gpu: bool,
+    ) -> (Vec<u16>, Vec<u16>, Plan) {
+        let mut plan = gpu.then(Plan::default);
         let p = &self.params;
         let (w, s) = (grid.width, grid.supersample);
         let full = (s * s) as u16;
@@ -309,6 +462,26 @@ impl SliceFoam {
                 let near = surface.and_then(|sf| sf.near(centre, band + hd + SLACK));
                 if near.is_none() && tile.edges.is_empty() {
                     continue; // no beam comes near: void
+                }
+                if let (Some(plan), None) = (plan.as_mut(), near) {
+                    // Away from the frame, the GPU counts this tile's samples.
+                    let mut masks = [0u32; TILE * TILE];
+                    for (l, m) in masks.iter_mut().enumerate() {
+                        let (col, row) = (t0 + l % TILE, r0 + l / TILE);
+                        if col >= t1 || row >= r1 {
+                            continue;
+                        }
+                        let icov = inside_cov[row * w + col];
+                        for sy in 0..s {
+                            for sx in 0..s {
+                                let bit = icov == full
+                                    || (icov > 0 && inside.inside(col * s + sx, row * s + sy));
+                                *m |= (bit as u32) << (sy * s + sx);
+                            }
+                        }
+                    }
+                    plan.push(&tile, t0 as u32, r0 as u32, &masks);
+                    continue;
                 }
                 // Skin: a tile deep in the skin and away from the holes is skin throughout.
                 let (holes, thick) = match frame {
@@ -428,6 +601,6 @@ impl SliceFoam {
                 }
             }
         }
-        (infill, skin)
+        (infill, skin, plan.unwrap_or_default())
     }
 }

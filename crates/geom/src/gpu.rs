@@ -14,6 +14,10 @@ pub const SHADERS: &[(&str, &str)] = &[
         include_str!("../../../shaders/schwarz_p.wgsl"),
     ),
     ("foam.wgsl", include_str!("../../../shaders/foam.wgsl")),
+    (
+        "foam_tiles.wgsl",
+        include_str!("../../../shaders/foam_tiles.wgsl"),
+    ),
 ];
 
 /// A wgpu device and queue.

@@ -132,6 +132,16 @@ pub struct Args {
     #[arg(long)]
     pub allow_open: bool,
 
+    /// Count the foam's samples on the GPU (wgpu over Vulkan/Metal/DX12; lavapipe in
+    /// software), tiles near the frame staying on the CPU. Without an adapter the CPU is
+    /// used, saying so.
+    #[arg(long, conflicts_with = "cpu")]
+    pub gpu: bool,
+
+    /// Compute on the CPU only (the default: on 2 cores it beats a software GPU).
+    #[arg(long)]
+    pub cpu: bool,
+
     /// No progress bar or summary.
     #[arg(long, short)]
     pub quiet: bool,

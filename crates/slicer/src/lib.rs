@@ -191,6 +191,12 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     };
     let surface = BvhSurface(&bvh);
     let mut islands = Islands::default();
+    let gpu = if args.gpu && foam.is_some() {
+        geom::gpu::Gpu::get_or_warn()
+    } else {
+        None
+    };
+    let gpu_failed = std::sync::Once::new();
     for chunk in (0..plan.count).collect::<Vec<_>>().chunks(window) {
         if let Some(f) = foam.as_mut() {
             let (z0, z1) = (
@@ -211,7 +217,14 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
                 let inside = samples.coverage();
                 let c = match foam {
                     None => foam::slice::Coverage::default(),
-                    Some(f) => f.coverage(&grid, z, &samples, &frame, Some(&surface)),
+                    Some(f) => f
+                        .coverage_on(gpu, &grid, z, &samples, &frame, Some(&surface))
+                        .unwrap_or_else(|e| {
+                            gpu_failed.call_once(|| {
+                                eprintln!("note: {e}; those slices are computed on the CPU")
+                            });
+                            f.coverage(&grid, z, &samples, &frame, Some(&surface))
+                        }),
                 };
                 (i, inside, c.infill, c.skin)
             })
@@ -293,6 +306,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         "load_s": t_load, "slice_s": slice_s, "total_s": total,
         "pixels_per_s": px / slice_s.max(1e-9), "slices_per_s": plan.count as f64 / slice_s.max(1e-9),
         "threads": rayon::current_num_threads(),
+        "gpu": gpu.map(|g| g.info.name.clone()),
         "peak_rss_mb": geom::process::peak_rss_mb(),
     });
     stage.write(

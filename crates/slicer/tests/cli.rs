@@ -988,3 +988,43 @@ fn model_islands_are_kept_and_reported() {
     assert!((v - 2000.0).abs() < 20.0, "sliced {v} mm³ of 2000");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// `--gpu` counts the foam's samples on the GPU (lavapipe in CI): the same slices but for
+/// float rounding at beam boundaries.
+#[test]
+fn gpu_and_cpu_slices_agree() {
+    let out = tmp("gpu");
+    let cube = assets().join("cube20.stl");
+    let mut vols = Vec::new();
+    for dev in ["--cpu", "--gpu"] {
+        let dir = out.join(dev.trim_start_matches('-'));
+        let o = slicer(&[
+            cube.to_str().unwrap(),
+            dev,
+            "--layer-height",
+            "2",
+            "--pixel-size",
+            "0.1",
+            "-q",
+            "-o",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        vols.push(manifest(&dir)["sliced_volume_mm3"].as_f64().unwrap());
+        let run: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("run.json")).unwrap()).unwrap();
+        if dev == "--gpu" && std::env::var_os("REQUIRE_GPU").is_some_and(|v| v != "0") {
+            assert!(
+                run["gpu"].is_string(),
+                "REQUIRE_GPU is set but the slicer ran without one"
+            );
+        }
+    }
+    assert!(
+        (vols[0] - vols[1]).abs() <= 1e-4 * vols[0],
+        "CPU {} vs GPU {} mm³",
+        vols[0],
+        vols[1]
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
