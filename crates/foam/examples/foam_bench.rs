@@ -86,32 +86,63 @@ fn main() {
         100.0 * solid as f64 / pixels
     );
     let tile: Vec<f32> = xs[..64].to_vec();
-    let t = Instant::now();
-    let pr = &p;
-    let _: usize = tile
-        .par_iter()
-        .flat_map(|&y| {
-            tile.par_iter()
-                .map(move |&x| foam::eval::eval_reference(pr, Vec3::new(x, y, z)) as usize)
-        })
-        .sum();
-    let r = t.elapsed().as_secs_f64();
-    println!(
-        "reference (Algorithm 1 literally, {} threads): {:.3} M px/s on a 64×64 tile",
-        rayon::current_num_threads(),
-        4096.0 / r / 1e6
-    );
+    // The literal reference costs O(|N|²) a pixel: timed at one seed per cell only.
+    let low = p.density <= 1.0001 / (cell * cell * cell);
+    if low {
+        let t = Instant::now();
+        let pr = &p;
+        let _: usize = tile
+            .par_iter()
+            .flat_map(|&y| {
+                tile.par_iter()
+                    .map(move |&x| foam::eval::eval_reference(pr, Vec3::new(x, y, z)) as usize)
+            })
+            .sum();
+        let r = t.elapsed().as_secs_f64();
+        println!(
+            "reference (Algorithm 1 literally, {} threads): {:.3} M px/s on a 64×64 tile",
+            rayon::current_num_threads(),
+            4096.0 / r / 1e6
+        );
+    }
     match geom::gpu::Gpu::get() {
         Ok(g) => {
-            let _ = foam::gpu::eval_slice(g, &p, &tile, &tile, z); // compile the pipeline
+            if low {
+                let _ = foam::gpu::eval_slice(g, &p, &tile, &tile, z); // compile the pipeline
+                let t = Instant::now();
+                match foam::gpu::eval_slice(g, &p, &tile, &tile, z) {
+                    Ok(_) => println!(
+                        "GPU literal kernel on {}: {:.3} M px/s on a 64×64 tile",
+                        g.info.name,
+                        4096.0 / t.elapsed().as_secs_f64() / 1e6
+                    ),
+                    Err(e) => println!("GPU literal kernel: {e}"),
+                }
+            }
+            // The fast path: tiles gathered on the CPU, every sample counted on the GPU.
+            let grid = geom::raster::PixelGrid {
+                origin: geom::glam::DVec2::ZERO,
+                pixel: px as f64,
+                width: n,
+                height: n,
+                supersample: 1,
+            };
+            let inside = geom::raster::SampleRows {
+                width: n,
+                supersample: 1,
+                runs: vec![vec![(0, n as u32)]; n],
+            };
+            let none = foam::slice::Frame::None;
+            let _ = f.coverage_on(Some(g), &grid, z as f64, &inside, &none, None);
             let t = Instant::now();
-            match foam::gpu::eval_slice(g, &p, &tile, &tile, z) {
+            match f.coverage_on(Some(g), &grid, z as f64, &inside, &none, None) {
                 Ok(_) => println!(
-                    "GPU literal kernel on {}: {:.3} M px/s on a 64×64 tile",
+                    "GPU fast path on {}: {n}×{n} px in {:.3} s = {:.1} M px/s (tile gathering on the CPU included)",
                     g.info.name,
-                    4096.0 / t.elapsed().as_secs_f64() / 1e6
+                    t.elapsed().as_secs_f64(),
+                    pixels / t.elapsed().as_secs_f64() / 1e6
                 ),
-                Err(e) => println!("GPU literal kernel: {e}"),
+                Err(e) => println!("GPU fast path: {e}"),
             }
         }
         Err(e) => println!("no GPU: {e}"),

@@ -321,20 +321,28 @@ pub fn eval_cells(cands: &[&Cell], q: Vec3, tau2: f32) -> bool {
 /// Candidates for the closest seed of any point in the box [lo, hi]: the seeds whose nearest
 /// distance to the box is at most the smallest farthest distance.
 pub fn candidates<'a>(cache: &'a EdgeCache, p: &FoamParams, lo: Vec3, hi: Vec3) -> Vec<&'a Cell> {
+    let (a, b) = (coarse_cell(lo, p.cell), coarse_cell(hi, p.cell));
+    let cells = |c0: IVec3, c1: IVec3| {
+        (c0.z..=c1.z).flat_map(move |z| {
+            (c0.y..=c1.y).flat_map(move |y| {
+                (c0.x..=c1.x).filter_map(move |x| cache.get(IVec3::new(x, y, z)))
+            })
+        })
+    };
+    // The coarse cells the box touches each hold a seed: their farthest distance bounds the
+    // closest seed's, which limits the ring to search (at most the 2-ring of Algorithm 2).
+    let far = |s: Vec3| (s - lo).abs().max((s - hi).abs()).length_squared();
+    let r = cells(a, b)
+        .flat_map(|c| c.iter())
+        .map(|c| far(c.seed))
+        .fold(f32::INFINITY, f32::min)
+        .sqrt();
+    let reach = |v: Vec3, d: f32| coarse_cell(v + Vec3::splat(d), p.cell);
     let (c0, c1) = (
-        coarse_cell(lo, p.cell) - IVec3::splat(2),
-        coarse_cell(hi, p.cell) + IVec3::splat(2),
+        reach(lo, -r).max(a - IVec3::splat(2)),
+        reach(hi, r).min(b + IVec3::splat(2)),
     );
-    let mut all: Vec<&Cell> = Vec::new();
-    for z in c0.z..=c1.z {
-        for y in c0.y..=c1.y {
-            for x in c0.x..=c1.x {
-                if let Some(cells) = cache.get(IVec3::new(x, y, z)) {
-                    all.extend(cells.iter());
-                }
-            }
-        }
-    }
+    let all: Vec<&Cell> = cells(c0, c1).flat_map(|c| c.iter()).collect();
     let mut out = Vec::new();
     closest_candidates(&all, lo, hi, &mut out);
     out
