@@ -3,8 +3,12 @@
 //!
 //! ```sh
 //! cargo run --release -p foam --example foam_calibrate -- [--voxels 60] [--period 3] [--cell 5] \
-//!     [--realizations 2] [--out assets/foam_modulus_table.json]
+//!     [--realizations 2] [--rhos A,B,..] [--taus A,B,..] [--merge OLD.json] \
+//!     [--out assets/foam_modulus_table.json]
+//! cargo run --release -p foam --example foam_calibrate -- --isotropy-study [--cell 3]
 //! ```
+//! `--isotropy-study` prints the isotropy error of one seed per cell at τ_min against the
+//! periodic cell's size (2, 3, 4 coarse cells a side at the same voxel size).
 
 use foam::FoamParams;
 use foam::calibrate::{eval_polynomial, fit_polynomial, gibson_ashby, homogenize_cell};
@@ -29,6 +33,10 @@ fn main() {
         .unwrap_or_else(|| "assets/foam_modulus_table.json".into());
     let rho_min = 1.0 / (cell * cell * cell);
     let rho_max = 1.0 / (2.0 * tau_min).powi(3);
+    if args.iter().any(|a| a == "--isotropy-study") {
+        isotropy_study(cell, tau_min, reals);
+        return;
+    }
     let list = |k: &str| -> Option<Vec<f32>> {
         let i = args.iter().position(|a| a == k)?;
         Some(
@@ -169,4 +177,30 @@ fn main() {
         "wrote {out}: Gibson–Ashby {ga:?}, realization spread {:.1} %",
         100.0 * spread
     );
+}
+
+/// Isotropy error ‖C^I − C^H‖/‖C^H‖ against the size of the periodic cell.
+fn isotropy_study(cell: f32, tau: f32, reals: u32) {
+    let h = 0.225f32; // voxel, mm (< τ, as the paper's half-diameter rule asks)
+    println!("| period (coarse cells) | box (mm) | voxels | isotropy error (mean of {reals}) | E/E_s |");
+    println!("|---|---|---|---|---|");
+    for period in [2, 3, 4] {
+        let size = period as f32 * cell;
+        let voxels = (size / h).round() as usize;
+        let (mut iso, mut e) = (0.0, 0.0);
+        for r in 0..reals {
+            let p = FoamParams {
+                cell,
+                radius: tau,
+                density: 1.0 / (cell * cell * cell),
+                seed: 2000 + r,
+                period: Some(period),
+                grading: None,
+            };
+            let s = homogenize_cell(&p, voxels).expect("homogenize");
+            iso += s.isotropy_error / reals as f64;
+            e += s.e_rel / reals as f64;
+        }
+        println!("| {period} | {size} | {voxels}³ | {:.1} % | {e:.4} |", 100.0 * iso);
+    }
 }

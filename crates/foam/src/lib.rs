@@ -8,8 +8,9 @@
 //! ([`gpu`]).
 //!
 //! [`slice`] is the slicer's path: a whole slice's supersampled coverage by tiles, with the
-//! object frame (§5.3). [`field`] grades the foam from a target modulus field through the
-//! calibration table ([`calibrate`], [`table`]).
+//! object frame (§5.3), on the CPU or with its samples counted on the GPU
+//! (`shaders/foam_tiles.wgsl`). [`field`] grades the foam from a target modulus field through
+//! the calibration table ([`calibrate`], [`table`]).
 
 pub mod calibrate;
 pub mod eval;
