@@ -182,7 +182,9 @@ fn main() {
 /// Isotropy error ‖C^I − C^H‖/‖C^H‖ against the size of the periodic cell.
 fn isotropy_study(cell: f32, tau: f32, reals: u32) {
     let h = 0.225f32; // voxel, mm (< τ, as the paper's half-diameter rule asks)
-    println!("| period (coarse cells) | box (mm) | voxels | isotropy error (mean of {reals}) | E/E_s |");
+    println!(
+        "| period (coarse cells) | box (mm) | voxels | isotropy error (mean of {reals}) | E/E_s |"
+    );
     println!("|---|---|---|---|---|");
     for period in [2, 3, 4] {
         let size = period as f32 * cell;
@@ -201,6 +203,9 @@ fn isotropy_study(cell: f32, tau: f32, reals: u32) {
             iso += s.isotropy_error / reals as f64;
             e += s.e_rel / reals as f64;
         }
-        println!("| {period} | {size} | {voxels}³ | {:.1} % | {e:.4} |", 100.0 * iso);
+        println!(
+            "| {period} | {size} | {voxels}³ | {:.1} % | {e:.4} |",
+            100.0 * iso
+        );
     }
 }

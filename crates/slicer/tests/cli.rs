@@ -22,6 +22,18 @@ fn slicer(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
+/// Slices the embedded 20 mm cube with these options into `<a fresh temp dir>/s`.
+fn slice_cube(name: &str, args: &[&str]) -> (PathBuf, PathBuf, std::process::Output) {
+    let out = tmp(name);
+    let dir = out.join("s");
+    let cube = assets().join("cube20.stl");
+    let mut all = vec![cube.to_str().unwrap()];
+    all.extend(args);
+    all.extend(["-o", dir.to_str().unwrap()]);
+    let o = slicer(&all);
+    (out, dir, o)
+}
+
 #[test]
 fn slice_areas_match_exact_sections() {
     for model in ["spot.obj", "torus.obj", "cube20.stl", "featuretype.stl"] {
@@ -355,27 +367,24 @@ fn peak_memory_does_not_grow_with_the_number_of_slices() {
 
 #[test]
 fn foam_islands_without_support_are_removed() {
-    let out = tmp("islands");
-    let dir = out.join("s");
-    let cube = assets().join("cube20.stl");
-    let o = slicer(&[
-        cube.to_str().unwrap(),
-        "--infill",
-        "foam",
-        "--foam-cell",
-        "3",
-        "--foam-radius",
-        "0.25",
-        "--layer-height",
-        "0.2",
-        "--pixel-size",
-        "0.2",
-        "--supersample",
-        "2",
-        "-q",
-        "-o",
-        dir.to_str().unwrap(),
-    ]);
+    let (out, dir, o) = slice_cube(
+        "islands",
+        &[
+            "--infill",
+            "foam",
+            "--foam-cell",
+            "3",
+            "--foam-radius",
+            "0.25",
+            "--layer-height",
+            "0.2",
+            "--pixel-size",
+            "0.2",
+            "--supersample",
+            "2",
+            "-q",
+        ],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let m: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
@@ -570,19 +579,11 @@ fn manifest(dir: &Path) -> serde_json::Value {
 /// `slicer MODEL` alone: a foam of E/E_s = 0.01 from the table, held by the foam frame.
 #[test]
 fn the_default_is_a_light_foam_with_its_frame() {
-    let out = tmp("default");
-    let dir = out.join("s");
     let cube = assets().join("cube20.stl");
-    let o = slicer(&[
-        cube.to_str().unwrap(),
-        "--layer-height",
-        "1",
-        "--pixel-size",
-        "0.1",
-        "-q",
-        "-o",
-        dir.to_str().unwrap(),
-    ]);
+    let (out, dir, o) = slice_cube(
+        "default",
+        &["--layer-height", "1", "--pixel-size", "0.1", "-q"],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let m = manifest(&dir);
     assert_eq!(m["infill"], "foam");
@@ -619,16 +620,8 @@ fn the_default_is_a_light_foam_with_its_frame() {
 
 #[test]
 fn a_model_larger_than_the_bed_is_refused() {
-    let out = tmp("bed");
-    let dir = out.join("s");
     let cube = assets().join("cube20.stl");
-    let o = slicer(&[
-        cube.to_str().unwrap(),
-        "--bed-mm",
-        "50,15,50",
-        "-o",
-        dir.to_str().unwrap(),
-    ]);
+    let (out, dir, o) = slice_cube("bed", &["--bed-mm", "50,15,50"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         !o.status.success() && err.contains("larger than the bed"),
@@ -760,22 +753,20 @@ fn an_sl1_archive_is_complete_and_byte_deterministic() {
 
 #[test]
 fn svg_contours_enclose_the_slice_area() {
-    let out = tmp("svg");
-    let dir = out.join("s");
     let cube = assets().join("cube20.stl");
-    let o = slicer(&[
-        cube.to_str().unwrap(),
-        "--infill",
-        "solid",
-        "--layer-height",
-        "5",
-        "--pixel-size",
-        "0.1",
-        "--svg",
-        "-q",
-        "-o",
-        dir.to_str().unwrap(),
-    ]);
+    let (out, dir, o) = slice_cube(
+        "svg",
+        &[
+            "--infill",
+            "solid",
+            "--layer-height",
+            "5",
+            "--pixel-size",
+            "0.1",
+            "--svg",
+            "-q",
+        ],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let svg = std::fs::read_to_string(dir.join("slice_00001.svg")).unwrap();
     // Shoelace area of the path's polylines.
