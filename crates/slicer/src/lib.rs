@@ -322,7 +322,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     }
     if !args.quiet {
         eprintln!(
-            "{} slices of {}×{} px in {:.2} s ({:.1} Mpx/s) → {}\n  model {:.1} mm³, sliced {:.1} mm³ ({:+.3} %), unsupported infill islands removed: {:.3} %",
+            "{} slices of {}×{} px in {:.2} s ({:.1} Mpx/s) → {}\n  model {:.1} mm³, printed {:.1} mm³: volume fraction {:.2} %; unsupported infill islands removed: {:.3} % of the infill",
             plan.count,
             grid.width,
             grid.height,
@@ -331,7 +331,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             out_dir.display(),
             manifest.model_volume_mm3,
             manifest.sliced_volume_mm3,
-            100.0 * (manifest.sliced_volume_mm3 / manifest.model_volume_mm3 - 1.0),
+            100.0 * manifest.sliced_volume_mm3 / manifest.model_volume_mm3,
             manifest.filtered_percent
         );
         if islands.model_islands > 0 {
