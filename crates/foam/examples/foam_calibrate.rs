@@ -188,7 +188,8 @@ fn isotropy_study(cell: f32, tau: f32, reals: u32) {
     println!("|---|---|---|---|---|");
     for period in [2, 3, 4] {
         let size = period as f32 * cell;
-        let voxels = (size / h).round() as usize;
+        // A multiple of 8, so the multigrid coarsens three times.
+        let voxels = ((size / h / 8.0).round() as usize).max(1) * 8;
         let (mut iso, mut e) = (0.0, 0.0);
         for r in 0..reals {
             let p = FoamParams {

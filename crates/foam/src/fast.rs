@@ -9,7 +9,7 @@ use crate::eval::coarse_cell;
 use glam::{IVec3, Vec3};
 use rayon::prelude::*;
 use std::collections::HashMap;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 /// One Voronoi edge of a seed, relative to the seed: points c + t·d (d unit), t ∈ [t0, t1].
 #[derive(Clone, Copy, Debug)]
@@ -20,14 +20,32 @@ pub struct Edge {
     pub t1: f32,
 }
 
-/// A seed with its edges and the planes of its faces.
-#[derive(Debug)]
-pub struct Cell {
-    pub seed: Vec3,
+/// A seed's Voronoi cell: its edges and the planes of its faces.
+#[derive(Debug, Default)]
+pub struct Geometry {
     pub edges: Vec<Edge>,
     /// Each face's bisector plane relative to the seed: points p with n·p = h (n unit,
     /// pointing to the neighbour); the cell is n·p ≤ h.
     pub faces: Vec<(Vec3, f32)>,
+}
+
+/// A seed, and its cell built on first use (a slice needs only the cells of seeds near it).
+#[derive(Debug)]
+pub struct Cell {
+    pub seed: Vec3,
+    coarse: IVec3,
+    /// The seeds of the 2-ring of the seed's coarse cell, shared by the cell's seeds.
+    ring: Arc<OnceLock<Vec<Vec3>>>,
+    geometry: OnceLock<Geometry>,
+}
+
+impl Cell {
+    pub fn geometry(&self, p: &FoamParams) -> &Geometry {
+        self.geometry.get_or_init(|| {
+            let ring = self.ring.get_or_init(|| ring_seeds(p, self.coarse));
+            cell_of(self.seed, ring, 3.5 * p.cell)
+        })
+    }
 }
 
 /// The seeds of the 2-ring of cell `c`.
@@ -54,7 +72,7 @@ pub fn edges_of(s0: Vec3, others: &[Vec3], reach: f32) -> Vec<Edge> {
 }
 
 /// The Voronoi cell of `s0` among `others`: its edges and faces (see [`edges_of`]).
-pub fn cell_of(s0: Vec3, others: &[Vec3], reach: f32) -> Cell {
+pub fn cell_of(s0: Vec3, others: &[Vec3], reach: f32) -> Geometry {
     let mut a: Vec<(f32, Vec3)> = others
         .iter()
         .map(|&s| s - s0)
@@ -97,8 +115,7 @@ pub fn cell_of(s0: Vec3, others: &[Vec3], reach: f32) -> Cell {
             (a.normalize(), 0.5 * a.length())
         })
         .collect();
-    Cell {
-        seed: s0,
+    Geometry {
         edges: poly.edges(),
         faces,
     }
@@ -271,15 +288,14 @@ impl EdgeCache {
             .map(|&c| {
                 let mut own = Vec::new();
                 p.cell_seeds(c, &mut own);
-                let ring = ring_seeds(p, c);
-                (
-                    c,
-                    Arc::new(
-                        own.into_iter()
-                            .map(|s| cell_of(s, &ring, 3.5 * p.cell))
-                            .collect(),
-                    ),
-                )
+                let ring = Arc::new(OnceLock::new());
+                let cells = own.into_iter().map(|seed| Cell {
+                    seed,
+                    coarse: c,
+                    ring: ring.clone(),
+                    geometry: OnceLock::new(),
+                });
+                (c, Arc::new(cells.collect()))
             })
             .collect();
         self.cells.extend(built);
@@ -300,7 +316,7 @@ impl EdgeCache {
 /// Is q solid, given the cells that may hold its closest seed (those of the 2-ring of its
 /// coarse cell)?
 #[inline]
-pub fn eval_cells(cands: &[&Cell], q: Vec3, tau2: f32) -> bool {
+pub fn eval_cells(p: &FoamParams, cands: &[&Cell], q: Vec3, tau2: f32) -> bool {
     let mut best = f32::INFINITY;
     let mut cell: Option<&Cell> = None;
     for c in cands {
@@ -312,7 +328,7 @@ pub fn eval_cells(cands: &[&Cell], q: Vec3, tau2: f32) -> bool {
     }
     let Some(cell) = cell else { return false };
     let qr = q - cell.seed;
-    cell.edges.iter().any(|e| {
+    cell.geometry(p).edges.iter().any(|e| {
         let t = (qr - e.c).dot(e.d);
         t >= e.t0 && t <= e.t1 && (qr - e.c - t * e.d).length_squared() <= tau2
     })
@@ -410,7 +426,7 @@ impl SliceFoam {
                 Vec3::new(xs[j - 1], y, z),
             );
             for k in i..j {
-                out[k] = eval_cells(&c, Vec3::new(xs[k], y, z), tau2);
+                out[k] = eval_cells(&self.params, &c, Vec3::new(xs[k], y, z), tau2);
             }
             i = j;
         }

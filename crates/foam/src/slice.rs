@@ -13,7 +13,8 @@
 //! Near the part's surface the [`Frame`] adds material: a solid skin (with drain holes) or
 //! the Voronoi faces cut by a shell under the surface (§5.3, Fig. 11a).
 
-use crate::fast::{Cell, Edge, SliceFoam, candidates, closest_candidates};
+use crate::FoamParams;
+use crate::fast::{Cell, Edge, Geometry, SliceFoam, candidates, closest_candidates};
 use geom::raster::{PixelGrid, SampleRows};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -100,7 +101,7 @@ struct TileCands<'a> {
 }
 
 impl<'a> TileCands<'a> {
-    fn gather(&mut self, pool: &[&'a Cell], lo: Vec3, hi: Vec3, reach: f32) {
+    fn gather(&mut self, p: &FoamParams, pool: &[&'a Cell], lo: Vec3, hi: Vec3, reach: f32) {
         self.cells.clear();
         self.edges.clear();
         self.ranges.clear();
@@ -118,7 +119,7 @@ impl<'a> TileCands<'a> {
         for cell in &self.cells {
             let start = self.edges.len() as u32;
             let cr = c - cell.seed;
-            self.edges.extend(cell.edges.iter().filter(|e| {
+            self.edges.extend(cell.geometry(p).edges.iter().filter(|e| {
                 let t = (cr - e.c).dot(e.d).clamp(e.t0, e.t1);
                 (cr - e.c - t * e.d).length_squared() <= r * r
             }));
@@ -193,7 +194,7 @@ impl<'a> TileCands<'a> {
 /// axis is where the face's bisector plane meets the plane at depth t; q is on it iff within
 /// t of that line.
 #[inline]
-fn on_frame_face(cell: &Cell, qr: Vec3, d: f32, n: Vec3, t: f32) -> bool {
+fn on_frame_face(cell: &Geometry, qr: Vec3, d: f32, n: Vec3, t: f32) -> bool {
     let b = t - d;
     cell.faces.iter().any(|&(nb, hb)| {
         let a = nb.dot(qr) - hb;
@@ -452,7 +453,7 @@ impl SliceFoam {
                     corner(t0, r0) - Vec3::new(px, px, 0.0),
                     corner(t1, r1) + Vec3::new(px, px, 0.0),
                 );
-                tile.gather(&pool, lo, hi, tau);
+                tile.gather(p, &pool, lo, hi, tau);
                 if tile.cells.is_empty() {
                     debug_assert!(false, "SliceFoam::prepare was not called for z = {z}");
                     continue;
@@ -584,7 +585,7 @@ impl SliceFoam {
                                     if on
                                         || (ds <= 2.0 * t
                                             && on_frame_face(
-                                                tile.cells[i],
+                                                tile.cells[i].geometry(p),
                                                 x - tile.cells[i].seed,
                                                 ds,
                                                 n,

@@ -28,7 +28,7 @@ fn fast_slice(p: &FoamParams, xs: &[f32], ys: &[f32], z: f32) -> Vec<bool> {
             for j in ty..=y1 {
                 for i in tx..=x1 {
                     out[j * xs.len() + i] =
-                        eval_cells(&c, Vec3::new(xs[i], ys[j], z), p.radius * p.radius);
+                        eval_cells(p, &c, Vec3::new(xs[i], ys[j], z), p.radius * p.radius);
                 }
             }
         }
