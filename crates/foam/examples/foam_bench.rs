@@ -44,7 +44,9 @@ fn main() {
     let pixels = (n * n) as f64;
     // The slicer's tiled path, with every sample inside the part: one sample per pixel, then
     // 4×4 supersampled grey levels.
-    for s in [1usize, 4] {
+    // Cells are built on first use: the first pass pays for them (a lone slice), the others
+    // find them built (a slice of a stack, whose cells its neighbours share).
+    for (s, pass) in [(1usize, "cold"), (1, "warm"), (4, "warm")] {
         let grid = geom::raster::PixelGrid {
             origin: geom::glam::DVec2::ZERO,
             pixel: px as f64,
@@ -62,7 +64,7 @@ fn main() {
         let eval = t.elapsed().as_secs_f64();
         let solid = c.infill.iter().map(|&v| v as f64).sum::<f64>() / (s * s) as f64;
         println!(
-            "fast CPU tiled ({} threads), {s}×{s} samples/pixel: ρ = {:.4}/mm³, {n}×{n} px: cells {prep:.3} s + pixels {eval:.3} s = {:.1} M px/s overall, {:.1} M px/s per-pixel phase; solid {:.1} %",
+            "fast CPU tiled ({} threads, {pass}), {s}×{s} samples/pixel: ρ = {:.4}/mm³, {n}×{n} px: seeds {prep:.3} s + pixels {eval:.3} s = {:.1} M px/s overall, {:.1} M px/s per-pixel phase; solid {:.1} %",
             rayon::current_num_threads(),
             p.density,
             pixels / (prep + eval) / 1e6,

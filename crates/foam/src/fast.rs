@@ -386,6 +386,8 @@ pub(crate) fn closest_candidates<'a>(
 pub struct SliceFoam {
     pub params: FoamParams,
     pub(crate) cache: EdgeCache,
+    /// Evaluate every sample, deciding no pixel from its centre (to test the margins).
+    pub(crate) exhaustive: bool,
 }
 
 impl SliceFoam {
@@ -393,7 +395,15 @@ impl SliceFoam {
         SliceFoam {
             params,
             cache: EdgeCache::default(),
+            exhaustive: false,
         }
+    }
+
+    /// For tests: evaluate every sample of every pixel, so that the margins' decisions can be
+    /// checked against it.
+    #[doc(hidden)]
+    pub fn set_exhaustive(&mut self, on: bool) {
+        self.exhaustive = on;
     }
 
     /// Builds the cells that points of the box [lo, hi] can need (and drops those below it).

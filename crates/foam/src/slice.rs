@@ -157,22 +157,28 @@ impl<'a> TileCands<'a> {
         (i, on)
     }
 
-    /// The answer shared by every point within h of q, if there is one.
+    /// The seed closest to every point within h of q, if one is.
     #[inline]
-    fn uniform(&self, q: Vec3, tau: f32, h: f32) -> Option<bool> {
+    fn sole_closest(&self, q: Vec3, h: f32) -> Option<usize> {
         let (i, d0) = self.closest(q);
-        let s0 = self.cells[i].seed;
         let n = self.cells.len();
         for (k, c) in self.cells.iter().enumerate() {
             if k != i {
-                // Distance from q to the bisector of s0 and this seed.
+                // Distance from q to the bisector of the two seeds.
                 let gap = ((c.seed - q).length_squared() - d0) * self.inv_gap[i * n + k];
                 if gap <= h {
                     return None;
                 }
             }
         }
-        let qr = q - s0;
+        Some(i)
+    }
+
+    /// The answer shared by every point within h of q, if there is one.
+    #[inline]
+    fn uniform(&self, q: Vec3, tau: f32, h: f32) -> Option<bool> {
+        let i = self.sole_closest(q, h)?;
+        let qr = q - self.cells[i].seed;
         let (inner, outer) = ((tau - h).max(0.0), tau + h);
         let mut all_out = true;
         for e in self.edges_of(i) {
@@ -206,6 +212,32 @@ fn on_frame_face(cell: &Geometry, qr: Vec3, d: f32, n: Vec3, t: f32) -> bool {
         // Faces almost parallel to the surface would make a sheet: the paper leaves them out.
         s2 > 1e-3 && (a * a + b * b - 2.0 * a * b * c) <= t * t * s2
     })
+}
+
+/// [`on_frame_face`]'s answer shared by every sample within h of the pixel centre q (whose
+/// depth d and normal n the samples extrapolate, so each face's beam axis is one line for
+/// the whole pixel and the distance to it is 1-Lipschitz), if there is one.
+fn frame_uniform(cell: &Geometry, qr: Vec3, d: f32, n: Vec3, t: f32, h: f32) -> Option<bool> {
+    if d - h > 2.0 * t {
+        return Some(false); // every sample is under the shell
+    }
+    let in_band = d + h <= 2.0 * t;
+    let b = t - d;
+    let mut maybe = false;
+    for &(nb, hb) in &cell.faces {
+        let a = nb.dot(qr) - hb;
+        let c = nb.dot(n);
+        let s2 = 1.0 - c * c;
+        if a.abs() - h > t || s2 <= 1e-3 {
+            continue;
+        }
+        let dist = ((a * a + b * b - 2.0 * a * b * c) / s2).max(0.0).sqrt();
+        if dist + h <= t && in_band {
+            return Some(true);
+        }
+        maybe |= dist - h <= t;
+    }
+    (!maybe).then_some(false)
 }
 
 /// Tiles for the GPU, flattened as `shaders/foam_tiles.wgsl` reads them.
@@ -415,6 +447,8 @@ impl SliceFoam {
         let surface = surface.filter(|_| *frame != Frame::None);
         let px = grid.pixel as f32;
         let hp = 0.5 * std::f32::consts::SQRT_2 * px * 1.001 + SLACK;
+        // The margin deciding a pixel from its centre (none when testing every sample).
+        let hm = if self.exhaustive { f32::INFINITY } else { hp };
         let tau = p.radius;
         let tau2 = tau * tau;
         let band = frame.band();
@@ -492,7 +526,8 @@ impl SliceFoam {
                 let hole_near = holes
                     .iter()
                     .any(|hl| (hl.at - centre).length() <= thick + hl.radius + hd + SLACK);
-                let tile_skin = near.is_some_and(|(d, _)| d + hd <= thick) && !hole_near;
+                let tile_skin =
+                    near.is_some_and(|(d, _)| d + hd <= thick) && !hole_near && !self.exhaustive;
                 for row in r0..r1 {
                     for col in t0..t1 {
                         let k = row * w + col;
@@ -530,7 +565,7 @@ impl SliceFoam {
                                 if tile.edges.is_empty() {
                                     continue;
                                 }
-                                infill[li] = match tile.uniform(q, tau, hp) {
+                                infill[li] = match tile.uniform(q, tau, hm) {
                                     Some(true) => icov,
                                     Some(false) => 0,
                                     None => {
@@ -544,9 +579,9 @@ impl SliceFoam {
                                 let foam_u = if tile.edges.is_empty() {
                                     Some(false)
                                 } else {
-                                    tile.uniform(q, tau, hp)
+                                    tile.uniform(q, tau, hm)
                                 };
-                                let skin_u = if tile_skin || (d + hp <= thick && !hole_near) {
+                                let skin_u = if tile_skin || (d + hm <= thick && !hole_near) {
                                     Some(true)
                                 } else {
                                     None
@@ -578,6 +613,28 @@ impl SliceFoam {
                                 }
                             }
                             (Frame::Foam { t }, Some((d, n))) => {
+                                // Decided from the centre when the foam says solid, or the
+                                // closest seed is the same over the pixel and its frame
+                                // beams agree with the foam.
+                                let foam_u = tile.uniform(q, tau, hm);
+                                let decided = match foam_u {
+                                    Some(true) => Some(true),
+                                    _ => tile.sole_closest(q, hm).and_then(|i| {
+                                        let c = tile.cells[i];
+                                        match (
+                                            foam_u,
+                                            frame_uniform(c.geometry(p), q - c.seed, d, n, *t, hm)?,
+                                        ) {
+                                            (_, true) => Some(true),
+                                            (Some(false), false) => Some(false),
+                                            _ => None,
+                                        }
+                                    }),
+                                };
+                                if let Some(v) = decided {
+                                    infill[li] = if v { icov } else { 0 };
+                                    continue;
+                                }
                                 let mut nf = 0;
                                 each_sample(&mut |x| {
                                     let (i, on) = tile.solid(x, tau2);

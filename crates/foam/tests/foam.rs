@@ -411,3 +411,77 @@ fn frames_add_material_only_under_the_surface() {
         }
     }
 }
+
+/// Every pixel decided from its centre (margins) gets the count that evaluating each of its
+/// samples gives, with and without frames, near a tilted surface and partly outside it.
+#[test]
+fn margins_decide_pixels_as_every_sample_would() {
+    struct Tilted;
+    impl foam::slice::Surface for Tilted {
+        fn near(&self, q: Vec3, r: f32) -> Option<(f32, Vec3)> {
+            // The plane through the origin with outward normal (0.6, 0, 0.8), the part below.
+            let n = Vec3::new(0.6, 0.0, 0.8);
+            let d = -q.dot(n);
+            (d.abs() <= r).then_some((d, n))
+        }
+    }
+    let p = FoamParams {
+        cell: 3.0,
+        radius: 0.25,
+        density: 0.08,
+        seed: 11,
+        period: None,
+        grading: None,
+    };
+    let (n, s) = (160, 3);
+    let grid = geom::raster::PixelGrid {
+        origin: geom::glam::DVec2::new(-6.0, 1.0),
+        pixel: 0.05,
+        width: n,
+        height: n,
+        supersample: s,
+    };
+    let z = -0.3f64;
+    // The part's inside: where the tilted plane's depth is ≥ 0 (x ≤ −z·0.8/0.6), per sample.
+    let edge_x = -z * 0.8 / 0.6;
+    let mut inside = all_inside(n, n, s);
+    for runs in inside.runs.iter_mut() {
+        let c1 = (((edge_x - grid.origin.x) / (grid.pixel / s as f64)) - 0.5).ceil() as u32;
+        runs[0] = (0, c1.min((n * s) as u32));
+    }
+    let frames = [
+        foam::slice::Frame::None,
+        foam::slice::Frame::Foam { t: 0.25 },
+        foam::slice::Frame::Skin {
+            thickness: 0.8,
+            holes: vec![foam::slice::DrainHole {
+                at: Vec3::new(-2.0, 5.0, 0.0),
+                axis: Vec3::new(0.6, 0.0, 0.8),
+                radius: 0.7,
+            }],
+        },
+    ];
+    for frame in &frames {
+        let mut f = foam::fast::SliceFoam::new(p.clone());
+        f.prepare(
+            Vec3::new(-7.0, 0.0, z as f32),
+            Vec3::new(3.0, 10.0, z as f32),
+        );
+        let fast = f.coverage(&grid, z, &inside, frame, Some(&Tilted));
+        f.set_exhaustive(true);
+        let every = f.coverage(&grid, z, &inside, frame, Some(&Tilted));
+        assert!(every.infill.iter().any(|&c| c > 0));
+        if let foam::slice::Frame::Skin { .. } = frame {
+            let full = (s * s) as u16;
+            let (some, partial) = (
+                every.skin.iter().filter(|&&c| c > 0).count(),
+                every.skin.iter().filter(|&&c| c > 0 && c < full).count(),
+            );
+            assert!(
+                some > 1000 && partial > 50,
+                "skin pixels {some}, partial {partial}"
+            );
+        }
+        assert_eq!(fast, every, "{frame:?}: margins changed the coverage");
+    }
+}
