@@ -987,8 +987,8 @@ fn gpu_and_cpu_slices_agree() {
     let out = tmp("gpu");
     let cube = assets().join("cube20.stl");
     let mut vols = Vec::new();
-    for dev in ["--cpu", "--gpu"] {
-        let dir = out.join(dev.trim_start_matches('-'));
+    for (k, dev) in ["--cpu", "--gpu", "--gpu"].into_iter().enumerate() {
+        let dir = out.join(format!("{k}"));
         let o = slicer(&[
             cube.to_str().unwrap(),
             dev,
@@ -1010,6 +1010,15 @@ fn gpu_and_cpu_slices_agree() {
                 "REQUIRE_GPU is set but the slicer ran without one"
             );
         }
+    }
+    // The GPU path on its own is byte-deterministic.
+    for i in 0..10 {
+        let name = format!("slice_{i:05}.png");
+        assert_eq!(
+            std::fs::read(out.join("1").join(&name)).unwrap(),
+            std::fs::read(out.join("2").join(&name)).unwrap(),
+            "{name} differs between two GPU runs"
+        );
     }
     assert!(
         (vols[0] - vols[1]).abs() <= 1e-4 * vols[0],
