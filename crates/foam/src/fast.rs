@@ -352,7 +352,8 @@ pub fn candidates<'a>(cache: &'a EdgeCache, p: &FoamParams, lo: Vec3, hi: Vec3) 
         .flat_map(|c| c.iter())
         .map(|c| far(c.seed))
         .fold(f32::INFINITY, f32::min)
-        .sqrt();
+        .sqrt()
+        + 1e-4; // f32 slack for seeds on a cell boundary
     let reach = |v: Vec3, d: f32| coarse_cell(v + Vec3::splat(d), p.cell);
     let (c0, c1) = (
         reach(lo, -r).max(a - IVec3::splat(2)),

@@ -523,11 +523,14 @@ impl SliceFoam {
                     Frame::Skin { thickness, holes } => (holes.as_slice(), *thickness),
                     _ => (&[][..], 0.0),
                 };
-                let hole_near = holes
-                    .iter()
-                    .any(|hl| (hl.at - centre).length() <= thick + hl.radius + hd + SLACK);
-                let tile_skin =
-                    near.is_some_and(|(d, _)| d + hd <= thick) && !hole_near && !self.exhaustive;
+                // A hole reaches √((thick + r)² + r²) from where its axis meets the surface.
+                let hole_near = holes.iter().any(|hl| {
+                    (hl.at - centre).length() <= (thick + hl.radius).hypot(hl.radius) + hd + SLACK
+                });
+                let tile_skin = matches!(frame, Frame::Skin { .. })
+                    && near.is_some_and(|(d, _)| d + hd <= thick)
+                    && !hole_near
+                    && !self.exhaustive;
                 for row in r0..r1 {
                     for col in t0..t1 {
                         let k = row * w + col;
