@@ -8,6 +8,7 @@ use crate::FoamParams;
 use crate::eval::coarse_cell;
 use glam::{IVec3, Vec3};
 use rayon::prelude::*;
+use std::cell::RefCell;
 use std::collections::HashMap;
 use std::sync::{Arc, OnceLock};
 
@@ -40,21 +41,29 @@ pub struct Cell {
 }
 
 impl Cell {
-    pub fn geometry(&self, p: &FoamParams) -> &Geometry {
+    /// The seed's Voronoi cell; `cache` supplies its neighbours' seeds where it has them.
+    pub fn geometry(&self, p: &FoamParams, cache: &EdgeCache) -> &Geometry {
         self.geometry.get_or_init(|| {
-            let ring = self.ring.get_or_init(|| ring_seeds(p, self.coarse));
-            cell_of(self.seed, ring, 3.5 * p.cell)
+            let ring = self.ring.get_or_init(|| ring_seeds(p, cache, self.coarse));
+            // Clip with the nearest first, sorting the rest only if they are needed: the
+            // cell is usually complete within about 2.6 mean spacings.
+            let spacing = (125.0 * p.cell.powi(3) / ring.len().max(1) as f32).cbrt();
+            build_cell(self.seed, ring, 3.5 * p.cell, 2.6 * spacing)
         })
     }
 }
 
-/// The seeds of the 2-ring of cell `c`.
-fn ring_seeds(p: &FoamParams, c: IVec3) -> Vec<Vec3> {
+/// The seeds of the 2-ring of cell `c`: copied from the cache's cells, drawn where missing.
+fn ring_seeds(p: &FoamParams, cache: &EdgeCache, c: IVec3) -> Vec<Vec3> {
     let mut n = Vec::with_capacity(160);
     for k in -2..=2 {
         for j in -2..=2 {
             for i in -2..=2 {
-                p.cell_seeds(c + IVec3::new(i, j, k), &mut n);
+                let o = c + IVec3::new(i, j, k);
+                match cache.get(o) {
+                    Some(cells) => n.extend(cells.iter().map(|c| c.seed)),
+                    None => p.cell_seeds(o, &mut n),
+                }
             }
         }
     }
@@ -73,73 +82,111 @@ pub fn edges_of(s0: Vec3, others: &[Vec3], reach: f32) -> Vec<Edge> {
 
 /// The Voronoi cell of `s0` among `others`: its edges and faces (see [`edges_of`]).
 pub fn cell_of(s0: Vec3, others: &[Vec3], reach: f32) -> Geometry {
-    let mut a: Vec<(f32, Vec3)> = others
-        .iter()
-        .map(|&s| s - s0)
-        .filter(|v| *v != Vec3::ZERO)
-        .map(|v| (v.length_squared(), v))
-        .collect();
-    // Only the nearest few usually cut the cell: sort those first, the rest if needed.
-    let head = a.len().min(48);
-    if head < a.len() {
-        a.select_nth_unstable_by(head, |x, y| x.0.total_cmp(&y.0));
+    build_cell(s0, others, reach, f32::INFINITY)
+}
+
+/// [`cell_of`], sorting first the seeds nearer than `near` (any choice gives the same cell:
+/// the clipping order is the distance order either way).
+fn build_cell(s0: Vec3, others: &[Vec3], reach: f32, near: f32) -> Geometry {
+    let near2 = near * near;
+    // Buffers reused across cells: building a cell then allocates only its result.
+    thread_local! {
+        static SCRATCH: RefCell<(Vec<(f32, Vec3)>, Poly)> = RefCell::default();
     }
-    a[..head].sort_unstable_by(|x, y| {
-        x.0.total_cmp(&y.0)
-            .then(x.1.to_array().partial_cmp(&y.1.to_array()).unwrap())
-    });
-    let mut poly = Poly::cube(reach);
-    let mut k = 0;
-    while k < a.len() {
-        if k == head {
-            a[head..].sort_unstable_by(|x, y| {
-                x.0.total_cmp(&y.0)
-                    .then(x.1.to_array().partial_cmp(&y.1.to_array()).unwrap())
-            });
+    SCRATCH.with_borrow_mut(|(a, poly)| {
+        a.clear();
+        a.extend(
+            others
+                .iter()
+                .map(|&s| s - s0)
+                .filter(|v| *v != Vec3::ZERO)
+                .map(|v| (v.length_squared(), v)),
+        );
+        let by_distance = |x: &(f32, Vec3), y: &(f32, Vec3)| {
+            x.0.total_cmp(&y.0)
+                .then(x.1.to_array().partial_cmp(&y.1.to_array()).unwrap())
+        };
+        // Only the nearest few usually cut the cell: sort those first, the rest if needed.
+        let mut head = 0;
+        for i in 0..a.len() {
+            if a[i].0 < near2 {
+                a.swap(head, i);
+                head += 1;
+            }
         }
-        let (l2, ak) = a[k];
-        // Plane p·a = |a|²/2 lies |a|/2 from the seed: beyond every vertex, it cuts nothing,
-        // and neither do the farther ones.
-        if 0.25 * l2 > poly.max_r2() {
-            break;
+        a[..head].sort_unstable_by(by_distance);
+        poly.reset_cube(reach);
+        let mut k = 0;
+        while k < a.len() {
+            if k == head {
+                a[head..].sort_unstable_by(by_distance);
+            }
+            let (l2, ak) = a[k];
+            // Plane p·a = |a|²/2 lies |a|/2 from the seed: beyond every vertex, it cuts
+            // nothing, and neither do the farther ones.
+            if 0.25 * l2 > poly.max_r2() {
+                break;
+            }
+            poly.clip(ak, 0.5 * l2, k as u32);
+            k += 1;
         }
-        poly.clip(ak, 0.5 * l2, k as u32);
-        k += 1;
-    }
-    let faces = poly
-        .faces
-        .iter()
-        .filter(|(pid, _)| *pid < BOX)
-        .map(|(pid, _)| {
-            let a = a[*pid as usize].1;
-            (a.normalize(), 0.5 * a.length())
-        })
-        .collect();
-    Geometry {
-        edges: poly.edges(),
-        faces,
-    }
+        let faces = poly
+            .faces
+            .iter()
+            .filter(|f| f.plane < BOX)
+            .map(|f| {
+                let a = a[f.plane as usize].1;
+                (a.normalize(), 0.5 * a.length())
+            })
+            .collect();
+        Geometry {
+            edges: poly.edges(),
+            faces,
+        }
+    })
 }
 
 const BOX: u32 = u32::MAX - 8;
 
-/// A convex polyhedron: vertices and faces (plane id, vertex cycle).
+/// A face of a [`Poly`]: its plane id and its vertex cycle, `idx[start..start + len]`.
+#[derive(Clone, Copy)]
+struct Face {
+    plane: u32,
+    start: u32,
+    len: u32,
+}
+
+/// A convex polyhedron: vertices and faces, stored flat with the buffers `clip` works in, so
+/// that clipping allocates nothing once they have grown.
+#[derive(Default)]
 struct Poly {
     verts: Vec<Vec3>,
-    faces: Vec<(u32, Vec<u32>)>,
+    faces: Vec<Face>,
+    idx: Vec<u32>,
+    side: Vec<f32>,
+    /// Cut edges (lower vertex, higher vertex) → the new vertex on them.
+    cut: Vec<(u32, u32, u32)>,
+    next_verts: Vec<Vec3>,
+    next_faces: Vec<Face>,
+    next_idx: Vec<u32>,
+    ring: Vec<u32>,
+    /// The new face's vertices with their angle about its centroid.
+    angled: Vec<(f32, u32)>,
+    renumber: Vec<u32>,
+    /// Per vertex pair, the plane of the first face through it (see `edges`).
+    first: Vec<u32>,
 }
 
 impl Poly {
-    fn cube(r: f32) -> Poly {
-        let verts = (0..8)
-            .map(|i| {
-                Vec3::new(
-                    if i & 1 == 1 { r } else { -r },
-                    if i & 2 == 2 { r } else { -r },
-                    if i & 4 == 4 { r } else { -r },
-                )
-            })
-            .collect();
+    fn reset_cube(&mut self, r: f32) {
+        self.verts.clear();
+        self.verts.extend((0..8).map(|i| {
+            Vec3::new(
+                if i & 1 == 1 { r } else { -r },
+                if i & 2 == 2 { r } else { -r },
+                if i & 4 == 4 { r } else { -r },
+            )
+        }));
         let faces = [
             [0, 2, 6, 4],
             [1, 5, 7, 3],
@@ -148,14 +195,14 @@ impl Poly {
             [0, 1, 3, 2],
             [4, 6, 7, 5],
         ];
-        Poly {
-            verts,
-            faces: faces
-                .iter()
-                .enumerate()
-                .map(|(f, v)| (BOX + f as u32, v.to_vec()))
-                .collect(),
-        }
+        self.idx.clear();
+        self.idx.extend(faces.iter().flatten());
+        self.faces.clear();
+        self.faces.extend((0..6).map(|f| Face {
+            plane: BOX + f,
+            start: 4 * f,
+            len: 4,
+        }));
     }
 
     fn max_r2(&self) -> f32 {
@@ -167,97 +214,131 @@ impl Poly {
 
     /// Keeps the part with p·n ≤ h; the cut face gets plane id `id`.
     fn clip(&mut self, n: Vec3, h: f32, id: u32) {
-        let side: Vec<f32> = self.verts.iter().map(|v| v.dot(n) - h).collect();
+        let Poly {
+            verts: old,
+            faces: old_faces,
+            idx: old_idx,
+            side,
+            cut,
+            next_verts: verts,
+            next_faces: faces,
+            next_idx: idx,
+            ring,
+            angled,
+            renumber,
+            ..
+        } = self;
+        side.clear();
+        side.extend(old.iter().map(|v| v.dot(n) - h));
         if side.iter().all(|&s| s <= 0.0) {
             return;
         }
-        let mut cut: HashMap<(u32, u32), u32> = HashMap::new();
-        let mut verts = self.verts.clone();
-        let mut point = |u: u32, v: u32, verts: &mut Vec<Vec3>| -> u32 {
-            *cut.entry((u.min(v), u.max(v))).or_insert_with(|| {
-                let (su, sv) = (side[u as usize], side[v as usize]);
-                let t = su / (su - sv);
-                verts.push(
-                    self.verts[u as usize] + t * (self.verts[v as usize] - self.verts[u as usize]),
-                );
-                (verts.len() - 1) as u32
-            })
-        };
-        let mut faces = Vec::with_capacity(self.faces.len() + 1);
-        let mut ring: Vec<u32> = Vec::new();
-        for (pid, f) in &self.faces {
-            let mut out = Vec::with_capacity(f.len() + 1);
-            for e in 0..f.len() {
-                let (u, v) = (f[e], f[(e + 1) % f.len()]);
+        cut.clear();
+        verts.clear();
+        verts.extend_from_slice(old);
+        faces.clear();
+        idx.clear();
+        ring.clear();
+        for f in old_faces.iter() {
+            let cycle = &old_idx[f.start as usize..(f.start + f.len) as usize];
+            let start = idx.len();
+            for e in 0..cycle.len() {
+                let (u, v) = (cycle[e], cycle[(e + 1) % cycle.len()]);
                 let (iu, iv) = (side[u as usize] <= 0.0, side[v as usize] <= 0.0);
                 if iu {
-                    out.push(u);
+                    idx.push(u);
                 }
                 if iu != iv {
-                    let w = point(u, v, &mut verts);
-                    out.push(w);
-                    ring.push(w);
+                    // The other face through this edge made the same point: reuse it.
+                    let key = (u.min(v), u.max(v));
+                    let w = match cut.iter().find(|c| (c.0, c.1) == key) {
+                        Some(c) => c.2,
+                        None => {
+                            let (su, sv) = (side[u as usize], side[v as usize]);
+                            let t = su / (su - sv);
+                            let (pu, pv) = (old[u as usize], old[v as usize]);
+                            verts.push(pu + t * (pv - pu));
+                            let w = (verts.len() - 1) as u32;
+                            cut.push((key.0, key.1, w));
+                            ring.push(w);
+                            w
+                        }
+                    };
+                    idx.push(w);
                 }
             }
-            if out.len() >= 3 {
-                faces.push((*pid, out));
+            if idx.len() - start >= 3 {
+                faces.push(Face {
+                    plane: f.plane,
+                    start: start as u32,
+                    len: (idx.len() - start) as u32,
+                });
+            } else {
+                idx.truncate(start);
             }
         }
-        ring.sort_unstable();
-        ring.dedup();
+        // `ring`: the new vertices, once each, in increasing order.
         if ring.len() >= 3 {
             // Order the new face around its centroid (it is convex).
             let c = ring.iter().map(|&i| verts[i as usize]).sum::<Vec3>() / ring.len() as f32;
             let u = (verts[ring[0] as usize] - c).normalize();
             let w = n.normalize().cross(u);
-            ring.sort_by(|&x, &y| {
-                let (px, py) = (verts[x as usize] - c, verts[y as usize] - c);
-                px.dot(w)
-                    .atan2(px.dot(u))
-                    .total_cmp(&py.dot(w).atan2(py.dot(u)))
+            angled.clear();
+            angled.extend(ring.iter().map(|&x| {
+                let px = verts[x as usize] - c;
+                (px.dot(w).atan2(px.dot(u)), x)
+            }));
+            angled.sort_by(|a, b| a.0.total_cmp(&b.0));
+            faces.push(Face {
+                plane: id,
+                start: idx.len() as u32,
+                len: ring.len() as u32,
             });
-            faces.push((id, ring));
+            idx.extend(angled.iter().map(|a| a.1));
         }
-        // Drop vertices no face uses (the clipped-off ones).
-        let mut used = vec![u32::MAX; verts.len()];
-        let mut kept = Vec::new();
-        for (_, f) in faces.iter_mut() {
-            for v in f.iter_mut() {
-                if used[*v as usize] == u32::MAX {
-                    used[*v as usize] = kept.len() as u32;
-                    kept.push(verts[*v as usize]);
-                }
-                *v = used[*v as usize];
+        // Drop vertices no face uses (the clipped-off ones), numbering in order of use.
+        renumber.clear();
+        renumber.resize(verts.len(), u32::MAX);
+        old.clear();
+        for v in idx.iter_mut() {
+            if renumber[*v as usize] == u32::MAX {
+                renumber[*v as usize] = old.len() as u32;
+                old.push(verts[*v as usize]);
             }
+            *v = renumber[*v as usize];
         }
-        self.verts = kept;
-        self.faces = faces;
+        std::mem::swap(old_faces, faces);
+        std::mem::swap(old_idx, idx);
     }
 
-    /// Edges between two seed faces (box faces excluded), once each.
-    fn edges(&self) -> Vec<Edge> {
-        let mut owner: HashMap<(u32, u32), u32> = HashMap::new();
-        let mut out = Vec::new();
-        for (pid, f) in &self.faces {
-            for e in 0..f.len() {
-                let (u, v) = (f[e], f[(e + 1) % f.len()]);
-                let key = (u.min(v), u.max(v));
-                match owner.remove(&key) {
-                    Some(other) if other < BOX && *pid < BOX => {
-                        let (p, q) = (self.verts[key.0 as usize], self.verts[key.1 as usize]);
-                        let len = (q - p).length();
-                        if len > 0.0 {
-                            out.push(Edge {
-                                c: p,
-                                d: (q - p) / len,
-                                t0: 0.0,
-                                t1: len,
-                            });
-                        }
-                    }
-                    Some(_) => {}
-                    None => {
-                        owner.insert(key, *pid);
+    /// Edges between two seed faces (box faces excluded), once each, in the order their
+    /// second face reaches them.
+    fn edges(&mut self) -> Vec<Edge> {
+        const NONE: u32 = u32::MAX;
+        let nv = self.verts.len();
+        // The plane of the face that reached edge (u, v) first, u < v.
+        let first = &mut self.first;
+        first.clear();
+        first.resize(nv * nv, NONE);
+        let mut out = Vec::with_capacity(self.idx.len() / 2);
+        for f in &self.faces {
+            let cycle = &self.idx[f.start as usize..(f.start + f.len) as usize];
+            for e in 0..cycle.len() {
+                let (u, v) = (cycle[e], cycle[(e + 1) % cycle.len()]);
+                let (a, b) = (u.min(v) as usize, u.max(v) as usize);
+                let other = std::mem::replace(&mut first[a * nv + b], NONE);
+                if other == NONE {
+                    first[a * nv + b] = f.plane;
+                } else if other < BOX && f.plane < BOX {
+                    let (p, q) = (self.verts[a], self.verts[b]);
+                    let len = (q - p).length();
+                    if len > 0.0 {
+                        out.push(Edge {
+                            c: p,
+                            d: (q - p) / len,
+                            t0: 0.0,
+                            t1: len,
+                        });
                     }
                 }
             }
@@ -316,7 +397,7 @@ impl EdgeCache {
 /// Is q solid, given the cells that may hold its closest seed (those of the 2-ring of its
 /// coarse cell)?
 #[inline]
-pub fn eval_cells(p: &FoamParams, cands: &[&Cell], q: Vec3, tau2: f32) -> bool {
+pub fn eval_cells(p: &FoamParams, cache: &EdgeCache, cands: &[&Cell], q: Vec3, tau2: f32) -> bool {
     let mut best = f32::INFINITY;
     let mut cell: Option<&Cell> = None;
     for c in cands {
@@ -328,7 +409,7 @@ pub fn eval_cells(p: &FoamParams, cands: &[&Cell], q: Vec3, tau2: f32) -> bool {
     }
     let Some(cell) = cell else { return false };
     let qr = q - cell.seed;
-    cell.geometry(p).edges.iter().any(|e| {
+    cell.geometry(p, cache).edges.iter().any(|e| {
         let t = (qr - e.c).dot(e.d);
         t >= e.t0 && t <= e.t1 && (qr - e.c - t * e.d).length_squared() <= tau2
     })
@@ -437,7 +518,7 @@ impl SliceFoam {
                 Vec3::new(xs[j - 1], y, z),
             );
             for k in i..j {
-                out[k] = eval_cells(&self.params, &c, Vec3::new(xs[k], y, z), tau2);
+                out[k] = eval_cells(&self.params, &self.cache, &c, Vec3::new(xs[k], y, z), tau2);
             }
             i = j;
         }

@@ -14,7 +14,7 @@
 //! the Voronoi faces cut by a shell under the surface (§5.3, Fig. 11a).
 
 use crate::FoamParams;
-use crate::fast::{Cell, Edge, Geometry, SliceFoam, candidates, closest_candidates};
+use crate::fast::{Cell, Edge, EdgeCache, Geometry, SliceFoam, candidates, closest_candidates};
 use geom::raster::{PixelGrid, SampleRows};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -98,14 +98,24 @@ struct TileCands<'a> {
     ranges: Vec<(u32, u32)>,
     /// 1 / (2 |s_i − s_k|), row-major: turns squared-distance gaps into bisector distances.
     inv_gap: Vec<f32>,
+    /// Scratch: the candidates' seeds relative to the tile's centre.
+    rel: Vec<Vec3>,
 }
 
 impl<'a> TileCands<'a> {
-    fn gather(&mut self, p: &FoamParams, pool: &[&'a Cell], lo: Vec3, hi: Vec3, reach: f32) {
+    fn gather(
+        &mut self,
+        (p, cache): (&FoamParams, &EdgeCache),
+        pool: &[&'a Cell],
+        lo: Vec3,
+        hi: Vec3,
+        reach: f32,
+    ) {
         self.cells.clear();
         self.edges.clear();
         self.ranges.clear();
         closest_candidates(pool, lo, hi, &mut self.cells);
+        self.drop_beaten(lo, hi);
         let n = self.cells.len();
         self.inv_gap.clear();
         self.inv_gap.extend(self.cells.iter().flat_map(|a| {
@@ -119,12 +129,32 @@ impl<'a> TileCands<'a> {
         for cell in &self.cells {
             let start = self.edges.len() as u32;
             let cr = c - cell.seed;
-            self.edges.extend(cell.geometry(p).edges.iter().filter(|e| {
-                let t = (cr - e.c).dot(e.d).clamp(e.t0, e.t1);
-                (cr - e.c - t * e.d).length_squared() <= r * r
-            }));
+            self.edges
+                .extend(cell.geometry(p, cache).edges.iter().filter(|e| {
+                    let t = (cr - e.c).dot(e.d).clamp(e.t0, e.t1);
+                    (cr - e.c - t * e.d).length_squared() <= r * r
+                }));
             self.ranges.push((start, self.edges.len() as u32));
         }
+    }
+
+    /// Drops the seeds that another candidate beats everywhere in the box [lo, hi]: they are
+    /// never closest there, so their cells need not be built nor their bisectors tested. Seed
+    /// s loses to k on the whole box iff min over q of |q − s|² − |q − k|², a linear function
+    /// of q (taken at a corner), stays above rounding.
+    fn drop_beaten(&mut self, lo: Vec3, hi: Vec3) {
+        let (c, h) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+        self.rel.clear();
+        self.rel.extend(self.cells.iter().map(|cell| cell.seed - c));
+        let rel = &self.rel;
+        let mut i = 0;
+        self.cells.retain(|_| {
+            let s = rel[i];
+            i += 1;
+            rel.iter().all(|&k| {
+                s.length_squared() - k.length_squared() - 2.0 * h.dot((k - s).abs()) <= SLACK
+            })
+        });
     }
 
     #[inline]
@@ -336,7 +366,7 @@ impl Plan {
         if data.len() > gpu.max_f32_per_buffer() {
             return Err(geom::gpu::GpuError::Readback(format!(
                 "the slice's tiles need {} MiB, more than one GPU buffer holds",
-                data.len() * 4 >> 20
+                (data.len() * 4) >> 20
             )));
         }
         k.run(
@@ -487,7 +517,7 @@ impl SliceFoam {
                     corner(t0, r0) - Vec3::new(px, px, 0.0),
                     corner(t1, r1) + Vec3::new(px, px, 0.0),
                 );
-                tile.gather(p, &pool, lo, hi, tau);
+                tile.gather((p, &self.cache), &pool, lo, hi, tau);
                 if tile.cells.is_empty() {
                     debug_assert!(false, "SliceFoam::prepare was not called for z = {z}");
                     continue;
@@ -531,6 +561,30 @@ impl SliceFoam {
                     && near.is_some_and(|(d, _)| d + hd <= thick)
                     && !hole_near
                     && !self.exhaustive;
+                // Away from the frame, a block of pixels whose samples all agree (by the same
+                // margins, taken from its centre) is decided at once: quarters of the tile,
+                // then the 2×2 blocks of the undecided quarters.
+                let mut blocks = [None; (TILE / 2) * (TILE / 2)];
+                if near.is_none() && !self.exhaustive {
+                    let decide = |c0: usize, q0: usize, side: usize| {
+                        let (c1, q1) = ((c0 + side).min(t1), (q0 + side).min(r1));
+                        if c0 >= c1 || q0 >= q1 {
+                            return None;
+                        }
+                        let (a, b) = (corner(c0, q0), corner(c1, q1));
+                        tile.uniform(0.5 * (a + b), tau, 0.5 * (b - a).length() * 1.001 + SLACK)
+                    };
+                    const Q: usize = TILE / 2;
+                    for qi in 0..4 {
+                        let (qx, qy) = (qi % 2 * Q, qi / 2 * Q);
+                        let whole = decide(t0 + qx, r0 + qy, Q);
+                        for bi in 0..(Q / 2) * (Q / 2) {
+                            let (bx, by) = (qx + bi % (Q / 2) * 2, qy + bi / (Q / 2) * 2);
+                            blocks[by / 2 * (TILE / 2) + bx / 2] =
+                                whole.or_else(|| decide(t0 + bx, r0 + by, 2));
+                        }
+                    }
+                }
                 for row in r0..r1 {
                     for col in t0..t1 {
                         let k = row * w + col;
@@ -538,9 +592,13 @@ impl SliceFoam {
                         if icov == 0 {
                             continue;
                         }
+                        let li = (row - r0) * w + col;
+                        if let Some(v) = blocks[(row - r0) / 2 * (TILE / 2) + (col - t0) / 2] {
+                            infill[li] = if v { icov } else { 0 };
+                            continue;
+                        }
                         let q = grid.pixel_centre(col, row);
                         let q = Vec3::new(q.x as f32, q.y as f32, zf);
-                        let li = (row - r0) * w + col;
                         // Frame at this pixel: None (not near), or the surface there.
                         let here = near.and_then(|(dc, _)| {
                             if tile_skin {
@@ -626,7 +684,14 @@ impl SliceFoam {
                                         let c = tile.cells[i];
                                         match (
                                             foam_u,
-                                            frame_uniform(c.geometry(p), q - c.seed, d, n, *t, hm)?,
+                                            frame_uniform(
+                                                c.geometry(p, &self.cache),
+                                                q - c.seed,
+                                                d,
+                                                n,
+                                                *t,
+                                                hm,
+                                            )?,
                                         ) {
                                             (_, true) => Some(true),
                                             (Some(false), false) => Some(false),
@@ -645,7 +710,7 @@ impl SliceFoam {
                                     if on
                                         || (ds <= 2.0 * t
                                             && on_frame_face(
-                                                tile.cells[i].geometry(p),
+                                                tile.cells[i].geometry(p, &self.cache),
                                                 x - tile.cells[i].seed,
                                                 ds,
                                                 n,
