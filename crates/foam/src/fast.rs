@@ -46,9 +46,9 @@ impl Cell {
         self.geometry.get_or_init(|| {
             let ring = self.ring.get_or_init(|| ring_seeds(p, cache, self.coarse));
             // Clip with the nearest first, sorting the rest only if they are needed: the
-            // cell is usually complete within about 2.6 mean spacings.
+            // cell is usually complete within about two mean spacings.
             let spacing = (125.0 * p.cell.powi(3) / ring.len().max(1) as f32).cbrt();
-            build_cell(self.seed, ring, 3.5 * p.cell, 2.6 * spacing)
+            build_cell(self.seed, ring, 3.5 * p.cell, 2.2 * spacing)
         })
     }
 }
@@ -85,8 +85,8 @@ pub fn cell_of(s0: Vec3, others: &[Vec3], reach: f32) -> Geometry {
     build_cell(s0, others, reach, f32::INFINITY)
 }
 
-/// [`cell_of`], sorting first the seeds nearer than `near` (any choice gives the same cell:
-/// the clipping order is the distance order either way).
+/// [`cell_of`], sorting first the seeds nearer than `near` (> 0; any choice gives the same
+/// cell: the clipping order is the distance order either way).
 fn build_cell(s0: Vec3, others: &[Vec3], reach: f32, near: f32) -> Geometry {
     let near2 = near * near;
     // Buffers reused across cells: building a cell then allocates only its result.
@@ -106,20 +106,21 @@ fn build_cell(s0: Vec3, others: &[Vec3], reach: f32, near: f32) -> Geometry {
             x.0.total_cmp(&y.0)
                 .then(x.1.to_array().partial_cmp(&y.1.to_array()).unwrap())
         };
-        // Only the nearest few usually cut the cell: sort those first, the rest if needed.
-        let mut head = 0;
-        for i in 0..a.len() {
-            if a[i].0 < near2 {
-                a.swap(head, i);
-                head += 1;
-            }
-        }
-        a[..head].sort_unstable_by(by_distance);
+        // Only the nearest few usually cut the cell: sort the seeds nearer than `bound` first,
+        // then, if they are needed, those nearer than a bound grown by half, and so on.
+        let (mut head, mut bound2) = (0, near2);
         poly.reset_cube(reach);
         let mut k = 0;
         while k < a.len() {
-            if k == head {
-                a[head..].sort_unstable_by(by_distance);
+            while k == head {
+                for i in head..a.len() {
+                    if a[i].0 < bound2 {
+                        a.swap(head, i);
+                        head += 1;
+                    }
+                }
+                a[k..head].sort_unstable_by(by_distance);
+                bound2 = (bound2 * 2.25).max(1e-6);
             }
             let (l2, ak) = a[k];
             // Plane p·a = |a|²/2 lies |a|/2 from the seed: beyond every vertex, it cuts

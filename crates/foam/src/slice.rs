@@ -626,7 +626,13 @@ impl SliceFoam {
                                 if tile.edges.is_empty() {
                                     continue;
                                 }
-                                infill[li] = match tile.uniform(q, tau, hm) {
+                                // A pixel of one sample is that sample: margins would not help.
+                                let u = if s == 1 {
+                                    None
+                                } else {
+                                    tile.uniform(q, tau, hm)
+                                };
+                                infill[li] = match u {
                                     Some(true) => icov,
                                     Some(false) => 0,
                                     None => {
