@@ -79,8 +79,9 @@ pub struct Args {
     pub drain_mm: f32,
 
     /// Printer bed (build volume) in mm, X,Y,Z; a part larger than it is refused. Default:
-    /// the Prusa SL1's display, 67.5 × 120 mm, and 150 mm of height.
-    #[arg(long, value_parser = parse_triple, default_value = "67.5,120,150", value_name = "X,Y,Z")]
+    /// the Prusa SL1's display, 120.96 × 68.04 mm (X along its long side, as PrusaSlicer's
+    /// bed), and 150 mm of height; with --sl1, the --printer's display and this height.
+    #[arg(long, value_parser = parse_triple, default_value = "120.96,68.04,150", value_name = "X,Y,Z")]
     pub bed_mm: [f64; 3],
 
     /// Orientation: rotations about x, then y, then z, in degrees, applied to the model
@@ -88,11 +89,18 @@ pub struct Args {
     #[arg(long, value_parser = parse_triple, default_value = "0,0,0", value_name = "X,Y,Z")]
     pub rotate: [f64; 3],
 
-    /// Also write a Prusa SL1/SL1S archive (PNG slices on the printer's native 1440×2560
-    /// grid of 0.046875 mm, part centred, with config.ini, prusaslicer.ini and thumbnails),
-    /// readable by the printer and UVtools.
+    /// Also write a Prusa SL1/SL1S archive for --printer: the slices are made on the
+    /// printer's display grid (X along its long side, as PrusaSlicer's bed), the part
+    /// centred, and stored as the panel shows them (portrait, mirrored), with config.ini,
+    /// prusaslicer.ini and thumbnails; readable by the printer, PrusaSlicer and UVtools.
     #[arg(long, value_name = "FILE.sl1", conflicts_with = "pixel_size")]
     pub sl1: Option<PathBuf>,
+
+    /// The printer of --sl1: `sl1` (Original Prusa SL1: 2560 × 1440 pixels of 0.04725 mm,
+    /// a 120.96 × 68.04 mm display) or `sl1s` (SL1S SPEED: 2560 × 1620 pixels of 0.05 mm,
+    /// 128 × 81 mm; name the file .sl1s, as its firmware lists).
+    #[arg(long, value_enum, default_value_t = crate::sl1::Printer::Sl1, requires = "sl1")]
+    pub printer: crate::sl1::Printer,
 
     /// Also write each slice's contours as SVG polylines (mm), for SLS and inspection.
     #[arg(long)]

@@ -10,6 +10,7 @@ mod sl1;
 pub use cli::{Args, Frame, Infill};
 use islands::Islands;
 pub use output::Manifest;
+pub use sl1::Printer;
 
 use geom::bvh::MeshBvh;
 use geom::raster::{LayerPlan, PixelGrid};
@@ -117,7 +118,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     let bounds = mesh.bounds();
     let size = bounds.size().as_dvec3();
     let bed = if args.sl1.is_some() {
-        sl1::bed(args.bed_mm[2])
+        sl1::bed(args.printer, args.bed_mm[2])
     } else {
         args.bed_mm
     };
@@ -159,7 +160,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
 
     let plan = LayerPlan::new(bounds.min.z as f64, bounds.max.z as f64, args.layer_height);
     let grid = match &args.sl1 {
-        Some(_) => sl1::grid(bounds, args.supersample),
+        Some(_) => sl1::grid(args.printer, bounds, args.supersample),
         None => PixelGrid::covering(bounds, args.pixel_size, 2, args.supersample),
     };
     let pixels = grid.width as u64 * grid.height as u64;
@@ -172,7 +173,12 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     let out_dir = args.output_dir();
     let stage = output::Stage::new(&out_dir)?;
     let mut archive = match &args.sl1 {
-        Some(path) => Some(sl1::Writer::new(path, &model_stem(args), &plan)?),
+        Some(path) => Some(sl1::Writer::new(
+            path,
+            &model_stem(args),
+            &plan,
+            args.printer,
+        )?),
         None => None,
     };
 
@@ -255,7 +261,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
                 )?;
             }
             if let Some(a) = archive.as_mut() {
-                a.slice(i, &png, &grey)?;
+                a.slice(i, &grey)?;
             }
             solid_px += sum;
             progress.inc(1);

@@ -726,7 +726,9 @@ fn an_sl1_archive_is_complete_and_byte_deterministic() {
         cx += g * x as f64;
         cy += g * y as f64;
     }
-    let px = 0.046875f64;
+    // The SL1's pixel is 0.04725 mm (120.96 × 68.04 mm over 2560 × 1440; the firmware's
+    // pixel_size_nm = 47250); this test used to expect the wrong 0.046875.
+    let px = 0.04725f64;
     let mesh = geom::io::load(&cube, &Default::default()).unwrap();
     let exact = MeshBvh::new(mesh.clone())
         .section(mesh.bounds().min.z as f64 + 10.0)
