@@ -1,12 +1,16 @@
 //! Mesh files in and out: OBJ, STL (binary and ASCII), glTF/GLB and 3MF, all in millimetres.
 //!
 //! Loading returns the raw triangles, welded; [`crate::validate`] then says what is wrong with
-//! them. Every loader turns malformed bytes into a [`MeshError`], never a panic.
+//! them. Every loader turns malformed bytes into a [`MeshError`], never a panic: the readers
+//! check what they read, and [`load_bytes`] contains any panic that would still escape one as
+//! an error naming the file. No declared count is trusted for an allocation, and no loader
+//! returns more than [`MAX_TRIANGLES`] triangles.
 
 mod gltf_in;
 mod obj;
 mod stl;
 mod threemf;
+mod xml;
 
 use crate::error::MeshError;
 use crate::mesh::Mesh;
@@ -15,6 +19,12 @@ use std::path::Path;
 pub use obj::write_obj;
 pub use stl::write_stl;
 pub use threemf::write_3mf;
+
+/// The most triangles a loader returns (the 3MF and glTF readers bound their vertices by it
+/// too). A file's size bounds what STL and OBJ can hold, but 3MF components and glTF node
+/// instancing multiply a mesh: a small file could otherwise ask for billions of triangles.
+/// Larger models are refused with an error, before their triangles are made.
+pub const MAX_TRIANGLES: usize = 1 << 28;
 
 /// Mesh file formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -122,12 +132,37 @@ pub fn load_bytes(
         format: format.name(),
         reason,
     };
-    let (mut mesh, native) = match format {
-        Format::Obj => (obj::read(bytes).map_err(fail)?, Units::Millimetre),
-        Format::Stl => (stl::read(bytes).map_err(fail)?, Units::Millimetre),
-        Format::Gltf => (gltf_in::read(bytes, path).map_err(fail)?, Units::Metre),
-        Format::ThreeMf => threemf::read(bytes).map_err(fail)?,
+    // The readers check what they read so as not to panic (glTF's in particular checks every
+    // index and byte range before reading, because the `gltf` crate's own readers panic on
+    // malformed files). Should a panic still escape one of them or a library below it, it is
+    // caught here and becomes an error naming the file: a last resort, since the process-wide
+    // panic hook (which this library leaves alone) will already have printed its message.
+    let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match format {
+        Format::Obj => obj::read(bytes).map(|m| (m, Units::Millimetre)),
+        Format::Stl => stl::read(bytes).map(|m| (m, Units::Millimetre)),
+        Format::Gltf => gltf_in::read(bytes, path).map(|m| (m, Units::Metre)),
+        Format::ThreeMf => threemf::read(bytes),
+    }));
+    let (mut mesh, native) = match read {
+        Ok(r) => r.map_err(fail)?,
+        Err(payload) => {
+            let what = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            return Err(fail(format!(
+                "internal error: the {} reader panicked ({what}); the file was refused",
+                format.name()
+            )));
+        }
     };
+    if mesh.triangles.len() > MAX_TRIANGLES {
+        return Err(fail(format!(
+            "{} triangles, more than the {MAX_TRIANGLES} this library accepts",
+            mesh.triangles.len()
+        )));
+    }
     if mesh.triangles.is_empty() {
         return Err(MeshError::NoTriangles { path: path.into() });
     }
@@ -156,7 +191,7 @@ pub fn save(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
 
 /// Builds a mesh from flat position and index lists, checking every index.
 pub(crate) fn mesh_from(positions: Vec<glam::Vec3>, indices: &[u32]) -> Result<Mesh, String> {
-    if indices.len() % 3 != 0 {
+    if !indices.len().is_multiple_of(3) {
         return Err(format!(
             "{} indices is not a whole number of triangles",
             indices.len()
