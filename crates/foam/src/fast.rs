@@ -358,7 +358,8 @@ impl EdgeCache {
     /// Makes sure every coarse cell in [lo, hi] is built (in parallel), dropping cells whose
     /// z is below `lo.z`.
     pub fn ensure(&mut self, p: &FoamParams, lo: IVec3, hi: IVec3) {
-        self.cells.retain(|c, _| c.z >= lo.z - 2);
+        // Slices may come bottom up or top down: keep only the cells near the window.
+        self.cells.retain(|c, _| c.z >= lo.z - 2 && c.z <= hi.z + 2);
         let missing: Vec<IVec3> = (lo.z..=hi.z)
             .flat_map(|z| {
                 (lo.y..=hi.y).flat_map(move |y| (lo.x..=hi.x).map(move |x| IVec3::new(x, y, z)))

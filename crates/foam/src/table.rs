@@ -9,6 +9,9 @@ pub struct ModulusTable {
     pub tau_min: f32,
     /// (E/E_s, ρ) pairs, E increasing.
     pub pairs: Vec<(f64, f64)>,
+    /// (ρ, solid volume fraction) of the calibration's foams at τ_min, averaged over
+    /// realizations, ρ increasing (empty for a table without samples).
+    pub volume_fractions: Vec<(f64, f64)>,
 }
 
 /// The table shipped with Trabecula.
@@ -28,7 +31,29 @@ impl ModulusTable {
         if pairs.len() < 2 || pairs.windows(2).any(|w| w[1].0 <= w[0].0) {
             return Err("the table must increase in E".into());
         }
-        Ok(ModulusTable { tau_min, pairs })
+        let mut by_rho: std::collections::BTreeMap<u64, (f64, f64, f64)> = Default::default();
+        for s in v["samples"].as_array().into_iter().flatten() {
+            let (Some(rho), Some(tau), Some(vf)) = (
+                s["rho"].as_f64(),
+                s["tau"].as_f64(),
+                s["volume_fraction"].as_f64(),
+            ) else {
+                return Err("malformed sample".into());
+            };
+            if (tau - tau_min as f64).abs() < 1e-6 {
+                let e = by_rho.entry(rho.to_bits()).or_insert((rho, 0.0, 0.0));
+                e.1 += vf;
+                e.2 += 1.0;
+            }
+        }
+        let mut volume_fractions: Vec<(f64, f64)> =
+            by_rho.into_values().map(|(r, v, n)| (r, v / n)).collect();
+        volume_fractions.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Ok(ModulusTable {
+            tau_min,
+            pairs,
+            volume_fractions,
+        })
     }
 
     pub fn shipped() -> ModulusTable {
@@ -50,8 +75,25 @@ impl ModulusTable {
             .pairs
             .partition_point(|p| p.0 < e_rel)
             .clamp(1, self.pairs.len() - 1);
-        let ((e0, r0), (e1, r1)) = (self.pairs[i - 1], self.pairs[i]);
-        let t = (e_rel.ln() - e0.ln()) / (e1.ln() - e0.ln());
-        Ok((r0.ln() + t * (r1.ln() - r0.ln())).exp() as f32)
+        Ok(log_log(&self.pairs, i, e_rel) as f32)
     }
+
+    /// The solid volume fraction of the foam the table gives for a relative modulus: the
+    /// calibration's own foams at τ_min, log-log interpolated in ρ (None without samples).
+    pub fn volume_fraction_for(&self, e_rel: f64) -> Result<Option<f64>, FoamError> {
+        let rho = self.density_for(e_rel)? as f64;
+        let v = &self.volume_fractions;
+        if v.len() < 2 {
+            return Ok(None);
+        }
+        let i = v.partition_point(|p| p.0 < rho).clamp(1, v.len() - 1);
+        Ok(Some(log_log(v, i, rho)))
+    }
+}
+
+/// y at x between points i − 1 and i, interpolated linearly in log x and log y.
+fn log_log(p: &[(f64, f64)], i: usize, x: f64) -> f64 {
+    let ((x0, y0), (x1, y1)) = (p[i - 1], p[i]);
+    let t = (x.ln() - x0.ln()) / (x1.ln() - x0.ln());
+    (y0.ln() + t * (y1.ln() - y0.ln())).exp()
 }

@@ -212,6 +212,108 @@ mod tests {
     }
 }
 
+/// The 8-connected regions of a slice's covered pixels, as runs of pixels: the unit of island
+/// filtering, pillars and supports (a region with nothing under it would print in mid-air).
+#[derive(Clone, Debug, Default)]
+pub struct Regions {
+    /// Runs (row, x0, x1) of covered pixels [x0, x1), row by row.
+    pub runs: Vec<(usize, usize, usize)>,
+    /// The region of each run, numbered 0.. in order of first appearance.
+    pub region: Vec<usize>,
+    /// How many regions.
+    pub count: usize,
+}
+
+impl Regions {
+    /// The regions of the pixels where `covered` holds, on a grid `width` pixels wide. Runs of
+    /// neighbouring rows that overlap or touch at a corner are joined (union-find), so the work
+    /// is per run, not per pixel.
+    pub fn of(covered: &[bool], width: usize) -> Regions {
+        let width = width.max(1);
+        let height = covered.len() / width;
+        let mut runs: Vec<(usize, usize, usize)> = Vec::new();
+        let mut row_start = Vec::with_capacity(height + 1);
+        for r in 0..height {
+            row_start.push(runs.len());
+            let row = &covered[r * width..(r + 1) * width];
+            let mut x = 0;
+            while x < width {
+                if row[x] {
+                    let x0 = x;
+                    while x < width && row[x] {
+                        x += 1;
+                    }
+                    runs.push((r, x0, x));
+                } else {
+                    x += 1;
+                }
+            }
+        }
+        row_start.push(runs.len());
+        let mut parent: Vec<usize> = (0..runs.len()).collect();
+        fn find(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        for r in 1..height {
+            let (mut i, mut j) = (row_start[r - 1], row_start[r]);
+            let (ie, je) = (row_start[r], row_start[r + 1]);
+            while i < ie && j < je {
+                let ((_, a0, a1), (_, b0, b1)) = (runs[i], runs[j]);
+                if a0 <= b1 && b0 <= a1 {
+                    let (pi, pj) = (find(&mut parent, i), find(&mut parent, j));
+                    parent[pi.max(pj)] = pi.min(pj);
+                }
+                if a1 < b1 {
+                    i += 1;
+                } else {
+                    j += 1;
+                }
+            }
+        }
+        let mut id = vec![usize::MAX; runs.len()];
+        let mut count = 0;
+        let region = (0..runs.len())
+            .map(|k| {
+                let root = find(&mut parent, k);
+                if id[root] == usize::MAX {
+                    id[root] = count;
+                    count += 1;
+                }
+                id[root]
+            })
+            .collect();
+        Regions {
+            runs,
+            region,
+            count,
+        }
+    }
+
+    /// Which regions stand on a covered pixel of `below` (same grid).
+    pub fn supported(&self, width: usize, below: &[bool]) -> Vec<bool> {
+        let mut held = vec![false; self.count];
+        for (&(r, x0, x1), &g) in self.runs.iter().zip(&self.region) {
+            if !held[g] && below[r * width + x0..r * width + x1].iter().any(|&b| b) {
+                held[g] = true;
+            }
+        }
+        held
+    }
+
+    /// The runs of each region, in row order.
+    pub fn runs_by_region(&self) -> Vec<Vec<(usize, usize, usize)>> {
+        let mut out = vec![Vec::new(); self.count];
+        for (&run, &g) in self.runs.iter().zip(&self.region) {
+            out[g].push(run);
+        }
+        out
+    }
+}
+
 /// Island filtering between consecutive slices: the 8-connected regions of `coverage` that
 /// touch no covered pixel of the slice `below` (a region with nothing under it would print in
 /// mid-air) are cleared. Returns the coverage removed (in samples) and this slice's mask of
@@ -224,62 +326,11 @@ pub fn drop_unsupported(
 ) -> (u64, Vec<bool>) {
     let mut mask: Vec<bool> = coverage.iter().map(|&c| c > 0).collect();
     let Some(below) = below else { return (0, mask) };
-    let height = coverage.len() / width.max(1);
-    // Runs of covered pixels, row by row; runs of neighbouring rows that overlap or touch at
-    // a corner are joined (union-find), so the work is per run, not per pixel.
-    let mut runs: Vec<(usize, usize, usize)> = Vec::new(); // (row, x0, x1)
-    let mut row_start = Vec::with_capacity(height + 1);
-    for r in 0..height {
-        row_start.push(runs.len());
-        let row = &mask[r * width..(r + 1) * width];
-        let mut x = 0;
-        while x < width {
-            if row[x] {
-                let x0 = x;
-                while x < width && row[x] {
-                    x += 1;
-                }
-                runs.push((r, x0, x));
-            } else {
-                x += 1;
-            }
-        }
-    }
-    row_start.push(runs.len());
-    let mut parent: Vec<usize> = (0..runs.len()).collect();
-    fn find(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
-        }
-        i
-    }
-    for r in 1..height {
-        let (mut i, mut j) = (row_start[r - 1], row_start[r]);
-        let (ie, je) = (row_start[r], row_start[r + 1]);
-        while i < ie && j < je {
-            let ((_, a0, a1), (_, b0, b1)) = (runs[i], runs[j]);
-            if a0 <= b1 && b0 <= a1 {
-                let (pi, pj) = (find(&mut parent, i), find(&mut parent, j));
-                parent[pi.max(pj)] = pi.min(pj);
-            }
-            if a1 < b1 {
-                i += 1;
-            } else {
-                j += 1;
-            }
-        }
-    }
-    let mut supported = vec![false; runs.len()];
-    for (k, &(r, x0, x1)) in runs.iter().enumerate() {
-        if below[r * width + x0..r * width + x1].iter().any(|&b| b) {
-            let root = find(&mut parent, k);
-            supported[root] = true;
-        }
-    }
+    let regions = Regions::of(&mask, width);
+    let held = regions.supported(width, below);
     let mut removed = 0u64;
-    for (k, &(r, x0, x1)) in runs.iter().enumerate() {
-        if !supported[find(&mut parent, k)] {
+    for (&(r, x0, x1), &g) in regions.runs.iter().zip(&regions.region) {
+        if !held[g] {
             for p in r * width + x0..r * width + x1 {
                 removed += coverage[p] as u64;
                 coverage[p] = 0;

@@ -78,11 +78,34 @@ pub struct Args {
     #[arg(long, default_value_t = 2.0, value_name = "MM")]
     pub drain_mm: f32,
 
-    /// Printer bed (build volume) in mm, X,Y,Z; a part larger than it is refused. Default:
-    /// the Prusa SL1's display, 120.96 × 68.04 mm (X along its long side, as PrusaSlicer's
-    /// bed), and 150 mm of height; with --sl1, the --printer's display and this height.
-    #[arg(long, value_parser = parse_triple, default_value = "120.96,68.04,150", value_name = "X,Y,Z")]
-    pub bed_mm: [f64; 3],
+    /// Printer bed (build volume) in mm, X,Y,Z: a part (with its supports) larger than it is
+    /// refused. Checked only against a printer: with this option, or with --sl1 (the
+    /// printer's display and 150 mm of height); a plain PNG stack is printer-agnostic.
+    #[arg(long, value_parser = parse_triple, value_name = "X,Y,Z")]
+    pub bed_mm: Option<[f64; 3]>,
+
+    /// What holds an island of the infill that starts in mid-air inside the part: `pillar`
+    /// (a vertical pillar of the beam's radius down to the nearest structure below, so the
+    /// structure is kept) or `drop` (the island is removed, slice by slice from the bottom).
+    #[arg(long, value_enum, default_value_t = IslandPolicy::Pillar)]
+    pub islands: IslandPolicy,
+
+    /// SLA supports built into the slices: `auto` (default) adds them when the part has
+    /// regions that start in mid-air or surfaces that overhang beyond --support-angle — heads
+    /// on the downward-facing points and at every island, tapered from a 0.4 mm tip to 1 mm
+    /// pillars down to a 2 mm pad, long pillars braced, the part lifted by --support-lift
+    /// (PrusaSlicer's SLA defaults); `none`: no supports, and the summary names the regions
+    /// that start in mid-air.
+    #[arg(long, value_enum, value_name = "auto|none")]
+    pub supports: Option<SupportMode>,
+
+    /// Downward-facing surfaces flatter than this (degrees from horizontal) get supports.
+    #[arg(long, default_value_t = 45.0, value_name = "DEG")]
+    pub support_angle: f64,
+
+    /// How far the supports lift the part above the plate, mm (rounded up to whole layers).
+    #[arg(long, default_value_t = 5.0, value_name = "MM")]
+    pub support_lift: f64,
 
     /// Orientation: rotations about x, then y, then z, in degrees, applied to the model
     /// before slicing (the part then rests on the bed at its lowest point).
@@ -153,6 +176,22 @@ pub struct Args {
     /// No progress bar or summary.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IslandPolicy {
+    /// A pillar down to the nearest structure below.
+    Pillar,
+    /// Removed (bottom-up island filtering).
+    Drop,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SupportMode {
+    /// Supports where the part needs them.
+    Auto,
+    /// No supports.
+    None,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -278,11 +317,27 @@ impl Args {
                 self.pixel_size, self.layer_height
             )));
         }
-        if self.bed_mm.iter().any(|&b| b <= 0.0) {
+        if let Some(bed) = self.bed_mm.filter(|b| b.iter().any(|&b| b <= 0.0)) {
             return Err(SliceError::Option(format!(
-                "--bed-mm must be three positive sizes in mm, got {:?}",
-                self.bed_mm
+                "--bed-mm must be three positive sizes in mm, got {bed:?}"
             )));
+        }
+        if !(self.support_angle > 0.0 && self.support_angle < 90.0) {
+            return Err(SliceError::Option(format!(
+                "--support-angle must be between 0 and 90 degrees, got {}",
+                self.support_angle
+            )));
+        }
+        if !(self.support_lift >= 0.0 && self.support_lift <= 100.0) {
+            return Err(SliceError::Option(format!(
+                "--support-lift must be 0 to 100 mm, got {}",
+                self.support_lift
+            )));
+        }
+        if self.islands == IslandPolicy::Drop && self.supports == Some(SupportMode::Auto) {
+            return Err(SliceError::Option(
+                "--islands drop filters the stack from the bottom up, and generated supports are built from the top down: use --islands pillar with --supports auto, or --supports none with --islands drop".into(),
+            ));
         }
         Ok(())
     }

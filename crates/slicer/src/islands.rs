@@ -1,6 +1,8 @@
-//! Islands from one slice to the next: infill regions with nothing printed under them are
-//! dropped (Table 1 of the foam paper, "% filtered"); the model's own solid (and the skin) is
-//! never dropped, and a model region that starts in mid-air is reported as needing supports.
+//! `--islands drop`: islands filtered from one slice to the next, bottom up. Infill regions
+//! with nothing printed under them are dropped (Table 1 of the foam paper, "% filtered"),
+//! except where the part's own downward-facing surface is (where supports attach, so the
+//! infill and its frame there are anchored); the model's own solid (and the skin) is never
+//! dropped, and a model region that starts in mid-air is reported as needing supports.
 
 use geom::raster::drop_unsupported;
 
@@ -14,7 +16,7 @@ pub struct Islands {
     pub filtered: u64,
     /// Model regions with no model under them: how many, and the lowest z where one starts.
     pub model_islands: usize,
-    pub first_model_island_z: Option<f64>,
+    pub mid_air: Vec<crate::MidAir>,
 }
 
 impl Islands {
@@ -27,14 +29,36 @@ impl Islands {
         infill: &[u16],
         skin: &[u16],
         has_infill: bool,
-        width: usize,
+        grid: &geom::raster::PixelGrid,
     ) -> Vec<u16> {
-        let (removed, _) =
-            drop_unsupported(&mut inside.clone(), width, self.below_model.as_deref());
-        if removed > 0 {
-            self.model_islands += 1;
-            self.first_model_island_z.get_or_insert(z);
+        let width = grid.width;
+        if let Some(below) = &self.below_model {
+            let mask: Vec<bool> = inside.iter().map(|&c| c > 0).collect();
+            let regions = geom::raster::Regions::of(&mask, width);
+            let held = regions.supported(width, below);
+            for (r, runs) in regions.runs_by_region().iter().enumerate() {
+                if held[r] {
+                    continue;
+                }
+                self.model_islands += 1;
+                if self.mid_air.len() < 20 {
+                    let (row, x0, _) = runs[0];
+                    let area: usize = runs.iter().map(|r| r.2 - r.1).sum();
+                    self.mid_air.push(crate::MidAir {
+                        z_mm: z,
+                        at_mm: [
+                            grid.origin.x + (x0 as f64 + 0.5) * grid.pixel,
+                            grid.origin.y + (row as f64 + 0.5) * grid.pixel,
+                        ],
+                        area_mm2: area as f64 * grid.pixel_area(),
+                    });
+                }
+            }
         }
+        // Where the part starts or faces down, supports attach: what is printed there is held.
+        let downward: Option<Vec<bool>> = self.below_model.as_ref().map(|b| {
+            inside.iter().zip(b).map(|(&c, &b)| c > 0 && !b).collect()
+        });
         // The whole model supports the next slice, its islands included (they are kept).
         self.below_model = Some(inside.iter().map(|&c| c > 0).collect());
         let out = if has_infill {
@@ -49,7 +73,10 @@ impl Islands {
             let anchors: Option<Vec<bool>> = self.below.as_ref().map(|b| {
                 b.iter()
                     .enumerate()
-                    .map(|(k, &b)| b || skin.get(k).is_some_and(|&s| s > 0))
+                    .map(|(k, &b)| {
+                        b || skin.get(k).is_some_and(|&s| s > 0)
+                            || downward.as_ref().is_some_and(|d| d[k])
+                    })
                     .collect()
             });
             let (removed, _) = drop_unsupported(&mut out, width, anchors.as_deref());

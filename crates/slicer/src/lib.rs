@@ -6,8 +6,10 @@ mod cli;
 mod islands;
 mod output;
 mod sl1;
+mod supports;
 
-pub use cli::{Args, Frame, Infill};
+pub use cli::{Args, Frame, Infill, IslandPolicy, SupportMode};
+pub use supports::{IslandReport, MidAir, SupportOptions, SupportReport};
 use islands::Islands;
 pub use output::Manifest;
 pub use sl1::Printer;
@@ -102,6 +104,56 @@ pub struct Summary {
     pub seconds: f64,
 }
 
+/// The size of the model's box after rotating it by `deg`.
+fn rotated_size(mesh: &geom::Mesh, deg: [f64; 3]) -> geom::glam::DVec3 {
+    let r = rotation(deg).unwrap_or_default();
+    let pts: Vec<geom::glam::Vec3> = mesh
+        .positions
+        .iter()
+        .map(|p| (r * p.as_dvec3()).as_vec3())
+        .collect();
+    geom::mesh::Aabb::from_points(&pts).size().as_dvec3()
+}
+
+/// Refuses a part (lifted by `lift`) larger than the printer's bed, naming a quarter-turn
+/// orientation that would fit, if one does.
+fn check_bed(args: &Args, mesh: &geom::Mesh, bed: [f64; 3], lift: f64) -> Result<(), SliceError> {
+    let fits = |s: geom::glam::DVec3| s.x <= bed[0] && s.y <= bed[1] && s.z + lift <= bed[2];
+    let size = mesh.bounds().size().as_dvec3();
+    if fits(size) {
+        return Ok(());
+    }
+    // Quarter turns about x, y and z, applied after the given orientation.
+    let hint = (1..8)
+        .map(|k: u32| [0, 1, 2].map(|a| if k & (1 << a) != 0 { 90.0 } else { 0.0 }))
+        .find(|&t| fits(rotated_size(mesh, t)))
+        .map(|t| {
+            let total: Vec<String> = (0..3).map(|k| format!("{}", args.rotate[k] + t[k])).collect();
+            format!("--rotate {} would fit", total.join(","))
+        })
+        .unwrap_or_else(|| "no quarter turn fits: scale it (--units) or split it".into());
+    Err(SliceError::Option(format!(
+        "{}: the model is {:.1} × {:.1} × {:.1} mm{}, larger than the bed {} × {} × {} mm; {hint}",
+        args.model.display(),
+        size.x,
+        size.y,
+        size.z,
+        if lift > 0.0 { format!(" plus {lift:.1} mm of support lift") } else { String::new() },
+        bed[0],
+        bed[1],
+        bed[2]
+    )))
+}
+
+/// The slice's structure before anything holds it: the part's inside (samples per pixel)
+/// and the printed coverage (infill and skin, or the inside for a solid part).
+struct RawSlice {
+    index: usize,
+    inside: Vec<u16>,
+    infill: Vec<u16>,
+    skin: Vec<u16>,
+}
+
 /// Loads, validates and slices the model as `args` say. Slices are written one window after
 /// another, so memory does not grow with their number; the output directory appears only when
 /// every file is complete.
@@ -116,23 +168,32 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     let (mut mesh, report) = geom::validate::load_valid(&args.model, &load, &opts)?;
     orient(&mut mesh, args.rotate);
     let bounds = mesh.bounds();
-    let size = bounds.size().as_dvec3();
-    let bed = if args.sl1.is_some() {
-        sl1::bed(args.printer, args.bed_mm[2])
-    } else {
-        args.bed_mm
+
+    // Supports: wanted (auto) where the part needs them, the part then lifted whole layers.
+    let support_opts = supports::SupportOptions {
+        angle_deg: args.support_angle,
+        lift_mm: args.support_lift,
+        ..Default::default()
     };
-    if size.x > bed[0] || size.y > bed[1] || size.z > bed[2] {
-        return Err(SliceError::Option(format!(
-            "{}: the model is {:.1} × {:.1} × {:.1} mm, larger than the bed {} × {} × {} mm (--bed-mm); rotate it (--rotate) or scale it (--units)",
-            args.model.display(),
-            size.x,
-            size.y,
-            size.z,
-            bed[0],
-            bed[1],
-            bed[2]
-        )));
+    let mode = match (args.supports, args.islands) {
+        (Some(m), _) => m,
+        (None, IslandPolicy::Drop) => SupportMode::None,
+        (None, IslandPolicy::Pillar) => SupportMode::Auto,
+    };
+    let needed = supports::needs_supports(&mesh, args.support_angle, args.layer_height);
+    let with_supports = mode == SupportMode::Auto && needed.is_some();
+    let lift_layers = if with_supports {
+        (args.support_lift / args.layer_height - 1e-9).ceil().max(0.0) as usize
+    } else {
+        0
+    };
+    let lift = lift_layers as f64 * args.layer_height;
+    let bed = match (&args.sl1, args.bed_mm) {
+        (Some(_), b) => Some(sl1::bed(args.printer, b.map_or(150.0, |b| b[2]))),
+        (None, b) => b,
+    };
+    if let Some(bed) = bed {
+        check_bed(args, &mesh, bed, lift)?;
     }
     let t_load = t0.elapsed().as_secs_f64();
     let bvh = Arc::new(MeshBvh::new(mesh));
@@ -158,10 +219,23 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         Infill::Solid => None,
     };
 
-    let plan = LayerPlan::new(bounds.min.z as f64, bounds.max.z as f64, args.layer_height);
+    let model_plan = LayerPlan::new(bounds.min.z as f64, bounds.max.z as f64, args.layer_height);
+    let plan = LayerPlan {
+        z_min: model_plan.z_min - lift,
+        layer_height: model_plan.layer_height,
+        count: model_plan.count + lift_layers,
+    };
     let grid = match &args.sl1 {
         Some(_) => sl1::grid(args.printer, bounds, args.supersample),
-        None => PixelGrid::covering(bounds, args.pixel_size, 2, args.supersample),
+        None => {
+            // Room for the pad's brim around supports.
+            let margin = if with_supports {
+                2 + ((support_opts.pad_brim + support_opts.pillar_radius) / args.pixel_size).ceil() as usize
+            } else {
+                2
+            };
+            PixelGrid::covering(bounds, args.pixel_size, margin, args.supersample)
+        }
     };
     let pixels = grid.width as u64 * grid.height as u64;
     if pixels > 400_000_000 || plan.count > 10_000_000 {
@@ -180,6 +254,36 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             args.printer,
         )?),
         None => None,
+    };
+
+    let support_report = supports::SupportReport {
+        mode: if mode == SupportMode::Auto { "auto" } else { "none" }.into(),
+        needed_because: needed.clone(),
+        lift_mm: lift,
+        pad_mm: if with_supports { support_opts.pad_thickness.min(lift) } else { 0.0 },
+        angle_deg: args.support_angle,
+        ..Default::default()
+    };
+    let pillar_radius = params.as_ref().map_or(0.25, |p| p.radius as f64);
+    let mut builder = (args.islands == IslandPolicy::Pillar).then(|| {
+        let support_plan = with_supports.then(|| {
+            supports::plan(&bvh, &support_opts, grid.pixel, args.layer_height, plan.z_min)
+        });
+        supports::Builder::new(
+            grid,
+            args.layer_height,
+            support_plan,
+            support_opts.clone(),
+            pillar_radius,
+            plan.z_min,
+            support_report.clone(),
+        )
+    });
+    // Pillars and supports are built from the top down; dropping islands, from the bottom up.
+    let order: Vec<usize> = if builder.is_some() {
+        (0..plan.count).rev().collect()
+    } else {
+        (0..plan.count).collect()
     };
 
     let progress = output::progress(plan.count as u64, args.quiet);
@@ -203,27 +307,25 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         None
     };
     let gpu_failed = std::sync::Once::new();
-    for chunk in (0..plan.count).collect::<Vec<_>>().chunks(window) {
+    for chunk in order.chunks(window) {
         if let Some(f) = foam.as_mut() {
-            let (z0, z1) = (
-                plan.z(chunk[0]) as f32,
-                plan.z(*chunk.last().unwrap()) as f32,
-            );
+            let zs = chunk.iter().map(|&i| plan.z(i) as f32);
+            let (z0, z1) = zs.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), z| (a.min(z), b.max(z)));
             f.prepare(
                 geom::glam::Vec3::new(bounds.min.x, bounds.min.y, z0),
                 geom::glam::Vec3::new(bounds.max.x, bounds.max.y, z1),
             );
         }
         let foam = foam.as_ref();
-        let mut coverages: Vec<(usize, Vec<u16>, Vec<u16>, Vec<u16>)> = chunk
+        let raw: Vec<RawSlice> = chunk
             .par_iter()
             .map(|&i| {
                 let z = plan.z(i);
                 let samples = grid.samples(&bvh.section(z));
                 let inside = samples.coverage();
+                let empty = samples.runs.iter().all(|r| r.is_empty());
                 let c = match foam {
-                    None => foam::slice::Coverage::default(),
-                    Some(f) => f
+                    Some(f) if !empty => f
                         .coverage_on(gpu, &grid, z, &samples, &frame, Some(&surface))
                         .unwrap_or_else(|e| {
                             gpu_failed.call_once(|| {
@@ -231,18 +333,62 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
                             });
                             f.coverage(&grid, z, &samples, &frame, Some(&surface))
                         }),
+                    Some(_) => foam::slice::Coverage {
+                        infill: vec![0; inside.len()],
+                        skin: vec![],
+                    },
+                    None => foam::slice::Coverage::default(),
                 };
-                (i, inside, c.infill, c.skin)
+                RawSlice {
+                    index: i,
+                    inside,
+                    infill: c.infill,
+                    skin: c.skin,
+                }
             })
             .collect();
-        let mut done = Vec::with_capacity(coverages.len());
-        for (i, inside, infill, skin) in coverages.iter_mut() {
-            done.push((
-                *i,
-                islands.next(plan.z(*i), inside, infill, skin, foam.is_some(), grid.width),
-            ));
+        let mut done: Vec<(usize, Vec<u16>)> = Vec::with_capacity(raw.len() + 1);
+        for mut r in raw {
+            match builder.as_mut() {
+                Some(b) => {
+                    let coverage = match foam {
+                        None => r.inside.clone(),
+                        Some(_) => {
+                            let mut c = r.infill;
+                            for (o, s) in c.iter_mut().zip(&r.skin) {
+                                *o += s;
+                            }
+                            c
+                        }
+                    };
+                    let layer = supports::Layer {
+                        index: r.index,
+                        z: plan.z(r.index),
+                        inside: r.inside.iter().map(|&c| c > 0).collect(),
+                        coverage,
+                    };
+                    if let Some(l) = b.push(layer) {
+                        done.push((l.index, l.coverage));
+                    }
+                }
+                None => done.push((
+                    r.index,
+                    islands.next(
+                        plan.z(r.index),
+                        &mut r.inside,
+                        &r.infill,
+                        &r.skin,
+                        foam.is_some(),
+                        &grid,
+                    ),
+                )),
+            }
         }
-        coverages.clear();
+        if chunk.last() == order.last() {
+            if let Some(l) = builder.as_mut().and_then(|b| b.finish()) {
+                done.push((l.index, l.coverage));
+            }
+        }
         let images: Vec<(usize, Vec<u8>, f64, Vec<u8>)> = done
             .par_iter()
             .map(|(i, coverage)| {
@@ -270,6 +416,19 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     progress.finish_and_clear();
     let slice_s = t_slice.elapsed().as_secs_f64();
 
+    let (support_report, island_report, mid_air, mid_air_count) = match &builder {
+        Some(b) => (b.report.clone(), b.islands.clone(), b.mid_air.clone(), b.mid_air_count),
+        None => (
+            support_report,
+            supports::IslandReport {
+                policy: "drop".into(),
+                dropped_percent: islands.filtered_percent(),
+                ..Default::default()
+            },
+            islands.mid_air.clone(),
+            islands.model_islands,
+        ),
+    };
     let manifest = Manifest {
         model: args
             .model
@@ -300,8 +459,11 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
                 serde_json::json!({ "cell_mm": p.cell, "radius_mm": p.radius, "density_per_mm3": p.density, "graded": p.grading.is_some(), "seed": p.seed, "modulus_rel": field, "frame": format!("{:?}", args.frame).to_lowercase(), "skin_mm": (args.frame == Frame::Skin).then_some(args.skin_mm), "drain_holes": holes })
             }
         },
-        filtered_percent: islands.filtered_percent(),
-        model_islands_needing_supports: islands.model_islands,
+        filtered_percent: island_report.dropped_percent,
+        model_islands_needing_supports: mid_air_count,
+        regions_starting_in_mid_air: mid_air,
+        islands: island_report,
+        supports: support_report,
         model_volume_mm3: report.signed_volume,
         sliced_volume_mm3: solid_px * grid.pixel_area() * plan.layer_height,
     };
@@ -327,30 +489,64 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         a.place()?;
     }
     if !args.quiet {
-        eprintln!(
-            "{} slices of {}×{} px in {:.2} s ({:.1} Mpx/s) → {}\n  model {:.1} mm³, printed {:.1} mm³: volume fraction {:.2} %; unsupported infill islands removed: {:.3} % of the infill",
-            plan.count,
-            grid.width,
-            grid.height,
-            total,
-            px / slice_s.max(1e-9) / 1e6,
-            out_dir.display(),
-            manifest.model_volume_mm3,
-            manifest.sliced_volume_mm3,
-            100.0 * manifest.sliced_volume_mm3 / manifest.model_volume_mm3,
-            manifest.filtered_percent
-        );
-        if islands.model_islands > 0 {
-            eprintln!(
-                "  warning: {} slice(s) start model regions in mid-air (lowest at z = {:.2} mm): the part needs supports there",
-                islands.model_islands,
-                islands.first_model_island_z.unwrap_or(0.0)
-            );
-        }
+        summarize(&manifest, &out_dir, total, px / slice_s.max(1e-9));
     }
     Ok(Summary {
         output: out_dir,
         manifest,
         seconds: total,
     })
+}
+
+/// The run's summary on stderr: what was printed, what holds it, and any loss or warning.
+fn summarize(m: &Manifest, out_dir: &std::path::Path, total: f64, px_per_s: f64) {
+    let printed = m.sliced_volume_mm3 - m.supports.volume_mm3;
+    eprintln!(
+        "{} slices of {}×{} px in {:.2} s ({:.1} Mpx/s) → {}\n  model {:.1} mm³, printed {:.1} mm³ of part: volume fraction {:.2} %",
+        m.slices,
+        m.width_px,
+        m.height_px,
+        total,
+        px_per_s / 1e6,
+        out_dir.display(),
+        m.model_volume_mm3,
+        printed,
+        100.0 * printed / m.model_volume_mm3,
+    );
+    let s = &m.supports;
+    if s.supports > 0 {
+        eprintln!(
+            "  supports: {} ({} braces), {:.1} mm³, part lifted {:.2} mm on a {:.1} mm pad ({})",
+            s.supports,
+            s.braces,
+            s.volume_mm3,
+            s.lift_mm,
+            s.pad_mm,
+            s.needed_because.as_deref().unwrap_or("")
+        );
+    }
+    let i = &m.islands;
+    if i.pillars > 0 {
+        eprintln!(
+            "  {} island(s) of the infill start in mid-air inside the part: held by pillars ({:.2} mm³)",
+            i.islands, i.pillar_volume_mm3
+        );
+    }
+    if i.dropped_percent > 1.0 {
+        eprintln!(
+            "  warning: {:.1} % of the infill was dropped as unsupported islands (--islands drop); --islands pillar keeps it",
+            i.dropped_percent
+        );
+    } else if i.dropped_percent > 0.0 {
+        eprintln!("  unsupported infill islands removed: {:.3} % of the infill", i.dropped_percent);
+    }
+    if m.model_islands_needing_supports > 0 {
+        let first = m.regions_starting_in_mid_air.iter().map(|r| format!("z = {:.2} mm at ({:.1}, {:.1}) mm, {:.2} mm²", r.z_mm, r.at_mm[0], r.at_mm[1], r.area_mm2)).take(5).collect::<Vec<_>>().join("; ");
+        eprintln!(
+            "  warning: {} region(s) of the part start in mid-air with no support ({}{}): add --supports auto or supports in another tool",
+            m.model_islands_needing_supports,
+            first,
+            if m.model_islands_needing_supports > 5 { "; …" } else { "" }
+        );
+    }
 }

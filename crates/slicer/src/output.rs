@@ -23,10 +23,17 @@ pub struct Manifest {
     /// The infill's parameters (null for solid).
     pub infill_params: serde_json::Value,
     /// Share of the infill's coverage removed as unsupported islands (Table 1 of the foam
-    /// paper: "% filtered").
+    /// paper: "% filtered"; 0 with `--islands pillar`).
     pub filtered_percent: f64,
-    /// Regions of the model itself that start in mid-air (overhangs): they need supports.
+    /// Regions of the part that start in mid-air with nothing holding them (with
+    /// `--supports none`): they need supports.
     pub model_islands_needing_supports: usize,
+    /// The first of those regions (at most 20): where each starts.
+    pub regions_starting_in_mid_air: Vec<crate::MidAir>,
+    /// Islands of the infill inside the part, and the pillars that hold them.
+    pub islands: crate::IslandReport,
+    /// The SLA supports built into the stack.
+    pub supports: crate::SupportReport,
     pub model_volume_mm3: f64,
     /// Σ grey/255 · pixel area · layer height over all slices.
     pub sliced_volume_mm3: f64,

@@ -475,7 +475,10 @@ impl Profile {
 }
 
 pub struct Writer {
+    /// The layers as they come (top down when supports are built): copied into the archive
+    /// in layer order by [`Writer::finish`], without recompressing.
     zip: Option<zip::ZipWriter<std::io::BufWriter<std::fs::File>>>,
+    layers_tmp: PathBuf,
     tmp: PathBuf,
     path: PathBuf,
     job: String,
@@ -502,14 +505,16 @@ impl Writer {
         printer: Printer,
     ) -> Result<Writer, SliceError> {
         let tmp = path.with_extension("sl1.partial");
+        let layers_tmp = path.with_extension("sl1.layers.partial");
         let err = |e: std::io::Error| SliceError::Output {
-            path: tmp.clone(),
+            path: layers_tmp.clone(),
             reason: e.to_string(),
         };
-        let file = std::fs::File::create(&tmp).map_err(err)?;
+        let file = std::fs::File::create(&layers_tmp).map_err(err)?;
         let profile = printer.profile();
         Ok(Writer {
             zip: Some(zip::ZipWriter::new(std::io::BufWriter::new(file))),
+            layers_tmp: layers_tmp.clone(),
             tmp: tmp.clone(),
             path: path.to_path_buf(),
             job: {
@@ -539,6 +544,29 @@ impl Writer {
         let r = zip.start_file(name, options()).map_err(|e| e.to_string());
         let r = r.and_then(|_| zip.write_all(bytes).map_err(|e| e.to_string()));
         r.map_err(|e| self.err(e))
+    }
+
+    /// The archive, from the ini files, the layers in order and the thumbnails.
+    fn assemble(&self, head: &[(&str, String)], tail: &[(String, Vec<u8>)]) -> Result<(), String> {
+        let layers = std::fs::File::open(&self.layers_tmp).map_err(|e| e.to_string())?;
+        let mut layers = zip::ZipArchive::new(std::io::BufReader::new(layers)).map_err(|e| e.to_string())?;
+        let file = std::fs::File::create(&self.tmp).map_err(|e| e.to_string())?;
+        let mut out = zip::ZipWriter::new(std::io::BufWriter::new(file));
+        for (name, text) in head {
+            out.start_file(*name, options()).map_err(|e| e.to_string())?;
+            out.write_all(text.as_bytes()).map_err(|e| e.to_string())?;
+        }
+        for i in 0..self.areas.len() {
+            let name = format!("{}{i:05}.png", self.job);
+            let f = layers.by_name(&name).map_err(|e| format!("layer {name}: {e}"))?;
+            out.raw_copy_file(f).map_err(|e| e.to_string())?;
+        }
+        for (name, bytes) in tail {
+            out.start_file(name.as_str(), options()).map_err(|e| e.to_string())?;
+            out.write_all(bytes).map_err(|e| e.to_string())?;
+        }
+        let mut f = out.finish().map_err(|e| e.to_string())?;
+        f.flush().map_err(|e| e.to_string())
     }
 
     /// Layer i (in any order), from its grey image on the slicer's grid ([`grid`]): its area
@@ -655,15 +683,18 @@ impl Writer {
                 .map(|(k, v)| format!("{k} = {v}\n"))
                 .collect::<String>()
         };
-        self.entry("config.ini", ini(&config).as_bytes())?;
-        self.entry("prusaslicer.ini", ini(&slicer).as_bytes())?;
-        for (w, h) in [(400, 400), (800, 480)] {
-            let png = self.thumbnail(grid, w, h);
-            self.entry(&format!("thumbnail/thumbnail{w}x{h}.png"), &png)?;
-        }
+        let thumbnails: Vec<(String, Vec<u8>)> = [(400, 400), (800, 480)]
+            .iter()
+            .map(|&(w, h)| (format!("thumbnail/thumbnail{w}x{h}.png"), self.thumbnail(grid, w, h)))
+            .collect();
         let zip = self.zip.take().expect("an open archive");
         let mut file = zip.finish().map_err(|e| self.err(e))?;
-        file.flush().map_err(|e| self.err(e))
+        file.flush().map_err(|e| self.err(e))?;
+        drop(file);
+        let head = [("config.ini", ini(&config)), ("prusaslicer.ini", ini(&slicer))];
+        self.assemble(&head, &thumbnails).map_err(|e| self.err(e))?;
+        let _ = std::fs::remove_file(&self.layers_tmp);
+        Ok(())
     }
 
     /// Renames the finished archive to its own name.
@@ -714,6 +745,7 @@ impl Drop for Writer {
             // Nothing half-written is left behind (the zip closed first, for Windows).
             drop(self.zip.take());
             let _ = std::fs::remove_file(&self.tmp);
+            let _ = std::fs::remove_file(&self.layers_tmp);
         }
     }
 }

@@ -40,7 +40,7 @@ fn slice_areas_match_exact_sections() {
         let out = tmp(&format!("area-{model}"));
         let dir = out.join("s");
         let path = assets().join(model);
-        let args = slicer::Args::from_args([
+        let args = slicer::Args::from_args(["--supports", "none", 
             path.to_str().unwrap(),
             "--infill",
             "solid",
@@ -120,7 +120,8 @@ fn output_is_byte_deterministic() {
         files.sort();
         runs.push(files);
     }
-    assert_eq!(runs[0].len(), 31); // 30 slices + manifest
+    // 30 slices, 3 more under them for the supports' 5 mm lift, and the manifest.
+    assert_eq!(runs[0].len(), 34);
     assert!(runs[0] == runs[1], "two runs differ");
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -246,7 +247,7 @@ fn a_second_run_replaces_a_previous_stack() {
     let spot = assets().join("spot.obj");
     let d = dir.to_str().unwrap();
     for lh in ["5", "10"] {
-        let o = slicer(&[spot.to_str().unwrap(), "--layer-height", lh, "-q", "-o", d]);
+        let o = slicer(&["--supports", "none", spot.to_str().unwrap(), "--layer-height", lh, "-q", "-o", d]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     // 60 mm at 10 mm: 6 slices + manifest + run.json, nothing left of the 12-slice stack.
@@ -264,7 +265,7 @@ fn foam_infill_lies_inside_the_solid_and_is_deterministic() {
     let out = tmp("foam");
     let cube = assets().join("cube20.stl");
     let c = cube.to_str().unwrap();
-    let common = ["--layer-height", "4", "--pixel-size", "0.2", "-q"];
+    let common = ["--layer-height", "4", "--pixel-size", "0.2", "-q", "--supports", "none"];
     let run = |dir: &str, extra: &[&str]| {
         let mut a = vec![c];
         a.extend(common);
@@ -309,7 +310,7 @@ fn foam_infill_lies_inside_the_solid_and_is_deterministic() {
     assert_eq!(m["infill"], "foam");
     assert_eq!(m["infill_params"]["seed"], 7);
     // A density below one seed per coarse cell is refused, naming the minimum.
-    let o = slicer(&[
+    let o = slicer(&["--supports", "none", 
         c,
         "--infill",
         "foam",
@@ -334,7 +335,7 @@ fn peak_memory_does_not_grow_with_the_number_of_slices() {
     let cube = assets().join("cube20.stl");
     let rss = |layer: &str, name: &str| -> (f64, u64) {
         let dir = out.join(name);
-        let o = slicer(&[
+        let o = slicer(&["--supports", "none", 
             cube.to_str().unwrap(),
             "--layer-height",
             layer,
@@ -367,24 +368,33 @@ fn peak_memory_does_not_grow_with_the_number_of_slices() {
 
 #[test]
 fn foam_islands_without_support_are_removed() {
-    let (out, dir, o) = slice_cube(
-        "islands",
-        &[
-            "--infill",
-            "foam",
-            "--foam-cell",
-            "3",
-            "--foam-radius",
-            "0.25",
-            "--layer-height",
-            "0.2",
-            "--pixel-size",
-            "0.2",
-            "--supersample",
-            "2",
-            "-q",
-        ],
-    );
+    // A plain cube: its only downward face rests on the plate, so nothing anchors an island.
+    let out = tmp("islands");
+    let dir = out.join("s");
+    let cube = out.join("cube.stl");
+    geom::io::save(&geom::Mesh::cube(20.0), &cube).unwrap();
+    let o = slicer(&[
+        cube.to_str().unwrap(),
+        "--supports",
+        "none",
+        "--islands",
+        "drop",
+        "--infill",
+        "foam",
+        "--foam-cell",
+        "3",
+        "--foam-radius",
+        "0.25",
+        "--layer-height",
+        "0.2",
+        "--pixel-size",
+        "0.2",
+        "--supersample",
+        "2",
+        "-q",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let m: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
@@ -507,6 +517,11 @@ fn a_skin_adds_solid_under_the_surface_and_only_there() {
         "--pixel-size",
         "0.25",
         "-q",
+        "--supports",
+        "none",
+        // Pillars would differ between the two frames: compare the foam itself.
+        "--islands",
+        "drop",
     ];
     let run = |dir: &std::path::Path, extra: &[&str]| {
         let mut a = vec![c];
@@ -519,7 +534,7 @@ fn a_skin_adds_solid_under_the_surface_and_only_there() {
     let (bare, skin, solid) = (out.join("bare"), out.join("skin"), out.join("solid"));
     run(&bare, &["--frame", "none"]);
     run(&skin, &["--frame", "skin", "--skin-mm", "0.8"]);
-    let o = slicer(&[
+    let o = slicer(&["--supports", "none", 
         c,
         "--infill",
         "solid",
@@ -557,7 +572,7 @@ fn a_skin_adds_solid_under_the_surface_and_only_there() {
         );
         assert!(ss > sb + 1000, "slice {i}: no skin");
     }
-    let o = slicer(&[
+    let o = slicer(&["--supports", "none", 
         c,
         "--infill",
         "foam",
@@ -621,7 +636,7 @@ fn the_default_is_a_light_foam_with_its_frame() {
 #[test]
 fn a_model_larger_than_the_bed_is_refused() {
     let cube = assets().join("cube20.stl");
-    let (out, dir, o) = slice_cube("bed", &["--bed-mm", "50,15,50"]);
+    let (out, dir, o) = slice_cube("bed", &["--supports", "none", "--bed-mm", "50,15,50"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         !o.status.success() && err.contains("larger than the bed"),
@@ -629,7 +644,7 @@ fn a_model_larger_than_the_bed_is_refused() {
     );
     assert!(!dir.exists());
     // Turned by 90° about z it still does not fit 15 mm; a bed that fits takes it.
-    let o = slicer(&[
+    let o = slicer(&["--supports", "none", 
         cube.to_str().unwrap(),
         "--bed-mm",
         "0,15,50",
@@ -637,7 +652,7 @@ fn a_model_larger_than_the_bed_is_refused() {
         dir.to_str().unwrap(),
     ]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--bed-mm"));
-    let o = slicer(&[
+    let o = slicer(&["--supports", "none", 
         cube.to_str().unwrap(),
         "--infill",
         "solid",
@@ -667,7 +682,7 @@ fn an_sl1_archive_is_complete_and_byte_deterministic() {
     let mut bytes = Vec::new();
     for k in 0..2 {
         let (dir, sl1) = (out.join(format!("s{k}")), out.join(format!("cube{k}.sl1")));
-        let o = slicer(&[
+        let o = slicer(&["--supports", "none", 
             cube.to_str().unwrap(),
             "--infill",
             "solid",
@@ -740,7 +755,7 @@ fn an_sl1_archive_is_complete_and_byte_deterministic() {
     );
     assert!((cx / area - 720.0).abs() < 2.0 && (cy / area - 1280.0).abs() < 2.0);
     // The archive's grid is fixed: a pixel size of one's own is refused.
-    let o = slicer(&[
+    let o = slicer(&["--supports", "none", 
         cube.to_str().unwrap(),
         "--sl1",
         out.join("x.sl1").to_str().unwrap(),
@@ -758,7 +773,7 @@ fn svg_contours_enclose_the_slice_area() {
     let cube = assets().join("cube20.stl");
     let (out, dir, o) = slice_cube(
         "svg",
-        &[
+        &["--supports", "none", 
             "--infill",
             "solid",
             "--layer-height",
@@ -802,7 +817,7 @@ fn svg_contours_enclose_the_slice_area() {
 }
 
 /// Graded foams: a grid file stiff on one side and light on the other puts more material on
-/// the stiff side; the crust rule puts more under the surface than in the core; values
+/// the stiff side (islands dropped, so each side holds only its graded foam, not pillars); the crust rule puts more under the surface than in the core; values
 /// outside the table are refused before any slice is written.
 #[test]
 fn graded_foams_follow_their_modulus_field() {
@@ -825,7 +840,7 @@ fn graded_foams_follow_their_modulus_field() {
     };
     let grid = field("e.json", soft, stiff);
     let dir = out.join("g");
-    let o = slicer(&[
+    let o = slicer(&["--supports", "none", "--islands", "drop", 
         c,
         "--foam-field",
         grid.to_str().unwrap(),
@@ -862,7 +877,7 @@ fn graded_foams_follow_their_modulus_field() {
     );
     // Crust rule: the outer 3 mm ring of a mid slice against its core.
     let crust = out.join("c");
-    let o = slicer(&[
+    let o = slicer(&["--supports", "none", "--islands", "drop", 
         c,
         "--foam-crust",
         &stiff.to_string(),
@@ -910,7 +925,7 @@ fn graded_foams_follow_their_modulus_field() {
     // Out of range, and broken files: refused, nothing written.
     let bad = field("bad.json", soft, 10.0);
     let d = out.join("bad");
-    let o = slicer(&[
+    let o = slicer(&["--supports", "none", "--islands", "drop", 
         c,
         "--foam-field",
         bad.to_str().unwrap(),
@@ -923,7 +938,7 @@ fn graded_foams_follow_their_modulus_field() {
         "{err}"
     );
     std::fs::write(out.join("bad.f32"), [0u8; 5]).unwrap();
-    let o = slicer(&[
+    let o = slicer(&["--supports", "none", "--islands", "drop", 
         c,
         "--foam-field",
         bad.to_str().unwrap(),
@@ -935,7 +950,7 @@ fn graded_foams_follow_their_modulus_field() {
         !o.status.success() && err.contains("bad.json") && err.contains("need 8"),
         "{err}"
     );
-    let o = slicer(&[
+    let o = slicer(&["--supports", "none", "--islands", "drop", 
         c,
         "--foam-field",
         out.join("none.json").to_str().unwrap(),
@@ -962,7 +977,7 @@ fn model_islands_are_kept_and_reported() {
     let path = out.join("two.stl");
     geom::io::save(&m, &path).unwrap();
     let dir = out.join("s");
-    let o = slicer(&[
+    let o = slicer(&["--supports", "none", 
         path.to_str().unwrap(),
         "--infill",
         "solid",
@@ -974,7 +989,7 @@ fn model_islands_are_kept_and_reported() {
         dir.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("needs supports"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("start in mid-air"));
     let man = manifest(&dir);
     assert_eq!(man["model_islands_needing_supports"], 1);
     let v = man["sliced_volume_mm3"].as_f64().unwrap();

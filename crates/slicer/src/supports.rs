@@ -1,0 +1,820 @@
+//! What holds every layer: SLA supports under the part and pillars under the infill's islands.
+//!
+//! On a resin printer each layer cures onto the layer below, the plate or a support, and a
+//! slice stack cannot be given supports afterwards, so they are built into the slices. The
+//! shapes are PrusaSlicer's SLA supports (its `SupportPointGenerator` and `SupportTree`, with
+//! its default sizes, `PrintConfig.cpp`): support points on the model's downward-facing
+//! regions and at every region that starts in mid-air, each a head tapered from a 0.4 mm tip
+//! to a 1 mm pillar, pillars down to a pad (or onto the part below), long neighbouring pillars
+//! braced at 45°, the part lifted by 5 mm.
+//!
+//! The stack is built top down ([`Builder`]): a support's shape below a layer depends on the
+//! layers above, never the other way. Each slice is final once the slice under it is known:
+//! every 8-connected region of it that stands on nothing printed below gets a column down to
+//! the nearest structure (a pillar of the foam's beam radius inside the part, a support
+//! outside it), so by construction every region of every slice touches the slice below, a
+//! support, or the plate. Support points are planned ahead on a coarse grid of the model
+//! alone; the columns that the coarse plan misses come from that rule.
+
+use geom::bvh::MeshBvh;
+use geom::glam::DVec2;
+use geom::raster::{PixelGrid, Regions};
+use serde::Serialize;
+
+/// Support sizes and rules. Default values: PrusaSlicer's SLA defaults (`PrintConfig.cpp`:
+/// `support_head_front_diameter` 0.4, `support_head_penetration` 0.2, `support_head_width` 1,
+/// `support_pillar_diameter` 1, `support_object_elevation` 5, `support_critical_angle` 45,
+/// `support_max_pillar_link_distance` 10, `pad_wall_thickness` 2, `pad_brim_size` 1.6).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SupportOptions {
+    /// Downward-facing surfaces flatter than this, in degrees from horizontal, get supports.
+    /// Default value: 45.
+    pub angle_deg: f64,
+    /// The part is lifted this far above the plate, mm. Default value: 5.
+    pub lift_mm: f64,
+    /// Radius of a head's tip where it touches the part, mm. Default value: 0.2.
+    pub tip_radius: f64,
+    /// How far a head reaches into the part, mm. Default value: 0.2.
+    pub penetration: f64,
+    /// Length of the cone from the tip to the pillar, mm. Default value: 1.
+    pub head_length: f64,
+    /// Pillar radius, mm. Default value: 0.5.
+    pub pillar_radius: f64,
+    /// Distance between support points on a downward-facing surface, mm. Default value: 3.
+    pub spacing: f64,
+    /// Pillars longer than this are braced to a neighbour, mm. Default value: 10.
+    pub brace_over: f64,
+    /// The farthest neighbour a pillar is braced to, mm. Default value: 10.
+    pub brace_reach: f64,
+    /// Brace radius, mm. Default value: 0.3.
+    pub brace_radius: f64,
+    /// Pad thickness under the pillars, mm (at most the lift). Default value: 2.
+    pub pad_thickness: f64,
+    /// How far the pad reaches beyond the outermost pillars, mm. Default value: 1.6.
+    pub pad_brim: f64,
+}
+
+impl Default for SupportOptions {
+    fn default() -> Self {
+        SupportOptions {
+            angle_deg: 45.0,
+            lift_mm: 5.0,
+            tip_radius: 0.2,
+            penetration: 0.2,
+            head_length: 1.0,
+            pillar_radius: 0.5,
+            spacing: 3.0,
+            brace_over: 10.0,
+            brace_reach: 10.0,
+            brace_radius: 0.3,
+            pad_thickness: 2.0,
+            pad_brim: 1.6,
+        }
+    }
+}
+
+/// Why a part resting on the plate at its lowest point needs supports (from its triangles),
+/// or `None`: a downward-facing triangle flatter than `angle_deg` above the first layer, or
+/// a vertex lower than all its neighbours (a region that starts in mid-air).
+pub fn needs_supports(mesh: &geom::Mesh, angle_deg: f64, first_layer: f64) -> Option<String> {
+    let z0 = mesh.bounds().min.z as f64 + first_layer;
+    let cos = angle_deg.to_radians().cos();
+    let mut worst: Option<(f64, f64)> = None; // (area, z) of downward-facing triangles
+    let mut area = 0.0;
+    for t in 0..mesh.triangles.len() {
+        let c = mesh.corners(t);
+        let zmin = c.iter().map(|p| p.z as f64).fold(f64::INFINITY, f64::min);
+        let n = mesh.triangle_normal(t);
+        if zmin > z0 && -(n.z as f64) > cos {
+            area += geom::mesh::triangle_area(c);
+            worst = Some(worst.map_or((zmin, zmin), |(lo, _)| (lo.min(zmin), zmin)));
+        }
+    }
+    if let Some((lo, _)) = worst {
+        return Some(format!(
+            "{area:.1} mm² of surface faces down at less than {angle_deg}° from horizontal (lowest at z = {lo:.2} mm)"
+        ));
+    }
+    // Local minima: vertices below every neighbour.
+    let mut lowest_neighbour = vec![f32::INFINITY; mesh.positions.len()];
+    for tri in &mesh.triangles {
+        for k in 0..3 {
+            let (a, b, c) = (tri[k] as usize, tri[(k + 1) % 3] as usize, tri[(k + 2) % 3]);
+            let m = mesh.positions[b].z.min(mesh.positions[c as usize].z);
+            lowest_neighbour[a] = lowest_neighbour[a].min(m);
+        }
+    }
+    let tip = mesh
+        .positions
+        .iter()
+        .zip(&lowest_neighbour)
+        .filter(|(p, n)| (p.z as f64) > z0 && p.z < **n)
+        .map(|(p, _)| p.z as f64)
+        .fold(f64::INFINITY, f64::min);
+    tip.is_finite()
+        .then(|| format!("a region starts in mid-air at z = {tip:.2} mm"))
+}
+
+/// A planned support point: where a head touches the part, and where its pillar lands.
+#[derive(Clone, Copy, Debug)]
+pub struct SupportPoint {
+    pub at: DVec2,
+    /// Top of the head (inside the part by the penetration), mm.
+    pub z_top: f64,
+    /// Where the pillar is predicted to end: the plate (None) or the part's top at this z.
+    pub lands_on_part: Option<f64>,
+}
+
+/// A 45° brace between two pillars: a straight bar from `a` at `za` down to `b` at `zb`.
+#[derive(Clone, Copy, Debug)]
+struct Brace {
+    a: DVec2,
+    b: DVec2,
+    za: f64,
+    zb: f64,
+}
+
+/// The coarse plan: support points on the model's downward-facing regions (a grid of
+/// `spacing` over each layer's overhang, plus one on every island), and braces.
+pub struct Plan {
+    pub points: Vec<SupportPoint>,
+    braces: Vec<Brace>,
+}
+
+/// Plans support points on a coarse grid of the model alone (pixels and layers of at least
+/// 0.2 mm, at most ~16 M voxels), the part lifted so that `plate` is the plate's z.
+pub fn plan(bvh: &MeshBvh, o: &SupportOptions, pixel: f64, layer: f64, plate: f64) -> Plan {
+    let b = bvh.mesh().bounds();
+    let size = b.size().as_dvec3();
+    let vox = (size.x * size.y * size.z / 16e6).cbrt();
+    let pc = pixel.max(0.2).max(vox);
+    let dz = layer.max(0.2).max(vox);
+    let g = PixelGrid::covering(b, pc, 2, 1);
+    let (w, h) = (g.width, g.height);
+    let layers = ((size.z as f64) / dz).ceil().max(1.0) as usize;
+    let z = |m: usize| b.min.z as f64 + (m as f64 + 0.5) * dz;
+    let masks: Vec<Vec<bool>> = {
+        use rayon::prelude::*;
+        (0..layers)
+            .into_par_iter()
+            .map(|m| g.coverage(&bvh.section(z(m))).iter().map(|&c| c > 0).collect())
+            .collect()
+    };
+    // Self-supporting step per layer at the critical angle, at least a pixel (staircases).
+    let step = ((dz / o.angle_deg.to_radians().tan()) / pc).round().max(1.0) as isize;
+    let mut points: Vec<SupportPoint> = Vec::new();
+    let mut recent: std::collections::HashMap<(i64, i64), f64> = Default::default();
+    let cell = |p: DVec2| ((p.x / o.spacing).floor() as i64, (p.y / o.spacing).floor() as i64);
+    for m in 0..layers {
+        let below = (m > 0).then(|| dilate(&masks[m - 1], w, h, step));
+        let over: Vec<bool> = masks[m]
+            .iter()
+            .enumerate()
+            .map(|(k, &i)| i && below.as_ref().is_none_or(|b| !b[k]))
+            .collect();
+        if !over.iter().any(|&o| o) {
+            continue;
+        }
+        let zt = z(m);
+        // Each grid cell of `spacing` gets the overhang pixel nearest its centre, unless a
+        // point was placed in it within the last `spacing` of height.
+        let mut best: std::collections::BTreeMap<(i64, i64), (f64, DVec2)> = Default::default();
+        for (k, _) in over.iter().enumerate().filter(|(_, o)| **o) {
+            let p = g.pixel_centre(k % w, k / w);
+            let c = cell(p);
+            if recent.get(&c).is_some_and(|&zr| zt - zr < o.spacing) {
+                continue;
+            }
+            let centre = DVec2::new(c.0 as f64 + 0.5, c.1 as f64 + 0.5) * o.spacing;
+            let d = p.distance_squared(centre);
+            if best.get(&c).is_none_or(|(bd, _)| d < *bd) {
+                best.insert(c, (d, p));
+            }
+        }
+        let mut placed: Vec<DVec2> = best.values().map(|&(_, p)| p).collect();
+        // Every island of the model (a region with nothing under it) gets a point.
+        let regions = Regions::of(&masks[m], w);
+        let held = match &below {
+            Some(_) => regions.supported(w, &masks[m - 1]),
+            None => vec![false; regions.count],
+        };
+        for (r, runs) in regions.runs_by_region().iter().enumerate() {
+            if held[r] {
+                continue;
+            }
+            let has = placed.iter().any(|p| {
+                let (x, y) = (((p.x - g.origin.x) / pc) as usize, ((p.y - g.origin.y) / pc) as usize);
+                runs.iter().any(|&(rr, x0, x1)| rr == y && (x0..x1).contains(&x))
+            });
+            if !has {
+                placed.push(representative(runs, |c, r| g.pixel_centre(c, r), None));
+            }
+        }
+        for p in placed {
+            recent.insert(cell(p), zt);
+            // The pillar's landing: the first layer below the head where the part is.
+            let (px, py) = (((p.x - g.origin.x) / pc) as usize, ((p.y - g.origin.y) / pc) as usize);
+            let head_layers = (o.head_length / dz).ceil() as usize;
+            let lands = (0..m.saturating_sub(head_layers))
+                .rev()
+                .find(|&mm| masks[mm][py * w + px])
+                .map(z);
+            points.push(SupportPoint {
+                at: p,
+                z_top: zt.min(b.min.z as f64 + (m as f64) * dz + o.penetration),
+                lands_on_part: lands,
+            });
+        }
+    }
+    let braces = braces(&points, o, plate + o.pad_thickness.min(o.lift_mm), |p, zz| {
+        let m = ((zz - b.min.z as f64) / dz).floor();
+        if m < 0.0 || m as usize >= layers {
+            return false;
+        }
+        let (x, y) = ((p.x - g.origin.x) / pc, (p.y - g.origin.y) / pc);
+        let r = (o.brace_radius / pc).ceil() as isize + 1;
+        (-r..=r).any(|dy| {
+            (-r..=r).any(|dx| {
+                let (cx, cy) = (x as isize + dx, y as isize + dy);
+                cx >= 0
+                    && cy >= 0
+                    && (cx as usize) < w
+                    && (cy as usize) < h
+                    && masks[m as usize][cy as usize * w + cx as usize]
+            })
+        })
+    });
+    Plan { points, braces }
+}
+
+/// Zig-zag braces between each long pillar that reaches the pad and its nearest such
+/// neighbour, from under the lower head down to the pad; a bar that would pass through the
+/// part is left out.
+fn braces(
+    points: &[SupportPoint],
+    o: &SupportOptions,
+    pad_top: f64,
+    in_part: impl Fn(DVec2, f64) -> bool,
+) -> Vec<Brace> {
+    let long: Vec<&SupportPoint> = points
+        .iter()
+        .filter(|p| p.lands_on_part.is_none() && p.z_top - o.head_length - pad_top > o.brace_over)
+        .collect();
+    let mut out = Vec::new();
+    let mut seen = std::collections::BTreeSet::new();
+    for (i, p) in long.iter().enumerate() {
+        let nearest = long
+            .iter()
+            .enumerate()
+            .filter(|(j, q)| *j != i && q.at.distance(p.at) <= o.brace_reach && q.at.distance(p.at) > 2.0 * o.pillar_radius)
+            .min_by(|a, b| a.1.at.distance(p.at).total_cmp(&b.1.at.distance(p.at)));
+        let Some((j, q)) = nearest else { continue };
+        if !seen.insert((i.min(j), i.max(j))) {
+            continue;
+        }
+        let run = p.at.distance(q.at);
+        let mut z = p.z_top.min(q.z_top) - o.head_length - o.pillar_radius;
+        let (mut a, mut bb) = (p.at, q.at);
+        while z - run >= pad_top {
+            let steps = (run / 0.25).ceil() as usize;
+            let clear = (0..=steps).all(|k| {
+                let t = k as f64 / steps as f64;
+                !in_part(a.lerp(bb, t), z - t * run)
+            });
+            if clear {
+                out.push(Brace { a, b: bb, za: z, zb: z - run });
+            }
+            z -= run;
+            std::mem::swap(&mut a, &mut bb);
+        }
+    }
+    out
+}
+
+/// Grows a mask by `r` pixels (a square), on a w × h grid.
+fn dilate(m: &[bool], w: usize, h: usize, r: isize) -> Vec<bool> {
+    let mut rows = vec![false; m.len()];
+    for y in 0..h {
+        let row = &m[y * w..(y + 1) * w];
+        let mut last: isize = isize::MIN / 2;
+        let out = &mut rows[y * w..(y + 1) * w];
+        for x in 0..w {
+            if row[x] {
+                last = x as isize;
+            }
+            if x as isize - last <= r {
+                out[x] = true;
+            }
+        }
+        last = isize::MAX / 2;
+        for x in (0..w).rev() {
+            if row[x] {
+                last = x as isize;
+            }
+            if last - x as isize <= r {
+                out[x] = true;
+            }
+        }
+    }
+    let mut out = vec![false; m.len()];
+    for x in 0..w {
+        let mut last: isize = isize::MIN / 2;
+        for y in 0..h {
+            if rows[y * w + x] {
+                last = y as isize;
+            }
+            if y as isize - last <= r {
+                out[y * w + x] = true;
+            }
+        }
+        last = isize::MAX / 2;
+        for y in (0..h).rev() {
+            if rows[y * w + x] {
+                last = y as isize;
+            }
+            if last - y as isize <= r {
+                out[y * w + x] = true;
+            }
+        }
+    }
+    out
+}
+
+/// A region's pixel nearest its centroid (in `prefer` if any of its pixels are), in mm.
+fn representative(
+    runs: &[(usize, usize, usize)],
+    centre: impl Fn(usize, usize) -> DVec2,
+    prefer: Option<&dyn Fn(usize, usize) -> bool>,
+) -> DVec2 {
+    let mut sum = DVec2::ZERO;
+    let mut n = 0.0f64;
+    for &(r, x0, x1) in runs {
+        for x in x0..x1 {
+            sum += centre(x, r);
+            n += 1.0;
+        }
+    }
+    let c = sum / n.max(1.0);
+    let mut best: Option<(bool, f64, DVec2)> = None;
+    for &(r, x0, x1) in runs {
+        for x in x0..x1 {
+            let p = centre(x, r);
+            let ok = prefer.is_none_or(|f| f(x, r));
+            let d = p.distance_squared(c);
+            let better = match best {
+                None => true,
+                Some((bok, bd, _)) => (ok && !bok) || (ok == bok && d < bd),
+            };
+            if better {
+                best = Some((ok, d, p));
+            }
+        }
+    }
+    best.map_or(c, |b| b.2)
+}
+
+/// What a column is for: an SLA support (head, pillar; outside the part) or a pillar under
+/// an island of the infill (inside the part, the foam's beam radius).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Kind {
+    Support,
+    Pillar,
+}
+
+/// A vertical column being built down the stack.
+#[derive(Clone, Copy, Debug)]
+struct Column {
+    at: DVec2,
+    z_top: f64,
+    kind: Kind,
+}
+
+/// What the supports and pillars added, for the manifest.
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct SupportReport {
+    /// `auto` or `none`.
+    pub mode: String,
+    /// Why the part needs supports (or null).
+    pub needed_because: Option<String>,
+    /// Support points planned on the part, and supports started at regions the plan missed.
+    pub supports: usize,
+    pub braces: usize,
+    /// Printed volume of supports, braces and pad, mm³.
+    pub volume_mm3: f64,
+    pub lift_mm: f64,
+    pub pad_mm: f64,
+    pub angle_deg: f64,
+}
+
+/// What the pillars under the infill's islands added.
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct IslandReport {
+    /// `pillar` or `drop`.
+    pub policy: String,
+    /// Regions of the infill that started in mid-air inside the part.
+    pub islands: usize,
+    pub pillars: usize,
+    pub pillar_volume_mm3: f64,
+    /// Share of the infill's coverage removed (`drop`), %.
+    pub dropped_percent: f64,
+}
+
+/// A region of the part's own that starts in mid-air and has no support.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct MidAir {
+    /// The middle of the first slice it appears in.
+    pub z_mm: f64,
+    pub at_mm: [f64; 2],
+    pub area_mm2: f64,
+}
+
+/// One slice on its way through the builder: the structure's coverage (samples per pixel,
+/// bottom row first) and the part's inside.
+pub struct Layer {
+    pub index: usize,
+    pub z: f64,
+    pub coverage: Vec<u16>,
+    pub inside: Vec<bool>,
+}
+
+/// Builds the stack top down: give it slices from the top, get each one back final.
+pub struct Builder {
+    grid: PixelGrid,
+    layer: f64,
+    supports: bool,
+    opts: SupportOptions,
+    pillar_radius: f64,
+    pending: Vec<SupportPoint>,
+    braces: Vec<Brace>,
+    columns: Vec<Column>,
+    pad_top: f64,
+    pad: Option<Vec<u16>>,
+    above: Option<Layer>,
+    pub report: SupportReport,
+    pub islands: IslandReport,
+    pub mid_air: Vec<MidAir>,
+    pub mid_air_count: usize,
+}
+
+impl Builder {
+    /// `plan`: the support points (None: no supports); `pillar_radius`: the infill's beam
+    /// radius; `plate`: the plate's z.
+    pub fn new(
+        grid: PixelGrid,
+        layer: f64,
+        plan: Option<Plan>,
+        opts: SupportOptions,
+        pillar_radius: f64,
+        plate: f64,
+        report: SupportReport,
+    ) -> Builder {
+        let supports = plan.is_some();
+        let (mut pending, braces) = plan.map_or((vec![], vec![]), |p| (p.points, p.braces));
+        pending.sort_by(|a, b| a.z_top.total_cmp(&b.z_top)); // popped from the top
+        let pad_top = plate + opts.pad_thickness.min(opts.lift_mm);
+        let report = SupportReport {
+            braces: braces.len(),
+            ..report
+        };
+        Builder {
+            grid,
+            layer,
+            supports,
+            pillar_radius: pillar_radius.max(0.75 * grid.pixel),
+            opts,
+            pending,
+            braces,
+            columns: Vec::new(),
+            pad_top: if supports && pad_top > plate { pad_top } else { f64::NEG_INFINITY },
+            pad: None,
+            above: None,
+            report,
+            islands: IslandReport {
+                policy: "pillar".into(),
+                ..Default::default()
+            },
+            mid_air: Vec::new(),
+            mid_air_count: 0,
+        }
+    }
+
+    fn full(&self) -> u16 {
+        (self.grid.supersample * self.grid.supersample) as u16
+    }
+
+    /// Radius of a column at height z (heads taper from the tip to the pillar).
+    fn radius(&self, c: &Column, z: f64) -> f64 {
+        match c.kind {
+            Kind::Pillar => self.pillar_radius,
+            Kind::Support => {
+                let t = ((c.z_top - z) / self.opts.head_length).clamp(0.0, 1.0);
+                self.opts.tip_radius + t * (self.opts.pillar_radius - self.opts.tip_radius)
+            }
+        }
+    }
+
+    /// Takes slice `layer` (the next one down) and returns the slice above it, final.
+    pub fn push(&mut self, mut layer: Layer) -> Option<Layer> {
+        let z = layer.z;
+        let n = layer.coverage.len();
+        let mut extra = vec![0u16; n];
+        // Planned heads whose top is at or above this layer start here.
+        while self.pending.last().is_some_and(|p| p.z_top >= z - 0.5 * self.layer) {
+            let p = self.pending.pop().unwrap();
+            self.report.supports += 1;
+            self.columns.push(Column {
+                at: p.at,
+                z_top: p.z_top,
+                kind: Kind::Support,
+            });
+        }
+        // The pad holds every column that reaches it.
+        if z < self.pad_top && self.pad.is_none() {
+            self.pad = Some(self.pad_mask());
+            self.columns.clear();
+        }
+        // Columns end where they meet the structure below: a pillar on any printed pixel
+        // under it, a support (past its head) where its axis enters the part.
+        let cols = std::mem::take(&mut self.columns);
+        for c in cols {
+            let (px, py) = self.pixel_of(c.at);
+            let axis_in = px < self.grid.width && py < self.grid.height && layer.inside[py * self.grid.width + px];
+            let landed = match c.kind {
+                Kind::Support => z < c.z_top - self.opts.head_length && axis_in,
+                Kind::Pillar => {
+                    self.disk_touches(&layer.coverage, c.at, self.pillar_radius)
+                        || (!self.supports && !axis_in)
+                }
+            };
+            if !landed {
+                let r = self.radius(&c, z);
+                self.paint(&mut extra, c.at, r);
+                self.columns.push(c);
+            }
+        }
+        for b in &self.braces {
+            if z <= b.za && z >= b.zb {
+                let t = (b.za - z) / (b.za - b.zb).max(1e-9);
+                let at = b.a.lerp(b.b, t);
+                let r = self.opts.brace_radius.max(0.6 * self.layer.min(2.0 * self.opts.pillar_radius));
+                paint_disk(&self.grid, &mut extra, at, r);
+            }
+        }
+        if let (Some(pad), true) = (&self.pad, z < self.pad_top) {
+            for (e, &p) in extra.iter_mut().zip(pad) {
+                *e = (*e).max(p);
+            }
+        }
+        self.merge(&mut layer, &extra);
+        // The slice above: each region standing on nothing gets a column from here down.
+        let mut above = self.above.take();
+        if let Some(a) = above.as_mut() {
+            self.hold(a, &mut layer);
+        }
+        self.above = Some(layer);
+        above
+    }
+
+    /// The bottom slice, on the plate: final as it is.
+    pub fn finish(&mut self) -> Option<Layer> {
+        self.above.take()
+    }
+
+    /// Adds `extra` (supports) to the layer's coverage, counting the volume it adds.
+    fn merge(&mut self, layer: &mut Layer, extra: &[u16]) {
+        let full = self.full() as f64;
+        let (mut sup, mut pil) = (0u64, 0u64);
+        for (k, (c, &e)) in layer.coverage.iter_mut().zip(extra).enumerate() {
+            if e > *c {
+                let add = (e - *c) as u64;
+                if layer.inside[k] {
+                    pil += add;
+                } else {
+                    sup += add;
+                }
+                *c = e;
+            }
+        }
+        let v = self.grid.pixel_area() * self.layer / full;
+        if self.supports {
+            self.report.volume_mm3 += sup as f64 * v;
+        }
+        self.islands.pillar_volume_mm3 += pil as f64 * v;
+        if !self.supports {
+            self.islands.pillar_volume_mm3 += sup as f64 * v;
+        }
+    }
+
+    /// Gives every region of `above` that stands on nothing in `layer` a column.
+    fn hold(&mut self, above: &mut Layer, layer: &mut Layer) {
+        let w = self.grid.width;
+        let mask: Vec<bool> = above.coverage.iter().map(|&c| c > 0).collect();
+        let below: Vec<bool> = layer.coverage.iter().map(|&c| c > 0).collect();
+        let regions = Regions::of(&mask, w);
+        let held = regions.supported(w, &below);
+        if held.iter().all(|&h| h) {
+            return;
+        }
+        let mut extra = vec![0u16; layer.coverage.len()];
+        let inside = layer.inside.clone();
+        for (r, runs) in regions.runs_by_region().iter().enumerate() {
+            if held[r] {
+                continue;
+            }
+            let g = self.grid;
+            let prefer = |x: usize, y: usize| inside[y * w + x];
+            let at = representative(runs, |x, y| g.pixel_centre(x, y), Some(&prefer));
+            let (px, py) = self.pixel_of(at);
+            let over_part = inside[py * w + px];
+            let kind = if over_part {
+                self.islands.islands += 1;
+                self.islands.pillars += 1;
+                Kind::Pillar
+            } else if self.supports {
+                self.report.supports += 1;
+                Kind::Support
+            } else {
+                let area: usize = runs.iter().map(|r| r.2 - r.1).sum();
+                self.mid_air_count += 1;
+                if self.mid_air.len() < 20 {
+                    self.mid_air.push(MidAir {
+                        z_mm: above.z,
+                        at_mm: [at.x, at.y],
+                        area_mm2: area as f64 * g.pixel_area(),
+                    });
+                }
+                continue;
+            };
+            let c = Column {
+                at,
+                z_top: layer.z,
+                kind,
+            };
+            let r = self.radius(&c, layer.z).max(0.75 * g.pixel);
+            paint_disk(&g, &mut extra, at, r);
+            self.columns.push(c);
+        }
+        self.merge(layer, &extra);
+    }
+
+    fn pixel_of(&self, p: DVec2) -> (usize, usize) {
+        let q = (p - self.grid.origin) / self.grid.pixel;
+        (q.x.max(0.0) as usize, q.y.max(0.0) as usize)
+    }
+
+    fn paint(&self, cov: &mut [u16], at: DVec2, r: f64) {
+        paint_disk(&self.grid, cov, at, r.max(0.75 * self.grid.pixel));
+    }
+
+    /// Does any covered pixel lie within the disk?
+    fn disk_touches(&self, cov: &[u16], at: DVec2, r: f64) -> bool {
+        let g = &self.grid;
+        let (x0, x1, y0, y1) = bbox(g, at, r);
+        (y0..y1).any(|y| {
+            (x0..x1).any(|x| cov[y * g.width + x] > 0 && g.pixel_centre(x, y).distance(at) <= r + 0.5 * g.pixel)
+        })
+    }
+
+    /// The pad: the convex hull of the columns' axes, grown by the pillar radius and brim.
+    fn pad_mask(&self) -> Vec<u16> {
+        let g = &self.grid;
+        let mut out = vec![0u16; g.width * g.height];
+        let pts: Vec<DVec2> = self.columns.iter().map(|c| c.at).collect();
+        if pts.is_empty() {
+            return out;
+        }
+        let hull = convex_hull(pts);
+        let grow = self.opts.pillar_radius + self.opts.pad_brim;
+        let (lo, hi) = hull.iter().fold((hull[0], hull[0]), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+        let c = 0.5 * (lo + hi);
+        let (x0, x1, y0, y1) = bbox(g, c, 0.5 * (hi - lo).length() + grow);
+        let s = g.supersample;
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let d = hull_distance(&hull, g.pixel_centre(x, y));
+                out[y * g.width + x] = if d <= grow - g.pixel {
+                    (s * s) as u16
+                } else if d > grow + g.pixel {
+                    0
+                } else {
+                    let mut n = 0;
+                    for sy in 0..s {
+                        for sx in 0..s {
+                            if hull_distance(&hull, g.sample_xy(x * s + sx, y * s + sy)) <= grow {
+                                n += 1;
+                            }
+                        }
+                    }
+                    n
+                };
+            }
+        }
+        out
+    }
+}
+
+fn bbox(g: &PixelGrid, at: DVec2, r: f64) -> (usize, usize, usize, usize) {
+    let lo = ((at - DVec2::splat(r) - g.origin) / g.pixel).floor();
+    let hi = ((at + DVec2::splat(r) - g.origin) / g.pixel).ceil();
+    let cx = |v: f64, n: usize| v.clamp(0.0, n as f64) as usize;
+    (cx(lo.x, g.width), cx(hi.x, g.width), cx(lo.y, g.height), cx(hi.y, g.height))
+}
+
+/// Paints a disk into a coverage (samples per pixel), keeping the larger of the two.
+fn paint_disk(g: &PixelGrid, cov: &mut [u16], at: DVec2, r: f64) {
+    let (x0, x1, y0, y1) = bbox(g, at, r);
+    let s = g.supersample;
+    let r2 = r * r;
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let mut n = 0u16;
+            for sy in 0..s {
+                for sx in 0..s {
+                    if g.sample_xy(x * s + sx, y * s + sy).distance_squared(at) <= r2 {
+                        n += 1;
+                    }
+                }
+            }
+            let c = &mut cov[y * g.width + x];
+            *c = (*c).max(n);
+        }
+    }
+}
+
+/// Counter-clockwise convex hull (monotone chain); one point for a single point.
+fn convex_hull(mut p: Vec<DVec2>) -> Vec<DVec2> {
+    p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let cross = |o: DVec2, a: DVec2, b: DVec2| (a - o).perp_dot(b - o);
+    let mut h: Vec<DVec2> = Vec::new();
+    for pass in 0..2 {
+        let start = h.len();
+        let it: Box<dyn Iterator<Item = &DVec2>> = if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
+        for &q in it {
+            while h.len() >= start + 2 && cross(h[h.len() - 2], h[h.len() - 1], q) <= 0.0 {
+                h.pop();
+            }
+            h.push(q);
+        }
+        h.pop();
+    }
+    h
+}
+
+/// Distance from q to a convex polygon (0 inside).
+fn hull_distance(hull: &[DVec2], q: DVec2) -> f64 {
+    let seg = |a: DVec2, b: DVec2| {
+        let ab = b - a;
+        let t = ((q - a).dot(ab) / ab.length_squared().max(1e-300)).clamp(0.0, 1.0);
+        (a + t * ab).distance(q)
+    };
+    match hull.len() {
+        0 => f64::INFINITY,
+        1 => hull[0].distance(q),
+        2 => seg(hull[0], hull[1]),
+        n => {
+            let inside = (0..n).all(|i| (hull[(i + 1) % n] - hull[i]).perp_dot(q - hull[i]) >= 0.0);
+            if inside {
+                0.0
+            } else {
+                (0..n).map(|i| seg(hull[i], hull[(i + 1) % n])).fold(f64::INFINITY, f64::min)
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_hull_of_a_square_and_its_distance() {
+        let h = convex_hull(vec![
+            DVec2::new(0.0, 0.0),
+            DVec2::new(1.0, 0.0),
+            DVec2::new(1.0, 1.0),
+            DVec2::new(0.0, 1.0),
+            DVec2::new(0.5, 0.5),
+        ]);
+        assert_eq!(h.len(), 4);
+        assert_eq!(hull_distance(&h, DVec2::new(0.5, 0.5)), 0.0);
+        assert!((hull_distance(&h, DVec2::new(2.0, 0.5)) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_cube_needs_no_supports_and_a_sphere_does() {
+        let cube = geom::Mesh::cube(10.0);
+        assert_eq!(needs_supports(&cube, 45.0, 0.05), None);
+        let mut upside = geom::Mesh::cube(10.0);
+        // A cube turned 45° about x rests on an edge: both lower faces overhang at 45°... a
+        // tilt of 30° makes one face flatter than 45°.
+        let r = geom::glam::Quat::from_rotation_x(30f32.to_radians());
+        for p in &mut upside.positions {
+            *p = r * *p;
+        }
+        assert!(needs_supports(&upside, 45.0, 0.05).is_some());
+    }
+}
