@@ -70,7 +70,15 @@ pub enum FoamError {
         "--foam-density {got} seeds/mm³ is below the minimum {min:.5} (one seed per {cell} mm cell)"
     )]
     Density { got: f32, min: f32, cell: f32 },
+    #[error(
+        "a foam density of {got} seeds/mm³ is above {max}, the densest the calibration table covers (cells of 0.5 mm: solid at any printable beam radius)"
+    )]
+    DensityAbove { got: f32, max: f32 },
 }
+
+/// The densest foam, seeds per mm³: the calibration table's ρ_max (its `rho_max`). Denser
+/// foams are solid at any printable beam radius and would only exhaust memory and time.
+pub const MAX_DENSITY: f32 = 8.0;
 
 impl FoamParams {
     pub fn check(&self) -> Result<(), FoamError> {
@@ -86,6 +94,12 @@ impl FoamParams {
                 got: self.density,
                 min,
                 cell: self.cell,
+            });
+        }
+        if self.density > MAX_DENSITY {
+            return Err(FoamError::DensityAbove {
+                got: self.density,
+                max: MAX_DENSITY,
             });
         }
         Ok(())

@@ -56,6 +56,11 @@ impl ModulusTable {
         })
     }
 
+    /// The table's densest foam, seeds per mm³ (`rho_max`).
+    pub fn rho_max(json: &str) -> Option<f64> {
+        serde_json::from_str::<serde_json::Value>(json).ok()?["rho_max"].as_f64()
+    }
+
     pub fn shipped() -> ModulusTable {
         ModulusTable::parse(DEFAULT_TABLE).expect("the shipped table parses")
     }
@@ -96,4 +101,13 @@ fn log_log(p: &[(f64, f64)], i: usize, x: f64) -> f64 {
     let ((x0, y0), (x1, y1)) = (p[i - 1], p[i]);
     let t = (x.ln() - x0.ln()) / (x1.ln() - x0.ln());
     (y0.ln() + t * (y1.ln() - y0.ln())).exp()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_density_bound_is_the_tables_rho_max() {
+        let rho_max = super::ModulusTable::rho_max(super::DEFAULT_TABLE).unwrap();
+        assert_eq!(rho_max as f32, crate::MAX_DENSITY);
+    }
 }

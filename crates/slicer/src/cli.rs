@@ -125,7 +125,12 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = crate::sl1::Printer::Sl1, requires = "sl1")]
     pub printer: crate::sl1::Printer,
 
-    /// Also write each slice's contours as SVG polylines (mm), for SLS and inspection.
+    /// Replace an existing --sl1 archive (never the input model).
+    #[arg(long)]
+    pub force: bool,
+
+    /// Also write each slice's contours as SVG polylines in model millimetres (x and y as
+    /// the manifest places them), for SLS and inspection.
     #[arg(long)]
     pub svg: bool,
 

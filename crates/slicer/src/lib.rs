@@ -11,7 +11,7 @@ mod supports;
 pub use cli::{Args, Frame, Infill, IslandPolicy, SupportMode};
 pub use supports::{IslandReport, MidAir, SupportOptions, SupportReport};
 use islands::Islands;
-pub use output::Manifest;
+pub use output::{Manifest, remove_partials};
 pub use sl1::Printer;
 
 use geom::bvh::MeshBvh;
@@ -145,6 +145,93 @@ fn check_bed(args: &Args, mesh: &geom::Mesh, bed: [f64; 3], lift: f64) -> Result
     )))
 }
 
+/// Is `a` the same file as `b`, or would writing `a` replace `b`?
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    }
+}
+
+/// Every output path, checked before any work: an archive never replaces the model, an
+/// existing file (without --force), a directory, or lands inside the slice directory.
+fn check_outputs(args: &Args) -> Result<(), SliceError> {
+    let out = args.output_dir();
+    let bad = |path: &std::path::Path, reason: String| SliceError::Output {
+        path: path.into(),
+        reason,
+    };
+    if same_file(&out, &args.model) {
+        return Err(bad(&out, "is the input model: choose another output directory (-o)".into()));
+    }
+    if out.exists() && !out.is_dir() {
+        return Err(bad(&out, "is a file, not a directory: choose another output directory (-o)".into()));
+    }
+    let Some(sl1) = &args.sl1 else { return Ok(()) };
+    if same_file(sl1, &args.model) {
+        return Err(bad(sl1, "is the input model: the archive would destroy it".into()));
+    }
+    if sl1.is_dir() {
+        return Err(bad(sl1, "is a directory: --sl1 names the archive file to write".into()));
+    }
+    let parent = match sl1.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !parent.is_dir() {
+        return Err(bad(sl1, format!("its directory {} does not exist", parent.display())));
+    }
+    let inside_out = parent
+        .canonicalize()
+        .ok()
+        .zip(out.canonicalize().ok())
+        .is_some_and(|(p, o)| p.starts_with(o));
+    if inside_out || sl1.starts_with(&out) {
+        return Err(bad(sl1, format!("lies in the slice directory {}, which each run replaces: write the archive elsewhere", out.display())));
+    }
+    if sl1.exists() && !args.force {
+        return Err(bad(sl1, "exists: add --force to replace it".into()));
+    }
+    Ok(())
+}
+
+/// Refuses a part no slice of which could hold a solid pixel.
+fn check_printable(args: &Args, b: geom::mesh::Aabb) -> Result<(), SliceError> {
+    let size = b.size().as_dvec3();
+    let pixel = if args.sl1.is_some() {
+        args.printer.profile().pixel()
+    } else {
+        args.pixel_size
+    };
+    let why = if size.x.min(size.y) < pixel {
+        Some(format!(
+            "the part is {:.4} × {:.4} mm across, less than one pixel of {pixel} mm (--pixel-size, or --units if its numbers are not mm)",
+            size.x, size.y
+        ))
+    } else if args.layer_height > size.z {
+        Some(format!(
+            "the layer ({} mm) is taller than the part ({:.4} mm): its one slice would sample above it (--layer-height)",
+            args.layer_height, size.z
+        ))
+    } else if args.infill == Infill::Foam
+        && args.frame == Frame::Skin
+        && args.drain_holes > 0
+        && args.drain_mm as f64 > size.min_element()
+    {
+        Some(format!(
+            "a drain hole of {} mm (--drain-mm) is wider than the part ({:.2} mm at its narrowest)",
+            args.drain_mm,
+            size.min_element()
+        ))
+    } else {
+        None
+    };
+    match why {
+        Some(w) => Err(SliceError::Option(format!("{}: nothing to print: {w}", args.model.display()))),
+        None => Ok(()),
+    }
+}
+
 /// The slice's structure before anything holds it: the part's inside (samples per pixel)
 /// and the printed coverage (infill and skin, or the inside for a solid part).
 struct RawSlice {
@@ -165,9 +252,11 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         repair: args.repair,
         allow_open: args.allow_open,
     };
+    check_outputs(args)?;
     let (mut mesh, report) = geom::validate::load_valid(&args.model, &load, &opts)?;
     orient(&mut mesh, args.rotate);
     let bounds = mesh.bounds();
+    check_printable(args, bounds)?;
 
     // Supports: wanted (auto) where the part needs them, the part then lifted whole layers.
     let support_opts = supports::SupportOptions {
@@ -400,7 +489,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         for (i, png, sum, grey) in images {
             stage.write(&output::slice_name(i), &png)?;
             if args.svg {
-                let svg = output::svg(&grey, grid.width, grid.height, grid.pixel);
+                let svg = output::svg(&grey, &grid);
                 stage.write(
                     &output::slice_name(i).replace(".png", ".svg"),
                     svg.as_bytes(),
@@ -467,6 +556,22 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         model_volume_mm3: report.signed_volume,
         sliced_volume_mm3: solid_px * grid.pixel_area() * plan.layer_height,
     };
+    let part = manifest.sliced_volume_mm3 - manifest.supports.volume_mm3 - manifest.islands.pillar_volume_mm3;
+    if !(part > 0.5 * grid.pixel_area() * plan.layer_height) {
+        return Err(SliceError::Option(format!(
+            "{}: the run would print none of the part ({:.3} × {:.3} × {:.3} mm, {:.4} mm³): {}; nothing was written",
+            args.model.display(),
+            bounds.size().x,
+            bounds.size().y,
+            bounds.size().z,
+            manifest.model_volume_mm3,
+            if args.frame == Frame::Skin && args.infill == Infill::Foam && args.drain_holes > 0 {
+                format!("the drain holes (--drain-mm {}) or the skin leave no solid", args.drain_mm)
+            } else {
+                "no pixel of any slice is solid at this --pixel-size and --layer-height".into()
+            }
+        )));
+    }
     stage.write("manifest.json", manifest.to_json().as_bytes())?;
     let total = t0.elapsed().as_secs_f64();
     let px = (plan.count * grid.width * grid.height) as f64;

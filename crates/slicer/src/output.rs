@@ -49,22 +49,80 @@ pub fn slice_name(i: usize) -> String {
     format!("slice_{i:05}.png")
 }
 
-/// Slice i's contours (50 % grey) as SVG polylines, in mm, in the PNG's frame: x to the
-/// right from the image's left edge, y down from its top edge.
-pub fn svg(grey: &[u8], width: usize, height: usize, pixel: f64) -> String {
+/// Slice i's contours (50 % grey) as SVG polylines in model millimetres: x and y as the
+/// manifest places them (y up; a flip in the SVG's own transform shows them upright), to the
+/// precision of a sample.
+pub fn svg(grey: &[u8], grid: &geom::raster::PixelGrid) -> String {
+    let (width, height, pixel) = (grid.width, grid.height, grid.pixel);
+    let digits = (-(pixel / grid.supersample as f64).log10()).ceil().max(0.0) as usize + 1;
+    let num = |v: f64| {
+        let s = format!("{v:.digits$}");
+        let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.') } else { &s };
+        if s == "-0" { "0".to_string() } else { s.to_string() }
+    };
+    let (x0, y0) = (grid.origin.x, grid.origin.y);
     let (w, h) = (width as f64 * pixel, height as f64 * pixel);
     let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}mm\" height=\"{h}mm\" viewBox=\"0 0 {w} {h}\">\n<path fill-rule=\"nonzero\" fill=\"black\" stroke=\"none\" d=\""
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}mm\" height=\"{}mm\" viewBox=\"{} {} {} {}\">\n<g transform=\"scale(1,-1)\">\n<path fill-rule=\"nonzero\" fill=\"black\" stroke=\"none\" d=\"",
+        num(w),
+        num(h),
+        num(x0),
+        num(-(y0 + h)),
+        num(w),
+        num(h)
     );
     for line in geom::raster::contours(grey, width, height, 127.5) {
         for (k, p) in line.iter().enumerate() {
             let c = if k == 0 { 'M' } else { 'L' };
-            s += &format!("{c}{:.4} {:.4} ", p.x * pixel, p.y * pixel);
+            // Contour y runs down the PNG's rows; the model's y runs up.
+            let (x, y) = (x0 + p.x * pixel, y0 + (height as f64 - p.y) * pixel);
+            s += &format!("{c}{} {} ", num(x), num(y));
         }
         s += "Z ";
     }
-    s += "\"/>\n</svg>\n";
+    s += "\"/>\n</g>\n</svg>\n";
     s
+}
+
+/// Staged outputs not yet in place (`.partial` directories and files): what an interrupted
+/// run must remove ([`remove_partials`]).
+static PARTIAL: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+/// Registers a staged path until it is committed or dropped.
+pub(crate) fn stage_path(p: &Path) {
+    if let Ok(mut v) = PARTIAL.lock() {
+        v.push(p.to_path_buf());
+    }
+}
+
+/// The staged path is in place or gone.
+pub(crate) fn unstage_path(p: &Path) {
+    if let Ok(mut v) = PARTIAL.lock() {
+        v.retain(|q| q != p);
+    }
+}
+
+/// Removes every staged output of the runs in progress (for a SIGINT/SIGTERM handler:
+/// `slicer` calls it before exiting; a library user's own handler may too).
+pub fn remove_partials() {
+    let paths = match PARTIAL.lock() {
+        Ok(v) => v.clone(),
+        Err(e) => e.into_inner().clone(),
+    };
+    for p in paths {
+        // Slices may still be landing in a directory while it goes: try a few times.
+        for _ in 0..20 {
+            let gone = if p.is_dir() {
+                std::fs::remove_dir_all(&p).is_ok() || !p.exists()
+            } else {
+                std::fs::remove_file(&p).is_ok() || !p.exists()
+            };
+            if gone {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    }
 }
 
 /// 8-bit greyscale PNG, fast deflate (deterministic).
@@ -116,6 +174,7 @@ impl Stage {
         check_only_slices(target)?;
         let dir = target.with_file_name(format!(".{name}.partial-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
+        stage_path(&dir);
         std::fs::create_dir_all(&dir).map_err(|e| err(&dir, e.to_string()))?;
         Ok(Stage {
             dir,
@@ -153,6 +212,7 @@ impl Stage {
             return Err(err(e.to_string()));
         }
         self.committed.set(true);
+        unstage_path(&self.dir);
         if had_old {
             let _ = std::fs::remove_dir_all(&backup);
         }
@@ -186,6 +246,7 @@ impl Drop for Stage {
     fn drop(&mut self) {
         if !self.committed.get() {
             let _ = std::fs::remove_dir_all(&self.dir);
+            unstage_path(&self.dir);
         }
     }
 }

@@ -510,6 +510,8 @@ impl Writer {
             path: layers_tmp.clone(),
             reason: e.to_string(),
         };
+        crate::output::stage_path(&layers_tmp);
+        crate::output::stage_path(&tmp);
         let file = std::fs::File::create(&layers_tmp).map_err(err)?;
         let profile = printer.profile();
         Ok(Writer {
@@ -701,6 +703,8 @@ impl Writer {
     pub fn place(mut self) -> Result<(), SliceError> {
         std::fs::rename(&self.tmp, &self.path).map_err(|e| self.err(e))?;
         self.done = true;
+        crate::output::unstage_path(&self.tmp);
+        crate::output::unstage_path(&self.layers_tmp);
         Ok(())
     }
 
@@ -746,6 +750,8 @@ impl Drop for Writer {
             drop(self.zip.take());
             let _ = std::fs::remove_file(&self.tmp);
             let _ = std::fs::remove_file(&self.layers_tmp);
+            crate::output::unstage_path(&self.tmp);
+            crate::output::unstage_path(&self.layers_tmp);
         }
     }
 }

@@ -790,6 +790,7 @@ fn svg_contours_enclose_the_slice_area() {
     let d = &svg[svg.find(" d=\"").unwrap() + 4..];
     let d = &d[..d.find('"').unwrap()];
     let mut area = 0.0;
+    let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
     for poly in d.split('Z').filter(|p| !p.trim().is_empty()) {
         let pts: Vec<(f64, f64)> = poly
             .split(['M', 'L'])
@@ -799,6 +800,10 @@ fn svg_contours_enclose_the_slice_area() {
                 (v[0], v[1])
             })
             .collect();
+        for &(x, y) in &pts {
+            lo = (lo.0.min(x), lo.1.min(y));
+            hi = (hi.0.max(x), hi.1.max(y));
+        }
         area += pts
             .windows(2)
             .map(|w| w[0].0 * w[1].1 - w[1].0 * w[0].1)
@@ -813,6 +818,16 @@ fn svg_contours_enclose_the_slice_area() {
         (area.abs() - exact).abs() < 0.01 * exact,
         "contour area {area} vs {exact}"
     );
+    // In model millimetres, y up: the contour is the cube's own box (±10 mm, centred), and
+    // counter-clockwise around the material, as y up makes it.
+    let b = mesh.bounds();
+    for (got, want) in [(lo.0, b.min.x), (lo.1, b.min.y), (hi.0, b.max.x), (hi.1, b.max.y)] {
+        assert!((got - want as f64).abs() <= 0.1, "contour box {lo:?}..{hi:?} vs {b:?}");
+    }
+    assert!(area > 0.0, "counter-clockwise in y-up coordinates: {area}");
+    // Numbers to a sample's precision, no float noise.
+    assert!(!svg.contains("00000") && !svg.contains("99999"), "{}", &svg[..200]);
+    assert!(svg.contains("scale(1,-1)"));
     let _ = std::fs::remove_dir_all(&out);
 }
 

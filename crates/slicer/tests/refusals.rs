@@ -1,0 +1,128 @@
+//! Inputs that cannot break a run, and outputs that never destroy: every bad value is a clear
+//! error with a non-zero exit and nothing left behind; an interrupted run removes what it
+//! staged.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn assets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("trabecula-refusals-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn slicer(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_slicer")).args(args).output().unwrap()
+}
+
+/// The names in a directory, sorted.
+fn listing(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+/// Runs the slicer on `model` into `dir/s`, expecting a refusal that mentions `says`, with
+/// `dir` holding afterwards exactly what it held before.
+fn refused(dir: &Path, model: &Path, args: &[&str], says: &str) {
+    let before = listing(dir);
+    let out = dir.join("s");
+    let mut a = vec![model.to_str().unwrap(), "-o", out.to_str().unwrap()];
+    a.extend(args);
+    let o = slicer(&a);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{args:?} ran: {err}");
+    assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+    assert!(err.contains(says), "{args:?}: {err}");
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+    assert_eq!(listing(dir), before, "{args:?} left files behind");
+}
+
+#[test]
+fn values_that_would_exhaust_the_machine_or_print_nothing_are_refused() {
+    let dir = tmp("values");
+    let cube = dir.join("cube.stl");
+    geom::io::save(&geom::Mesh::cube(10.0), &cube).unwrap();
+    let coarse = ["--layer-height", "1", "--pixel-size", "0.25"];
+    for d in ["10", "1000"] {
+        refused(&dir, &cube, &[&coarse[..], &["--foam-density", d]].concat(), "densest the calibration table covers");
+    }
+    refused(&dir, &cube, &["--layer-height", "1e9"], "taller than the part");
+    refused(&dir, &cube, &[&coarse[..], &["--frame", "skin", "--drain-mm", "1e9"]].concat(), "wider than the part");
+    // A 1 µm part (a 1 mm cube read as µm... as 0.001 mm).
+    let tiny = dir.join("tiny.stl");
+    geom::io::save(&geom::Mesh::cube(0.001), &tiny).unwrap();
+    refused(&dir, &tiny, &[], "less than one pixel");
+    // A 0.3 mm part, inside out, repaired: it has pixels but no printable foam.
+    let mut small = geom::Mesh::cube(0.3);
+    small.flip();
+    let small_path = dir.join("small.stl");
+    geom::io::save(&small, &small_path).unwrap();
+    refused(&dir, &small_path, &["--repair", "--frame", "none", "--supports", "none"], "none of the part");
+}
+
+#[test]
+fn an_archive_never_destroys_a_file() {
+    let dir = tmp("archive");
+    let model = dir.join("cube.obj");
+    geom::io::save(&geom::Mesh::cube(10.0), &model).unwrap();
+    let original = std::fs::read(&model).unwrap();
+    let quick = ["--infill", "solid", "--layer-height", "2"];
+    // The input model itself, with or without --force.
+    for force in [&[][..], &["--force"][..]] {
+        refused(&dir, &model, &[&quick[..], &["--sl1", model.to_str().unwrap()], force].concat(), "is the input model");
+        assert_eq!(std::fs::read(&model).unwrap(), original);
+    }
+    // An existing file, a directory, a place inside the slice directory: refused before any
+    // slicing.
+    let existing = dir.join("old.sl1");
+    std::fs::write(&existing, b"keep me").unwrap();
+    refused(&dir, &model, &[&quick[..], &["--sl1", existing.to_str().unwrap()]].concat(), "add --force");
+    assert_eq!(std::fs::read(&existing).unwrap(), b"keep me");
+    refused(&dir, &model, &[&quick[..], &["--sl1", dir.to_str().unwrap()]].concat(), "is a directory");
+    let inside = dir.join("s").join("a.sl1");
+    std::fs::create_dir_all(dir.join("s")).unwrap();
+    refused(&dir, &model, &[&quick[..], &["--sl1", inside.to_str().unwrap()]].concat(), "lies in the slice directory");
+    std::fs::remove_dir_all(dir.join("s")).unwrap();
+    // The output directory onto the model.
+    let o = slicer(&[model.to_str().unwrap(), "-o", model.to_str().unwrap(), "--infill", "solid"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("input model"));
+    assert_eq!(std::fs::read(&model).unwrap(), original);
+    // --force replaces an archive that is not the model.
+    let o = slicer(&[model.to_str().unwrap(), "-q", "-o", dir.join("s").to_str().unwrap(), "--infill", "solid", "--layer-height", "2", "--sl1", existing.to_str().unwrap(), "--force"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ne!(std::fs::read(&existing).unwrap(), b"keep me");
+}
+
+#[test]
+fn an_interrupted_run_leaves_no_partial_file() {
+    let dir = tmp("sigint");
+    let out = dir.join("s");
+    let sl1 = dir.join("spot.sl1");
+    // A run of many seconds: the embedded model at the default 0.05 mm.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_slicer"))
+        .args([assets().join("spot.obj").to_str().unwrap(), "-q", "-o", out.to_str().unwrap(), "--sl1", sl1.to_str().unwrap(), "--layer-height", "0.025"])
+        .spawn()
+        .unwrap();
+    // Wait until it has staged its outputs, then interrupt it.
+    let t = std::time::Instant::now();
+    while !listing(&dir).iter().any(|n| n.contains(".partial")) {
+        assert!(t.elapsed().as_secs() < 60, "nothing staged");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let pid = child.id().to_string();
+    assert!(Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "the run finished before the signal");
+    assert_eq!(status.code(), Some(130));
+    assert_eq!(listing(&dir), Vec::<String>::new(), "left behind");
+}
