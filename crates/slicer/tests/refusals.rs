@@ -126,3 +126,62 @@ fn an_interrupted_run_leaves_no_partial_file() {
     assert_eq!(status.code(), Some(130));
     assert_eq!(listing(&dir), Vec::<String>::new(), "left behind");
 }
+
+/// A 3MF package as another tool writes it (hand-written XML after the 3MF core spec): a
+/// 10 mm cube object placed twice, once scaled 2× and once moved, and an object the build
+/// does not use; the root part named in `_rels/.rels`, not `3D/3dmodel.model`.
+fn package(model_xml: &str) -> Vec<u8> {
+    use std::io::Write;
+    let mut z = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let o = zip::write::SimpleFileOptions::default();
+    let parts = [
+        ("[Content_Types].xml", r#"<?xml version="1.0" encoding="UTF-8"?><Types xmlns="http://schemas.openxmlformats.org/package/2006/content-types"><Default Extension="rels" ContentType="application/vnd.openxmlformats-package.relationships+xml"/><Default Extension="model" ContentType="application/vnd.ms-package.3dmanufacturing-3dmodel+xml"/></Types>"#.to_string()),
+        ("_rels/.rels", r#"<?xml version="1.0" encoding="UTF-8"?><Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships"><Relationship Target="/3D/part.model" Id="r0" Type="http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"/></Relationships>"#.to_string()),
+        ("3D/part.model", model_xml.to_string()),
+    ];
+    for (name, text) in parts {
+        z.start_file(name, o).unwrap();
+        z.write_all(text.as_bytes()).unwrap();
+    }
+    z.finish().unwrap().into_inner()
+}
+
+fn cube_object(id: u32, s: f64) -> String {
+    let v: String = (0..8)
+        .map(|i| format!(r#"<vertex x="{}" y="{}" z="{}"/>"#, (i & 1) as f64 * s, ((i >> 1) & 1) as f64 * s, ((i >> 2) & 1) as f64 * s))
+        .collect();
+    let t: String = [[0, 2, 3], [0, 3, 1], [4, 5, 7], [4, 7, 6], [0, 1, 5], [0, 5, 4], [2, 6, 7], [2, 7, 3], [0, 4, 6], [0, 6, 2], [1, 3, 7], [1, 7, 5]]
+        .iter()
+        .map(|[a, b, c]| format!(r#"<triangle v1="{a}" v2="{b}" v3="{c}"/>"#))
+        .collect();
+    format!(r#"<object id="{id}" type="model"><mesh><vertices>{v}</vertices><triangles>{t}</triangles></mesh></object>"#)
+}
+
+#[test]
+fn a_3mf_from_another_tool_slices_to_the_part_it_describes() {
+    let dir = tmp("3mf");
+    let xml = format!(
+        r#"<?xml version="1.0" encoding="UTF-8"?>
+<model unit="millimeter" xmlns="http://schemas.microsoft.com/3dmanufacturing/core/2015/02">
+<resources>{}{}</resources>
+<build><item objectid="1" transform="2 0 0 0 2 0 0 0 2 0 0 0"/><item objectid="1" transform="1 0 0 0 1 0 0 0 1 30 0 0"/></build>
+</model>"#,
+        cube_object(1, 10.0),
+        cube_object(2, 50.0)
+    );
+    let path = dir.join("plate.3mf");
+    std::fs::write(&path, package(&xml)).unwrap();
+    let out = dir.join("s");
+    let o = slicer(&[path.to_str().unwrap(), "-q", "-o", out.to_str().unwrap(), "--infill", "solid", "--supports", "none", "--layer-height", "0.5", "--pixel-size", "0.25"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+    // 20³ + 10³ mm³: the scaled copy, the moved copy, and not the unused 50 mm cube.
+    let v = m["sliced_volume_mm3"].as_f64().unwrap();
+    assert!((v - 9000.0).abs() < 0.005 * 9000.0, "{v}");
+    assert!((m["model_volume_mm3"].as_f64().unwrap() - 9000.0).abs() < 1e-6);
+    std::fs::remove_dir_all(&out).unwrap();
+    // Truncated XML: refused, naming the part, nothing written.
+    let cut = &xml[..xml.len() * 2 / 3];
+    std::fs::write(&path, package(cut)).unwrap();
+    refused(&dir, &path, &["--infill", "solid"], "3D/part.model");
+}
