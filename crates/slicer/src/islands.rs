@@ -67,8 +67,9 @@ impl Islands {
             // below, or this slice's skin (model solid, anchored by definition); what is
             // removed is then infill only.
             let mut out = infill.to_vec();
+            let full = (grid.supersample * grid.supersample) as u16;
             for (o, s) in out.iter_mut().zip(skin) {
-                *o += s;
+                *o = (*o + s).min(full);
             }
             let anchors: Option<Vec<bool>> = self.below.as_ref().map(|b| {
                 b.iter()

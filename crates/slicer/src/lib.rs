@@ -29,6 +29,8 @@ pub enum SliceError {
     Option(String),
     #[error("{path}: {reason}")]
     Output { path: PathBuf, reason: String },
+    #[error("interrupted: nothing was written")]
+    Interrupted,
 }
 
 /// The mesh's surface as the foam's narrow-band distance field.
@@ -117,8 +119,16 @@ fn rotated_size(mesh: &geom::Mesh, deg: [f64; 3]) -> geom::glam::DVec3 {
 
 /// Refuses a part (lifted by `lift`) larger than the printer's bed, naming a quarter-turn
 /// orientation that would fit, if one does.
-fn check_bed(args: &Args, mesh: &geom::Mesh, bed: [f64; 3], lift: f64) -> Result<(), SliceError> {
-    let fits = |s: geom::glam::DVec3| s.x <= bed[0] && s.y <= bed[1] && s.z + lift <= bed[2];
+fn check_bed(
+    args: &Args,
+    mesh: &geom::Mesh,
+    bed: [f64; 3],
+    lift: f64,
+    brim: f64,
+) -> Result<(), SliceError> {
+    let fits = |s: geom::glam::DVec3| {
+        s.x + 2.0 * brim <= bed[0] && s.y + 2.0 * brim <= bed[1] && s.z + lift <= bed[2]
+    };
     let size = mesh.bounds().size().as_dvec3();
     if fits(size) {
         return Ok(());
@@ -138,7 +148,11 @@ fn check_bed(args: &Args, mesh: &geom::Mesh, bed: [f64; 3], lift: f64) -> Result
         size.x,
         size.y,
         size.z,
-        if lift > 0.0 { format!(" plus {lift:.1} mm of support lift") } else { String::new() },
+        if lift > 0.0 {
+            format!(" plus {lift:.1} mm of support lift and a {brim:.1} mm pad brim")
+        } else {
+            String::new()
+        },
         bed[0],
         bed[1],
         bed[2]
@@ -232,13 +246,29 @@ fn check_printable(args: &Args, b: geom::mesh::Aabb) -> Result<(), SliceError> {
     }
 }
 
-/// The slice's structure before anything holds it: the part's inside (samples per pixel)
-/// and the printed coverage (infill and skin, or the inside for a solid part).
-struct RawSlice {
-    index: usize,
-    inside: Vec<u16>,
-    infill: Vec<u16>,
-    skin: Vec<u16>,
+/// A slice before anything holds it: for the top-down builder, its printed coverage and
+/// inside; for bottom-up island dropping, the part's inside and the infill and skin apart.
+enum RawSlice {
+    Pillar(supports::Layer),
+    Drop {
+        index: usize,
+        inside: Vec<u16>,
+        infill: Vec<u16>,
+        skin: Vec<u16>,
+    },
+}
+
+static CANCEL: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Asks the runs in progress to stop at their next slice window (from a signal handler):
+/// they return [`SliceError::Interrupted`], and their staged outputs are removed.
+pub fn cancel() {
+    CANCEL.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Has [`cancel`] been called?
+pub fn cancelled() -> bool {
+    CANCEL.load(std::sync::atomic::Ordering::SeqCst)
 }
 
 /// Loads, validates and slices the model as `args` say. Slices are written one window after
@@ -278,11 +308,20 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     };
     let lift = lift_layers as f64 * args.layer_height;
     let bed = match (&args.sl1, args.bed_mm) {
-        (Some(_), b) => Some(sl1::bed(args.printer, b.map_or(150.0, |b| b[2]))),
+        (Some(_), b) => Some(sl1::bed(
+            args.printer,
+            b.map_or(args.printer.profile().max_print_height, |b| b[2]),
+        )),
         (None, b) => b,
     };
+    // The pad reaches beyond the outermost pillars.
+    let brim = if with_supports {
+        support_opts.pad_brim + support_opts.pillar_radius
+    } else {
+        0.0
+    };
     if let Some(bed) = bed {
-        check_bed(args, &mesh, bed, lift)?;
+        check_bed(args, &mesh, bed, lift, brim)?;
     }
     let t_load = t0.elapsed().as_secs_f64();
     let bvh = Arc::new(MeshBvh::new(mesh));
@@ -345,11 +384,14 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         None => None,
     };
 
+    // The pad: whole layers at the bottom of the lift.
+    let pad_layers = ((support_opts.pad_thickness / args.layer_height - 1e-9).ceil() as usize).min(lift_layers);
+    let pad_mm = pad_layers as f64 * args.layer_height;
     let support_report = supports::SupportReport {
         mode: if mode == SupportMode::Auto { "auto" } else { "none" }.into(),
         needed_because: needed.clone(),
         lift_mm: lift,
-        pad_mm: if with_supports { support_opts.pad_thickness.min(lift) } else { 0.0 },
+        pad_mm,
         angle_deg: args.support_angle,
         ..Default::default()
     };
@@ -362,9 +404,10 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             grid,
             args.layer_height,
             support_plan,
+            mode == SupportMode::Auto,
             support_opts.clone(),
             pillar_radius,
-            plan.z_min,
+            if pad_layers > 0 { plan.z_min + pad_mm } else { f64::NEG_INFINITY },
             support_report.clone(),
         )
     });
@@ -406,6 +449,11 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             );
         }
         let foam = foam.as_ref();
+        if cancelled() {
+            return Err(SliceError::Interrupted);
+        }
+        let full = (grid.supersample * grid.supersample) as u16;
+        let pillars = builder.is_some();
         let raw: Vec<RawSlice> = chunk
             .par_iter()
             .map(|&i| {
@@ -428,49 +476,47 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
                     },
                     None => foam::slice::Coverage::default(),
                 };
-                RawSlice {
-                    index: i,
-                    inside,
-                    infill: c.infill,
-                    skin: c.skin,
+                if !pillars {
+                    return RawSlice::Drop {
+                        index: i,
+                        inside,
+                        infill: c.infill,
+                        skin: c.skin,
+                    };
                 }
+                // What is printed: the infill and the skin (disjoint samples; capped all the
+                // same), or the inside of a solid part.
+                let coverage = match foam {
+                    None => inside.clone(),
+                    Some(_) => {
+                        let mut c2 = c.infill;
+                        for (o, s) in c2.iter_mut().zip(&c.skin) {
+                            *o = (*o + s).min(full);
+                        }
+                        c2
+                    }
+                };
+                RawSlice::Pillar(supports::Layer {
+                    index: i,
+                    z,
+                    inside: inside.iter().map(|&c| c > 0).collect(),
+                    coverage,
+                })
             })
             .collect();
         let mut done: Vec<(usize, Vec<u16>)> = Vec::with_capacity(raw.len() + 1);
-        for mut r in raw {
-            match builder.as_mut() {
-                Some(b) => {
-                    let coverage = match foam {
-                        None => r.inside.clone(),
-                        Some(_) => {
-                            let mut c = r.infill;
-                            for (o, s) in c.iter_mut().zip(&r.skin) {
-                                *o += s;
-                            }
-                            c
-                        }
-                    };
-                    let layer = supports::Layer {
-                        index: r.index,
-                        z: plan.z(r.index),
-                        inside: r.inside.iter().map(|&c| c > 0).collect(),
-                        coverage,
-                    };
+        for r in raw {
+            match (r, builder.as_mut()) {
+                (RawSlice::Pillar(layer), Some(b)) => {
                     if let Some(l) = b.push(layer) {
                         done.push((l.index, l.coverage));
                     }
                 }
-                None => done.push((
-                    r.index,
-                    islands.next(
-                        plan.z(r.index),
-                        &mut r.inside,
-                        &r.infill,
-                        &r.skin,
-                        foam.is_some(),
-                        &grid,
-                    ),
+                (RawSlice::Drop { index, mut inside, infill, skin }, _) => done.push((
+                    index,
+                    islands.next(plan.z(index), &mut inside, &infill, &skin, foam.is_some(), &grid),
                 )),
+                (RawSlice::Pillar(_), None) => unreachable!("pillar layers only with a builder"),
             }
         }
         if chunk.last() == order.last() {
@@ -589,10 +635,14 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     if let Some(a) = archive.as_mut() {
         a.finish(&grid, &manifest)?;
     }
-    stage.commit()?;
+    if cancelled() {
+        return Err(SliceError::Interrupted);
+    }
+    // The archive first: if the slices cannot be placed after it, it is there and complete.
     if let Some(a) = archive.take() {
         a.place()?;
     }
+    stage.commit()?;
     if !args.quiet {
         summarize(&manifest, &out_dir, total, px / slice_s.max(1e-9));
     }

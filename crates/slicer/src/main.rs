@@ -4,14 +4,22 @@ use clap::Parser;
 
 fn main() -> std::process::ExitCode {
     let args = slicer::Args::parse();
-    // Ctrl-C or a kill: the staged outputs go, the previous outputs stay as they were.
+    // Ctrl-C or a kill: the run stops at its next window and removes what it staged (the
+    // previous outputs stay as they were); a second signal removes it at once and exits.
     let _ = ctrlc::set_handler(|| {
-        slicer::remove_partials();
-        eprintln!("interrupted: nothing was written");
-        std::process::exit(130);
+        if slicer::cancelled() {
+            slicer::remove_partials();
+            eprintln!("interrupted: nothing was written");
+            std::process::exit(130);
+        }
+        slicer::cancel();
     });
     match slicer::run(&args) {
         Ok(_) => std::process::ExitCode::SUCCESS,
+        Err(slicer::SliceError::Interrupted) => {
+            eprintln!("interrupted: nothing was written");
+            std::process::ExitCode::from(130)
+        }
         Err(e) => {
             eprintln!("error: {e}");
             std::process::ExitCode::FAILURE

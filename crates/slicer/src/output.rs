@@ -174,8 +174,8 @@ impl Stage {
         check_only_slices(target)?;
         let dir = target.with_file_name(format!(".{name}.partial-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        stage_path(&dir);
         std::fs::create_dir_all(&dir).map_err(|e| err(&dir, e.to_string()))?;
+        stage_path(&dir);
         Ok(Stage {
             dir,
             target: target.into(),
@@ -199,7 +199,7 @@ impl Stage {
             reason,
         };
         check_only_slices(&self.target)?; // again: files may have appeared while slicing
-        let backup = self.dir.with_extension("old");
+        let backup = PathBuf::from(format!("{}.old", self.dir.display()));
         let had_old = self.target.exists();
         if had_old {
             std::fs::rename(&self.target, &backup)

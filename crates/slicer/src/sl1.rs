@@ -504,15 +504,18 @@ impl Writer {
         plan: &LayerPlan,
         printer: Printer,
     ) -> Result<Writer, SliceError> {
-        let tmp = path.with_extension("sl1.partial");
-        let layers_tmp = path.with_extension("sl1.layers.partial");
+        // Beside the archive, named by process: two runs never share them.
+        let pid = std::process::id();
+        let ext = path.extension().map_or("sl1".into(), |e| e.to_string_lossy().into_owned());
+        let tmp = path.with_extension(format!("{ext}.partial-{pid}"));
+        let layers_tmp = path.with_extension(format!("{ext}.layers.partial-{pid}"));
         let err = |e: std::io::Error| SliceError::Output {
             path: layers_tmp.clone(),
             reason: e.to_string(),
         };
+        let file = std::fs::File::create(&layers_tmp).map_err(err)?;
         crate::output::stage_path(&layers_tmp);
         crate::output::stage_path(&tmp);
-        let file = std::fs::File::create(&layers_tmp).map_err(err)?;
         let profile = printer.profile();
         Ok(Writer {
             zip: Some(zip::ZipWriter::new(std::io::BufWriter::new(file))),

@@ -74,8 +74,10 @@ impl Default for SupportOptions {
 }
 
 /// Why a part resting on the plate at its lowest point needs supports (from its triangles),
-/// or `None`: a downward-facing triangle flatter than `angle_deg` above the first layer, or
-/// a vertex lower than all its neighbours (a region that starts in mid-air).
+/// or `None`: a downward-facing triangle flatter than `angle_deg` that is not wholly in the
+/// first layer, or a vertex lower than all its neighbours (a region that starts in mid-air).
+/// This decides the lift and the planned points; a region this misses (a level edge hanging
+/// down) still gets a support from the slices themselves, standing on the plate.
 pub fn needs_supports(mesh: &geom::Mesh, angle_deg: f64, first_layer: f64) -> Option<String> {
     let z0 = mesh.bounds().min.z as f64 + first_layer;
     let cos = angle_deg.to_radians().cos();
@@ -84,8 +86,10 @@ pub fn needs_supports(mesh: &geom::Mesh, angle_deg: f64, first_layer: f64) -> Op
     for t in 0..mesh.triangles.len() {
         let c = mesh.corners(t);
         let zmin = c.iter().map(|p| p.z as f64).fold(f64::INFINITY, f64::min);
+        let zmax = c.iter().map(|p| p.z as f64).fold(f64::NEG_INFINITY, f64::max);
         let n = mesh.triangle_normal(t);
-        if zmin > z0 && -(n.z as f64) > cos {
+        // Faces wholly in the first layer rest on the plate.
+        if zmax > z0 && -(n.z as f64) > cos {
             area += geom::mesh::triangle_area(c);
             worst = Some(worst.map_or((zmin, zmin), |(lo, _)| (lo.min(zmin), zmin)));
         }
@@ -221,7 +225,7 @@ pub fn plan(bvh: &MeshBvh, o: &SupportOptions, pixel: f64, layer: f64, plate: f6
                 .map(z);
             points.push(SupportPoint {
                 at: p,
-                z_top: zt.min(b.min.z as f64 + (m as f64) * dz + o.penetration),
+                z_top: surface_below(bvh, p, zt, zt - dz) + o.penetration,
                 lands_on_part: lands,
             });
         }
@@ -245,6 +249,25 @@ pub fn plan(bvh: &MeshBvh, o: &SupportOptions, pixel: f64, layer: f64, plate: f6
         })
     });
     Plan { points, braces }
+}
+
+/// The part's downward-facing surface at xy between `hi` (inside) and `lo` (below it), to a
+/// micrometre, by bisection of the inside test: where a head's tip touches the part.
+fn surface_below(bvh: &MeshBvh, at: DVec2, hi: f64, lo: f64) -> f64 {
+    let inside = |z: f64| bvh.inside(geom::glam::Vec3::new(at.x as f32, at.y as f32, z as f32));
+    let (mut a, mut b) = (lo, hi);
+    if inside(a) || !inside(b) {
+        return lo.max(hi - 0.5 * (hi - lo)); // the coarse sample disagrees: its layer's middle
+    }
+    while b - a > 1e-3 {
+        let m = 0.5 * (a + b);
+        if inside(m) {
+            b = m;
+        } else {
+            a = m;
+        }
+    }
+    a
 }
 
 /// Zig-zag braces between each long pillar that reaches the pad and its nearest such
@@ -437,10 +460,37 @@ pub struct Layer {
     pub inside: Vec<bool>,
 }
 
+/// What supports and pillars add to one slice, allocated on first use.
+#[derive(Default)]
+struct Extra {
+    support: Vec<u16>,
+    pillar: Vec<u16>,
+}
+
+impl Extra {
+    fn buffer(&mut self, kind: Kind, n: usize) -> &mut Vec<u16> {
+        let b = match kind {
+            Kind::Support => &mut self.support,
+            Kind::Pillar => &mut self.pillar,
+        };
+        if b.is_empty() {
+            b.resize(n, 0);
+        }
+        b
+    }
+}
+
+/// A slice with its covered pixels (coverage > 0), carried to the next step.
+struct Held {
+    layer: Layer,
+    covered: Vec<bool>,
+}
+
 /// Builds the stack top down: give it slices from the top, get each one back final.
 pub struct Builder {
     grid: PixelGrid,
     layer: f64,
+    /// Supports may be added (`--supports auto`), planned or where a region needs one.
     supports: bool,
     opts: SupportOptions,
     pillar_radius: f64,
@@ -449,7 +499,7 @@ pub struct Builder {
     columns: Vec<Column>,
     pad_top: f64,
     pad: Option<Vec<u16>>,
-    above: Option<Layer>,
+    above: Option<Held>,
     pub report: SupportReport,
     pub islands: IslandReport,
     pub mid_air: Vec<MidAir>,
@@ -457,21 +507,21 @@ pub struct Builder {
 }
 
 impl Builder {
-    /// `plan`: the support points (None: no supports); `pillar_radius`: the infill's beam
-    /// radius; `plate`: the plate's z.
+    /// `plan`: the planned support points; `supports`: whether supports may be added at
+    /// all; `pillar_radius`: the infill's beam radius; `pad_top`: the pad's top z (the pad
+    /// fills the layers below it; none when it is at or below the plate).
     pub fn new(
         grid: PixelGrid,
         layer: f64,
         plan: Option<Plan>,
+        supports: bool,
         opts: SupportOptions,
         pillar_radius: f64,
-        plate: f64,
+        pad_top: f64,
         report: SupportReport,
     ) -> Builder {
-        let supports = plan.is_some();
         let (mut pending, braces) = plan.map_or((vec![], vec![]), |p| (p.points, p.braces));
         pending.sort_by(|a, b| a.z_top.total_cmp(&b.z_top)); // popped from the top
-        let pad_top = plate + opts.pad_thickness.min(opts.lift_mm);
         let report = SupportReport {
             braces: braces.len(),
             ..report
@@ -485,7 +535,7 @@ impl Builder {
             pending,
             braces,
             columns: Vec::new(),
-            pad_top: if supports && pad_top > plate { pad_top } else { f64::NEG_INFINITY },
+            pad_top,
             pad: None,
             above: None,
             report,
@@ -502,22 +552,24 @@ impl Builder {
         (self.grid.supersample * self.grid.supersample) as u16
     }
 
-    /// Radius of a column at height z (heads taper from the tip to the pillar).
+    /// Radius of a column at height z (heads taper from the tip to the pillar); at least
+    /// 0.75 pixel, so that a column always covers its pixel.
     fn radius(&self, c: &Column, z: f64) -> f64 {
-        match c.kind {
+        let r = match c.kind {
             Kind::Pillar => self.pillar_radius,
             Kind::Support => {
                 let t = ((c.z_top - z) / self.opts.head_length).clamp(0.0, 1.0);
                 self.opts.tip_radius + t * (self.opts.pillar_radius - self.opts.tip_radius)
             }
-        }
+        };
+        r.max(0.75 * self.grid.pixel)
     }
 
     /// Takes slice `layer` (the next one down) and returns the slice above it, final.
     pub fn push(&mut self, mut layer: Layer) -> Option<Layer> {
         let z = layer.z;
         let n = layer.coverage.len();
-        let mut extra = vec![0u16; n];
+        let mut extra = Extra::default();
         // Planned heads whose top is at or above this layer start here.
         while self.pending.last().is_some_and(|p| p.z_top >= z - 0.5 * self.layer) {
             let p = self.pending.pop().unwrap();
@@ -533,22 +585,21 @@ impl Builder {
             self.pad = Some(self.pad_mask());
             self.columns.clear();
         }
-        // Columns end where they meet the structure below: a pillar on any printed pixel
-        // under it, a support (past its head) where its axis enters the part.
+        // Columns end where the disk they would paint meets the structure below (a support
+        // only past its head, which reaches into the part); without supports, a pillar also
+        // ends where it leaves the part, on its downward-facing surface.
         let cols = std::mem::take(&mut self.columns);
         for c in cols {
-            let (px, py) = self.pixel_of(c.at);
-            let axis_in = px < self.grid.width && py < self.grid.height && layer.inside[py * self.grid.width + px];
+            let r = self.radius(&c, z);
             let landed = match c.kind {
-                Kind::Support => z < c.z_top - self.opts.head_length && axis_in,
+                Kind::Support => z < c.z_top - self.opts.head_length && self.disk_touches(&layer.coverage, c.at, r),
                 Kind::Pillar => {
-                    self.disk_touches(&layer.coverage, c.at, self.pillar_radius)
-                        || (!self.supports && !axis_in)
+                    self.disk_touches(&layer.coverage, c.at, r)
+                        || (!self.supports && !self.pixel_of(c.at).is_some_and(|k| layer.inside[k]))
                 }
             };
             if !landed {
-                let r = self.radius(&c, z);
-                self.paint(&mut extra, c.at, r);
+                paint_disk(&self.grid, extra.buffer(c.kind, n), c.at, r);
                 self.columns.push(c);
             }
         }
@@ -556,76 +607,101 @@ impl Builder {
             if z <= b.za && z >= b.zb {
                 let t = (b.za - z) / (b.za - b.zb).max(1e-9);
                 let at = b.a.lerp(b.b, t);
-                let r = self.opts.brace_radius.max(0.6 * self.layer.min(2.0 * self.opts.pillar_radius));
-                paint_disk(&self.grid, &mut extra, at, r);
+                let r = self
+                    .opts
+                    .brace_radius
+                    .max(0.6 * self.layer.min(2.0 * self.opts.pillar_radius))
+                    .max(0.75 * self.grid.pixel);
+                paint_disk(&self.grid, extra.buffer(Kind::Support, n), at, r);
             }
         }
         if let (Some(pad), true) = (&self.pad, z < self.pad_top) {
-            for (e, &p) in extra.iter_mut().zip(pad) {
+            let buf = extra.buffer(Kind::Support, n);
+            for (e, &p) in buf.iter_mut().zip(pad) {
                 *e = (*e).max(p);
             }
         }
-        self.merge(&mut layer, &extra);
+        let mut covered: Vec<bool> = Vec::new();
+        self.merge(&mut layer, &extra, &mut covered);
+        let mut held = Held { layer, covered };
         // The slice above: each region standing on nothing gets a column from here down.
-        let mut above = self.above.take();
-        if let Some(a) = above.as_mut() {
-            self.hold(a, &mut layer);
-        }
-        self.above = Some(layer);
+        let above = self.above.take().map(|a| {
+            self.hold(&a, &mut held);
+            a.layer
+        });
+        self.above = Some(held);
         above
     }
 
     /// The bottom slice, on the plate: final as it is.
     pub fn finish(&mut self) -> Option<Layer> {
-        self.above.take()
+        self.above.take().map(|h| h.layer)
     }
 
-    /// Adds `extra` (supports) to the layer's coverage, counting the volume it adds.
-    fn merge(&mut self, layer: &mut Layer, extra: &[u16]) {
-        let full = self.full() as f64;
+    /// Adds what supports and pillars paint to the layer's coverage (the larger of the two
+    /// at each pixel), counting each one's volume, and keeps `covered` up to date (built
+    /// whole when empty).
+    fn merge(&mut self, layer: &mut Layer, extra: &Extra, covered: &mut Vec<bool>) {
+        let rebuild = covered.is_empty();
+        if rebuild {
+            *covered = layer.coverage.iter().map(|&c| c > 0).collect();
+        }
         let (mut sup, mut pil) = (0u64, 0u64);
-        for (k, (c, &e)) in layer.coverage.iter_mut().zip(extra).enumerate() {
+        let none: &[u16] = &[];
+        let (s, p) = (extra.support.as_slice(), extra.pillar.as_slice());
+        if s.is_empty() && p.is_empty() {
+            return;
+        }
+        let at = |b: &[u16], k: usize| if b.is_empty() { 0 } else { b[k] };
+        let _ = none;
+        for k in 0..layer.coverage.len() {
+            let (es, ep) = (at(s, k), at(p, k));
+            let c = &mut layer.coverage[k];
+            let e = es.max(ep);
             if e > *c {
                 let add = (e - *c) as u64;
-                if layer.inside[k] {
-                    pil += add;
-                } else {
+                if es >= ep {
                     sup += add;
+                } else {
+                    pil += add;
                 }
                 *c = e;
+                covered[k] = true;
             }
         }
-        let v = self.grid.pixel_area() * self.layer / full;
-        if self.supports {
-            self.report.volume_mm3 += sup as f64 * v;
-        }
+        let v = self.grid.pixel_area() * self.layer / self.full() as f64;
+        self.report.volume_mm3 += sup as f64 * v;
         self.islands.pillar_volume_mm3 += pil as f64 * v;
-        if !self.supports {
-            self.islands.pillar_volume_mm3 += sup as f64 * v;
-        }
     }
 
-    /// Gives every region of `above` that stands on nothing in `layer` a column.
-    fn hold(&mut self, above: &mut Layer, layer: &mut Layer) {
+    /// Gives every region of `above` that stands on nothing in `below` a column.
+    fn hold(&mut self, above: &Held, below: &mut Held) {
         let w = self.grid.width;
-        let mask: Vec<bool> = above.coverage.iter().map(|&c| c > 0).collect();
-        let below: Vec<bool> = layer.coverage.iter().map(|&c| c > 0).collect();
-        let regions = Regions::of(&mask, w);
-        let held = regions.supported(w, &below);
+        let regions = Regions::of(&above.covered, w);
+        let held = regions.supported(w, &below.covered);
         if held.iter().all(|&h| h) {
             return;
         }
-        let mut extra = vec![0u16; layer.coverage.len()];
-        let inside = layer.inside.clone();
-        for (r, runs) in regions.runs_by_region().iter().enumerate() {
-            if held[r] {
-                continue;
+        // The runs of the regions that need a column, in order of first appearance.
+        let mut slot = vec![usize::MAX; regions.count];
+        let mut loose: Vec<Vec<(usize, usize, usize)>> = Vec::new();
+        for (&run, &g) in regions.runs.iter().zip(&regions.region) {
+            if !held[g] {
+                if slot[g] == usize::MAX {
+                    slot[g] = loose.len();
+                    loose.push(Vec::new());
+                }
+                loose[slot[g]].push(run);
             }
-            let g = self.grid;
+        }
+        let n = below.layer.coverage.len();
+        let mut extra = Extra::default();
+        let g = self.grid;
+        for runs in &loose {
+            let inside = &below.layer.inside;
             let prefer = |x: usize, y: usize| inside[y * w + x];
             let at = representative(runs, |x, y| g.pixel_centre(x, y), Some(&prefer));
-            let (px, py) = self.pixel_of(at);
-            let over_part = inside[py * w + px];
+            let over_part = self.pixel_of(at).is_some_and(|k| inside[k]);
             let kind = if over_part {
                 self.islands.islands += 1;
                 self.islands.pillars += 1;
@@ -638,7 +714,7 @@ impl Builder {
                 self.mid_air_count += 1;
                 if self.mid_air.len() < 20 {
                     self.mid_air.push(MidAir {
-                        z_mm: above.z,
+                        z_mm: above.layer.z,
                         at_mm: [at.x, at.y],
                         area_mm2: area as f64 * g.pixel_area(),
                     });
@@ -647,32 +723,28 @@ impl Builder {
             };
             let c = Column {
                 at,
-                z_top: layer.z,
+                z_top: below.layer.z,
                 kind,
             };
-            let r = self.radius(&c, layer.z).max(0.75 * g.pixel);
-            paint_disk(&g, &mut extra, at, r);
+            let r = self.radius(&c, below.layer.z);
+            paint_disk(&g, extra.buffer(kind, n), at, r);
             self.columns.push(c);
         }
-        self.merge(layer, &extra);
+        self.merge(&mut below.layer, &extra, &mut below.covered);
     }
 
-    fn pixel_of(&self, p: DVec2) -> (usize, usize) {
+    /// The pixel (index) under a point, if it is on the grid.
+    fn pixel_of(&self, p: DVec2) -> Option<usize> {
         let q = (p - self.grid.origin) / self.grid.pixel;
-        (q.x.max(0.0) as usize, q.y.max(0.0) as usize)
+        let ok = q.x >= 0.0 && q.y >= 0.0 && (q.x as usize) < self.grid.width && (q.y as usize) < self.grid.height;
+        ok.then(|| q.y as usize * self.grid.width + q.x as usize)
     }
 
-    fn paint(&self, cov: &mut [u16], at: DVec2, r: f64) {
-        paint_disk(&self.grid, cov, at, r.max(0.75 * self.grid.pixel));
-    }
-
-    /// Does any covered pixel lie within the disk?
+    /// Does the disk, as [`paint_disk`] would paint it, cover a covered pixel?
     fn disk_touches(&self, cov: &[u16], at: DVec2, r: f64) -> bool {
         let g = &self.grid;
         let (x0, x1, y0, y1) = bbox(g, at, r);
-        (y0..y1).any(|y| {
-            (x0..x1).any(|x| cov[y * g.width + x] > 0 && g.pixel_centre(x, y).distance(at) <= r + 0.5 * g.pixel)
-        })
+        (y0..y1).any(|y| (x0..x1).any(|x| cov[y * g.width + x] > 0 && disk_samples(g, x, y, at, r) > 0))
     }
 
     /// The pad: the convex hull of the columns' axes, grown by the pillar radius and brim.
@@ -720,21 +792,27 @@ fn bbox(g: &PixelGrid, at: DVec2, r: f64) -> (usize, usize, usize, usize) {
     (cx(lo.x, g.width), cx(hi.x, g.width), cx(lo.y, g.height), cx(hi.y, g.height))
 }
 
+/// How many samples of pixel (x, y) lie within the disk.
+fn disk_samples(g: &PixelGrid, x: usize, y: usize, at: DVec2, r: f64) -> u16 {
+    let s = g.supersample;
+    let r2 = r * r;
+    let mut n = 0u16;
+    for sy in 0..s {
+        for sx in 0..s {
+            if g.sample_xy(x * s + sx, y * s + sy).distance_squared(at) <= r2 {
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
 /// Paints a disk into a coverage (samples per pixel), keeping the larger of the two.
 fn paint_disk(g: &PixelGrid, cov: &mut [u16], at: DVec2, r: f64) {
     let (x0, x1, y0, y1) = bbox(g, at, r);
-    let s = g.supersample;
-    let r2 = r * r;
     for y in y0..y1 {
         for x in x0..x1 {
-            let mut n = 0u16;
-            for sy in 0..s {
-                for sx in 0..s {
-                    if g.sample_xy(x * s + sx, y * s + sy).distance_squared(at) <= r2 {
-                        n += 1;
-                    }
-                }
-            }
+            let n = disk_samples(g, x, y, at, r);
             let c = &mut cov[y * g.width + x];
             *c = (*c).max(n);
         }

@@ -312,5 +312,6 @@ fn an_sl1_carries_the_supports_in_layer_order() {
     z.by_name("cubes00000.png").unwrap().read_to_end(&mut png).unwrap();
     let img = image::load_from_memory(&png).unwrap().into_luma8();
     assert!(img.pixels().any(|p| p.0[0] > 0));
-    assert!(!dir.join("cubes.sl1.partial").exists() && !dir.join("cubes.sl1.layers.partial").exists());
+    let left: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n.to_string_lossy().contains("partial")).collect();
+    assert!(left.is_empty(), "{left:?}");
 }
