@@ -655,7 +655,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
 
 /// The run's summary on stderr: what was printed, what holds it, and any loss or warning.
 fn summarize(m: &Manifest, out_dir: &std::path::Path, total: f64, px_per_s: f64) {
-    let printed = m.sliced_volume_mm3 - m.supports.volume_mm3;
+    let printed = m.sliced_volume_mm3 - m.supports.volume_mm3 - m.islands.pillar_volume_mm3;
     eprintln!(
         "{} slices of {}×{} px in {:.2} s ({:.1} Mpx/s) → {}\n  model {:.1} mm³, printed {:.1} mm³ of part: volume fraction {:.2} %",
         m.slices,

@@ -589,7 +589,16 @@ impl Builder {
         // only past its head, which reaches into the part); without supports, a pillar also
         // ends where it leaves the part, on its downward-facing surface.
         let cols = std::mem::take(&mut self.columns);
-        for c in cols {
+        for mut c in cols {
+            // A pillar that leaves the part through its downward-facing surface goes on as a
+            // support, with a head from there.
+            if c.kind == Kind::Pillar && self.supports && !self.pixel_of(c.at).is_some_and(|k| layer.inside[k]) {
+                c = Column {
+                    kind: Kind::Support,
+                    z_top: z + 0.5 * self.layer,
+                    ..c
+                };
+            }
             let r = self.radius(&c, z);
             let landed = match c.kind {
                 Kind::Support => z < c.z_top - self.opts.head_length && self.disk_touches(&layer.coverage, c.at, r),
