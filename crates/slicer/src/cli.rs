@@ -80,7 +80,8 @@ pub struct Args {
 
     /// Printer bed (build volume) in mm, X,Y,Z: a part (with its supports) larger than it is
     /// refused. Checked only against a printer: with this option, or with --sl1 (the
-    /// printer's display and 150 mm of height); a plain PNG stack is printer-agnostic.
+    /// printer's display; this option then sets only the height, 150 mm by default); a
+    /// plain PNG stack is printer-agnostic.
     #[arg(long, value_parser = parse_triple, value_name = "X,Y,Z")]
     pub bed_mm: Option<[f64; 3]>,
 

@@ -13,7 +13,8 @@ pub struct Manifest {
     pub infill: String,
     pub pixel_size_mm: f64,
     pub layer_height_mm: f64,
-    /// x and y of the image's lower-left corner, and z_min (the model's lowest point).
+    /// x and y of the image's lower-left corner, and the plate's z (the model's lowest
+    /// point less the supports' lift).
     pub origin_mm: [f64; 3],
     pub width_px: usize,
     pub height_px: usize,
