@@ -17,6 +17,7 @@ pub mod eval;
 pub mod fast;
 pub mod field;
 pub mod gpu;
+pub mod infill;
 pub mod seeds;
 pub mod slice;
 pub mod table;

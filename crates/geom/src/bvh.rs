@@ -141,6 +141,25 @@ impl MeshBvh {
             .then(|| (hit.t, self.bvh.primitive_indices[hit.primitive_id as usize]))
     }
 
+    /// Signed depth of q under the surface (negative outside) and the outward unit normal at
+    /// the closest point, when the surface is within `r`: what a structure near the surface
+    /// (a foam's frame, a shell) needs. On the surface itself, the triangle's normal.
+    pub fn surface_near(&self, q: Vec3, r: f32) -> Option<(f32, Vec3)> {
+        let c = self.closest(q, r)?;
+        let tri = self.mesh().triangle_normal(c.triangle as usize);
+        if c.distance <= 1e-6 * (1.0 + q.abs().max_element()) {
+            return Some((0.0, tri));
+        }
+        // Towards the closest point is outward from inside; from outside the depth is
+        // negative and the normal points back.
+        let v = (c.point - q) / c.distance;
+        Some(if v.dot(tri) >= 0.0 {
+            (c.distance, v)
+        } else {
+            (-c.distance, -v)
+        })
+    }
+
     /// The closest point of the mesh to `p` within `max_dist` (exact, f32).
     pub fn closest(&self, p: Vec3, max_dist: f32) -> Option<Closest> {
         self.closest_with(p, max_dist, &mut Vec::new())

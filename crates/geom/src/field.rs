@@ -18,6 +18,12 @@ pub trait Field: Sync {
         }
     }
 
+    /// The field in f64 at a point given in f64: where a sign decided in f32 must not
+    /// depend on the device (see `infill::NEAR_ZERO`). Fields with an f64 form override it.
+    fn eval_precise(&self, p: glam::DVec3) -> f64 {
+        self.eval(p.as_vec3()) as f64
+    }
+
     /// Union with another field (min).
     fn union<B: Field>(self, b: B) -> Union<Self, B>
     where
@@ -229,7 +235,18 @@ impl SchwarzP {
     }
 }
 
+impl crate::infill::GpuField for SchwarzP {
+    fn eval_points_gpu(&self, gpu: &Gpu, points: &[Vec3]) -> Result<Vec<f32>, GpuError> {
+        SchwarzP::eval_points_gpu(self, gpu, points)
+    }
+}
+
 impl Field for SchwarzP {
+    fn eval_precise(&self, p: glam::DVec3) -> f64 {
+        let w = |x: f64| (std::f64::consts::TAU * x / self.period as f64).cos();
+        w(p.x) + w(p.y) + w(p.z) - self.level as f64
+    }
+
     fn eval(&self, p: Vec3) -> f32 {
         let ip = self.inv_period();
         wave(p.x, ip) + wave(p.y, ip) + wave(p.z, ip) - self.level

@@ -12,6 +12,7 @@ pub mod field;
 pub mod fsutil;
 pub mod gpu;
 pub mod grid;
+pub mod infill;
 pub mod io;
 pub mod isosurface;
 pub mod mesh;

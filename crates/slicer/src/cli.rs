@@ -18,10 +18,15 @@ pub struct Args {
     pub model: PathBuf,
 
     /// What fills the inside of the part: `foam` (a procedural Voronoi open-cell foam of
-    /// controlled stiffness) or `solid`. tpms, octet and frame infills join as their methods
-    /// land.
+    /// controlled stiffness), `solid`, or `schwarz-p` (the Schwarz P solid {F < 0} of
+    /// --schwarz-period, half of the volume). tpms, octet and frame infills join as their
+    /// methods land.
     #[arg(long, value_enum, default_value_t = Infill::Foam)]
     pub infill: Infill,
+
+    /// Schwarz P infill: its period, mm.
+    #[arg(long, default_value_t = 5.0, value_name = "MM")]
+    pub schwarz_period: f32,
 
     /// Foam: coarse cell size in mm (2–5); each cell holds at least one seed.
     #[arg(long, default_value_t = 5.0, value_name = "MM")]
@@ -59,17 +64,18 @@ pub struct Args {
     #[arg(long, default_value_t = 3.0, value_name = "MM")]
     pub foam_crust_mm: f32,
 
-    /// Foam: what holds the surface. `foam`: the Voronoi faces are kept in a shell of beams
-    /// under the surface (Martínez et al. §5.3), flexible and open; `skin`: a solid skin of
-    /// --skin-mm with --drain-holes; `none`: the foam is cut by the surface.
-    #[arg(long, value_enum, default_value_t = Frame::Foam)]
-    pub frame: Frame,
+    /// Foam: what holds the outside of the part. `foam`: the Voronoi faces are kept in a
+    /// shell of beams under the surface (Martínez et al. §5.3, their "object frame"),
+    /// flexible and open; `solid`: a solid skin of --skin-mm with --drain-holes; `none`: the
+    /// foam is cut by the surface.
+    #[arg(long, value_enum, default_value_t = Skin::Foam)]
+    pub skin: Skin,
 
-    /// Skin thickness in mm for --frame skin.
+    /// Skin thickness in mm for --skin solid.
     #[arg(long, default_value_t = 0.8, value_name = "MM")]
     pub skin_mm: f32,
 
-    /// Drain holes through the skin (--frame skin), so SLA resin leaves the foam: 0, 1 (at
+    /// Drain holes through the skin (--skin solid), so SLA resin leaves the foam: 0, 1 (at
     /// the lowest point of the surface) or 2 (also at the highest, for air).
     #[arg(long, default_value_t = 2, value_name = "N")]
     pub drain_holes: usize,
@@ -200,13 +206,14 @@ pub enum SupportMode {
     None,
 }
 
+/// What holds the outside of a foam-filled part (`--skin`).
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Frame {
-    /// No frame: the foam is cut by the surface.
+pub enum Skin {
+    /// Nothing: the foam is cut by the surface.
     None,
     /// A solid skin under the surface, with drain holes.
-    Skin,
-    /// The foam's own frame: Voronoi faces kept under the surface.
+    Solid,
+    /// The foam's own object frame: Voronoi faces kept under the surface.
     Foam,
 }
 
@@ -216,15 +223,8 @@ pub enum Infill {
     Solid,
     /// A Voronoi open-cell foam of constant density (Martínez et al. 2016).
     Foam,
-}
-
-impl Infill {
-    pub fn name(self) -> &'static str {
-        match self {
-            Infill::Solid => "solid",
-            Infill::Foam => "foam",
-        }
-    }
+    /// The Schwarz P solid of `geom::field::SchwarzP` (any `geom::Field` can be an infill).
+    SchwarzP,
 }
 
 fn parse_triple(s: &str) -> Result<[f64; 3], String> {
@@ -269,10 +269,16 @@ impl Args {
         };
         positive("layer-height", self.layer_height)?;
         positive("pixel-size", self.pixel_size)?;
-        if self.frame == Frame::Skin && !(self.skin_mm > 0.0 && self.skin_mm.is_finite()) {
+        if self.skin == Skin::Solid && !(self.skin_mm > 0.0 && self.skin_mm.is_finite()) {
             return Err(SliceError::Option(format!(
                 "--skin-mm must be a positive number of mm, got {}",
                 self.skin_mm
+            )));
+        }
+        if !(self.schwarz_period > 0.0 && self.schwarz_period.is_finite()) {
+            return Err(SliceError::Option(format!(
+                "--schwarz-period must be a positive number of mm, got {}",
+                self.schwarz_period
             )));
         }
         if self.infill == Infill::Foam {
@@ -290,7 +296,7 @@ impl Args {
             // Validates the field's range and density (the crust rule's depth is not needed
             // for that: a stand-in).
             self.foam_params(Arc::new(|_| 0.0))?;
-            if self.frame == Frame::Skin && !(self.drain_mm > 0.0 && self.drain_mm.is_finite()) {
+            if self.skin == Skin::Solid && !(self.drain_mm > 0.0 && self.drain_mm.is_finite()) {
                 return Err(SliceError::Option(format!(
                     "--drain-mm must be a positive number of mm, got {}",
                     self.drain_mm

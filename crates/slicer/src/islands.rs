@@ -25,10 +25,9 @@ impl Islands {
     pub fn next(
         &mut self,
         z: f64,
-        inside: &mut Vec<u16>,
+        inside: &[u16],
         infill: &[u16],
         skin: &[u16],
-        has_infill: bool,
         grid: &geom::raster::PixelGrid,
     ) -> Vec<u16> {
         let width = grid.width;
@@ -61,31 +60,26 @@ impl Islands {
         });
         // The whole model supports the next slice, its islands included (they are kept).
         self.below_model = Some(inside.iter().map(|&c| c > 0).collect());
-        let out = if has_infill {
-            self.infill_total += infill.iter().map(|&c| c as u64).sum::<u64>();
-            // Infill and skin together: a region is held if it touches what was printed
-            // below, or this slice's skin (model solid, anchored by definition); what is
-            // removed is then infill only.
-            let mut out = infill.to_vec();
-            let full = (grid.supersample * grid.supersample) as u16;
-            for (o, s) in out.iter_mut().zip(skin) {
-                *o = (*o + s).min(full);
-            }
-            let anchors: Option<Vec<bool>> = self.below.as_ref().map(|b| {
-                b.iter()
-                    .enumerate()
-                    .map(|(k, &b)| {
-                        b || skin.get(k).is_some_and(|&s| s > 0)
-                            || downward.as_ref().is_some_and(|d| d[k])
-                    })
-                    .collect()
-            });
-            let (removed, _) = drop_unsupported(&mut out, width, anchors.as_deref());
-            self.filtered += removed;
-            out
-        } else {
-            std::mem::take(inside)
-        };
+        self.infill_total += infill.iter().map(|&c| c as u64).sum::<u64>();
+        // Infill and skin together: a region is held if it touches what was printed below,
+        // or this slice's skin (the part's own solid, anchored by definition); what is
+        // removed is then infill only.
+        let mut out = infill.to_vec();
+        let full = (grid.supersample * grid.supersample) as u16;
+        for (o, s) in out.iter_mut().zip(skin) {
+            *o = (*o + s).min(full);
+        }
+        let anchors: Option<Vec<bool>> = self.below.as_ref().map(|b| {
+            b.iter()
+                .enumerate()
+                .map(|(k, &b)| {
+                    b || skin.get(k).is_some_and(|&s| s > 0)
+                        || downward.as_ref().is_some_and(|d| d[k])
+                })
+                .collect()
+        });
+        let (removed, _) = drop_unsupported(&mut out, width, anchors.as_deref());
+        self.filtered += removed;
         self.below = Some(out.iter().map(|&c| c > 0).collect());
         out
     }

@@ -3,12 +3,13 @@
 //! plans, streams slices to files and reports.
 
 mod cli;
+mod infills;
 mod islands;
 mod output;
 mod sl1;
 mod supports;
 
-pub use cli::{Args, Frame, Infill, IslandPolicy, SupportMode};
+pub use cli::{Args, Infill, IslandPolicy, Skin, SupportMode};
 pub use supports::{IslandReport, MidAir, SupportOptions, SupportReport};
 use islands::Islands;
 pub use output::{Manifest, remove_partials};
@@ -33,27 +34,6 @@ pub enum SliceError {
     Interrupted,
 }
 
-/// The mesh's surface as the foam's narrow-band distance field.
-struct BvhSurface<'a>(&'a MeshBvh);
-
-impl foam::slice::Surface for BvhSurface<'_> {
-    fn near(&self, q: geom::glam::Vec3, r: f32) -> Option<(f32, geom::glam::Vec3)> {
-        let c = self.0.closest(q, r)?;
-        let tri = self.0.mesh().triangle_normal(c.triangle as usize);
-        if c.distance <= 1e-6 * (1.0 + q.abs().max_element()) {
-            return Some((0.0, tri));
-        }
-        // Towards the closest point is outward from inside; from outside (a sample of an edge
-        // pixel whose centre is out) the depth is negative and the normal points back.
-        let v = (c.point - q) / c.distance;
-        Some(if v.dot(tri) >= 0.0 {
-            (c.distance, v)
-        } else {
-            (-c.distance, -v)
-        })
-    }
-}
-
 /// Rotates the model about x, then y, then z (degrees).
 fn orient(mesh: &mut geom::Mesh, deg: [f64; 3]) {
     if let Some(r) = rotation(deg) {
@@ -64,31 +44,12 @@ fn orient(mesh: &mut geom::Mesh, deg: [f64; 3]) {
 }
 
 /// The rotation of --rotate (none for 0,0,0).
-fn rotation(deg: [f64; 3]) -> Option<geom::glam::DQuat> {
+pub(crate) fn rotation(deg: [f64; 3]) -> Option<geom::glam::DQuat> {
     (deg != [0.0; 3]).then(|| {
         geom::glam::DQuat::from_rotation_z(deg[2].to_radians())
             * geom::glam::DQuat::from_rotation_y(deg[1].to_radians())
             * geom::glam::DQuat::from_rotation_x(deg[0].to_radians())
     })
-}
-
-/// Drain holes through the skin: at the lowest point of the surface, then the highest
-/// (centroids of the lowest and highest triangles, along their normals).
-fn drain_holes(mesh: &geom::Mesh, n: usize, radius: f32) -> Vec<foam::slice::DrainHole> {
-    let centroid = |t: usize| mesh.corners(t).iter().sum::<geom::glam::Vec3>() / 3.0;
-    let by_z = |a: &usize, b: &usize| centroid(*a).z.total_cmp(&centroid(*b).z);
-    let ts = 0..mesh.triangles.len();
-    let (lo, hi) = (ts.clone().min_by(by_z), ts.max_by(by_z));
-    [lo, hi]
-        .into_iter()
-        .flatten()
-        .take(n)
-        .map(|t| foam::slice::DrainHole {
-            at: centroid(t),
-            axis: mesh.triangle_normal(t),
-            radius,
-        })
-        .collect()
 }
 
 fn model_stem(args: &Args) -> String {
@@ -228,7 +189,7 @@ fn check_printable(args: &Args, b: geom::mesh::Aabb) -> Result<(), SliceError> {
             args.layer_height, size.z
         ))
     } else if args.infill == Infill::Foam
-        && args.frame == Frame::Skin
+        && args.skin == Skin::Solid
         && args.drain_holes > 0
         && args.drain_mm as f64 > size.min_element()
     {
@@ -325,27 +286,12 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     }
     let t_load = t0.elapsed().as_secs_f64();
     let bvh = Arc::new(MeshBvh::new(mesh));
-    let params = match args.infill {
-        Infill::Foam => {
-            let b = bvh.clone();
-            let mut p = args.foam_params(Arc::new(move |p| {
-                b.closest(p, f32::INFINITY).map_or(0.0, |c| c.distance)
-            }))?;
-            // A grid field is given in the model's own frame: look it up before --rotate.
-            if let (Some(r), Some(g), true) = (
-                rotation(args.rotate),
-                p.grading.clone(),
-                args.foam_field.is_some(),
-            ) {
-                let inv = r.inverse();
-                p.grading = Some(foam::Grading(Arc::new(move |x| {
-                    (g.0)((inv * x.as_dvec3()).as_vec3())
-                })));
-            }
-            Some(p)
-        }
-        Infill::Solid => None,
+    let gpu = if args.gpu && args.infill != Infill::Solid {
+        geom::gpu::Gpu::get_or_warn()
+    } else {
+        None
     };
+    let mut infill = infills::build(args, &bvh, gpu)?;
 
     let model_plan = LayerPlan::new(bounds.min.z as f64, bounds.max.z as f64, args.layer_height);
     let plan = LayerPlan {
@@ -395,7 +341,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         angle_deg: args.support_angle,
         ..Default::default()
     };
-    let pillar_radius = params.as_ref().map_or(0.25, |p| p.radius as f64);
+    let pillar_radius = infill.pillar_radius();
     let mut builder = (args.islands == IslandPolicy::Pillar).then(|| {
         let support_plan = with_supports.then(|| {
             supports::plan(&bvh, &support_opts, grid.pixel, args.layer_height, plan.z_min)
@@ -422,88 +368,55 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     let window = 2 * rayon::current_num_threads().max(1);
     let t_slice = Instant::now();
     let mut solid_px = 0f64;
-    let mut foam = params.clone().map(foam::fast::SliceFoam::new);
-    let frame = match (args.frame, &params) {
-        (_, None) | (Frame::None, _) => foam::slice::Frame::None,
-        (Frame::Foam, Some(p)) => foam::slice::Frame::Foam { t: p.radius },
-        (Frame::Skin, Some(_)) => foam::slice::Frame::Skin {
-            thickness: args.skin_mm,
-            holes: drain_holes(bvh.mesh(), args.drain_holes, 0.5 * args.drain_mm),
-        },
-    };
-    let surface = BvhSurface(&bvh);
     let mut islands = Islands::default();
-    let gpu = if args.gpu && foam.is_some() {
-        geom::gpu::Gpu::get_or_warn()
-    } else {
-        None
-    };
-    let gpu_failed = std::sync::Once::new();
     for chunk in order.chunks(window) {
-        if let Some(f) = foam.as_mut() {
-            let zs = chunk.iter().map(|&i| plan.z(i) as f32);
-            let (z0, z1) = zs.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), z| (a.min(z), b.max(z)));
-            f.prepare(
-                geom::glam::Vec3::new(bounds.min.x, bounds.min.y, z0),
-                geom::glam::Vec3::new(bounds.max.x, bounds.max.y, z1),
-            );
-        }
-        let foam = foam.as_ref();
+        let zs = chunk.iter().map(|&i| plan.z(i) as f32);
+        let (z0, z1) = zs.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), z| (a.min(z), b.max(z)));
+        infill.prepare(
+            geom::glam::Vec3::new(bounds.min.x, bounds.min.y, z0),
+            geom::glam::Vec3::new(bounds.max.x, bounds.max.y, z1),
+        );
         if cancelled() {
             return Err(SliceError::Interrupted);
         }
         let full = (grid.supersample * grid.supersample) as u16;
         let pillars = builder.is_some();
+        let inf: &dyn geom::infill::Infill = &*infill;
         let raw: Vec<RawSlice> = chunk
             .par_iter()
             .map(|&i| {
                 let z = plan.z(i);
                 let samples = grid.samples(&bvh.section(z));
-                let inside = samples.coverage();
-                let empty = samples.runs.iter().all(|r| r.is_empty());
-                let c = match foam {
-                    Some(f) if !empty => f
-                        .coverage_on(gpu, &grid, z, &samples, &frame, Some(&surface))
-                        .unwrap_or_else(|e| {
-                            gpu_failed.call_once(|| {
-                                eprintln!("note: {e}; those slices are computed on the CPU")
-                            });
-                            f.coverage(&grid, z, &samples, &frame, Some(&surface))
-                        }),
-                    Some(_) => foam::slice::Coverage {
-                        infill: vec![0; inside.len()],
-                        skin: vec![],
-                    },
-                    None => foam::slice::Coverage::default(),
+                let q = geom::infill::LayerQuery {
+                    grid: &grid,
+                    index: i,
+                    z,
+                    inside: &samples,
                 };
+                let c = inf.layer(&q).map_err(|e| SliceError::Option(format!("the {} infill: {e}", inf.name())))?;
+                let inside = samples.coverage();
                 if !pillars {
-                    return RawSlice::Drop {
+                    return Ok(RawSlice::Drop {
                         index: i,
                         inside,
                         infill: c.infill,
                         skin: c.skin,
-                    };
+                    });
                 }
                 // What is printed: the infill and the skin (disjoint samples; capped all the
-                // same), or the inside of a solid part.
-                let coverage = match foam {
-                    None => inside.clone(),
-                    Some(_) => {
-                        let mut c2 = c.infill;
-                        for (o, s) in c2.iter_mut().zip(&c.skin) {
-                            *o = (*o + s).min(full);
-                        }
-                        c2
-                    }
-                };
-                RawSlice::Pillar(supports::Layer {
+                // same).
+                let mut coverage = c.infill;
+                for (o, s) in coverage.iter_mut().zip(&c.skin) {
+                    *o = (*o + s).min(full);
+                }
+                Ok(RawSlice::Pillar(supports::Layer {
                     index: i,
                     z,
                     inside: inside.iter().map(|&c| c > 0).collect(),
                     coverage,
-                })
+                }))
             })
-            .collect();
+            .collect::<Result<_, SliceError>>()?;
         let mut done: Vec<(usize, Vec<u16>)> = Vec::with_capacity(raw.len() + 1);
         for r in raw {
             match (r, builder.as_mut()) {
@@ -512,9 +425,9 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
                         done.push((l.index, l.coverage));
                     }
                 }
-                (RawSlice::Drop { index, mut inside, infill, skin }, _) => done.push((
+                (RawSlice::Drop { index, inside, infill, skin }, _) => done.push((
                     index,
-                    islands.next(plan.z(index), &mut inside, &infill, &skin, foam.is_some(), &grid),
+                    islands.next(plan.z(index), &inside, &infill, &skin, &grid),
                 )),
                 (RawSlice::Pillar(_), None) => unreachable!("pillar layers only with a builder"),
             }
@@ -570,7 +483,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             .file_name()
             .map(|f| f.to_string_lossy().into_owned())
             .unwrap_or_default(),
-        infill: args.infill.name().into(),
+        infill: infill.name().into(),
         pixel_size_mm: grid.pixel,
         layer_height_mm: plan.layer_height,
         origin_mm: [grid.origin.x, grid.origin.y, plan.z_min],
@@ -579,21 +492,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         supersample: grid.supersample,
         slices: plan.count,
         slice_files: "slice_%05d.png".into(),
-        infill_params: match &params {
-            None => serde_json::Value::Null,
-            Some(p) => {
-                let field = args.modulus_field()?.map(|f| match f {
-                    foam::field::ModulusField::Constant(e) => serde_json::json!({ "constant": e }),
-                    foam::field::ModulusField::Grid(g) => serde_json::json!({ "grid": args.foam_field.as_ref().map(|p| p.display().to_string()), "dims": g.dims, "range": g.range() }),
-                    foam::field::ModulusField::Crust { crust, core, depth } => serde_json::json!({ "crust": crust, "core": core, "depth_mm": depth }),
-                });
-                let holes = match &frame {
-                    foam::slice::Frame::Skin { holes, .. } => holes.iter().map(|h| serde_json::json!({ "at_mm": h.at.to_array(), "axis": h.axis.to_array(), "diameter_mm": 2.0 * h.radius })).collect(),
-                    _ => vec![],
-                };
-                serde_json::json!({ "cell_mm": p.cell, "radius_mm": p.radius, "density_per_mm3": p.density, "graded": p.grading.is_some(), "seed": p.seed, "modulus_rel": field, "frame": format!("{:?}", args.frame).to_lowercase(), "skin_mm": (args.frame == Frame::Skin).then_some(args.skin_mm), "drain_holes": holes })
-            }
-        },
+        infill_params: infill.params(),
         filtered_percent: island_report.dropped_percent,
         model_islands_needing_supports: mid_air_count,
         regions_starting_in_mid_air: mid_air,
@@ -611,7 +510,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             bounds.size().y,
             bounds.size().z,
             manifest.model_volume_mm3,
-            if args.frame == Frame::Skin && args.infill == Infill::Foam && args.drain_holes > 0 {
+            if args.skin == Skin::Solid && args.infill == Infill::Foam && args.drain_holes > 0 {
                 format!("the drain holes (--drain-mm {}) or the skin leave no solid", args.drain_mm)
             } else {
                 "no pixel of any slice is solid at this --pixel-size and --layer-height".into()
@@ -619,6 +518,9 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         )));
     }
     stage.write("manifest.json", manifest.to_json().as_bytes())?;
+    for (name, bytes) in infill.files() {
+        stage.write(&name, &bytes)?;
+    }
     let total = t0.elapsed().as_secs_f64();
     let px = (plan.count * grid.width * grid.height) as f64;
     let run = serde_json::json!({

@@ -532,8 +532,8 @@ fn a_skin_adds_solid_under_the_surface_and_only_there() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     let (bare, skin, solid) = (out.join("bare"), out.join("skin"), out.join("solid"));
-    run(&bare, &["--frame", "none"]);
-    run(&skin, &["--frame", "skin", "--skin-mm", "0.8"]);
+    run(&bare, &["--skin", "none"]);
+    run(&skin, &["--skin", "solid", "--skin-mm", "0.8"]);
     let o = slicer(&["--supports", "none", 
         c,
         "--infill",
@@ -576,8 +576,8 @@ fn a_skin_adds_solid_under_the_surface_and_only_there() {
         c,
         "--infill",
         "foam",
-        "--frame",
-        "skin",
+        "--skin",
+        "solid",
         "--skin-mm",
         "0",
         "-o",
@@ -602,7 +602,7 @@ fn the_default_is_a_light_foam_with_its_frame() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let m = manifest(&dir);
     assert_eq!(m["infill"], "foam");
-    assert_eq!(m["infill_params"]["frame"], "foam");
+    assert_eq!(m["infill_params"]["skin"], "foam");
     assert_eq!(m["infill_params"]["modulus_rel"]["constant"], 0.01);
     let fraction =
         m["sliced_volume_mm3"].as_f64().unwrap() / m["model_volume_mm3"].as_f64().unwrap();
@@ -618,7 +618,7 @@ fn the_default_is_a_light_foam_with_its_frame() {
         "1",
         "--pixel-size",
         "0.1",
-        "--frame",
+        "--skin",
         "none",
         "-q",
         "-o",
@@ -859,7 +859,7 @@ fn graded_foams_follow_their_modulus_field() {
         c,
         "--foam-field",
         grid.to_str().unwrap(),
-        "--frame",
+        "--skin",
         "none",
         "--layer-height",
         "2",
@@ -900,7 +900,7 @@ fn graded_foams_follow_their_modulus_field() {
         &soft.to_string(),
         "--foam-crust-mm",
         "3",
-        "--frame",
+        "--skin",
         "none",
         "--layer-height",
         "2",

@@ -56,7 +56,7 @@ fn values_that_would_exhaust_the_machine_or_print_nothing_are_refused() {
         refused(&dir, &cube, &[&coarse[..], &["--foam-density", d]].concat(), "densest the calibration table covers");
     }
     refused(&dir, &cube, &["--layer-height", "1e9"], "taller than the part");
-    refused(&dir, &cube, &[&coarse[..], &["--frame", "skin", "--drain-mm", "1e9"]].concat(), "wider than the part");
+    refused(&dir, &cube, &[&coarse[..], &["--skin", "solid", "--drain-mm", "1e9"]].concat(), "wider than the part");
     // A 1 µm part (a 1 mm cube read as µm... as 0.001 mm).
     let tiny = dir.join("tiny.stl");
     geom::io::save(&geom::Mesh::cube(0.001), &tiny).unwrap();
@@ -66,7 +66,7 @@ fn values_that_would_exhaust_the_machine_or_print_nothing_are_refused() {
     small.flip();
     let small_path = dir.join("small.stl");
     geom::io::save(&small, &small_path).unwrap();
-    refused(&dir, &small_path, &["--repair", "--frame", "none", "--supports", "none"], "none of the part");
+    refused(&dir, &small_path, &["--repair", "--skin", "none", "--supports", "none"], "none of the part");
 }
 
 #[test]

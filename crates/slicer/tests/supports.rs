@@ -134,7 +134,7 @@ fn a_sphere_on_the_plate_keeps_its_foam_and_stands_on_supports() {
     let model = save(&sphere(10.0, 4), &dir, "sphere.stl");
     for frame in ["foam", "none"] {
         let out = dir.join(format!("s-{frame}"));
-        let s = run(&model, &out, &["--layer-height", "0.2", "--pixel-size", "0.1", "--frame", frame]);
+        let s = run(&model, &out, &["--layer-height", "0.2", "--pixel-size", "0.1", "--skin", frame]);
         let m = &s.manifest;
         assert!(m.supports.supports >= 4, "{frame}: {:?}", m.supports);
         assert!((m.supports.lift_mm - 5.0).abs() < 1e-9);
@@ -194,7 +194,7 @@ fn models_keep_their_foam_and_every_region_of_every_slice_stands_on_what_is_belo
         assert!(vf >= 0.98 * want && vf < want + 0.07, "{name}: {vf} with its frame, the table's foam {want}");
         let _ = std::fs::remove_dir_all(&out);
         // The foam alone, cut by the surface: what the table says, within a few percent.
-        let m = run(model, &out, &[&coarse[..], &["--frame", "none"]].concat()).manifest;
+        let m = run(model, &out, &[&coarse[..], &["--skin", "none"]].concat()).manifest;
         let vf = part_fraction(&m);
         assert!((vf / want - 1.0).abs() < 0.04, "{name}: {vf} vs the table's {want}");
         let _ = std::fs::remove_dir_all(&out);

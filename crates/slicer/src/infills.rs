@@ -1,0 +1,100 @@
+//! The infill list: each `--infill` and the method that answers it, built from the flags.
+//! Adding a method is one arm here; everything else goes through `geom::infill::Infill`.
+
+use crate::cli::{Args, Infill, Skin};
+use crate::SliceError;
+use geom::bvh::MeshBvh;
+use geom::infill::{FieldInfill, GpuFieldInfill, Solid};
+use std::sync::Arc;
+
+/// The infill of `args` for the part of `bvh` (rotated as --rotate says).
+pub fn build(
+    args: &Args,
+    bvh: &Arc<MeshBvh>,
+    gpu: Option<&'static geom::gpu::Gpu>,
+) -> Result<Box<dyn geom::infill::Infill>, SliceError> {
+    Ok(match args.infill {
+        Infill::Solid => Box::new(Solid),
+        Infill::SchwarzP => {
+            let field = geom::field::SchwarzP {
+                period: args.schwarz_period,
+                level: 0.0,
+            };
+            let params = serde_json::json!({ "period_mm": field.period, "level": field.level });
+            Box::new(GpuFieldInfill(FieldInfill {
+                gpu,
+                ..FieldInfill::new(field, "schwarz-p", params)
+            }))
+        }
+        Infill::Foam => Box::new(foam(args, bvh, gpu)?),
+    })
+}
+
+/// The foam of the flags: its parameters through the table, graded in the model's own frame,
+/// held by its skin.
+fn foam(
+    args: &Args,
+    bvh: &Arc<MeshBvh>,
+    gpu: Option<&'static geom::gpu::Gpu>,
+) -> Result<foam::infill::FoamInfill, SliceError> {
+    let b = bvh.clone();
+    let depth: foam::field::DepthFn =
+        Arc::new(move |p| b.closest(p, f32::INFINITY).map_or(0.0, |c| c.distance));
+    let mut p = args.foam_params(depth)?;
+    // A grid field is given in the model's own frame: look it up before --rotate.
+    if let (Some(r), Some(g), true) = (
+        crate::rotation(args.rotate),
+        p.grading.clone(),
+        args.foam_field.is_some(),
+    ) {
+        let inv = r.inverse();
+        p.grading = Some(foam::Grading(Arc::new(move |x| {
+            (g.0)((inv * x.as_dvec3()).as_vec3())
+        })));
+    }
+    let frame = match args.skin {
+        Skin::None => foam::slice::Frame::None,
+        Skin::Foam => foam::slice::Frame::Foam { t: p.radius },
+        Skin::Solid => foam::slice::Frame::Skin {
+            thickness: args.skin_mm,
+            holes: drain_holes(bvh.mesh(), args.drain_holes, 0.5 * args.drain_mm),
+        },
+    };
+    let field = args.modulus_field()?.map(|f| match f {
+        foam::field::ModulusField::Constant(e) => serde_json::json!({ "constant": e }),
+        foam::field::ModulusField::Grid(g) => serde_json::json!({
+            "grid": args.foam_field.as_ref().map(|p| p.display().to_string()),
+            "dims": g.dims,
+            "range": g.range()
+        }),
+        foam::field::ModulusField::Crust { crust, core, depth } => {
+            serde_json::json!({ "crust": crust, "core": core, "depth_mm": depth })
+        }
+    });
+    Ok(foam::infill::FoamInfill::new(
+        p,
+        frame,
+        bvh.clone(),
+        gpu,
+        serde_json::json!({ "modulus_rel": field }),
+    ))
+}
+
+/// Drain holes through the skin: at the lowest point of the surface, then the highest
+/// (centroids of the lowest and highest triangles, along their normals).
+fn drain_holes(mesh: &geom::Mesh, n: usize, radius: f32) -> Vec<foam::slice::DrainHole> {
+    let centroid = |t: usize| mesh.corners(t).iter().sum::<geom::glam::Vec3>() / 3.0;
+    let by_z = |a: &usize, b: &usize| centroid(*a).z.total_cmp(&centroid(*b).z);
+    let ts = 0..mesh.triangles.len();
+    let (lo, hi) = (ts.clone().min_by(by_z), ts.max_by(by_z));
+    [lo, hi]
+        .into_iter()
+        .flatten()
+        .take(n)
+        .map(|t| foam::slice::DrainHole {
+            at: centroid(t),
+            axis: mesh.triangle_normal(t),
+            radius,
+        })
+        .collect()
+}

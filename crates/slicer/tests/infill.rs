@@ -1,0 +1,131 @@
+//! The infill interface: solid and foam give the bytes they gave before it, and any
+//! `geom::Field` is an infill whose slices hold its exact intersection with the part, the
+//! same bytes on the GPU as on the CPU.
+
+use geom::field::Field;
+use std::path::{Path, PathBuf};
+
+fn assets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("trabecula-infill-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(model: &Path, dir: &Path, extra: &[&str]) -> slicer::Summary {
+    let mut a = vec![model.to_str().unwrap(), "-q", "-o", dir.to_str().unwrap()];
+    a.extend(extra);
+    slicer::run(&slicer::Args::from_args(a).unwrap()).unwrap()
+}
+
+/// FNV-1a over the slice PNGs in order: a fingerprint of the stack's bytes.
+fn stack_hash(dir: &Path, slices: usize) -> u64 {
+    let mut h = 0xcbf29ce484222325u64;
+    for i in 0..slices {
+        for b in std::fs::read(dir.join(format!("slice_{i:05}.png"))).unwrap() {
+            h = (h ^ b as u64).wrapping_mul(0x100000001b3);
+        }
+    }
+    h
+}
+
+/// The stacks written by the slicer before the infill interface (commit 718257b, whose
+/// SHA-256 of the same PNGs matched this tree's before these fingerprints were taken):
+/// `--layer-height 0.5 --pixel-size 0.2`, supports as the default gives them.
+#[test]
+fn solid_and_foam_give_the_bytes_they_gave_before_the_interface() {
+    let want: [(&str, &str, usize, u64); 8] = [
+        ("spot.obj", "solid", 130, 0xf30b844fc10d1b99),
+        ("spot.obj", "foam", 130, 0x751b37169abb6590),
+        ("torus.obj", "solid", 130, 0x0027ed479080f64c),
+        ("torus.obj", "foam", 130, 0x611c06d501f2777d),
+        ("featuretype.stl", "solid", 43, 0x479b8208208501c1),
+        ("featuretype.stl", "foam", 43, 0x14834d37ea39b4b1),
+        ("cube20.stl", "solid", 50, 0x2ee81805c1f88adf),
+        ("cube20.stl", "foam", 50, 0x0f172e236efcc393),
+    ];
+    let dir = tmp("bytes");
+    let mut got = Vec::new();
+    for (model, infill, slices, _) in want {
+        let out = dir.join(format!("{model}-{infill}"));
+        let s = run(&assets().join(model), &out, &["--infill", infill, "--layer-height", "0.5", "--pixel-size", "0.2"]);
+        assert_eq!(s.manifest.slices, slices, "{model} {infill}");
+        got.push(stack_hash(&out, slices));
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    let expected: Vec<u64> = want.iter().map(|w| w.3).collect();
+    assert_eq!(got, expected, "{}", got.iter().map(|h| format!("{h:#018x}")).collect::<Vec<_>>().join(", "));
+}
+
+/// The Schwarz P solid {F < 0}, sampled independently on a fine grid of points (2 mm cells
+/// of 1/8 mm) inside the part, against what the slices hold.
+fn exact_volume(mesh: &geom::Mesh, period: f32, h: f32) -> f64 {
+    let bvh = geom::bvh::MeshBvh::new(mesh.clone());
+    let b = mesh.bounds();
+    let f = geom::field::SchwarzP { period, level: 0.0 };
+    let n = ((b.size() / h).ceil()).as_uvec3();
+    use rayon::prelude::*;
+    let count: u64 = (0..n.z)
+        .into_par_iter()
+        .map(|k| {
+            let mut c = 0u64;
+            for j in 0..n.y {
+                for i in 0..n.x {
+                    let p = b.min + (geom::glam::UVec3::new(i, j, k).as_vec3() + 0.5) * h;
+                    if f.eval(p) < 0.0 && bvh.inside(p) {
+                        c += 1;
+                    }
+                }
+            }
+            c
+        })
+        .sum();
+    count as f64 * (h as f64).powi(3)
+}
+
+#[test]
+fn a_field_infill_holds_its_exact_intersection_with_the_part() {
+    let dir = tmp("field");
+    // A cube of four whole periods: the solid is exactly half of it (F(x + P/2) = −F(x)).
+    let cube = dir.join("cube.stl");
+    geom::io::save(&geom::Mesh::cube(20.0), &cube).unwrap();
+    let m = run(&cube, &dir.join("c"), &["--infill", "schwarz-p", "--schwarz-period", "5", "--layer-height", "0.1", "--pixel-size", "0.1"]).manifest;
+    assert_eq!(m.infill, "schwarz-p");
+    assert_eq!(m.infill_params["period_mm"], 5.0);
+    assert!((m.sliced_volume_mm3 / 4000.0 - 1.0).abs() < 0.01, "{}", m.sliced_volume_mm3);
+    // The torus, not aligned with the lattice: against an independent point count.
+    let torus = assets().join("torus.obj");
+    let mesh = geom::io::load(&torus, &Default::default()).unwrap();
+    let exact = exact_volume(&mesh, 7.0, 0.125);
+    let m = run(&torus, &dir.join("t"), &["--infill", "schwarz-p", "--schwarz-period", "7", "--layer-height", "0.1", "--pixel-size", "0.1", "--supports", "none"]).manifest;
+    assert!((m.sliced_volume_mm3 / exact - 1.0).abs() < 0.01, "{} vs {exact}", m.sliced_volume_mm3);
+}
+
+#[test]
+fn a_field_infill_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
+    let required = std::env::var_os("REQUIRE_GPU").is_some_and(|v| v != "0");
+    if let Err(e) = geom::gpu::Gpu::get() {
+        assert!(!required, "REQUIRE_GPU is set: {e}");
+        eprintln!("no GPU here ({e}): the GPU path is not compared");
+        return;
+    }
+    let dir = tmp("gpu");
+    let model = assets().join("spot.obj");
+    let args = ["--infill", "schwarz-p", "--schwarz-period", "4", "--layer-height", "1", "--pixel-size", "0.1", "--supports", "none"];
+    let cpu = run(&model, &dir.join("cpu"), &args).manifest;
+    let gpu = run(&model, &dir.join("gpu"), &[&args[..], &["--gpu"]].concat()).manifest;
+    let run_json: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("gpu/run.json")).unwrap()).unwrap();
+    assert!(run_json["gpu"].is_string(), "the GPU path did not run");
+    assert_eq!(cpu.slices, gpu.slices);
+    for i in 0..cpu.slices {
+        let name = format!("slice_{i:05}.png");
+        assert!(
+            std::fs::read(dir.join("cpu").join(&name)).unwrap() == std::fs::read(dir.join("gpu").join(&name)).unwrap(),
+            "slice {i} differs"
+        );
+    }
+}
