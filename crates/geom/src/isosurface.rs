@@ -7,15 +7,20 @@
 //! ambiguous and is decided by the sign of its bilinear saddle value (the asymptotic decider),
 //! computed from the face's four samples in a fixed order, so the two cubes that share the face
 //! decide it identically. The segments on a cube's six faces close into disjoint loops, and
-//! each loop is triangulated as one disk (`k` vertices → `k − 2` triangles, no interior vertex,
-//! no tunnels), by a table built once for all 256 cases × face decisions. Hence:
+//! each loop is triangulated as one disk, by a table built once for all 256 cases × face
+//! decisions: `k` edge vertices → `k − 2` triangles, never a chord between two vertices of one
+//! face; the few loops that have no such triangulation (the 9-edge loop of case 7 with two
+//! faces joined, some 8- and 12-edge loops of cases 10, 12 and 13) become a fan of `k`
+//! triangles around a vertex at their centroid, as in Lewiner's tables. The cube's interior
+//! is never resolved into a tunnel. Hence:
 //!
 //! * watertight and manifold: every segment on an inner face is the border of exactly the two
-//!   loops on its two sides, walked once each way; loop triangulations never use a chord
-//!   between two vertices of one face, so no edge is shared across a face other than the
-//!   segments; around a cut edge the fans of its four cubes chain into one disk;
-//! * no more triangles than a marching cubes that resolves faces the same way (Lewiner's MC33,
-//!   as in scikit-image, adds tunnels and interior vertices in some ambiguous cubes);
+//!   loops on its two sides, walked once each way; no other edge lies in a face, so no edge
+//!   is shared by cubes other than the segments; around a cut edge the fans of its four cubes
+//!   chain into one disk;
+//! * no more triangles than a marching cubes that decides faces the same way and may add
+//!   tunnels (Lewiner's MC33, as in scikit-image): on the peer benchmark's Schwarz P grids the
+//!   counts are the same (see `tests/isosurface.rs`);
 //! * triangles oriented from the inside (values below the level) to the outside;
 //! * no zero-area triangles: cut positions are kept [`T_MIN`] of an edge away from its
 //!   samples, so a level that hits samples exactly gives small, but proper, triangles.

@@ -19,7 +19,10 @@ fn assert_closed_manifold(m: &Mesh, what: &str) -> i64 {
     // Per vertex: the fan's links (next → previous corner of each triangle around it).
     let mut link: Vec<Vec<(u32, u32)>> = vec![Vec::new(); m.positions.len()];
     for (t, &[a, b, c]) in m.triangles.iter().enumerate() {
-        assert!(a != b && b != c && a != c, "{what}: triangle {t} repeats a vertex");
+        assert!(
+            a != b && b != c && a != c,
+            "{what}: triangle {t} repeats a vertex"
+        );
         let [p, q, r] = m.corners(t).map(|p| p.as_dvec3());
         assert!(
             (q - p).cross(r - p).length() > 0.0,
@@ -42,7 +45,11 @@ fn assert_closed_manifold(m: &Mesh, what: &str) -> i64 {
         );
     }
     for (v, l) in link.iter().enumerate() {
-        assert!(l.len() >= 3, "{what}: vertex {v} is in {} triangles", l.len());
+        assert!(
+            l.len() >= 3,
+            "{what}: vertex {v} is in {} triangles",
+            l.len()
+        );
         let next: HashMap<u32, u32> = l.iter().copied().collect();
         assert_eq!(next.len(), l.len(), "{what}: vertex {v}: pinched fan");
         let (start, mut x, mut steps) = (l[0].0, l[0].0, 0);
@@ -55,8 +62,16 @@ fn assert_closed_manifold(m: &Mesh, what: &str) -> i64 {
         }
         assert_eq!(steps, l.len(), "{what}: vertex {v}: fan is not one disk");
     }
-    let pos: HashSet<[u32; 3]> = m.positions.iter().map(|p| p.to_array().map(f32::to_bits)).collect();
-    assert_eq!(pos.len(), m.positions.len(), "{what}: duplicate vertex positions");
+    let pos: HashSet<[u32; 3]> = m
+        .positions
+        .iter()
+        .map(|p| p.to_array().map(f32::to_bits))
+        .collect();
+    assert_eq!(
+        pos.len(),
+        m.positions.len(),
+        "{what}: duplicate vertex positions"
+    );
     let r = geom::validate::ValidationReport::of(m);
     assert!(r.is_watertight(), "{what}: {r:?}");
     m.positions.len() as i64 - (dir.len() / 2) as i64 + m.triangles.len() as i64
@@ -81,8 +96,25 @@ fn sphere_closed_with_exact_volume() {
     assert_eq!(assert_closed_manifold(&m, "sphere"), 2);
     let v0 = 4.0 / 3.0 * PI * (r as f64).powi(3);
     let a0 = 4.0 * PI * (r as f64).powi(2);
-    eprintln!("sphere 64³: volume {} vs {v0}, area {} vs {a0}", m.signed_volume(), m.area());
-    assert!(rel(m.signed_volume(), v0) < 0.005, "{} vs {v0}", m.signed_volume());
+    // The same bytes whatever the thread count (blocks of rows are joined in order).
+    for threads in [1, 3] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let again = pool.install(|| extract_field(&s, Vec3::splat(-12.0), h, [n; 3], 0.0));
+        assert!(again == m, "{threads} threads");
+    }
+    eprintln!(
+        "sphere 64³: volume {} vs {v0}, area {} vs {a0}",
+        m.signed_volume(),
+        m.area()
+    );
+    assert!(
+        rel(m.signed_volume(), v0) < 0.005,
+        "{} vs {v0}",
+        m.signed_volume()
+    );
     assert!(rel(m.area(), a0) < 0.01, "{} vs {a0}", m.area());
 }
 
@@ -95,7 +127,11 @@ fn torus_closed_genus_one() {
     let m = extract_field(&f, Vec3::new(-9.0, -9.0, -4.0), h, [n, n, 20], 0.0);
     assert_eq!(assert_closed_manifold(&m, "torus"), 0);
     let v0 = 2.0 * PI * PI * big as f64 * (small as f64).powi(2);
-    assert!(rel(m.signed_volume(), v0) < 0.01, "{} vs {v0}", m.signed_volume());
+    assert!(
+        rel(m.signed_volume(), v0) < 0.01,
+        "{} vs {v0}",
+        m.signed_volume()
+    );
 }
 
 /// Signed distance to the box [lo, hi]³ (exact outside the edges, max of the slabs inside).
@@ -144,7 +180,11 @@ impl Rng {
 }
 
 /// A grid of `values` inside a border of outside samples (`pad`), so the surface is closed.
-fn padded(dims: [usize; 3], pad: f32, mut value: impl FnMut([usize; 3]) -> f32) -> geom::grid::Grid3<f32> {
+fn padded(
+    dims: [usize; 3],
+    pad: f32,
+    mut value: impl FnMut([usize; 3]) -> f32,
+) -> geom::grid::Grid3<f32> {
     let mut g = geom::grid::Grid3::filled(Vec3::new(-1.0, 2.0, 0.5), 0.5, dims, pad);
     for k in 1..dims[2] - 1 {
         for j in 1..dims[1] - 1 {
@@ -206,7 +246,10 @@ fn samples_on_the_level_make_no_slivers() {
     let side = 3.0 + 2.0 * h;
     let bevelled = side.powi(3) - 12.0 * (side - 2.0 * h) * h * h / 2.0;
     eprintln!("box on samples: volume {v}, bevelled box {bevelled}");
-    assert!(v < bevelled && v > bevelled - 8.0 * h.powi(3), "box volume {v} vs {bevelled}");
+    assert!(
+        v < bevelled && v > bevelled - 8.0 * h.powi(3),
+        "box volume {v} vs {bevelled}"
+    );
     let diamond = |p: Vec3| p.abs().element_sum() - 3.0;
     let m = extract_field(&diamond, Vec3::splat(-4.0), 0.5, [17; 3], 0.0);
     assert_closed_manifold(&m, "diamond on samples");
@@ -264,14 +307,15 @@ fn every_cube_configuration_closed() {
                     m
                 }
             });
-            let dec = amb
-                .iter()
-                .enumerate()
-                .fold(0, |d, (b, &f)| d | (saddle_inside(FACES[f].map(|c| v[c])) as usize) << b);
+            let dec = amb.iter().enumerate().fold(0, |d, (b, &f)| {
+                d | (saddle_inside(FACES[f].map(|c| v[c])) as usize) << b
+            });
             if !met.insert(dec) {
                 continue;
             }
-            let g = padded([4; 3], 1.0, |[i, j, k]| v[(i - 1) | (j - 1) << 1 | (k - 1) << 2]);
+            let g = padded([4; 3], 1.0, |[i, j, k]| {
+                v[(i - 1) | (j - 1) << 1 | (k - 1) << 2]
+            });
             let m = extract(&g, 0.0);
             if case == 0 {
                 assert!(m.triangles.is_empty());
@@ -300,7 +344,10 @@ fn skimage_triangles(n: usize) -> usize {
         env!("CARGO_MANIFEST_DIR")
     );
     if let Ok(s) = std::fs::read_to_string(&path) {
-        let at = s.find("\"triangles\":").expect("triangles in the peer's JSON") + 12;
+        let at = s
+            .find("\"triangles\":")
+            .expect("triangles in the peer's JSON")
+            + 12;
         let num: String = s[at..]
             .chars()
             .skip_while(|c| c.is_whitespace())
@@ -335,10 +382,21 @@ fn schwarz_p_no_more_triangles_than_skimage() {
             "N = {n}: {} triangles, skimage {peer}",
             m.triangles.len()
         );
-        assert!((m.area() - 18.82).abs() < 0.01, "N = {n}: area {}", m.area());
+        assert!(
+            (m.area() - 18.82).abs() < 0.01,
+            "N = {n}: area {}",
+            m.area()
+        );
         if n == 128 {
             let r = geom::validate::ValidationReport::of(&m);
-            assert_eq!((r.degenerate.0, r.non_manifold_edges.0, r.inconsistent_edges.0), (0, 0, 0));
+            assert_eq!(
+                (
+                    r.degenerate.0,
+                    r.non_manifold_edges.0,
+                    r.inconsistent_edges.0
+                ),
+                (0, 0, 0)
+            );
             let mut edges = HashSet::new();
             for &[a, b, c] in &m.triangles {
                 for (u, v) in [(a, b), (b, c), (c, a)] {
@@ -379,7 +437,11 @@ fn push_form_with_uneven_layers() {
     let m = lm.finish();
     assert_eq!(assert_closed_manifold(&m, "uneven layers"), 2);
     let v0 = 4.0 / 3.0 * PI * 125.0;
-    assert!(rel(m.signed_volume(), v0) < 0.01, "{} vs {v0}", m.signed_volume());
+    assert!(
+        rel(m.signed_volume(), v0) < 0.01,
+        "{} vs {v0}",
+        m.signed_volume()
+    );
 
     // Degenerate inputs: no cells, no mesh.
     let mut one = LayerMesher::new(o, h, [n, n], 0.0);
