@@ -185,6 +185,21 @@ pub struct Args {
     #[arg(long)]
     pub cpu: bool,
 
+    /// Write only slices A to B − 1 (0-based, B excluded) as a shard of a run spread over
+    /// machines: their raw layers (`raw_%05d.png`, 16-bit: infill, skin, inside) and
+    /// `shard.json` (the range, a hash of the model and of every option that changes the
+    /// output). `slicer merge` then assembles the shards into the stack a one-process run
+    /// writes, byte for byte (supports and pillars need every layer above, so they are built
+    /// there). See docs/sharding.md.
+    #[arg(long, value_parser = parse_range, value_name = "A..B", conflicts_with = "shard")]
+    pub slices: Option<(usize, usize)>,
+
+    /// Write shard K of N (K from 0): the slices K·S/N up to (K+1)·S/N of the run's S, as
+    /// --slices does. For batch engines: `--shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT`
+    /// or `--shard $JOB_COMPLETION_INDEX/N` (docs/sharding.md).
+    #[arg(long, value_parser = parse_shard, value_name = "K/N")]
+    pub shard: Option<(usize, usize)>,
+
     /// No progress bar or summary.
     #[arg(long, short)]
     pub quiet: bool,
@@ -242,8 +257,81 @@ fn parse_triple(s: &str) -> Result<[f64; 3], String> {
     }
 }
 
+fn parse_range(s: &str) -> Result<(usize, usize), String> {
+    let (a, b) = s
+        .split_once("..")
+        .ok_or_else(|| format!("expected a range A..B of slices, got {s:?}"))?;
+    let num = |x: &str| {
+        x.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("{x:?} is not a slice index in {s:?}"))
+    };
+    let (a, b) = (num(a)?, num(b)?);
+    if b <= a {
+        return Err(format!("the range {s:?} is empty or reversed: B must exceed A"));
+    }
+    Ok((a, b))
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (k, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("expected K/N (shard K of N, K from 0), got {s:?}"))?;
+    let num = |x: &str| {
+        x.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("{x:?} is not a whole number in {s:?}"))
+    };
+    let (k, n) = (num(k)?, num(n)?);
+    if n == 0 || k >= n {
+        return Err(format!("shard {s:?}: K must be 0 to N − 1, and N at least 1"));
+    }
+    Ok((k, n))
+}
+
 fn parse_units(s: &str) -> Result<Units, String> {
     Units::parse(s).ok_or_else(|| format!("unknown unit {s:?} (use mm, cm, m, in, ft or um)"))
+}
+
+/// `slicer merge`: assembles the shards of one run into its stack, manifest and archive.
+#[derive(Parser, Debug, Clone)]
+#[command(name = "slicer merge", version, about = "Assembles the shards written by `slicer MODEL --slices A..B` into the stack, manifest and SL1 archive a one-process run writes (byte for byte); refuses shards of different runs, gaps and overlaps, naming them.")]
+pub struct MergeArgs {
+    /// The shards' output directories, in any order.
+    #[arg(required = true, value_name = "SHARD_DIR")]
+    pub shards: Vec<PathBuf>,
+
+    /// Where the stack goes (replaced only when complete, and only if it holds nothing but
+    /// slices).
+    #[arg(long, short, value_name = "DIR")]
+    pub output: PathBuf,
+
+    /// Also write the SL1/SL1S archive (the shards must have been made with --sl1).
+    #[arg(long, value_name = "FILE.sl1")]
+    pub sl1: Option<PathBuf>,
+
+    /// Replace an existing --sl1 archive.
+    #[arg(long)]
+    pub force: bool,
+
+    /// Also write each slice's contours as SVG.
+    #[arg(long)]
+    pub svg: bool,
+
+    /// No progress bar or summary.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+impl MergeArgs {
+    /// Arguments as the command line would give them after `merge`.
+    pub fn from_args<I: IntoIterator<Item = T>, T: Into<std::ffi::OsString> + Clone>(
+        args: I,
+    ) -> Result<MergeArgs, clap::Error> {
+        MergeArgs::try_parse_from(
+            std::iter::once("slicer merge".into()).chain(args.into_iter().map(Into::into)),
+        )
+    }
 }
 
 impl Args {

@@ -3,15 +3,17 @@
 //! plans, streams slices to files and reports.
 
 mod cli;
+mod finish;
 mod infills;
 mod islands;
+mod shard;
 mod output;
 mod sl1;
 mod supports;
 
-pub use cli::{Args, Infill, IslandPolicy, Skin, SupportMode};
+pub use cli::{Args, Infill, IslandPolicy, MergeArgs, Skin, SupportMode};
+pub use shard::merge;
 pub use supports::{IslandReport, MidAir, SupportOptions, SupportReport};
-use islands::Islands;
 pub use output::{Manifest, remove_partials};
 pub use sl1::Printer;
 
@@ -142,8 +144,25 @@ fn check_outputs(args: &Args) -> Result<(), SliceError> {
     if out.exists() && !out.is_dir() {
         return Err(bad(&out, "is a file, not a directory: choose another output directory (-o)".into()));
     }
-    let Some(sl1) = &args.sl1 else { return Ok(()) };
-    if same_file(sl1, &args.model) {
+    match &args.sl1 {
+        Some(sl1) => check_archive(sl1, &out, Some(&args.model), args.force),
+        None => Ok(()),
+    }
+}
+
+/// An archive path that destroys nothing: not the model, not a directory, not inside the
+/// slice directory `out`, not an existing file without `force`.
+pub(crate) fn check_archive(
+    sl1: &std::path::Path,
+    out: &std::path::Path,
+    model: Option<&std::path::Path>,
+    force: bool,
+) -> Result<(), SliceError> {
+    let bad = |path: &std::path::Path, reason: String| SliceError::Output {
+        path: path.into(),
+        reason,
+    };
+    if model.is_some_and(|m| same_file(sl1, m)) {
         return Err(bad(sl1, "is the input model: the archive would destroy it".into()));
     }
     if sl1.is_dir() {
@@ -161,10 +180,10 @@ fn check_outputs(args: &Args) -> Result<(), SliceError> {
         .ok()
         .zip(out.canonicalize().ok())
         .is_some_and(|(p, o)| p.starts_with(o));
-    if inside_out || sl1.starts_with(&out) {
+    if inside_out || sl1.starts_with(out) {
         return Err(bad(sl1, format!("lies in the slice directory {}, which each run replaces: write the archive elsewhere", out.display())));
     }
-    if sl1.exists() && !args.force {
+    if sl1.exists() && !force {
         return Err(bad(sl1, "exists: add --force to replace it".into()));
     }
     Ok(())
@@ -207,18 +226,6 @@ fn check_printable(args: &Args, b: geom::mesh::Aabb) -> Result<(), SliceError> {
     }
 }
 
-/// A slice before anything holds it: for the top-down builder, its printed coverage and
-/// inside; for bottom-up island dropping, the part's inside and the infill and skin apart.
-enum RawSlice {
-    Pillar(supports::Layer),
-    Drop {
-        index: usize,
-        inside: Vec<u16>,
-        infill: Vec<u16>,
-        skin: Vec<u16>,
-    },
-}
-
 static CANCEL: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// Asks the runs in progress to stop at their next slice window (from a signal handler):
@@ -236,6 +243,99 @@ pub fn cancelled() -> bool {
 /// another, so memory does not grow with their number; the output directory appears only when
 /// every file is complete.
 pub fn run(args: &Args) -> Result<Summary, SliceError> {
+    if args.slices.is_some() || args.shard.is_some() {
+        return Err(SliceError::Option(
+            "--slices and --shard write a shard of the run: slicer::run_shard (the command line does this itself)".into(),
+        ));
+    }
+    let Planned {
+        spec,
+        mut infill,
+        bvh,
+        grid,
+        plan,
+        gpu,
+        t0,
+        t_load,
+    } = plan_run(args)?;
+    let out_dir = args.output_dir();
+    let mut fin = finish::Finisher::new(
+        &spec,
+        &out_dir,
+        args.sl1.as_deref().map(|p| (p, args.printer)),
+        args.svg,
+        args.quiet,
+    )?;
+    let t_slice = Instant::now();
+    let order = spec.order();
+    let window = 2 * rayon::current_num_threads().max(1);
+    let chunks: Vec<&[usize]> = order.chunks(window).collect();
+    for (k, chunk) in chunks.iter().enumerate() {
+        let raw = stream(&grid, &plan, &bvh, &mut *infill, chunk)?;
+        let ready: Vec<finish::Ready> = raw.into_par_iter().map(|r| spec.ready(r)).collect();
+        fin.push(ready, k + 1 == chunks.len())?;
+    }
+    let slice_s = t_slice.elapsed().as_secs_f64();
+    let manifest = fin.manifest()?;
+    let total = t0.elapsed().as_secs_f64();
+    let px = (plan.count * grid.width * grid.height) as f64;
+    let run = serde_json::json!({
+        "load_s": t_load, "slice_s": slice_s, "total_s": total,
+        "pixels_per_s": px / slice_s.max(1e-9), "slices_per_s": plan.count as f64 / slice_s.max(1e-9),
+        "threads": rayon::current_num_threads(),
+        "gpu": gpu.map(|g| g.info.name.clone()),
+        "peak_rss_mb": geom::process::peak_rss_mb(),
+    });
+    fin.commit(&manifest, infill.files(), &run)?;
+    if !args.quiet {
+        summarize(&manifest, &out_dir, total, px / slice_s.max(1e-9));
+    }
+    Ok(Summary {
+        output: out_dir,
+        manifest,
+        seconds: total,
+    })
+}
+
+/// Writes the shard `--slices A..B` of the run (see [`Args::slices`]): its raw layers and
+/// `shard.json`, into the output directory. Returns that directory.
+pub fn run_shard(args: &Args) -> Result<PathBuf, SliceError> {
+    if args.slices.is_none() && args.shard.is_none() {
+        return Err(SliceError::Option("run_shard needs --slices A..B or --shard K/N".into()));
+    }
+    let Planned {
+        spec,
+        mut infill,
+        bvh,
+        grid,
+        plan,
+        ..
+    } = plan_run(args)?;
+    let range = match (args.slices, args.shard) {
+        (Some(r), _) => r,
+        (None, Some((k, n))) => (k * spec.slices / n, (k + 1) * spec.slices / n),
+        (None, None) => unreachable!("checked above"),
+    };
+    let out_dir = args.output_dir();
+    shard::write(args, &spec, &mut *infill, &bvh, &grid, &plan, range, &out_dir)?;
+    Ok(out_dir)
+}
+
+/// What the first stage decides: the spec of the run and what streams it.
+struct Planned {
+    spec: finish::Spec,
+    infill: Box<dyn geom::infill::Infill>,
+    bvh: Arc<MeshBvh>,
+    grid: PixelGrid,
+    plan: LayerPlan,
+    gpu: Option<&'static geom::gpu::Gpu>,
+    t0: Instant,
+    t_load: f64,
+}
+
+/// Loads, validates, orients and checks the model, decides supports, the layers and the
+/// pixel grid, and builds the infill.
+fn plan_run(args: &Args) -> Result<Planned, SliceError> {
     let t0 = Instant::now();
     args.check()?;
     let load = geom::io::LoadOptions { units: args.units };
@@ -291,7 +391,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     } else {
         None
     };
-    let mut infill = infills::build(args, &bvh, gpu)?;
+    let infill = infills::build(args, &bvh, gpu)?;
 
     let model_plan = LayerPlan::new(bounds.min.z as f64, bounds.max.z as f64, args.layer_height);
     let plan = LayerPlan {
@@ -318,241 +418,107 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
             plan.count, grid.width, grid.height
         )));
     }
-    let out_dir = args.output_dir();
-    let stage = output::Stage::new(&out_dir)?;
-    let mut archive = match &args.sl1 {
-        Some(path) => Some(sl1::Writer::new(
-            path,
-            &model_stem(args),
-            &plan,
-            args.printer,
-        )?),
-        None => None,
-    };
-
     // The pad: whole layers at the bottom of the lift.
     let pad_layers = ((support_opts.pad_thickness / args.layer_height - 1e-9).ceil() as usize).min(lift_layers);
     let pad_mm = pad_layers as f64 * args.layer_height;
-    let support_report = supports::SupportReport {
-        mode: if mode == SupportMode::Auto { "auto" } else { "none" }.into(),
-        needed_because: needed.clone(),
-        lift_mm: lift,
-        pad_mm,
-        angle_deg: args.support_angle,
-        ..Default::default()
-    };
-    let pillar_radius = infill.pillar_radius();
-    let mut builder = (args.islands == IslandPolicy::Pillar).then(|| {
-        let support_plan = with_supports.then(|| {
-            supports::plan(&bvh, &support_opts, grid.pixel, args.layer_height, plan.z_min)
-        });
-        supports::Builder::new(
-            grid,
-            args.layer_height,
-            support_plan,
-            mode == SupportMode::Auto,
-            support_opts.clone(),
-            pillar_radius,
-            if pad_layers > 0 { plan.z_min + pad_mm } else { f64::NEG_INFINITY },
-            support_report.clone(),
-        )
-    });
-    // Pillars and supports are built from the top down; dropping islands, from the bottom up.
-    let order: Vec<usize> = if builder.is_some() {
-        (0..plan.count).rev().collect()
-    } else {
-        (0..plan.count).collect()
-    };
-
-    let progress = output::progress(plan.count as u64, args.quiet);
-    let window = 2 * rayon::current_num_threads().max(1);
-    let t_slice = Instant::now();
-    let mut solid_px = 0f64;
-    let mut islands = Islands::default();
-    for chunk in order.chunks(window) {
-        let zs = chunk.iter().map(|&i| plan.z(i) as f32);
-        let (z0, z1) = zs.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), z| (a.min(z), b.max(z)));
-        infill.prepare(
-            geom::glam::Vec3::new(bounds.min.x, bounds.min.y, z0),
-            geom::glam::Vec3::new(bounds.max.x, bounds.max.y, z1),
-        );
-        if cancelled() {
-            return Err(SliceError::Interrupted);
-        }
-        let full = (grid.supersample * grid.supersample) as u16;
-        let pillars = builder.is_some();
-        let inf: &dyn geom::infill::Infill = &*infill;
-        let raw: Vec<RawSlice> = chunk
-            .par_iter()
-            .map(|&i| {
-                let z = plan.z(i);
-                let samples = grid.samples(&bvh.section(z));
-                let q = geom::infill::LayerQuery {
-                    grid: &grid,
-                    index: i,
-                    z,
-                    inside: &samples,
-                };
-                let c = inf.layer(&q).map_err(|e| SliceError::Option(format!("the {} infill: {e}", inf.name())))?;
-                let inside = samples.coverage();
-                if !pillars {
-                    return Ok(RawSlice::Drop {
-                        index: i,
-                        inside,
-                        infill: c.infill,
-                        skin: c.skin,
-                    });
-                }
-                // What is printed: the infill and the skin (disjoint samples; capped all the
-                // same).
-                let mut coverage = c.infill;
-                for (o, s) in coverage.iter_mut().zip(&c.skin) {
-                    *o = (*o + s).min(full);
-                }
-                Ok(RawSlice::Pillar(supports::Layer {
-                    index: i,
-                    z,
-                    inside: inside.iter().map(|&c| c > 0).collect(),
-                    coverage,
-                }))
-            })
-            .collect::<Result<_, SliceError>>()?;
-        let mut done: Vec<(usize, Vec<u16>)> = Vec::with_capacity(raw.len() + 1);
-        for r in raw {
-            match (r, builder.as_mut()) {
-                (RawSlice::Pillar(layer), Some(b)) => {
-                    if let Some(l) = b.push(layer) {
-                        done.push((l.index, l.coverage));
-                    }
-                }
-                (RawSlice::Drop { index, inside, infill, skin }, _) => done.push((
-                    index,
-                    islands.next(plan.z(index), &inside, &infill, &skin, &grid),
-                )),
-                (RawSlice::Pillar(_), None) => unreachable!("pillar layers only with a builder"),
-            }
-        }
-        if chunk.last() == order.last() {
-            if let Some(l) = builder.as_mut().and_then(|b| b.finish()) {
-                done.push((l.index, l.coverage));
-            }
-        }
-        let images: Vec<(usize, Vec<u8>, f64, Vec<u8>)> = done
-            .par_iter()
-            .map(|(i, coverage)| {
-                let grey = grid.grey(coverage);
-                let sum: f64 = grey.iter().map(|&g| g as f64).sum::<f64>() / 255.0;
-                (*i, output::png(&grey, grid.width, grid.height), sum, grey)
-            })
-            .collect();
-        for (i, png, sum, grey) in images {
-            stage.write(&output::slice_name(i), &png)?;
-            if args.svg {
-                let svg = output::svg(&grey, &grid);
-                stage.write(
-                    &output::slice_name(i).replace(".png", ".svg"),
-                    svg.as_bytes(),
-                )?;
-            }
-            if let Some(a) = archive.as_mut() {
-                a.slice(i, &grey)?;
-            }
-            solid_px += sum;
-            progress.inc(1);
-        }
-    }
-    progress.finish_and_clear();
-    let slice_s = t_slice.elapsed().as_secs_f64();
-
-    let (support_report, island_report, mid_air, mid_air_count) = match &builder {
-        Some(b) => (b.report.clone(), b.islands.clone(), b.mid_air.clone(), b.mid_air_count),
-        None => (
-            support_report,
-            supports::IslandReport {
-                policy: "drop".into(),
-                dropped_percent: islands.filtered_percent(),
-                ..Default::default()
-            },
-            islands.mid_air.clone(),
-            islands.model_islands,
-        ),
-    };
-    let manifest = Manifest {
+    let pillars = args.islands == IslandPolicy::Pillar;
+    let size = bounds.size().as_dvec3();
+    let spec = finish::Spec {
         model: args
             .model
             .file_name()
             .map(|f| f.to_string_lossy().into_owned())
             .unwrap_or_default(),
+        model_stem: model_stem(args),
+        model_volume_mm3: report.signed_volume,
+        model_size_mm: size.to_array(),
         infill: infill.name().into(),
-        pixel_size_mm: grid.pixel,
-        layer_height_mm: plan.layer_height,
-        origin_mm: [grid.origin.x, grid.origin.y, plan.z_min],
+        infill_params: infill.params(),
+        empty_reason: if args.skin == Skin::Solid && args.infill == Infill::Foam && args.drain_holes > 0 {
+            format!("the drain holes (--drain-mm {}) or the skin leave no solid", args.drain_mm)
+        } else {
+            "no pixel of any slice is solid at this --pixel-size and --layer-height".into()
+        },
+        origin_mm: grid.origin.to_array(),
+        pixel_mm: grid.pixel,
         width_px: grid.width,
         height_px: grid.height,
         supersample: grid.supersample,
+        z_min: plan.z_min,
+        layer_height: plan.layer_height,
         slices: plan.count,
-        slice_files: "slice_%05d.png".into(),
-        infill_params: infill.params(),
-        filtered_percent: island_report.dropped_percent,
-        model_islands_needing_supports: mid_air_count,
-        regions_starting_in_mid_air: mid_air,
-        islands: island_report,
-        supports: support_report,
-        model_volume_mm3: report.signed_volume,
-        sliced_volume_mm3: solid_px * grid.pixel_area() * plan.layer_height,
+        islands: finish::Spec::policy(args.islands),
+        supports_allowed: mode == SupportMode::Auto,
+        support_opts: support_opts.clone(),
+        support_plan: (pillars && with_supports).then(|| {
+            supports::plan(&bvh, &support_opts, grid.pixel, args.layer_height, plan.z_min)
+        }),
+        pad_top: (pad_layers > 0).then_some(plan.z_min + pad_mm),
+        pillar_radius: infill.pillar_radius(),
+        support_report: supports::SupportReport {
+            mode: if mode == SupportMode::Auto { "auto" } else { "none" }.into(),
+            needed_because: needed.clone(),
+            lift_mm: lift,
+            pad_mm,
+            angle_deg: args.support_angle,
+            ..Default::default()
+        },
+        printer: args.sl1.is_some().then_some(args.printer),
     };
-    let part = manifest.sliced_volume_mm3 - manifest.supports.volume_mm3 - manifest.islands.pillar_volume_mm3;
-    if !(part > 0.5 * grid.pixel_area() * plan.layer_height) {
-        return Err(SliceError::Option(format!(
-            "{}: the run would print none of the part ({:.3} × {:.3} × {:.3} mm, {:.4} mm³): {}; nothing was written",
-            args.model.display(),
-            bounds.size().x,
-            bounds.size().y,
-            bounds.size().z,
-            manifest.model_volume_mm3,
-            if args.skin == Skin::Solid && args.infill == Infill::Foam && args.drain_holes > 0 {
-                format!("the drain holes (--drain-mm {}) or the skin leave no solid", args.drain_mm)
-            } else {
-                "no pixel of any slice is solid at this --pixel-size and --layer-height".into()
-            }
-        )));
-    }
-    stage.write("manifest.json", manifest.to_json().as_bytes())?;
-    for (name, bytes) in infill.files() {
-        stage.write(&name, &bytes)?;
-    }
-    let total = t0.elapsed().as_secs_f64();
-    let px = (plan.count * grid.width * grid.height) as f64;
-    let run = serde_json::json!({
-        "load_s": t_load, "slice_s": slice_s, "total_s": total,
-        "pixels_per_s": px / slice_s.max(1e-9), "slices_per_s": plan.count as f64 / slice_s.max(1e-9),
-        "threads": rayon::current_num_threads(),
-        "gpu": gpu.map(|g| g.info.name.clone()),
-        "peak_rss_mb": geom::process::peak_rss_mb(),
-    });
-    stage.write(
-        "run.json",
-        serde_json::to_string_pretty(&run).unwrap().as_bytes(),
-    )?;
-    if let Some(a) = archive.as_mut() {
-        a.finish(&grid, &manifest)?;
-    }
+    Ok(Planned {
+        spec,
+        infill,
+        bvh,
+        grid,
+        plan,
+        gpu,
+        t0,
+        t_load,
+    })
+}
+
+/// The first half of the stream: the raw slices of a window (the infill prepared for it
+/// first, in stream order; the slices in parallel).
+fn stream(
+    grid: &PixelGrid,
+    plan: &LayerPlan,
+    bvh: &MeshBvh,
+    infill: &mut dyn geom::infill::Infill,
+    chunk: &[usize],
+) -> Result<Vec<finish::RawSlice>, SliceError> {
     if cancelled() {
         return Err(SliceError::Interrupted);
     }
-    // The archive first: if the slices cannot be placed after it, it is there and complete.
-    if let Some(a) = archive.take() {
-        a.place()?;
-    }
-    stage.commit()?;
-    if !args.quiet {
-        summarize(&manifest, &out_dir, total, px / slice_s.max(1e-9));
-    }
-    Ok(Summary {
-        output: out_dir,
-        manifest,
-        seconds: total,
-    })
+    let b = bvh.mesh().bounds();
+    let zs = chunk.iter().map(|&i| plan.z(i) as f32);
+    let (z0, z1) = zs.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), z| (a.min(z), b.max(z)));
+    infill.prepare(
+        geom::glam::Vec3::new(b.min.x, b.min.y, z0),
+        geom::glam::Vec3::new(b.max.x, b.max.y, z1),
+    );
+    let inf: &dyn geom::infill::Infill = infill;
+    chunk
+        .par_iter()
+        .map(|&i| {
+            let z = plan.z(i);
+            let samples = grid.samples(&bvh.section(z));
+            let q = geom::infill::LayerQuery {
+                grid,
+                index: i,
+                z,
+                inside: &samples,
+            };
+            let c = inf
+                .layer(&q)
+                .map_err(|e| SliceError::Option(format!("the {} infill: {e}", inf.name())))?;
+            Ok(finish::RawSlice {
+                index: i,
+                inside: samples.coverage(),
+                infill: c.infill,
+                skin: c.skin,
+            })
+        })
+        .collect()
 }
 
 /// The run's summary on stderr: what was printed, what holds it, and any loss or warning.

@@ -1,9 +1,10 @@
-//! `slicer`: a mesh in, a printable slice stack out. All flags are defined in `cli.rs`.
+//! `slicer`: a mesh in, a printable slice stack out (`slicer MODEL [options]`), a shard of it
+//! (`--slices A..B`), or shards assembled (`slicer merge SHARD_DIR... -o DIR`). All flags are
+//! defined in `cli.rs`.
 
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
-    let args = slicer::Args::parse();
     // Ctrl-C or a kill: the run stops at its next window and removes what it staged (the
     // previous outputs stay as they were); a second signal removes it at once and exits.
     let _ = ctrlc::set_handler(|| {
@@ -14,8 +15,22 @@ fn main() -> std::process::ExitCode {
         }
         slicer::cancel();
     });
-    match slicer::run(&args) {
-        Ok(_) => std::process::ExitCode::SUCCESS,
+    let argv: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    let done = if argv.get(1).is_some_and(|a| a == "merge") {
+        let m = slicer::MergeArgs::parse_from(
+            std::iter::once(std::ffi::OsString::from("slicer merge")).chain(argv[2..].iter().cloned()),
+        );
+        slicer::merge(&m).map(|_| ())
+    } else {
+        let args = slicer::Args::parse();
+        if args.slices.is_some() || args.shard.is_some() {
+            slicer::run_shard(&args).map(|_| ())
+        } else {
+            slicer::run(&args).map(|_| ())
+        }
+    };
+    match done {
+        Ok(()) => std::process::ExitCode::SUCCESS,
         Err(slicer::SliceError::Interrupted) => {
             eprintln!("interrupted: nothing was written");
             std::process::ExitCode::from(130)

@@ -153,10 +153,13 @@ pub struct Stage {
     committed: std::cell::Cell<bool>,
 }
 
+/// What a run writes: slices, their manifest, a shard's raw layers, an optimising infill's
+/// report and history.
 fn is_ours(name: &str) -> bool {
-    name == "manifest.json"
-        || name == "run.json"
+    ["manifest.json", "run.json", "shard.json", "report.json", "history.csv", "history.png"]
+        .contains(&name)
         || (name.starts_with("slice_") && (name.ends_with(".png") || name.ends_with(".svg")))
+        || (name.starts_with("raw_") && name.ends_with(".png"))
 }
 
 impl Stage {

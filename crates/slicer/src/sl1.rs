@@ -33,7 +33,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The printer an archive is for.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Printer {
     /// Original Prusa SL1: 2560 × 1440 pixels of 0.04725 mm (120.96 × 68.04 mm).
     #[default]

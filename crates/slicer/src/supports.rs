@@ -19,13 +19,13 @@
 use geom::bvh::MeshBvh;
 use geom::glam::DVec2;
 use geom::raster::{PixelGrid, Regions};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Support sizes and rules. Default values: PrusaSlicer's SLA defaults (`PrintConfig.cpp`:
 /// `support_head_front_diameter` 0.4, `support_head_penetration` 0.2, `support_head_width` 1,
 /// `support_pillar_diameter` 1, `support_object_elevation` 5, `support_critical_angle` 45,
 /// `support_max_pillar_link_distance` 10, `pad_wall_thickness` 2, `pad_brim_size` 1.6).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SupportOptions {
     /// Downward-facing surfaces flatter than this, in degrees from horizontal, get supports.
     /// Default value: 45.
@@ -120,7 +120,7 @@ pub fn needs_supports(mesh: &geom::Mesh, angle_deg: f64, first_layer: f64) -> Op
 }
 
 /// A planned support point: where a head touches the part, and where its pillar lands.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub struct SupportPoint {
     pub at: DVec2,
     /// Top of the head (inside the part by the penetration), mm.
@@ -130,7 +130,7 @@ pub struct SupportPoint {
 }
 
 /// A 45° brace between two pillars: a straight bar from `a` at `za` down to `b` at `zb`.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 struct Brace {
     a: DVec2,
     b: DVec2,
@@ -140,6 +140,7 @@ struct Brace {
 
 /// The coarse plan: support points on the model's downward-facing regions (a grid of
 /// `spacing` over each layer's overhang, plus one on every island), and braces.
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Plan {
     pub points: Vec<SupportPoint>,
     braces: Vec<Brace>,
@@ -413,7 +414,7 @@ struct Column {
 }
 
 /// What the supports and pillars added, for the manifest.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct SupportReport {
     /// `auto` or `none`.
     pub mode: String,
