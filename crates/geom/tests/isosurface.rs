@@ -387,6 +387,14 @@ fn schwarz_p_no_more_triangles_than_skimage() {
             "N = {n}: area {}",
             m.area()
         );
+        // skimage has 668 zero-area triangles at N = 256; none here.
+        let zero = (0..m.triangles.len())
+            .filter(|&t| {
+                let [p, q, r] = m.corners(t).map(|p| p.as_dvec3());
+                (q - p).cross(r - p).length() == 0.0
+            })
+            .count();
+        assert_eq!(zero, 0, "N = {n}: zero-area triangles");
         if n == 128 {
             let r = geom::validate::ValidationReport::of(&m);
             assert_eq!(
