@@ -155,6 +155,7 @@ fn gpu_and_cpu_schwarz_p_agree() {
 #[test]
 fn every_shader_parses_and_validates() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    let owned = [("geom", geom::gpu::SHADERS), ("foam", foam::gpu::SHADERS)];
     let mut n = 0;
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();
@@ -168,16 +169,20 @@ fn every_shader_parses_and_validates() {
             )
             .validate(&module)
             .unwrap_or_else(|e| panic!("{}: {e:?}", p.display()));
-            // Every file is compiled into the binary too.
+            // Every file is compiled into the binary too, by the crate that owns it.
             let name = p.file_name().unwrap().to_str().unwrap();
-            assert!(
-                geom::gpu::SHADERS
-                    .iter()
-                    .any(|(n, s)| *n == name && *s == src),
-                "{name} missing from geom::gpu::SHADERS"
+            let owners: Vec<&str> = owned
+                .iter()
+                .filter(|(_, list)| list.iter().any(|(n, s)| *n == name && *s == src))
+                .map(|(c, _)| *c)
+                .collect();
+            assert_eq!(
+                owners.len(),
+                1,
+                "{name} is listed by {owners:?}, not by one crate's SHADERS"
             );
             n += 1;
         }
     }
-    assert_eq!(n, geom::gpu::SHADERS.len());
+    assert_eq!(n, owned.iter().map(|(_, l)| l.len()).sum::<usize>());
 }

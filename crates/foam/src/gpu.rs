@@ -1,11 +1,59 @@
-//! The literal foam kernel (`shaders/foam.wgsl`) over a slice's pixel grid.
+//! The literal foam kernel (`shaders/foam.wgsl`) over a slice's pixel grid, and foam's WGSL
+//! sources (the tiled fast path's kernel, `shaders/foam_tiles.wgsl`, runs from
+//! [`crate::slice`]).
 
 use crate::FoamParams;
-use geom::gpu::{Gpu, GpuError, Kernel};
-use std::sync::OnceLock;
+use geom::gpu::{Gpu, GpuError};
 
-/// WGSL source of the foam kernels.
-pub const SHADER: &str = geom::gpu::SHADERS[1].1;
+/// WGSL source of the literal foam kernel (`slice`).
+pub const SHADER: &str = include_str!("../../../shaders/foam.wgsl");
+
+/// WGSL source of the tiled fast path's kernel (`tiles`).
+pub const TILES_SHADER: &str = include_str!("../../../shaders/foam_tiles.wgsl");
+
+/// foam's WGSL files, by name (for validation and for kernels).
+pub const SHADERS: &[(&str, &str)] = &[("foam.wgsl", SHADER), ("foam_tiles.wgsl", TILES_SHADER)];
+
+/// The parameter block (`Params`) of `shaders/foam.wgsl`; its layout is checked against the
+/// WGSL by `crates/foam/tests/foam_gpu_layout.rs`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SliceParams {
+    pub cell: f32,
+    pub radius: f32,
+    pub density: f32,
+    pub z: f32,
+    pub seed: u32,
+    /// Columns and rows of the slice.
+    pub nx: u32,
+    pub ny: u32,
+    pub max_seeds: u32,
+}
+
+/// The parameter block (`Params`) of `shaders/foam_tiles.wgsl`; its layout is checked
+/// against the WGSL by `crates/foam/tests/foam_gpu_layout.rs`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct TilesParams {
+    /// x, y of the sample grid's origin (mm).
+    pub ox: f32,
+    pub oy: f32,
+    /// Sample spacing (pixel / s), mm.
+    pub sub: f32,
+    pub z: f32,
+    /// τ².
+    pub tau2: f32,
+    /// Samples per pixel along each axis (≤ 5).
+    pub s: u32,
+    pub n_tiles: u32,
+    /// Workgroups along x of the dispatch.
+    pub wg_x: u32,
+    /// Word offsets into the data buffer.
+    pub off_cands: u32,
+    pub off_edges: u32,
+    pub off_masks: u32,
+    pub pad: u32,
+}
 
 /// Evaluates Algorithm 1 at every (xs[i], ys[j], z) on the GPU: 1 solid, 0 void, row-major
 /// (x fastest). Errors if a pixel gathered more seeds than the kernel holds (512).
@@ -16,24 +64,23 @@ pub fn eval_slice(
     ys: &[f32],
     z: f32,
 ) -> Result<Vec<bool>, GpuError> {
-    static K: OnceLock<Kernel> = OnceLock::new();
-    let k = K.get_or_init(|| Kernel::new(gpu, SHADER, "slice"));
-    let params: [u32; 8] = [
-        p.cell.to_bits(),
-        p.radius.to_bits(),
-        p.density.to_bits(),
-        z.to_bits(),
-        p.seed,
-        xs.len() as u32,
-        ys.len() as u32,
-        512,
-    ];
+    let k = gpu.kernel("foam.slice", SHADER, "slice");
+    let params = SliceParams {
+        cell: p.cell,
+        radius: p.radius,
+        density: p.density,
+        z,
+        seed: p.seed,
+        nx: xs.len() as u32,
+        ny: ys.len() as u32,
+        max_seeds: 512,
+    };
     let coords: Vec<f32> = xs.iter().chain(ys).copied().collect();
     let wg = [xs.len().div_ceil(8) as u32, ys.len().div_ceil(8) as u32, 1];
-    let v = k.run(
+    let v = k.run_with(
         gpu,
-        bytemuck::cast_slice(&params),
-        bytemuck::cast_slice(&coords),
+        &params,
+        &[bytemuck::cast_slice(&coords)],
         xs.len() * ys.len(),
         wg,
     )?;

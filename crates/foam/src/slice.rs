@@ -334,13 +334,11 @@ impl Plan {
         z: f32,
         tau: f32,
     ) -> Result<Vec<f32>, geom::gpu::GpuError> {
-        use std::sync::OnceLock;
         let n = (self.tiles.len() / 4) as u32;
         if n == 0 {
             return Ok(Vec::new());
         }
-        static K: OnceLock<geom::gpu::Kernel> = OnceLock::new();
-        let k = K.get_or_init(|| geom::gpu::Kernel::new(gpu, geom::gpu::SHADERS[2].1, "tiles"));
+        let k = gpu.kernel("foam.tiles", crate::gpu::TILES_SHADER, "tiles");
         let wg_x = n.min(65535);
         let (off_cands, off_edges) = (
             self.tiles.len() as u32,
@@ -348,20 +346,20 @@ impl Plan {
         );
         let off_masks = off_edges + self.edges.len() as u32;
         let sub = (grid.pixel / grid.supersample as f64) as f32;
-        let params: [u32; 12] = [
-            (grid.origin.x as f32).to_bits(),
-            (grid.origin.y as f32).to_bits(),
-            sub.to_bits(),
-            z.to_bits(),
-            (tau * tau).to_bits(),
-            grid.supersample as u32,
-            n,
+        let params = crate::gpu::TilesParams {
+            ox: grid.origin.x as f32,
+            oy: grid.origin.y as f32,
+            sub,
+            z,
+            tau2: tau * tau,
+            s: grid.supersample as u32,
+            n_tiles: n,
             wg_x,
             off_cands,
             off_edges,
             off_masks,
-            0,
-        ];
+            pad: 0,
+        };
         let data: Vec<u32> = [&self.tiles[..], &self.cands, &self.edges, &self.masks].concat();
         if data.len() > gpu.max_f32_per_buffer() {
             return Err(geom::gpu::GpuError::Readback(format!(
@@ -369,10 +367,10 @@ impl Plan {
                 (data.len() * 4) >> 20
             )));
         }
-        k.run(
+        k.run_with(
             gpu,
-            bytemuck::cast_slice(&params),
-            bytemuck::cast_slice(&data),
+            &params,
+            &[bytemuck::cast_slice(&data)],
             n as usize * TILE * TILE,
             [wg_x, n.div_ceil(wg_x), 1],
         )

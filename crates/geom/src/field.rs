@@ -1,10 +1,9 @@
 //! Implicit fields: `eval(p) < 0` inside, in millimetres, with CSG combinators.
 
-use crate::gpu::{self, Gpu, GpuError, Kernel};
+use crate::gpu::{self, Gpu, GpuError};
 use crate::grid::Grid3;
 use glam::Vec3;
 use rayon::prelude::*;
-use std::sync::OnceLock;
 
 /// A scalar field over space, negative inside the solid it describes.
 pub trait Field: Sync {
@@ -129,6 +128,24 @@ pub struct SchwarzP {
     pub level: f32,
 }
 
+/// The parameter block (`Params`) of `shaders/schwarz_p.wgsl`, for both its kernels; its
+/// layout is checked against the WGSL by `crates/geom/tests/gpu_layout.rs`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SchwarzPParams {
+    /// 1 / period (mm⁻¹).
+    pub inv_period: f32,
+    pub level: f32,
+    /// Grid mode: the numbers of x, y and z coordinates.
+    pub nx: u32,
+    pub ny: u32,
+    pub nz: u32,
+    /// Point mode: the number of points.
+    pub count: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+
 #[inline]
 fn wave(x: f32, inv_period: f32) -> f32 {
     let t = x * inv_period;
@@ -140,18 +157,17 @@ impl SchwarzP {
         1.0 / self.period
     }
 
-    fn params(&self, n: [usize; 3], count: usize) -> [u8; 32] {
-        let p: [u32; 8] = [
-            self.inv_period().to_bits(),
-            self.level.to_bits(),
-            n[0] as u32,
-            n[1] as u32,
-            n[2] as u32,
-            count as u32,
-            0,
-            0,
-        ];
-        bytemuck::cast(p)
+    fn params(&self, n: [usize; 3], count: usize) -> SchwarzPParams {
+        SchwarzPParams {
+            inv_period: self.inv_period(),
+            level: self.level,
+            nx: n[0] as u32,
+            ny: n[1] as u32,
+            nz: n[2] as u32,
+            count: count as u32,
+            _pad0: 0,
+            _pad1: 0,
+        }
     }
 
     /// The field over the grid `xs × ys × zs` (x fastest) on the GPU. Splits into z-slabs
@@ -163,8 +179,7 @@ impl SchwarzP {
         ys: &[f32],
         zs: &[f32],
     ) -> Result<Vec<f32>, GpuError> {
-        static K: OnceLock<Kernel> = OnceLock::new();
-        let k = K.get_or_init(|| Kernel::new(gpu, gpu::SHADERS[0].1, "grid"));
+        let k = gpu.kernel("geom.schwarz_p.grid", gpu::SCHWARZ_P, "grid");
         let layer = xs.len() * ys.len();
         let slab = (gpu.max_f32_per_buffer() / layer.max(1)).clamp(1, zs.len().max(1));
         let mut out = Vec::with_capacity(layer * zs.len());
@@ -176,10 +191,10 @@ impl SchwarzP {
                 ys.len().div_ceil(8) as u32,
                 zc.len() as u32,
             ];
-            out.extend(k.run(
+            out.extend(k.run_with(
                 gpu,
                 &self.params(n, 0),
-                bytemuck::cast_slice(&coords),
+                &[bytemuck::cast_slice(&coords)],
                 layer * zc.len(),
                 wg,
             )?);
@@ -189,13 +204,12 @@ impl SchwarzP {
 
     /// The field at arbitrary points on the GPU.
     pub fn eval_points_gpu(&self, gpu: &Gpu, points: &[Vec3]) -> Result<Vec<f32>, GpuError> {
-        static K: OnceLock<Kernel> = OnceLock::new();
-        let k = K.get_or_init(|| Kernel::new(gpu, gpu::SHADERS[0].1, "points"));
+        let k = gpu.kernel("geom.schwarz_p.points", gpu::SCHWARZ_P, "points");
         let flat: Vec<f32> = points.iter().flat_map(|p| p.to_array()).collect();
-        k.run(
+        k.run_with(
             gpu,
             &self.params([0; 3], points.len()),
-            bytemuck::cast_slice(&flat),
+            &[bytemuck::cast_slice(&flat)],
             points.len(),
             gpu::dispatch_1d(points.len(), 64),
         )
