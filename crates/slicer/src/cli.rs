@@ -132,7 +132,7 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = crate::sl1::Printer::Sl1, requires = "sl1")]
     pub printer: crate::sl1::Printer,
 
-    /// Replace an existing --sl1 archive (never the input model).
+    /// Replace an existing --sl1 archive or --export-mesh file (never the input model).
     #[arg(long)]
     pub force: bool,
 
@@ -184,6 +184,25 @@ pub struct Args {
     /// Compute on the CPU only (the default: on 2 cores it beats a software GPU).
     #[arg(long)]
     pub cpu: bool,
+
+    /// Also write the printed part (the infill and its skin; no SLA supports) as a watertight
+    /// mesh, `.stl`, `.3mf` or `.obj`, for slicing in PrusaSlicer, Cura or Orca: sampled on a
+    /// voxel grid of --mesh-voxel and meshed layer by layer (memory stays flat).
+    #[arg(long, value_name = "FILE")]
+    pub export_mesh: Option<PathBuf>,
+
+    /// Voxel size of --export-mesh, mm (default: twice --pixel-size).
+    #[arg(long, value_name = "MM")]
+    pub mesh_voxel: Option<f64>,
+
+    /// Refuse an --export-mesh estimated above this many triangles (estimated from a few
+    /// layers before any work).
+    #[arg(long, default_value_t = 30_000_000, value_name = "N")]
+    pub max_triangles: usize,
+
+    /// With --export-mesh: write only the mesh, no PNG stack.
+    #[arg(long, requires = "export_mesh")]
+    pub no_slices: bool,
 
     /// Write only slices A to B − 1 (0-based, B excluded) as a shard of a run spread over
     /// machines: their raw layers (`raw_%05d.png`, 16-bit: infill, skin, inside) and
@@ -362,6 +381,22 @@ impl Args {
                 "--skin-mm must be a positive number of mm, got {}",
                 self.skin_mm
             )));
+        }
+        if let Some(v) = self.mesh_voxel
+            && !(v.is_finite() && v >= 1e-3)
+        {
+            return Err(SliceError::Option(format!(
+                "--mesh-voxel must be at least 0.001 mm, got {v}"
+            )));
+        }
+        if let Some(p) = &self.export_mesh {
+            let ext = p.extension().map(|e| e.to_string_lossy().to_lowercase());
+            if !matches!(ext.as_deref(), Some("stl" | "3mf" | "obj")) {
+                return Err(SliceError::Option(format!(
+                    "--export-mesh {}: unknown mesh extension; use .stl, .3mf or .obj",
+                    p.display()
+                )));
+            }
         }
         if !(self.schwarz_period > 0.0 && self.schwarz_period.is_finite()) {
             return Err(SliceError::Option(format!(

@@ -3,6 +3,7 @@
 //! plans, streams slices to files and reports.
 
 mod cli;
+mod export;
 mod finish;
 mod infills;
 mod islands;
@@ -12,6 +13,7 @@ mod sl1;
 mod supports;
 
 pub use cli::{Args, Infill, IslandPolicy, MergeArgs, Skin, SupportMode};
+pub use export::MeshReport;
 pub use shard::merge;
 pub use supports::{IslandReport, MidAir, SupportOptions, SupportReport};
 pub use output::{Manifest, remove_partials};
@@ -143,6 +145,9 @@ fn check_outputs(args: &Args) -> Result<(), SliceError> {
     }
     if out.exists() && !out.is_dir() {
         return Err(bad(&out, "is a file, not a directory: choose another output directory (-o)".into()));
+    }
+    if let Some(mesh) = &args.export_mesh {
+        check_archive(mesh, &out, Some(&args.model), args.force)?;
     }
     match &args.sl1 {
         Some(sl1) => check_archive(sl1, &out, Some(&args.model), args.force),
@@ -319,6 +324,31 @@ pub fn run_shard(args: &Args) -> Result<PathBuf, SliceError> {
     let out_dir = args.output_dir();
     shard::write(args, &spec, &mut *infill, &bvh, &grid, &plan, range, &out_dir)?;
     Ok(out_dir)
+}
+
+/// Writes `--export-mesh`: the printed part as a watertight mesh (see [`Args::export_mesh`]).
+pub fn export_mesh(args: &Args) -> Result<MeshReport, SliceError> {
+    let Some(path) = &args.export_mesh else {
+        return Err(SliceError::Option("export_mesh needs --export-mesh FILE".into()));
+    };
+    let Planned { mut infill, bvh, .. } = plan_run(args)?;
+    let voxel = args.mesh_voxel.unwrap_or(2.0 * args.pixel_size);
+    let r = export::write(&mut *infill, &bvh, path, voxel, args.max_triangles)?;
+    if !args.quiet {
+        eprintln!(
+            "mesh: {} triangles, {} vertices at {voxel} mm voxels, {:.1} mm³ → {}",
+            r.triangles, r.vertices, r.volume_mm3, r.path
+        );
+    }
+    Ok(r)
+}
+
+/// Estimates the triangles of `--export-mesh` from a few layers and refuses a mesh beyond
+/// `--max-triangles`: called before a run that also slices, so nothing is done in vain.
+pub fn check_mesh(args: &Args) -> Result<usize, SliceError> {
+    let Planned { mut infill, bvh, .. } = plan_run(args)?;
+    let voxel = args.mesh_voxel.unwrap_or(2.0 * args.pixel_size);
+    export::check(&mut *infill, &bvh, voxel, args.max_triangles)
 }
 
 /// What the first stage decides: the spec of the run and what streams it.
