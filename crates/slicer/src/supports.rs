@@ -806,6 +806,18 @@ fn bbox(g: &PixelGrid, at: DVec2, r: f64) -> (usize, usize, usize, usize) {
 fn disk_samples(g: &PixelGrid, x: usize, y: usize, at: DVec2, r: f64) -> u16 {
     let s = g.supersample;
     let r2 = r * r;
+    // Whole pixels first: the farthest and nearest points of the pixel's square decide it
+    // when both lie on one side (only the pixels the circle crosses are sampled).
+    let half = 0.5 * g.pixel;
+    let d = (g.pixel_centre(x, y) - at).abs();
+    let far = (d + DVec2::splat(half)).length_squared();
+    let near = (d - DVec2::splat(half)).max(DVec2::ZERO).length_squared();
+    if far <= r2 {
+        return (s * s) as u16;
+    }
+    if near > r2 {
+        return 0;
+    }
     let mut n = 0u16;
     for sy in 0..s {
         for sx in 0..s {
