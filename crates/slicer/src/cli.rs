@@ -6,7 +6,6 @@ use foam::field::{DepthFn, ModulusField, ModulusGrid};
 use foam::table::ModulusTable;
 use geom::io::Units;
 use std::path::PathBuf;
-use std::sync::Arc;
 
 /// Slices a triangle mesh (OBJ, STL, glTF/GLB or 3MF, in millimetres) into an 8-bit PNG stack
 /// for mask-based printers (SLA/DLP/LCD), with a JSON manifest. Grey levels are each pixel's
@@ -416,9 +415,6 @@ impl Args {
                     )));
                 }
             }
-            // Validates the field's range and density (the crust rule's depth is not needed
-            // for that: a stand-in).
-            self.foam_params(Arc::new(|_| 0.0))?;
             if self.skin == Skin::Solid && !(self.drain_mm > 0.0 && self.drain_mm.is_finite()) {
                 return Err(SliceError::Option(format!(
                     "--drain-mm must be a positive number of mm, got {}",
@@ -498,9 +494,14 @@ impl Args {
         }))
     }
 
-    /// The foam's parameters from the flags (a modulus through the calibration table, at its
-    /// τ_min). `depth`: distance to the part's surface, for the crust rule.
-    pub fn foam_params(&self, depth: DepthFn) -> Result<foam::FoamParams, SliceError> {
+    /// The foam's parameters from the flags and their modulus field (read once, by
+    /// [`Args::modulus_field`]): a modulus through the calibration table, at its τ_min.
+    /// `depth`: distance to the part's surface, for the crust rule.
+    pub fn foam_params(
+        &self,
+        field: Option<ModulusField>,
+        depth: DepthFn,
+    ) -> Result<foam::FoamParams, SliceError> {
         let table = ModulusTable::shipped();
         let what = if self.foam_field.is_some() {
             "--foam-field"
@@ -509,7 +510,7 @@ impl Args {
         } else {
             "--foam-modulus"
         };
-        let (radius, density, grading) = match self.modulus_field()? {
+        let (radius, density, grading) = match field {
             None => (
                 self.foam_radius.unwrap_or(0.25),
                 self.foam_density.unwrap_or(1.0 / self.foam_cell.powi(3)),

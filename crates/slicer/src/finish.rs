@@ -272,7 +272,7 @@ impl<'a> Finisher<'a> {
         mut self,
         manifest: &Manifest,
         files: Vec<(String, Vec<u8>)>,
-        run: &serde_json::Value,
+        run: &output::RunStats,
     ) -> Result<(), SliceError> {
         self.progress.finish_and_clear();
         self.stage.write("manifest.json", manifest.to_json().as_bytes())?;

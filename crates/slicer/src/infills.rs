@@ -40,7 +40,20 @@ fn foam(
     let b = bvh.clone();
     let depth: foam::field::DepthFn =
         Arc::new(move |p| b.closest(p, f32::INFINITY).map_or(0.0, |c| c.distance));
-    let mut p = args.foam_params(depth)?;
+    // The modulus field, read once: described for the manifest, then turned into the foam.
+    let field = args.modulus_field()?;
+    let described = field.as_ref().map(|f| match f {
+        foam::field::ModulusField::Constant(e) => serde_json::json!({ "constant": e }),
+        foam::field::ModulusField::Grid(g) => serde_json::json!({
+            "grid": args.foam_field.as_ref().map(|p| p.display().to_string()),
+            "dims": g.dims,
+            "range": g.range()
+        }),
+        foam::field::ModulusField::Crust { crust, core, depth } => {
+            serde_json::json!({ "crust": crust, "core": core, "depth_mm": depth })
+        }
+    });
+    let mut p = args.foam_params(field, depth)?;
     // A grid field is given in the model's own frame: look it up before --rotate.
     if let (Some(r), Some(g), true) = (
         crate::rotation(args.rotate),
@@ -60,23 +73,12 @@ fn foam(
             holes: drain_holes(bvh.mesh(), args.drain_holes, 0.5 * args.drain_mm),
         },
     };
-    let field = args.modulus_field()?.map(|f| match f {
-        foam::field::ModulusField::Constant(e) => serde_json::json!({ "constant": e }),
-        foam::field::ModulusField::Grid(g) => serde_json::json!({
-            "grid": args.foam_field.as_ref().map(|p| p.display().to_string()),
-            "dims": g.dims,
-            "range": g.range()
-        }),
-        foam::field::ModulusField::Crust { crust, core, depth } => {
-            serde_json::json!({ "crust": crust, "core": core, "depth_mm": depth })
-        }
-    });
     Ok(foam::infill::FoamInfill::new(
         p,
         frame,
         bvh.clone(),
         gpu,
-        serde_json::json!({ "modulus_rel": field }),
+        serde_json::json!({ "modulus_rel": described }),
     ))
 }
 

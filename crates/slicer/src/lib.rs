@@ -16,7 +16,7 @@ pub use cli::{Args, Infill, IslandPolicy, MergeArgs, Skin, SupportMode};
 pub use export::MeshReport;
 pub use shard::merge;
 pub use supports::{IslandReport, MidAir, SupportOptions, SupportReport};
-pub use output::{Manifest, remove_partials};
+pub use output::{Manifest, RunStats, remove_partials};
 pub use sl1::Printer;
 
 use geom::bvh::MeshBvh;
@@ -284,13 +284,17 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     let manifest = fin.manifest()?;
     let total = t0.elapsed().as_secs_f64();
     let px = (plan.count * grid.width * grid.height) as f64;
-    let run = serde_json::json!({
-        "load_s": t_load, "slice_s": slice_s, "total_s": total,
-        "pixels_per_s": px / slice_s.max(1e-9), "slices_per_s": plan.count as f64 / slice_s.max(1e-9),
-        "threads": rayon::current_num_threads(),
-        "gpu": gpu.map(|g| g.info.name.clone()),
-        "peak_rss_mb": geom::process::peak_rss_mb(),
-    });
+    let run = output::RunStats {
+        load_s: t_load,
+        slice_s,
+        total_s: total,
+        pixels_per_s: px / slice_s.max(1e-9),
+        slices_per_s: plan.count as f64 / slice_s.max(1e-9),
+        threads: rayon::current_num_threads(),
+        gpu: gpu.map(|g| g.info.name.clone()),
+        peak_rss_mb: geom::process::peak_rss_mb(),
+        shards: 0,
+    };
     fin.commit(&manifest, infill.files(), &run)?;
     if !args.quiet {
         summarize(&manifest, &out_dir, total, px / slice_s.max(1e-9));

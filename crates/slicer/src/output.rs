@@ -40,6 +40,23 @@ pub struct Manifest {
     pub sliced_volume_mm3: f64,
 }
 
+/// `run.json`: how a run went (timings and the machine; not byte-deterministic, so apart
+/// from the manifest).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct RunStats {
+    pub load_s: f64,
+    pub slice_s: f64,
+    pub total_s: f64,
+    pub pixels_per_s: f64,
+    pub slices_per_s: f64,
+    pub threads: usize,
+    /// The GPU's name, when the infill ran on one.
+    pub gpu: Option<String>,
+    pub peak_rss_mb: f64,
+    /// Shards assembled (`slicer merge`), or 0.
+    pub shards: usize,
+}
+
 impl Manifest {
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap() + "\n"

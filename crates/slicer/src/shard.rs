@@ -274,7 +274,18 @@ pub fn merge(m: &MergeArgs) -> Result<Summary, SliceError> {
         })
         .collect::<Result<Vec<_>, _>>()?;
     let total = t0.elapsed().as_secs_f64();
-    let run = serde_json::json!({ "merge_s": total, "shards": shards.len(), "threads": rayon::current_num_threads(), "peak_rss_mb": geom::process::peak_rss_mb() });
+    let px = (spec.slices * spec.width_px * spec.height_px) as f64;
+    let run = output::RunStats {
+        load_s: 0.0,
+        slice_s: total,
+        total_s: total,
+        pixels_per_s: px / total.max(1e-9),
+        slices_per_s: spec.slices as f64 / total.max(1e-9),
+        threads: rayon::current_num_threads(),
+        gpu: None,
+        peak_rss_mb: geom::process::peak_rss_mb(),
+        shards: shards.len(),
+    };
     fin.commit(&manifest, files, &run)?;
     if !m.quiet {
         eprintln!("merged {} shards: {} slices → {} in {total:.2} s", shards.len(), spec.slices, m.output.display());
