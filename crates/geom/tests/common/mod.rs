@@ -11,8 +11,9 @@ pub struct Model {
     pub area: f64,
 }
 
+/// The workspace root (these tests live in crates/geom/tests).
 pub fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 pub fn shared_models() -> Option<PathBuf> {
