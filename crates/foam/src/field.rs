@@ -35,6 +35,9 @@ pub enum FieldError {
         lo: f64,
         hi: f64,
     },
+    /// A crust rule grades by the distance to the part's surface, which was not given.
+    #[error("{what}: the crust rule needs the distance to the part's surface")]
+    NoDepth { what: String },
 }
 
 /// E/E_s on a regular grid of cell-centred values.
@@ -234,7 +237,9 @@ impl ModulusField {
                 core,
                 depth: dmax,
             } => {
-                let depth = depth.expect("the crust rule needs the distance to the surface");
+                let Some(depth) = depth else {
+                    return Err(FieldError::NoDepth { what: what.into() });
+                };
                 Arc::new(move |p| {
                     let s = (depth(p) / dmax).clamp(0.0, 1.0) as f64;
                     rho((crust.ln() + s * (core.ln() - crust.ln())).exp())
