@@ -63,12 +63,12 @@ pub enum FoamError {
         "relative modulus {got} is outside the printable range {lo:.4}–{hi:.4} of the foam table"
     )]
     Modulus { got: f64, lo: f64, hi: f64 },
-    #[error("--foam-cell must be between 2 and 5 mm, got {0}")]
+    #[error("the coarse cell must be between 2 and 5 mm, got {0}")]
     Cell(f32),
-    #[error("--foam-radius must be a positive number of mm, got {0}")]
+    #[error("the beam radius must be a positive number of mm, got {0}")]
     Radius(f32),
     #[error(
-        "--foam-density {got} seeds/mm³ is below the minimum {min:.5} (one seed per {cell} mm cell)"
+        "a foam density of {got} seeds/mm³ is below the minimum {min:.5} (one seed per {cell} mm cell)"
     )]
     Density { got: f32, min: f32, cell: f32 },
     #[error(

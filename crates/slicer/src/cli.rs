@@ -545,7 +545,13 @@ impl Args {
             foam::FoamError::Density { got, min, cell } if self.foam_density.is_none() => SliceError::Option(format!(
                 "{what}: the lightest foam asked for needs {got:.5} seeds/mm³, below one seed per {cell} mm cell ({min:.5}); use a larger --foam-cell or a stiffer foam"
             )),
-            e => SliceError::Option(e.to_string()),
+            // The library says what is wrong with the value; the flag is named here.
+            e @ foam::FoamError::Cell(_) => SliceError::Option(format!("--foam-cell: {e}")),
+            e @ foam::FoamError::Radius(_) => SliceError::Option(format!("--foam-radius: {e}")),
+            e @ (foam::FoamError::Density { .. } | foam::FoamError::DensityAbove { .. }) => {
+                SliceError::Option(format!("--foam-density: {e}"))
+            }
+            e => SliceError::Option(format!("{what}: {e}")),
         })?;
         Ok(p)
     }
