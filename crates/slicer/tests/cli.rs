@@ -1,26 +1,13 @@
 //! The slicer end to end: areas against exact sections, refusals, determinism.
 
+mod common;
+use common::*;
+
 use geom::bvh::MeshBvh;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn assets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
-}
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("trabecula-slicer-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
-fn slicer(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_slicer"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 /// Slices the embedded 20 mm cube with these options into `<a fresh temp dir>/s`.
 fn slice_cube(name: &str, args: &[&str]) -> (PathBuf, PathBuf, std::process::Output) {
@@ -90,7 +77,7 @@ fn slice_areas_match_exact_sections() {
 
 #[test]
 fn output_is_byte_deterministic() {
-    let out = tmp("det");
+    let out = tmp("cli-det");
     let path = assets().join("spot.obj");
     let mut runs = Vec::new();
     for k in 0..2 {
@@ -128,7 +115,7 @@ fn output_is_byte_deterministic() {
 
 #[test]
 fn broken_meshes_are_refused_with_their_fault_and_no_slices() {
-    let out = tmp("broken");
+    let out = tmp("cli-broken");
     // A cube with its top missing, written here so the test needs no outside files.
     let open_box = out.join("open_box.obj");
     std::fs::write(&open_box, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nf 1 3 2\nf 1 4 3\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n").unwrap();
@@ -166,7 +153,7 @@ fn broken_meshes_are_refused_with_their_fault_and_no_slices() {
 
 #[test]
 fn bad_options_and_paths_are_clear_errors() {
-    let out = tmp("bad");
+    let out = tmp("cli-bad");
     let spot = assets().join("spot.obj");
     let spot = spot.to_str().unwrap();
     let dir = out.join("s");
@@ -242,7 +229,7 @@ fn an_unnamed_output_directory_is_refused() {
 
 #[test]
 fn a_second_run_replaces_a_previous_stack() {
-    let out = tmp("replace");
+    let out = tmp("cli-replace");
     let dir = out.join("s");
     let spot = assets().join("spot.obj");
     let d = dir.to_str().unwrap();
@@ -262,7 +249,7 @@ fn a_second_run_replaces_a_previous_stack() {
 
 #[test]
 fn foam_infill_lies_inside_the_solid_and_is_deterministic() {
-    let out = tmp("foam");
+    let out = tmp("cli-foam");
     let cube = assets().join("cube20.stl");
     let c = cube.to_str().unwrap();
     let common = ["--layer-height", "4", "--pixel-size", "0.2", "-q", "--supports", "none"];
@@ -331,7 +318,7 @@ fn foam_infill_lies_inside_the_solid_and_is_deterministic() {
 
 #[test]
 fn peak_memory_does_not_grow_with_the_number_of_slices() {
-    let out = tmp("mem");
+    let out = tmp("cli-mem");
     let cube = assets().join("cube20.stl");
     let rss = |layer: &str, name: &str| -> (f64, u64) {
         let dir = out.join(name);
@@ -369,7 +356,7 @@ fn peak_memory_does_not_grow_with_the_number_of_slices() {
 #[test]
 fn foam_islands_without_support_are_removed() {
     // A plain cube: its only downward face rests on the plate, so nothing anchors an island.
-    let out = tmp("islands");
+    let out = tmp("cli-islands");
     let dir = out.join("s");
     let cube = out.join("cube.stl");
     geom::io::save(&geom::Mesh::cube(20.0), &cube).unwrap();
@@ -455,7 +442,7 @@ fn foam_islands_without_support_are_removed() {
 
 #[test]
 fn foam_modulus_goes_through_the_table_and_outside_it_is_an_error() {
-    let out = tmp("modulus");
+    let out = tmp("cli-modulus");
     let cube = assets().join("cube20.stl");
     let dir = out.join("s");
     let o = slicer(&[
@@ -502,7 +489,7 @@ fn foam_modulus_goes_through_the_table_and_outside_it_is_an_error() {
 
 #[test]
 fn a_skin_adds_solid_under_the_surface_and_only_there() {
-    let out = tmp("skin");
+    let out = tmp("cli-skin");
     let cube = assets().join("cube20.stl");
     let c = cube.to_str().unwrap();
     let args = [
@@ -677,7 +664,7 @@ fn a_model_larger_than_the_bed_is_refused() {
 /// bytes twice.
 #[test]
 fn an_sl1_archive_is_complete_and_byte_deterministic() {
-    let out = tmp("sl1");
+    let out = tmp("cli-sl1");
     let cube = assets().join("cube20.stl");
     let mut bytes = Vec::new();
     for k in 0..2 {
@@ -836,7 +823,7 @@ fn svg_contours_enclose_the_slice_area() {
 /// outside the table are refused before any slice is written.
 #[test]
 fn graded_foams_follow_their_modulus_field() {
-    let out = tmp("graded");
+    let out = tmp("cli-graded");
     let cube = assets().join("cube20.stl");
     let c = cube.to_str().unwrap();
     let b = geom::io::load(&cube, &Default::default()).unwrap().bounds();
@@ -981,7 +968,7 @@ fn graded_foams_follow_their_modulus_field() {
 /// is reported as needing supports.
 #[test]
 fn model_islands_are_kept_and_reported() {
-    let out = tmp("overhang");
+    let out = tmp("cli-overhang");
     let mut m = geom::Mesh::cube(10.0);
     let mut top = geom::Mesh::cube(10.0);
     for p in &mut top.positions {
@@ -1016,7 +1003,7 @@ fn model_islands_are_kept_and_reported() {
 /// float rounding at beam boundaries.
 #[test]
 fn gpu_and_cpu_slices_agree() {
-    let out = tmp("gpu");
+    let out = tmp("cli-gpu");
     let cube = assets().join("cube20.stl");
     let mut vols = Vec::new();
     for (k, dev) in ["--cpu", "--gpu", "--gpu"].into_iter().enumerate() {

@@ -1,23 +1,13 @@
 //! `--export-mesh`: the printed part as a watertight mesh that loads back, holds the slice
 //! stack's volume, is byte-deterministic, and is refused before any work when too large.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+use common::*;
 
-fn assets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
-}
+use std::path::Path;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("trabecula-export-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
-fn slicer(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_slicer")).args(args).output().unwrap()
-}
+
 
 /// Slices and exports in one run; returns the stack's part volume and the mesh as loaded
 /// back (validated: closed, manifold, outward).
@@ -37,7 +27,7 @@ fn both(model: &Path, dir: &Path, mesh: &str, args: &[&str]) -> (f64, geom::Mesh
 
 #[test]
 fn the_mesh_is_watertight_and_holds_the_stacks_volume() {
-    let dir = tmp("volume");
+    let dir = tmp("export-volume");
     // Solid: the embedded model.
     let (v, mesh) = both(&assets().join("spot.obj"), &dir.join("a"), "spot.stl", &["--infill", "solid", "--layer-height", "0.2", "--pixel-size", "0.2", "--mesh-voxel", "0.2"]);
     assert!((mesh.signed_volume() / v - 1.0).abs() < 0.01, "solid: {} vs {v}", mesh.signed_volume());
@@ -55,7 +45,7 @@ fn the_mesh_is_watertight_and_holds_the_stacks_volume() {
 
 #[test]
 fn stl_and_3mf_bytes_are_deterministic() {
-    let dir = tmp("bytes");
+    let dir = tmp("export-bytes");
     for ext in ["stl", "3mf"] {
         let mut runs = Vec::new();
         for k in 0..2 {
@@ -72,7 +62,7 @@ fn stl_and_3mf_bytes_are_deterministic() {
 
 #[test]
 fn a_mesh_too_large_or_of_an_unknown_kind_is_refused_before_any_work() {
-    let dir = tmp("refused");
+    let dir = tmp("export-refused");
     let out = dir.join("s");
     let mesh = dir.join("big.stl");
     let spot = assets().join("spot.obj");

@@ -2,25 +2,14 @@
 //! `geom::Field` is an infill whose slices hold its exact intersection with the part, the
 //! same bytes on the GPU as on the CPU.
 
+mod common;
+use common::*;
+
 use geom::field::Field;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn assets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
-}
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("trabecula-infill-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
-fn run(model: &Path, dir: &Path, extra: &[&str]) -> slicer::Summary {
-    let mut a = vec![model.to_str().unwrap(), "-q", "-o", dir.to_str().unwrap()];
-    a.extend(extra);
-    slicer::run(&slicer::Args::from_args(a).unwrap()).unwrap()
-}
 
 /// FNV-1a over the slice PNGs in order: a fingerprint of the stack's bytes.
 fn stack_hash(dir: &Path, slices: usize) -> u64 {
@@ -48,7 +37,7 @@ fn solid_and_foam_give_the_bytes_they_gave_before_the_interface() {
         ("cube20.stl", "solid", 50, 0x2ee81805c1f88adf),
         ("cube20.stl", "foam", 50, 0x0f172e236efcc393),
     ];
-    let dir = tmp("bytes");
+    let dir = tmp("infill-bytes");
     let mut got = Vec::new();
     for (model, infill, slices, _) in want {
         let out = dir.join(format!("{model}-{infill}"));
@@ -89,7 +78,7 @@ fn exact_volume(mesh: &geom::Mesh, period: f32, h: f32) -> f64 {
 
 #[test]
 fn a_field_infill_holds_its_exact_intersection_with_the_part() {
-    let dir = tmp("field");
+    let dir = tmp("infill-field");
     // A cube of four whole periods: the solid is exactly half of it (F(x + P/2) = −F(x)).
     let cube = dir.join("cube.stl");
     geom::io::save(&geom::Mesh::cube(20.0), &cube).unwrap();
@@ -113,7 +102,7 @@ fn a_field_infill_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
         eprintln!("no GPU here ({e}): the GPU path is not compared");
         return;
     }
-    let dir = tmp("gpu");
+    let dir = tmp("infill-gpu");
     let model = assets().join("spot.obj");
     let args = ["--infill", "schwarz-p", "--schwarz-period", "4", "--layer-height", "1", "--pixel-size", "0.1", "--supports", "none"];
     let cpu = run(&model, &dir.join("cpu"), &args).manifest;

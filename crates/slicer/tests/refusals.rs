@@ -2,23 +2,14 @@
 //! error with a non-zero exit and nothing left behind; an interrupted run removes what it
 //! staged.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+use common::*;
 
-fn assets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
-}
+use std::path::Path;
+use std::process::Command;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("trabecula-refusals-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
-fn slicer(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_slicer")).args(args).output().unwrap()
-}
+
 
 /// The names in a directory, sorted.
 fn listing(dir: &Path) -> Vec<String> {
@@ -48,7 +39,7 @@ fn refused(dir: &Path, model: &Path, args: &[&str], says: &str) {
 
 #[test]
 fn values_that_would_exhaust_the_machine_or_print_nothing_are_refused() {
-    let dir = tmp("values");
+    let dir = tmp("refusals-values");
     let cube = dir.join("cube.stl");
     geom::io::save(&geom::Mesh::cube(10.0), &cube).unwrap();
     let coarse = ["--layer-height", "1", "--pixel-size", "0.25"];
@@ -71,7 +62,7 @@ fn values_that_would_exhaust_the_machine_or_print_nothing_are_refused() {
 
 #[test]
 fn an_archive_never_destroys_a_file() {
-    let dir = tmp("archive");
+    let dir = tmp("refusals-archive");
     let model = dir.join("cube.obj");
     geom::io::save(&geom::Mesh::cube(10.0), &model).unwrap();
     let original = std::fs::read(&model).unwrap();
@@ -104,7 +95,7 @@ fn an_archive_never_destroys_a_file() {
 
 #[test]
 fn an_interrupted_run_leaves_no_partial_file() {
-    let dir = tmp("sigint");
+    let dir = tmp("refusals-sigint");
     let out = dir.join("s");
     let sl1 = dir.join("spot.sl1");
     // A run of many seconds: the embedded model at the default 0.05 mm.
@@ -159,7 +150,7 @@ fn cube_object(id: u32, s: f64) -> String {
 
 #[test]
 fn a_3mf_from_another_tool_slices_to_the_part_it_describes() {
-    let dir = tmp("3mf");
+    let dir = tmp("refusals-3mf");
     let xml = format!(
         r#"<?xml version="1.0" encoding="UTF-8"?>
 <model unit="millimeter" xmlns="http://schemas.microsoft.com/3dmanufacturing/core/2015/02">

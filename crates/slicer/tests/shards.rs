@@ -2,23 +2,14 @@
 //! bytes of a one-process run; the Slurm script does the same from its task index; shards
 //! of different runs, overlaps and gaps are refused by name.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::*;
+
+use std::path::Path;
 use std::process::{Command, Output};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("trabecula-shards-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
-fn slicer(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_slicer")).args(args).output().unwrap()
-}
 
 fn ok(o: Output) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -44,7 +35,7 @@ fn model() -> String {
 
 #[test]
 fn three_shards_merge_to_the_bytes_of_one_run() {
-    let d = tmp("three");
+    let d = tmp("shards-three");
     let p = |n: &str| d.join(n).to_string_lossy().into_owned();
     let m = model();
     // With supports (the default for spot) and an SL1 archive: the hardest case.
@@ -74,7 +65,7 @@ fn three_shards_merge_to_the_bytes_of_one_run() {
 
 #[test]
 fn a_slurm_array_run_locally_merges_to_the_same_bytes() {
-    let d = tmp("slurm");
+    let d = tmp("shards-slurm");
     let p = |n: &str| d.join(n).to_string_lossy().into_owned();
     let m = model();
     ok(slicer(&[&[m.as_str()][..], &MODEL_ARGS, &["-o", &p("one")]].concat()));
@@ -108,7 +99,7 @@ fn refused(o: Output, says: &str, out: &Path) {
 
 #[test]
 fn shards_of_other_runs_overlaps_gaps_and_bad_ranges_are_refused_by_name() {
-    let d = tmp("refused");
+    let d = tmp("shards-refused");
     let p = |n: &str| d.join(n).to_string_lossy().into_owned();
     let m = model();
     let quick = ["--layer-height", "5", "-q", "--infill", "solid"];

@@ -2,13 +2,13 @@
 //! support or the plate; islands of the foam get pillars, not loss; parts that need them get
 //! SLA supports inside the stack.
 
+mod common;
+use common::*;
+
 use geom::glam::Vec3;
 use geom::raster::Regions;
 use std::path::{Path, PathBuf};
 
-fn assets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
-}
 
 /// Shared models, when `../shared` is beside the project (a fresh clone may lack it).
 fn shared(name: &str) -> Option<PathBuf> {
@@ -16,12 +16,6 @@ fn shared(name: &str) -> Option<PathBuf> {
     p.exists().then_some(p)
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("trabecula-supports-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// A unit icosphere refined `n` times, scaled to radius r, resting on z = 0.
 fn sphere(r: f32, n: usize) -> geom::Mesh {
@@ -78,11 +72,6 @@ fn save(mesh: &geom::Mesh, dir: &Path, name: &str) -> PathBuf {
     p
 }
 
-fn run(model: &Path, dir: &Path, extra: &[&str]) -> slicer::Summary {
-    let mut a = vec![model.to_str().unwrap(), "-q", "-o", dir.to_str().unwrap()];
-    a.extend(extra);
-    slicer::run(&slicer::Args::from_args(a).unwrap()).unwrap()
-}
 
 /// The covered pixels of every slice, bottom first, rows as in the PNG.
 fn masks(dir: &Path, m: &slicer::Manifest) -> Vec<Vec<bool>> {
@@ -130,7 +119,7 @@ fn unreached(masks: &[Vec<bool>], width: usize) -> usize {
 
 #[test]
 fn a_sphere_on_the_plate_keeps_its_foam_and_stands_on_supports() {
-    let dir = tmp("sphere");
+    let dir = tmp("supports-sphere");
     let model = save(&sphere(10.0, 4), &dir, "sphere.stl");
     for frame in ["foam", "none"] {
         let out = dir.join(format!("s-{frame}"));
@@ -178,7 +167,7 @@ fn models_keep_their_foam_and_every_region_of_every_slice_stands_on_what_is_belo
         .volume_fraction_for(0.01)
         .unwrap()
         .unwrap();
-    let dir = tmp("held");
+    let dir = tmp("supports-held");
     let coarse = ["--layer-height", "0.25", "--pixel-size", "0.125"];
     for (k, model) in models.iter().enumerate() {
         let name = model.file_name().unwrap().to_string_lossy().into_owned();
@@ -203,7 +192,7 @@ fn models_keep_their_foam_and_every_region_of_every_slice_stands_on_what_is_belo
 
 #[test]
 fn pillars_keep_the_islands_that_drop_removes() {
-    let dir = tmp("pillars");
+    let dir = tmp("supports-pillars");
     let model = shared("knight.obj").unwrap_or(assets().join("spot.obj"));
     let common = ["--layer-height", "0.2", "--pixel-size", "0.1"];
     let drop = run(&model, &dir.join("drop"), &[&common[..], &["--islands", "drop", "--supports", "none"]].concat());
@@ -227,7 +216,7 @@ fn pillars_keep_the_islands_that_drop_removes() {
 
 #[test]
 fn without_supports_the_regions_in_mid_air_are_named() {
-    let dir = tmp("none");
+    let dir = tmp("supports-none");
     let model = save(&floating_cubes(), &dir, "cubes.stl");
     let out = dir.join("s");
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_slicer"))
@@ -260,7 +249,7 @@ fn without_supports_the_regions_in_mid_air_are_named() {
 
 #[test]
 fn a_part_that_needs_no_supports_gets_none() {
-    let dir = tmp("cube");
+    let dir = tmp("supports-cube");
     let model = save(&geom::Mesh::cube(20.0), &dir, "cube.stl");
     let s = run(&model, &dir.join("s"), &["--infill", "solid", "--layer-height", "0.5", "--pixel-size", "0.25"]);
     let m = &s.manifest;
@@ -271,7 +260,7 @@ fn a_part_that_needs_no_supports_gets_none() {
 
 #[test]
 fn a_large_part_is_sliced_unless_a_printer_is_named() {
-    let dir = tmp("bed");
+    let dir = tmp("supports-bed");
     let mut big = geom::Mesh::cube(10.0);
     big.scale(10.0); // 100 mm: larger than an SL1
     let model = save(&big, &dir, "big.stl");
@@ -293,7 +282,7 @@ fn a_large_part_is_sliced_unless_a_printer_is_named() {
 /// in them, and the layers are stored in order though they are built from the top down.
 #[test]
 fn an_sl1_carries_the_supports_in_layer_order() {
-    let dir = tmp("sl1");
+    let dir = tmp("supports-sl1");
     let model = save(&floating_cubes(), &dir, "cubes.stl");
     let sl1 = dir.join("cubes.sl1");
     let s = run(&model, &dir.join("s"), &["--infill", "solid", "--layer-height", "1", "--sl1", sl1.to_str().unwrap()]);

@@ -1,0 +1,38 @@
+//! What the slicer's test files share: the embedded models, a fresh temporary directory, the
+//! binary.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+/// The embedded models (`assets/`).
+pub fn assets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
+}
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// A fresh, empty temporary directory for this test process and `name`.
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("trabecula-slicer-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs the `slicer` binary.
+pub fn slicer(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_slicer"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// Slices `model` into `dir` through the library, quietly, with these options.
+pub fn run(model: &Path, dir: &Path, extra: &[&str]) -> slicer::Summary {
+    let mut a = vec![model.to_str().unwrap(), "-q", "-o", dir.to_str().unwrap()];
+    a.extend(extra);
+    slicer::run(&slicer::Args::from_args(a).unwrap()).unwrap()
+}
