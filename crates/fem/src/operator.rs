@@ -1,14 +1,19 @@
 //! The matrix-free stiffness operator of a voxel grid, and its multigrid hierarchy.
 //!
-//! y = K x is computed node by node (gathering the 8 elements around each node), so rows are
-//! independent and run in parallel without atomics. Elements carry an index into a small table
-//! of 24×24 matrices (one per distinct material); fixed DOFs have identity rows.
+//! y = K x is computed node by node (the node's 27-point stencil, assembled once per distinct
+//! arrangement of element matrices around a node, or else gathering the 8 elements around it),
+//! so rows are independent and run in parallel without atomics. Elements carry an index into a
+//! small table of 24×24 matrices (one per distinct material); fixed DOFs have identity rows.
 
 use crate::hex8::{Mat24, lame, stiffness};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
 pub const VOID: u32 = u32::MAX;
+
+/// At most this many distinct node stencils a level (2 KiB each); nodes of further
+/// arrangements are summed element by element.
+pub const MAX_STENCILS: usize = 4096;
 
 /// One grid level: element dims, element size, per-element matrix index, fixed DOFs.
 #[derive(Clone)]
@@ -19,9 +24,14 @@ pub struct Level {
     /// Per element: index into `mats`, or [`VOID`].
     pub id: Vec<u32>,
     pub mats: Vec<Mat24>,
-    /// Per matrix: the assembled 27-point stencil (27 blocks of 3×3) of a node whose eight
-    /// elements all use that matrix — the common interior case, 2.4× fewer operations.
+    /// The assembled 27-point stencils (27 blocks of 3×3, see [`stencil`]) of the distinct
+    /// arrangements of matrices around a node: 243 products a node, against 576 element by
+    /// element, and contiguous loads. A periodic foam cell of two materials has at most 256.
     pub stencils: Vec<[f64; 243]>,
+    /// Per node: its stencil in `stencils`, or [`VOID`] (summed element by element: the
+    /// boundary nodes of a non-periodic grid, nodes without elements, and arrangements past
+    /// [`MAX_STENCILS`]).
+    pub node_stencil: Vec<u32>,
     /// Per element (λ, μ), kept to build coarser levels.
     pub lam_mu: Vec<(f64, f64)>,
     /// Per DOF: 1.0 free, 0.0 fixed.
@@ -40,16 +50,6 @@ impl Level {
         }
     }
 
-    /// Node index of (i, j, k), wrapped on a periodic cell.
-    #[inline]
-    fn nid(&self, i: usize, j: usize, k: usize) -> usize {
-        let [nx, ny, nz] = self.nodes();
-        if self.periodic {
-            ((k % nz) * ny + j % ny) * nx + i % nx
-        } else {
-            (k * ny + j) * nx + i
-        }
-    }
     pub fn n_nodes(&self) -> usize {
         self.nodes().iter().product()
     }
@@ -93,18 +93,19 @@ impl Level {
                 })
             })
             .collect();
-        let stencils = mats.iter().map(stencil).collect();
         let mut lv = Level {
             dims,
             h,
             id,
             mats,
-            stencils,
+            stencils: vec![],
+            node_stencil: vec![],
             lam_mu,
             free: vec![],
             diag: vec![],
             periodic,
         };
+        lv.assign_stencils();
         let diag = lv.diagonal();
         // DOFs that no element touches would make K singular: hold them.
         for (f, d) in fixed.iter_mut().zip(&diag) {
@@ -119,6 +120,52 @@ impl Level {
             .map(|(&d, &f)| if f == 0.0 { 1.0 } else { d })
             .collect();
         lv
+    }
+
+    /// Finds each node's arrangement of element matrices (in corner order, [`VOID`] where no
+    /// element) and assembles one stencil per distinct arrangement; past [`MAX_STENCILS`]
+    /// arrangements (a coarse level of averaged materials, where nearly every node differs),
+    /// only for the nodes whose eight elements share one matrix.
+    fn assign_stencils(&mut self) {
+        let [nx, ny, nz] = self.nodes();
+        let keys: Vec<Option<[u32; 8]>> = (0..self.n_nodes())
+            .into_par_iter()
+            .with_min_len(1024)
+            .map(|n| {
+                let (i, j, k) = (n % nx, n / nx % ny, n / (nx * ny));
+                let edge = i == 0 || j == 0 || k == 0 || i + 1 == nx || j + 1 == ny || k + 1 == nz;
+                if !self.periodic && edge {
+                    return None;
+                }
+                let mut key = [VOID; 8];
+                self.for_each_element(i, j, k, |e, c| key[c] = self.id[e]);
+                (key != [VOID; 8]).then_some(key)
+            })
+            .collect();
+        let mut index: HashMap<[u32; 8], u32> = HashMap::new();
+        let mut order = Vec::new();
+        for key in keys.iter().flatten() {
+            index.entry(*key).or_insert_with(|| {
+                order.push(*key);
+                (order.len() - 1) as u32
+            });
+        }
+        if order.len() > MAX_STENCILS {
+            order.retain(|k| k.iter().all(|&m| m == k[0]));
+            index = order
+                .iter()
+                .enumerate()
+                .map(|(s, k)| (*k, s as u32))
+                .collect();
+        }
+        self.stencils = order
+            .iter()
+            .map(|key| stencil(key.map(|m| (m != VOID).then(|| &self.mats[m as usize]))))
+            .collect();
+        self.node_stencil = keys
+            .iter()
+            .map(|k| k.and_then(|k| index.get(&k).copied()).unwrap_or(VOID))
+            .collect();
     }
 
     #[inline]
@@ -169,36 +216,30 @@ impl Level {
     /// displacements to the right-hand side).
     pub fn apply(&self, x: &[f64], y: &mut [f64], masked: bool) {
         let [nx, ny, nz] = self.nodes();
-        let [ex, ey, _] = self.dims;
+        let [ex, ey, ez] = self.dims;
+        // Node coordinates at offsets −1, 0, +1 of a: wrapped on a periodic cell; off the grid
+        // (never used: no element there) otherwise.
+        let periodic = self.periodic;
+        let near = move |a: usize, n: usize| -> [usize; 3] {
+            if periodic {
+                [(a + n - 1) % n, a, (a + 1) % n]
+            } else {
+                [a.wrapping_sub(1), a, a + 1]
+            }
+        };
         y.par_chunks_mut(3 * nx).enumerate().for_each(|(row, out)| {
             let (j, k) = (row % ny, row / ny);
+            let (nj, nk) = (near(j, ny), near(k, nz));
             let interior_row = j > 0 && k > 0 && j + 1 < ny && k + 1 < nz;
             for i in 0..nx {
                 let n = row * nx + i;
                 let xv = |n2: usize| [x[3 * n2], x[3 * n2 + 1], x[3 * n2 + 2]];
                 let mut acc = [0.0f64; 3];
-                let uniform = if interior_row && i > 0 && i + 1 < nx {
-                    let e0 = self.elem(i - 1, j - 1, k - 1);
-                    let m = self.id[e0];
-                    let same = [
-                        1,
-                        ex,
-                        ex + 1,
-                        ex * ey,
-                        ex * ey + 1,
-                        ex * ey + ex,
-                        ex * ey + ex + 1,
-                    ]
-                    .iter()
-                    .all(|&d| self.id[e0 + d] == m);
-                    (same && m != VOID).then_some(m)
-                } else {
-                    None
-                };
-                if let Some(m) = uniform {
+                let sid = self.node_stencil[n];
+                if sid != VOID && interior_row && i > 0 && i + 1 < nx {
                     // Per (dk, dj) a 3×9 block against the 9 contiguous values of the three
                     // neighbours along x.
-                    let st = &self.stencils[m as usize];
+                    let st = &self.stencils[sid as usize];
                     for (p, blk) in st.chunks_exact(27).enumerate() {
                         let base = 3 * (n + (p / 3) * nx * ny + (p % 3) * nx - nx * ny - nx - 1);
                         let xs: &[f64; 9] = x[base..base + 9].try_into().unwrap();
@@ -207,21 +248,58 @@ impl Level {
                             *a += row.iter().zip(xs).map(|(s, x)| s * x).sum::<f64>();
                         }
                     }
+                } else if sid != VOID {
+                    // A periodic cell's boundary node: the same, the neighbours gathered with
+                    // wrapped indices.
+                    let ni = near(i, nx);
+                    let st = &self.stencils[sid as usize];
+                    for (p, blk) in st.chunks_exact(27).enumerate() {
+                        let row0 = (nk[p / 3] * ny + nj[p % 3]) * nx;
+                        let mut xs = [0.0; 9];
+                        for (d, &ii) in ni.iter().enumerate() {
+                            xs[3 * d..3 * d + 3].copy_from_slice(&xv(row0 + ii));
+                        }
+                        for (r, a) in acc.iter_mut().enumerate() {
+                            let row: &[f64; 9] = blk[9 * r..9 * r + 9].try_into().unwrap();
+                            *a += row.iter().zip(&xs).map(|(s, x)| s * x).sum::<f64>();
+                        }
+                    }
                 } else {
-                    self.for_each_element(i, j, k, |e, c| {
+                    // The elements around the node and their corners' nodes, from the node
+                    // coordinates at offsets −1, 0, +1 (wrapped on a periodic cell): no
+                    // divisions in the loop. Same products, same order as element by element.
+                    let ni = near(i, nx);
+                    for c in 0..8 {
+                        let (di, dj, dk) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
+                        if !self.periodic
+                            && (i < di
+                                || j < dj
+                                || k < dk
+                                || i - di >= ex
+                                || j - dj >= ey
+                                || k - dk >= ez)
+                        {
+                            continue;
+                        }
+                        let e = (nk[1 - dk] * ey + nj[1 - dj]) * ex + ni[1 - di];
+                        if self.id[e] == VOID {
+                            continue;
+                        }
                         let m = &self.mats[self.id[e] as usize];
-                        let (ei, ej, ek) = (e % ex, e / ex % ey, e / (ex * ey));
                         for c2 in 0..8 {
-                            let n2 =
-                                self.nid(ei + (c2 & 1), ej + ((c2 >> 1) & 1), ek + ((c2 >> 2) & 1));
-                            let v = xv(n2);
+                            let (oi, oj, ok) = (
+                                (c2 & 1) + 1 - di,
+                                ((c2 >> 1) & 1) + 1 - dj,
+                                ((c2 >> 2) & 1) + 1 - dk,
+                            );
+                            let v = xv((nk[ok] * ny + nj[oj]) * nx + ni[oi]);
                             for (r, a) in acc.iter_mut().enumerate() {
                                 let kr =
                                     &m[(3 * c + r) * 24 + 3 * c2..(3 * c + r) * 24 + 3 * c2 + 3];
                                 *a += kr[0] * v[0] + kr[1] * v[1] + kr[2] * v[2];
                             }
                         }
-                    });
+                    }
                 }
                 for r in 0..3 {
                     out[3 * i + r] = if masked && self.free[3 * n + r] == 0.0 {
@@ -323,12 +401,13 @@ impl Level {
     }
 }
 
-/// The 27-point stencil of a node surrounded by eight elements of matrix `m`, as nine 3×9
-/// blocks: block p = 3·(dk+1) + (dj+1), row r (output component), column 3·(di+1) + q
-/// (component q of the neighbour at offset (di, dj, dk)).
-fn stencil(m: &Mat24) -> [f64; 243] {
+/// The 27-point stencil of a node that is corner c of element `ms[c]` (None: no element), as
+/// nine 3×9 blocks: block p = 3·(dk+1) + (dj+1), row r (output component), column
+/// 3·(di+1) + q (component q of the neighbour at offset (di, dj, dk)).
+fn stencil(ms: [Option<&Mat24>; 8]) -> [f64; 243] {
     let mut s = [0.0; 243];
-    for c in 0..8 {
+    for (c, m) in ms.iter().enumerate() {
+        let Some(m) = m else { continue };
         for c2 in 0..8 {
             let off = |a: usize| (((c2 >> a) & 1) as i64 - ((c >> a) & 1) as i64 + 1) as usize;
             let p = 3 * off(2) + off(1);

@@ -193,6 +193,23 @@ fn bad_parameters_are_refused() {
 
 /// The shipped table: foams built from it reach the requested modulus (checked by
 /// homogenizing them again, at other seeds), and the Gibson–Ashby exponent is plausible.
+///
+/// Cost (2-core VM, shared with other builds; CI's slowest test): voxelising a 60³ cell takes
+/// 0.2 s, the rest is `fem`'s solve, 53–65 multigrid PCG iterations per strain case at tol 1e-6
+/// (E/E_s = 0.1, seed 7). Since `fem`'s operator applies one assembled 27-point stencil per
+/// distinct arrangement of materials around a node (at most 256 here) instead of summing the
+/// eight elements of every mixed node, fine-level K·x takes 21 ms instead of 44, a V-cycle
+/// 132 ms instead of 243–289, a cell 86 s instead of 196 s, with the same iterations and E
+/// (0.10034745268771339 vs …333). The whole test: about 13 min in CI before, 258 s here after.
+///
+/// What stays, measured: the instance is the calibration's own (3×3×3 cells of 5 mm at
+/// 0.25 mm). A 2×2×2 cell (40³ voxels, 20–33 s each) is stiffer by about 3 % at E/E_s = 0.02
+/// (seeds 7–10: +2.8, +3.6, +0.9, +4.5 %; at 0.1: −0.8, −1.6, −0.8, +2.6 %): that finite-size
+/// bias would use a third of the 10 % margin, so the check would be weaker, and it is not used.
+/// All six strain cases are needed: E of the nearest isotropic tensor takes Σ C_ij (i, j ≤ 3,
+/// the hydrostatic case) and the trace of C^H, i.e. every diagonal entry. The tolerance 1e-6 is
+/// the calibration's; the solves start from zero (the strain cases and the four cells share no
+/// solution, nor do the two moduli: different densities, different operators).
 #[test]
 fn foams_from_the_table_have_the_requested_modulus() {
     let json: serde_json::Value = serde_json::from_str(foam::table::DEFAULT_TABLE).unwrap();
