@@ -11,7 +11,14 @@ use std::path::PathBuf;
 /// for mask-based printers (SLA/DLP/LCD), with a JSON manifest. Grey levels are each pixel's
 /// inside coverage (supersampled), so edges are anti-aliased and areas exact to sub-pixel level.
 #[derive(Parser, Debug, Clone)]
-#[command(name = "slicer", version, about, long_about = None, allow_negative_numbers = true)]
+#[command(
+    name = "slicer",
+    version,
+    about,
+    long_about = None,
+    allow_negative_numbers = true,
+    after_help = "Also: `slicer merge SHARD_DIR... -o DIR [--sl1 FILE]` assembles the shards of a run made with --slices or --shard (`slicer merge --help`; docs/sharding.md)."
+)]
 pub struct Args {
     /// The model file (.obj, .stl, .gltf, .glb or .3mf).
     pub model: PathBuf,
