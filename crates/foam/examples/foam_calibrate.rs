@@ -2,10 +2,10 @@
 //! foam cells over (ρ, τ) and realizations, fit E(ρ, τ), invert at τ_min.
 //!
 //! ```sh
-//! cargo run --release -p foam --example foam_calibrate -- [--voxels 60] [--period 3] [--cell 5] \
+//! cargo run --release -p foam --features calibrate --example foam_calibrate -- [--voxels 60] [--period 3] [--cell 5] \
 //!     [--realizations 2] [--rhos A,B,..] [--taus A,B,..] [--merge OLD.json] \
 //!     [--out assets/foam_modulus_table.json]
-//! cargo run --release -p foam --example foam_calibrate -- --isotropy-study [--cell 3]
+//! cargo run --release -p foam --features calibrate --example foam_calibrate -- --isotropy-study [--cell 3]
 //! ```
 //! `--isotropy-study` prints the isotropy error of one seed per cell at τ_min against the
 //! periodic cell's size (2, 3, 4 coarse cells a side at the same voxel size).
@@ -94,7 +94,7 @@ fn main() {
             .unwrap_or_default()
     };
     commands.push(format!(
-        "cargo run --release -p foam --example foam_calibrate -- --voxels {voxels} --period {period} --cell {cell} --realizations {reals}{}{}{}",
+        "cargo run --release -p foam --features calibrate --example foam_calibrate -- --voxels {voxels} --period {period} --cell {cell} --realizations {reals}{}{}{}",
         arg_list("--rhos"), arg_list("--taus"), arg_list("--merge")
     ));
     let t = std::time::Instant::now();

@@ -10,8 +10,9 @@
 //! [`slice`] is the slicer's path: a whole slice's supersampled coverage by tiles, with the
 //! object frame (§5.3), on the CPU or with its samples counted on the GPU
 //! (`shaders/foam_tiles.wgsl`). [`field`] grades the foam from a target modulus field through
-//! the calibration table ([`calibrate`], [`table`]).
+//! the calibration table (`calibrate`, behind the `calibrate` feature; [`table`]).
 
+#[cfg(feature = "calibrate")]
 pub mod calibrate;
 pub mod eval;
 pub mod fast;
