@@ -72,7 +72,8 @@ impl Infill for FoamInfill {
             .unwrap_or_else(|e| {
                 self.gpu_failed
                     .call_once(|| eprintln!("note: {e}; those slices are computed on the CPU"));
-                self.foam.coverage(q.grid, q.z, q.inside, &self.frame, Some(surface))
+                self.foam
+                    .coverage(q.grid, q.z, q.inside, &self.frame, Some(surface))
             });
         Ok(LayerCoverage {
             infill: c.infill,

@@ -98,7 +98,8 @@ impl Infill for Solid {
 /// once on the GPU.
 pub trait GpuField: Field + Send {
     /// The field at the points on the device.
-    fn eval_points_gpu(&self, gpu: &Gpu, points: &[Vec3]) -> Result<Vec<f32>, crate::gpu::GpuError>;
+    fn eval_points_gpu(&self, gpu: &Gpu, points: &[Vec3])
+    -> Result<Vec<f32>, crate::gpu::GpuError>;
 }
 
 /// A sample whose f32 value lies this close to zero is decided by [`Field::eval_precise`],
@@ -232,11 +233,10 @@ impl<F: GpuField> Infill for GpuFieldInfill<F> {
         };
         let pts = FieldInfill::<F>::inside_points(q);
         let points: Vec<Vec3> = pts.iter().map(|p| p.2).collect();
-        let values = self
-            .0
-            .field
-            .eval_points_gpu(gpu, &points)
-            .map_err(|e| InfillError::Layer(format!("the GPU failed on layer {}: {e}", q.index)))?;
+        let values =
+            self.0.field.eval_points_gpu(gpu, &points).map_err(|e| {
+                InfillError::Layer(format!("the GPU failed on layer {}: {e}", q.index))
+            })?;
         Ok(LayerCoverage {
             infill: self.0.count(q, &pts, &values),
             skin: Vec::new(),

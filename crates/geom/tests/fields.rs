@@ -151,4 +151,3 @@ fn gpu_and_cpu_schwarz_p_agree() {
         assert!(worst <= tol, "P={period}: grids differ by {worst}");
     }
 }
-

@@ -293,7 +293,9 @@ fn parse_range(s: &str) -> Result<(usize, usize), String> {
     };
     let (a, b) = (num(a)?, num(b)?);
     if b <= a {
-        return Err(format!("the range {s:?} is empty or reversed: B must exceed A"));
+        return Err(format!(
+            "the range {s:?} is empty or reversed: B must exceed A"
+        ));
     }
     Ok((a, b))
 }
@@ -309,7 +311,9 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
     };
     let (k, n) = (num(k)?, num(n)?);
     if n == 0 || k >= n {
-        return Err(format!("shard {s:?}: K must be 0 to N − 1, and N at least 1"));
+        return Err(format!(
+            "shard {s:?}: K must be 0 to N − 1, and N at least 1"
+        ));
     }
     Ok((k, n))
 }
@@ -320,7 +324,11 @@ fn parse_units(s: &str) -> Result<Units, String> {
 
 /// `slicer merge`: assembles the shards of one run into its stack, manifest and archive.
 #[derive(Parser, Debug, Clone)]
-#[command(name = "slicer merge", version, about = "Assembles the shards written by `slicer MODEL --slices A..B` into the stack, manifest and SL1 archive a one-process run writes (byte for byte); refuses shards of different runs, gaps and overlaps, naming them.")]
+#[command(
+    name = "slicer merge",
+    version,
+    about = "Assembles the shards written by `slicer MODEL --slices A..B` into the stack, manifest and SL1 archive a one-process run writes (byte for byte); refuses shards of different runs, gaps and overlaps, naming them."
+)]
 pub struct MergeArgs {
     /// The shards' output directories, in any order.
     #[arg(required = true, value_name = "SHARD_DIR")]

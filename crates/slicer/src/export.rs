@@ -68,7 +68,13 @@ fn layer(
 /// Triangles the sweep will make, from `n` evenly spaced layers: two per voxel the surface
 /// crosses within a layer, counted on the x and y edges (a lower bound for thin structures
 /// crossed in z too, so the count is doubled).
-fn estimate(infill: &mut dyn Infill, bvh: &MeshBvh, grid: &PixelGrid, plan: &LayerPlan, n: usize) -> Result<usize, SliceError> {
+fn estimate(
+    infill: &mut dyn Infill,
+    bvh: &MeshBvh,
+    grid: &PixelGrid,
+    plan: &LayerPlan,
+    n: usize,
+) -> Result<usize, SliceError> {
     let (w, h) = (grid.width, grid.height);
     let mut vals = vec![0f32; w * h];
     let n = n.min(plan.count).max(1);

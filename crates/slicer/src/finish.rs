@@ -144,7 +144,12 @@ impl<'a> Finisher<'a> {
         let grid = spec.grid();
         let stage = Stage::new(out_dir)?;
         let archive = match sl1 {
-            Some((path, printer)) => Some(sl1::Writer::new(path, &spec.model_stem, &spec.plan(), printer)?),
+            Some((path, printer)) => Some(sl1::Writer::new(
+                path,
+                &spec.model_stem,
+                &spec.plan(),
+                printer,
+            )?),
             None => None,
         };
         let builder = spec.pillars().then(|| {
@@ -185,7 +190,8 @@ impl<'a> Finisher<'a> {
                 }
                 (Ready::Drop(r), _) => done.push((
                     r.index,
-                    self.islands.next(plan.z(r.index), &r.inside, &r.infill, &r.skin, &self.grid),
+                    self.islands
+                        .next(plan.z(r.index), &r.inside, &r.infill, &r.skin, &self.grid),
                 )),
                 (Ready::Pillar(_), None) => unreachable!("pillar layers come with a builder"),
             }
@@ -206,8 +212,10 @@ impl<'a> Finisher<'a> {
             self.stage.write(&output::slice_name(i), &png)?;
             if self.svg {
                 let svg = output::svg(&grey, &grid);
-                self.stage
-                    .write(&output::slice_name(i).replace(".png", ".svg"), svg.as_bytes())?;
+                self.stage.write(
+                    &output::slice_name(i).replace(".png", ".svg"),
+                    svg.as_bytes(),
+                )?;
             }
             if let Some(a) = self.archive.as_mut() {
                 a.slice(i, &grey)?;
@@ -222,7 +230,12 @@ impl<'a> Finisher<'a> {
     pub fn manifest(&self) -> Result<Manifest, SliceError> {
         let s = self.spec;
         let (support_report, island_report, mid_air, mid_air_count) = match &self.builder {
-            Some(b) => (b.report.clone(), b.islands.clone(), b.mid_air.clone(), b.mid_air_count),
+            Some(b) => (
+                b.report.clone(),
+                b.islands.clone(),
+                b.mid_air.clone(),
+                b.mid_air_count,
+            ),
             None => (
                 s.support_report.clone(),
                 supports::IslandReport {
@@ -275,12 +288,15 @@ impl<'a> Finisher<'a> {
         run: &output::RunStats,
     ) -> Result<(), SliceError> {
         self.progress.finish_and_clear();
-        self.stage.write("manifest.json", manifest.to_json().as_bytes())?;
+        self.stage
+            .write("manifest.json", manifest.to_json().as_bytes())?;
         for (name, bytes) in files {
             self.stage.write(&name, &bytes)?;
         }
-        self.stage
-            .write("run.json", serde_json::to_string_pretty(run).unwrap().as_bytes())?;
+        self.stage.write(
+            "run.json",
+            serde_json::to_string_pretty(run).unwrap().as_bytes(),
+        )?;
         if let Some(a) = self.archive.as_mut() {
             a.finish(&self.grid, manifest)?;
         }

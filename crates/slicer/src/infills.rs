@@ -1,8 +1,8 @@
 //! The infill list: each `--infill` and the method that answers it, built from the flags.
 //! Adding a method is one arm here; everything else goes through `geom::infill::Infill`.
 
-use crate::cli::{Args, Infill, Skin};
 use crate::SliceError;
+use crate::cli::{Args, Infill, Skin};
 use geom::bvh::MeshBvh;
 use geom::infill::{FieldInfill, GpuFieldInfill, Solid};
 use std::sync::Arc;

@@ -55,9 +55,10 @@ impl Islands {
             }
         }
         // Where the part starts or faces down, supports attach: what is printed there is held.
-        let downward: Option<Vec<bool>> = self.below_model.as_ref().map(|b| {
-            inside.iter().zip(b).map(|(&c, &b)| c > 0 && !b).collect()
-        });
+        let downward: Option<Vec<bool>> = self
+            .below_model
+            .as_ref()
+            .map(|b| inside.iter().zip(b).map(|(&c, &b)| c > 0 && !b).collect());
         // The whole model supports the next slice, its islands included (they are kept).
         self.below_model = Some(inside.iter().map(|&c| c > 0).collect());
         self.infill_total += infill.iter().map(|&c| c as u64).sum::<u64>();

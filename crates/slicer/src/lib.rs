@@ -7,17 +7,17 @@ mod export;
 mod finish;
 mod infills;
 mod islands;
-mod shard;
 mod output;
+mod shard;
 mod sl1;
 mod supports;
 
 pub use cli::{Args, Infill, IslandPolicy, MergeArgs, Skin, SupportMode};
 pub use export::MeshReport;
-pub use shard::merge;
-pub use supports::{IslandReport, MidAir, SupportOptions, SupportReport};
 pub use output::{Manifest, RunStats, remove_partials};
+pub use shard::merge;
 pub use sl1::Printer;
+pub use supports::{IslandReport, MidAir, SupportOptions, SupportReport};
 
 use geom::bvh::MeshBvh;
 use geom::raster::{LayerPlan, PixelGrid};
@@ -103,7 +103,9 @@ fn check_bed(
         .map(|k: u32| [0, 1, 2].map(|a| if k & (1 << a) != 0 { 90.0 } else { 0.0 }))
         .find(|&t| fits(rotated_size(mesh, t)))
         .map(|t| {
-            let total: Vec<String> = (0..3).map(|k| format!("{}", args.rotate[k] + t[k])).collect();
+            let total: Vec<String> = (0..3)
+                .map(|k| format!("{}", args.rotate[k] + t[k]))
+                .collect();
             format!("--rotate {} would fit", total.join(","))
         })
         .unwrap_or_else(|| "no quarter turn fits: scale it (--units) or split it".into());
@@ -141,10 +143,16 @@ fn check_outputs(args: &Args) -> Result<(), SliceError> {
         reason,
     };
     if same_file(&out, &args.model) {
-        return Err(bad(&out, "is the input model: choose another output directory (-o)".into()));
+        return Err(bad(
+            &out,
+            "is the input model: choose another output directory (-o)".into(),
+        ));
     }
     if out.exists() && !out.is_dir() {
-        return Err(bad(&out, "is a file, not a directory: choose another output directory (-o)".into()));
+        return Err(bad(
+            &out,
+            "is a file, not a directory: choose another output directory (-o)".into(),
+        ));
     }
     if let Some(mesh) = &args.export_mesh {
         check_archive(mesh, &out, Some(&args.model), args.force)?;
@@ -168,17 +176,26 @@ pub(crate) fn check_archive(
         reason,
     };
     if model.is_some_and(|m| same_file(sl1, m)) {
-        return Err(bad(sl1, "is the input model: the archive would destroy it".into()));
+        return Err(bad(
+            sl1,
+            "is the input model: the archive would destroy it".into(),
+        ));
     }
     if sl1.is_dir() {
-        return Err(bad(sl1, "is a directory: --sl1 names the archive file to write".into()));
+        return Err(bad(
+            sl1,
+            "is a directory: --sl1 names the archive file to write".into(),
+        ));
     }
     let parent = match sl1.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
     if !parent.is_dir() {
-        return Err(bad(sl1, format!("its directory {} does not exist", parent.display())));
+        return Err(bad(
+            sl1,
+            format!("its directory {} does not exist", parent.display()),
+        ));
     }
     let inside_out = parent
         .canonicalize()
@@ -186,7 +203,13 @@ pub(crate) fn check_archive(
         .zip(out.canonicalize().ok())
         .is_some_and(|(p, o)| p.starts_with(o));
     if inside_out || sl1.starts_with(out) {
-        return Err(bad(sl1, format!("lies in the slice directory {}, which each run replaces: write the archive elsewhere", out.display())));
+        return Err(bad(
+            sl1,
+            format!(
+                "lies in the slice directory {}, which each run replaces: write the archive elsewhere",
+                out.display()
+            ),
+        ));
     }
     if sl1.exists() && !force {
         return Err(bad(sl1, "exists: add --force to replace it".into()));
@@ -226,7 +249,10 @@ fn check_printable(args: &Args, b: geom::mesh::Aabb) -> Result<(), SliceError> {
         None
     };
     match why {
-        Some(w) => Err(SliceError::Option(format!("{}: nothing to print: {w}", args.model.display()))),
+        Some(w) => Err(SliceError::Option(format!(
+            "{}: nothing to print: {w}",
+            args.model.display()
+        ))),
         None => Ok(()),
     }
 }
@@ -310,7 +336,9 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
 /// `shard.json`, into the output directory. Returns that directory.
 pub fn run_shard(args: &Args) -> Result<PathBuf, SliceError> {
     if args.slices.is_none() && args.shard.is_none() {
-        return Err(SliceError::Option("run_shard needs --slices A..B or --shard K/N".into()));
+        return Err(SliceError::Option(
+            "run_shard needs --slices A..B or --shard K/N".into(),
+        ));
     }
     let Planned {
         spec,
@@ -326,16 +354,29 @@ pub fn run_shard(args: &Args) -> Result<PathBuf, SliceError> {
         (None, None) => unreachable!("checked above"),
     };
     let out_dir = args.output_dir();
-    shard::write(args, &spec, &mut *infill, &bvh, &grid, &plan, range, &out_dir)?;
+    shard::write(
+        args,
+        &spec,
+        &mut *infill,
+        &bvh,
+        &grid,
+        &plan,
+        range,
+        &out_dir,
+    )?;
     Ok(out_dir)
 }
 
 /// Writes `--export-mesh`: the printed part as a watertight mesh (see [`Args::export_mesh`]).
 pub fn export_mesh(args: &Args) -> Result<MeshReport, SliceError> {
     let Some(path) = &args.export_mesh else {
-        return Err(SliceError::Option("export_mesh needs --export-mesh FILE".into()));
+        return Err(SliceError::Option(
+            "export_mesh needs --export-mesh FILE".into(),
+        ));
     };
-    let Planned { mut infill, bvh, .. } = plan_run(args)?;
+    let Planned {
+        mut infill, bvh, ..
+    } = plan_run(args)?;
     let voxel = args.mesh_voxel.unwrap_or(2.0 * args.pixel_size);
     let r = export::write(&mut *infill, &bvh, path, voxel, args.max_triangles)?;
     if !args.quiet {
@@ -350,7 +391,9 @@ pub fn export_mesh(args: &Args) -> Result<MeshReport, SliceError> {
 /// Estimates the triangles of `--export-mesh` from a few layers and refuses a mesh beyond
 /// `--max-triangles`: called before a run that also slices, so nothing is done in vain.
 pub fn check_mesh(args: &Args) -> Result<usize, SliceError> {
-    let Planned { mut infill, bvh, .. } = plan_run(args)?;
+    let Planned {
+        mut infill, bvh, ..
+    } = plan_run(args)?;
     let voxel = args.mesh_voxel.unwrap_or(2.0 * args.pixel_size);
     export::check(&mut *infill, &bvh, voxel, args.max_triangles)
 }
@@ -397,7 +440,9 @@ fn plan_run(args: &Args) -> Result<Planned, SliceError> {
     let needed = supports::needs_supports(&mesh, args.support_angle, args.layer_height);
     let with_supports = mode == SupportMode::Auto && needed.is_some();
     let lift_layers = if with_supports {
-        (args.support_lift / args.layer_height - 1e-9).ceil().max(0.0) as usize
+        (args.support_lift / args.layer_height - 1e-9)
+            .ceil()
+            .max(0.0) as usize
     } else {
         0
     };
@@ -438,7 +483,8 @@ fn plan_run(args: &Args) -> Result<Planned, SliceError> {
         None => {
             // Room for the pad's brim around supports.
             let margin = if with_supports {
-                2 + ((support_opts.pad_brim + support_opts.pillar_radius) / args.pixel_size).ceil() as usize
+                2 + ((support_opts.pad_brim + support_opts.pillar_radius) / args.pixel_size).ceil()
+                    as usize
             } else {
                 2
             };
@@ -453,7 +499,8 @@ fn plan_run(args: &Args) -> Result<Planned, SliceError> {
         )));
     }
     // The pad: whole layers at the bottom of the lift.
-    let pad_layers = ((support_opts.pad_thickness / args.layer_height - 1e-9).ceil() as usize).min(lift_layers);
+    let pad_layers =
+        ((support_opts.pad_thickness / args.layer_height - 1e-9).ceil() as usize).min(lift_layers);
     let pad_mm = pad_layers as f64 * args.layer_height;
     let pillars = args.islands == IslandPolicy::Pillar;
     let size = bounds.size().as_dvec3();
@@ -468,8 +515,14 @@ fn plan_run(args: &Args) -> Result<Planned, SliceError> {
         model_size_mm: size.to_array(),
         infill: infill.name().into(),
         infill_params: infill.params(),
-        empty_reason: if args.skin == Skin::Solid && args.infill == Infill::Foam && args.drain_holes > 0 {
-            format!("the drain holes (--drain-mm {}) or the skin leave no solid", args.drain_mm)
+        empty_reason: if args.skin == Skin::Solid
+            && args.infill == Infill::Foam
+            && args.drain_holes > 0
+        {
+            format!(
+                "the drain holes (--drain-mm {}) or the skin leave no solid",
+                args.drain_mm
+            )
         } else {
             "no pixel of any slice is solid at this --pixel-size and --layer-height".into()
         },
@@ -485,12 +538,23 @@ fn plan_run(args: &Args) -> Result<Planned, SliceError> {
         supports_allowed: mode == SupportMode::Auto,
         support_opts: support_opts.clone(),
         support_plan: (pillars && with_supports).then(|| {
-            supports::plan(&bvh, &support_opts, grid.pixel, args.layer_height, plan.z_min)
+            supports::plan(
+                &bvh,
+                &support_opts,
+                grid.pixel,
+                args.layer_height,
+                plan.z_min,
+            )
         }),
         pad_top: (pad_layers > 0).then_some(plan.z_min + pad_mm),
         pillar_radius: infill.pillar_radius(),
         support_report: supports::SupportReport {
-            mode: if mode == SupportMode::Auto { "auto" } else { "none" }.into(),
+            mode: if mode == SupportMode::Auto {
+                "auto"
+            } else {
+                "none"
+            }
+            .into(),
             needed_because: needed.clone(),
             lift_mm: lift,
             pad_mm,
@@ -525,7 +589,9 @@ fn stream(
     }
     let b = bvh.mesh().bounds();
     let zs = chunk.iter().map(|&i| plan.z(i) as f32);
-    let (z0, z1) = zs.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), z| (a.min(z), b.max(z)));
+    let (z0, z1) = zs.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), z| {
+        (a.min(z), b.max(z))
+    });
     infill.prepare(
         geom::glam::Vec3::new(b.min.x, b.min.y, z0),
         geom::glam::Vec3::new(b.max.x, b.max.y, z1),
@@ -595,15 +661,33 @@ fn summarize(m: &Manifest, out_dir: &std::path::Path, total: f64, px_per_s: f64)
             i.dropped_percent
         );
     } else if i.dropped_percent > 0.0 {
-        eprintln!("  unsupported infill islands removed: {:.3} % of the infill", i.dropped_percent);
+        eprintln!(
+            "  unsupported infill islands removed: {:.3} % of the infill",
+            i.dropped_percent
+        );
     }
     if m.model_islands_needing_supports > 0 {
-        let first = m.regions_starting_in_mid_air.iter().map(|r| format!("z = {:.2} mm at ({:.1}, {:.1}) mm, {:.2} mm²", r.z_mm, r.at_mm[0], r.at_mm[1], r.area_mm2)).take(5).collect::<Vec<_>>().join("; ");
+        let first = m
+            .regions_starting_in_mid_air
+            .iter()
+            .map(|r| {
+                format!(
+                    "z = {:.2} mm at ({:.1}, {:.1}) mm, {:.2} mm²",
+                    r.z_mm, r.at_mm[0], r.at_mm[1], r.area_mm2
+                )
+            })
+            .take(5)
+            .collect::<Vec<_>>()
+            .join("; ");
         eprintln!(
             "  warning: {} region(s) of the part start in mid-air with no support ({}{}): add --supports auto or supports in another tool",
             m.model_islands_needing_supports,
             first,
-            if m.model_islands_needing_supports > 5 { "; …" } else { "" }
+            if m.model_islands_needing_supports > 5 {
+                "; …"
+            } else {
+                ""
+            }
         );
     }
 }

@@ -18,7 +18,8 @@ fn main() -> std::process::ExitCode {
     let argv: Vec<std::ffi::OsString> = std::env::args_os().collect();
     let done = if argv.get(1).is_some_and(|a| a == "merge") {
         let m = slicer::MergeArgs::parse_from(
-            std::iter::once(std::ffi::OsString::from("slicer merge")).chain(argv[2..].iter().cloned()),
+            std::iter::once(std::ffi::OsString::from("slicer merge"))
+                .chain(argv[2..].iter().cloned()),
         );
         slicer::merge(&m).map(|_| ())
     } else {

@@ -75,8 +75,16 @@ pub fn svg(grey: &[u8], grid: &geom::raster::PixelGrid) -> String {
     let digits = (-(pixel / grid.supersample as f64).log10()).ceil().max(0.0) as usize + 1;
     let num = |v: f64| {
         let s = format!("{v:.digits$}");
-        let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.') } else { &s };
-        if s == "-0" { "0".to_string() } else { s.to_string() }
+        let s = if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            &s
+        };
+        if s == "-0" {
+            "0".to_string()
+        } else {
+            s.to_string()
+        }
     };
     let (x0, y0) = (grid.origin.x, grid.origin.y);
     let (w, h) = (width as f64 * pixel, height as f64 * pixel);
@@ -173,8 +181,15 @@ pub struct Stage {
 /// What a run writes: slices, their manifest, a shard's raw layers, an optimising infill's
 /// report and history.
 fn is_ours(name: &str) -> bool {
-    ["manifest.json", "run.json", "shard.json", "report.json", "history.csv", "history.png"]
-        .contains(&name)
+    [
+        "manifest.json",
+        "run.json",
+        "shard.json",
+        "report.json",
+        "history.csv",
+        "history.png",
+    ]
+    .contains(&name)
         || (name.starts_with("slice_") && (name.ends_with(".png") || name.ends_with(".svg")))
         || (name.starts_with("raw_") && name.ends_with(".png"))
 }

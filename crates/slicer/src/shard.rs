@@ -82,7 +82,12 @@ fn encode(r: &RawSlice, g: &PixelGrid) -> Vec<u8> {
         image::codecs::png::CompressionType::Fast,
         image::codecs::png::FilterType::Sub,
     )
-    .write_image(&px, g.width as u32, g.height as u32, image::ExtendedColorType::Rgb16)
+    .write_image(
+        &px,
+        g.width as u32,
+        g.height as u32,
+        image::ExtendedColorType::Rgb16,
+    )
     .expect("in-memory PNG encoding");
     out
 }
@@ -100,10 +105,20 @@ fn decode(path: &Path, index: usize, g: &PixelGrid) -> Result<RawSlice, SliceErr
         return Err(bad("not a 16-bit RGB raw layer".into()));
     };
     if (img.width() as usize, img.height() as usize) != (g.width, g.height) {
-        return Err(bad(format!("{}×{} pixels, the run's grid is {}×{}", img.width(), img.height(), g.width, g.height)));
+        return Err(bad(format!(
+            "{}×{} pixels, the run's grid is {}×{}",
+            img.width(),
+            img.height(),
+            g.width,
+            g.height
+        )));
     }
     let n = g.width * g.height;
-    let (mut infill, mut skin, mut inside) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    let (mut infill, mut skin, mut inside) = (
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    );
     for p in img.pixels() {
         infill.push(p.0[0]);
         skin.push(p.0[1]);
@@ -142,7 +157,8 @@ pub(crate) fn write(
     let order: Vec<usize> = (a..b).collect();
     for chunk in order.chunks(window) {
         let raw = crate::stream(grid, plan, bvh, infill, chunk)?;
-        let pngs: Vec<(usize, Vec<u8>)> = raw.par_iter().map(|r| (r.index, encode(r, grid))).collect();
+        let pngs: Vec<(usize, Vec<u8>)> =
+            raw.par_iter().map(|r| (r.index, encode(r, grid))).collect();
         for (i, png) in pngs {
             stage.write(&raw_name(i), &png)?;
             progress.inc(1);
@@ -161,10 +177,18 @@ pub(crate) fn write(
         files,
         spec: spec.clone(),
     };
-    stage.write("shard.json", (serde_json::to_string_pretty(&m).unwrap() + "\n").as_bytes())?;
+    stage.write(
+        "shard.json",
+        (serde_json::to_string_pretty(&m).unwrap() + "\n").as_bytes(),
+    )?;
     stage.commit()?;
     if !args.quiet {
-        eprintln!("shard {a}..{b} of {} slices → {} (run {})", spec.slices, out_dir.display(), m.run);
+        eprintln!(
+            "shard {a}..{b} of {} slices → {} (run {})",
+            spec.slices,
+            out_dir.display(),
+            m.run
+        );
     }
     Ok(())
 }
@@ -179,8 +203,10 @@ pub fn merge(m: &MergeArgs) -> Result<Summary, SliceError> {
             path: dir.clone(),
             reason,
         };
-        let text = std::fs::read_to_string(&p).map_err(|e| bad(format!("is not a shard (no shard.json: {e})")))?;
-        let s: ShardManifest = serde_json::from_str(&text).map_err(|e| bad(format!("shard.json is not a shard's: {e}")))?;
+        let text = std::fs::read_to_string(&p)
+            .map_err(|e| bad(format!("is not a shard (no shard.json: {e})")))?;
+        let s: ShardManifest = serde_json::from_str(&text)
+            .map_err(|e| bad(format!("shard.json is not a shard's: {e}")))?;
         if s.format != FORMAT {
             return Err(bad(format!("shard.json is {:?}, not {FORMAT}", s.format)));
         }
@@ -197,7 +223,9 @@ pub fn merge(m: &MergeArgs) -> Result<Summary, SliceError> {
         shards.push((dir.clone(), s));
     }
     let Some((_, first)) = shards.first() else {
-        return Err(SliceError::Option("merge: name the shard directories".into()));
+        return Err(SliceError::Option(
+            "merge: name the shard directories".into(),
+        ));
     };
     let spec = first.spec.clone();
     shards.sort_by_key(|s| s.1.range);
@@ -234,7 +262,8 @@ pub fn merge(m: &MergeArgs) -> Result<Summary, SliceError> {
         }
         (Some(_), None) => {
             return Err(SliceError::Option(
-                "merge --sl1: the shards were not sliced for a printer (run them with --sl1)".into(),
+                "merge --sl1: the shards were not sliced for a printer (run them with --sl1)"
+                    .into(),
             ));
         }
         (None, _) => None,
@@ -270,7 +299,10 @@ pub fn merge(m: &MergeArgs) -> Result<Summary, SliceError> {
             let p = shards[0].0.join(name);
             std::fs::read(&p)
                 .map(|b| (name.clone(), b))
-                .map_err(|e| SliceError::Output { path: p, reason: e.to_string() })
+                .map_err(|e| SliceError::Output {
+                    path: p,
+                    reason: e.to_string(),
+                })
         })
         .collect::<Result<Vec<_>, _>>()?;
     let total = t0.elapsed().as_secs_f64();
@@ -288,7 +320,12 @@ pub fn merge(m: &MergeArgs) -> Result<Summary, SliceError> {
     };
     fin.commit(&manifest, files, &run)?;
     if !m.quiet {
-        eprintln!("merged {} shards: {} slices → {} in {total:.2} s", shards.len(), spec.slices, m.output.display());
+        eprintln!(
+            "merged {} shards: {} slices → {} in {total:.2} s",
+            shards.len(),
+            spec.slices,
+            m.output.display()
+        );
     }
     Ok(Summary {
         output: m.output.clone(),

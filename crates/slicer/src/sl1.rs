@@ -33,7 +33,17 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The printer an archive is for.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    clap::ValueEnum,
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Printer {
     /// Original Prusa SL1: 2560 × 1440 pixels of 0.04725 mm (120.96 × 68.04 mm).
@@ -507,7 +517,9 @@ impl Writer {
     ) -> Result<Writer, SliceError> {
         // Beside the archive, named by process: two runs never share them.
         let pid = std::process::id();
-        let ext = path.extension().map_or("sl1".into(), |e| e.to_string_lossy().into_owned());
+        let ext = path
+            .extension()
+            .map_or("sl1".into(), |e| e.to_string_lossy().into_owned());
         let tmp = path.with_extension(format!("{ext}.partial-{pid}"));
         let layers_tmp = path.with_extension(format!("{ext}.layers.partial-{pid}"));
         let err = |e: std::io::Error| SliceError::Output {
@@ -555,20 +567,25 @@ impl Writer {
     /// The archive, from the ini files, the layers in order and the thumbnails.
     fn assemble(&self, head: &[(&str, String)], tail: &[(String, Vec<u8>)]) -> Result<(), String> {
         let layers = std::fs::File::open(&self.layers_tmp).map_err(|e| e.to_string())?;
-        let mut layers = zip::ZipArchive::new(std::io::BufReader::new(layers)).map_err(|e| e.to_string())?;
+        let mut layers =
+            zip::ZipArchive::new(std::io::BufReader::new(layers)).map_err(|e| e.to_string())?;
         let file = std::fs::File::create(&self.tmp).map_err(|e| e.to_string())?;
         let mut out = zip::ZipWriter::new(std::io::BufWriter::new(file));
         for (name, text) in head {
-            out.start_file(*name, options()).map_err(|e| e.to_string())?;
+            out.start_file(*name, options())
+                .map_err(|e| e.to_string())?;
             out.write_all(text.as_bytes()).map_err(|e| e.to_string())?;
         }
         for i in 0..self.areas.len() {
             let name = format!("{}{i:05}.png", self.job);
-            let f = layers.by_name(&name).map_err(|e| format!("layer {name}: {e}"))?;
+            let f = layers
+                .by_name(&name)
+                .map_err(|e| format!("layer {name}: {e}"))?;
             out.raw_copy_file(f).map_err(|e| e.to_string())?;
         }
         for (name, bytes) in tail {
-            out.start_file(name.as_str(), options()).map_err(|e| e.to_string())?;
+            out.start_file(name.as_str(), options())
+                .map_err(|e| e.to_string())?;
             out.write_all(bytes).map_err(|e| e.to_string())?;
         }
         let mut f = out.finish().map_err(|e| e.to_string())?;
@@ -691,13 +708,21 @@ impl Writer {
         };
         let thumbnails: Vec<(String, Vec<u8>)> = [(400, 400), (800, 480)]
             .iter()
-            .map(|&(w, h)| (format!("thumbnail/thumbnail{w}x{h}.png"), self.thumbnail(grid, w, h)))
+            .map(|&(w, h)| {
+                (
+                    format!("thumbnail/thumbnail{w}x{h}.png"),
+                    self.thumbnail(grid, w, h),
+                )
+            })
             .collect();
         let zip = self.zip.take().expect("an open archive");
         let mut file = zip.finish().map_err(|e| self.err(e))?;
         file.flush().map_err(|e| self.err(e))?;
         drop(file);
-        let head = [("config.ini", ini(&config)), ("prusaslicer.ini", ini(&slicer))];
+        let head = [
+            ("config.ini", ini(&config)),
+            ("prusaslicer.ini", ini(&slicer)),
+        ];
         self.assemble(&head, &thumbnails).map_err(|e| self.err(e))?;
         let _ = std::fs::remove_file(&self.layers_tmp);
         Ok(())

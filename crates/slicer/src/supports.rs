@@ -86,7 +86,10 @@ pub fn needs_supports(mesh: &geom::Mesh, angle_deg: f64, first_layer: f64) -> Op
     for t in 0..mesh.triangles.len() {
         let c = mesh.corners(t);
         let zmin = c.iter().map(|p| p.z as f64).fold(f64::INFINITY, f64::min);
-        let zmax = c.iter().map(|p| p.z as f64).fold(f64::NEG_INFINITY, f64::max);
+        let zmax = c
+            .iter()
+            .map(|p| p.z as f64)
+            .fold(f64::NEG_INFINITY, f64::max);
         let n = mesh.triangle_normal(t);
         // Faces wholly in the first layer rest on the plate.
         if zmax > z0 && -(n.z as f64) > cos {
@@ -162,14 +165,26 @@ pub fn plan(bvh: &MeshBvh, o: &SupportOptions, pixel: f64, layer: f64, plate: f6
         use rayon::prelude::*;
         (0..layers)
             .into_par_iter()
-            .map(|m| g.coverage(&bvh.section(z(m))).iter().map(|&c| c > 0).collect())
+            .map(|m| {
+                g.coverage(&bvh.section(z(m)))
+                    .iter()
+                    .map(|&c| c > 0)
+                    .collect()
+            })
             .collect()
     };
     // Self-supporting step per layer at the critical angle, at least a pixel (staircases).
-    let step = ((dz / o.angle_deg.to_radians().tan()) / pc).round().max(1.0) as isize;
+    let step = ((dz / o.angle_deg.to_radians().tan()) / pc)
+        .round()
+        .max(1.0) as isize;
     let mut points: Vec<SupportPoint> = Vec::new();
     let mut recent: std::collections::HashMap<(i64, i64), f64> = Default::default();
-    let cell = |p: DVec2| ((p.x / o.spacing).floor() as i64, (p.y / o.spacing).floor() as i64);
+    let cell = |p: DVec2| {
+        (
+            (p.x / o.spacing).floor() as i64,
+            (p.y / o.spacing).floor() as i64,
+        )
+    };
     for m in 0..layers {
         let below = (m > 0).then(|| dilate(&masks[m - 1], w, h, step));
         let over: Vec<bool> = masks[m]
@@ -208,8 +223,12 @@ pub fn plan(bvh: &MeshBvh, o: &SupportOptions, pixel: f64, layer: f64, plate: f6
                 continue;
             }
             let has = placed.iter().any(|p| {
-                let (x, y) = (((p.x - g.origin.x) / pc) as usize, ((p.y - g.origin.y) / pc) as usize);
-                runs.iter().any(|&(rr, x0, x1)| rr == y && (x0..x1).contains(&x))
+                let (x, y) = (
+                    ((p.x - g.origin.x) / pc) as usize,
+                    ((p.y - g.origin.y) / pc) as usize,
+                );
+                runs.iter()
+                    .any(|&(rr, x0, x1)| rr == y && (x0..x1).contains(&x))
             });
             if !has {
                 placed.push(representative(runs, |c, r| g.pixel_centre(c, r), None));
@@ -218,7 +237,10 @@ pub fn plan(bvh: &MeshBvh, o: &SupportOptions, pixel: f64, layer: f64, plate: f6
         for p in placed {
             recent.insert(cell(p), zt);
             // The pillar's landing: the first layer below the head where the part is.
-            let (px, py) = (((p.x - g.origin.x) / pc) as usize, ((p.y - g.origin.y) / pc) as usize);
+            let (px, py) = (
+                ((p.x - g.origin.x) / pc) as usize,
+                ((p.y - g.origin.y) / pc) as usize,
+            );
             let head_layers = (o.head_length / dz).ceil() as usize;
             let lands = (0..m.saturating_sub(head_layers))
                 .rev()
@@ -231,24 +253,29 @@ pub fn plan(bvh: &MeshBvh, o: &SupportOptions, pixel: f64, layer: f64, plate: f6
             });
         }
     }
-    let braces = braces(&points, o, plate + o.pad_thickness.min(o.lift_mm), |p, zz| {
-        let m = ((zz - b.min.z as f64) / dz).floor();
-        if m < 0.0 || m as usize >= layers {
-            return false;
-        }
-        let (x, y) = ((p.x - g.origin.x) / pc, (p.y - g.origin.y) / pc);
-        let r = (o.brace_radius / pc).ceil() as isize + 1;
-        (-r..=r).any(|dy| {
-            (-r..=r).any(|dx| {
-                let (cx, cy) = (x as isize + dx, y as isize + dy);
-                cx >= 0
-                    && cy >= 0
-                    && (cx as usize) < w
-                    && (cy as usize) < h
-                    && masks[m as usize][cy as usize * w + cx as usize]
+    let braces = braces(
+        &points,
+        o,
+        plate + o.pad_thickness.min(o.lift_mm),
+        |p, zz| {
+            let m = ((zz - b.min.z as f64) / dz).floor();
+            if m < 0.0 || m as usize >= layers {
+                return false;
+            }
+            let (x, y) = ((p.x - g.origin.x) / pc, (p.y - g.origin.y) / pc);
+            let r = (o.brace_radius / pc).ceil() as isize + 1;
+            (-r..=r).any(|dy| {
+                (-r..=r).any(|dx| {
+                    let (cx, cy) = (x as isize + dx, y as isize + dy);
+                    cx >= 0
+                        && cy >= 0
+                        && (cx as usize) < w
+                        && (cy as usize) < h
+                        && masks[m as usize][cy as usize * w + cx as usize]
+                })
             })
-        })
-    });
+        },
+    );
     Plan { points, braces }
 }
 
@@ -290,7 +317,11 @@ fn braces(
         let nearest = long
             .iter()
             .enumerate()
-            .filter(|(j, q)| *j != i && q.at.distance(p.at) <= o.brace_reach && q.at.distance(p.at) > 2.0 * o.pillar_radius)
+            .filter(|(j, q)| {
+                *j != i
+                    && q.at.distance(p.at) <= o.brace_reach
+                    && q.at.distance(p.at) > 2.0 * o.pillar_radius
+            })
             .min_by(|a, b| a.1.at.distance(p.at).total_cmp(&b.1.at.distance(p.at)));
         let Some((j, q)) = nearest else { continue };
         if !seen.insert((i.min(j), i.max(j))) {
@@ -306,7 +337,12 @@ fn braces(
                 !in_part(a.lerp(bb, t), z - t * run)
             });
             if clear {
-                out.push(Brace { a, b: bb, za: z, zb: z - run });
+                out.push(Brace {
+                    a,
+                    b: bb,
+                    za: z,
+                    zb: z - run,
+                });
             }
             z -= run;
             std::mem::swap(&mut a, &mut bb);
@@ -572,7 +608,11 @@ impl Builder {
         let n = layer.coverage.len();
         let mut extra = Extra::default();
         // Planned heads whose top is at or above this layer start here.
-        while self.pending.last().is_some_and(|p| p.z_top >= z - 0.5 * self.layer) {
+        while self
+            .pending
+            .last()
+            .is_some_and(|p| p.z_top >= z - 0.5 * self.layer)
+        {
             let p = self.pending.pop().unwrap();
             self.report.supports += 1;
             self.columns.push(Column {
@@ -593,7 +633,10 @@ impl Builder {
         for mut c in cols {
             // A pillar that leaves the part through its downward-facing surface goes on as a
             // support, with a head from there.
-            if c.kind == Kind::Pillar && self.supports && !self.pixel_of(c.at).is_some_and(|k| layer.inside[k]) {
+            if c.kind == Kind::Pillar
+                && self.supports
+                && !self.pixel_of(c.at).is_some_and(|k| layer.inside[k])
+            {
                 c = Column {
                     kind: Kind::Support,
                     z_top: z + 0.5 * self.layer,
@@ -602,7 +645,10 @@ impl Builder {
             }
             let r = self.radius(&c, z);
             let landed = match c.kind {
-                Kind::Support => z < c.z_top - self.opts.head_length && self.disk_touches(&layer.coverage, c.at, r),
+                Kind::Support => {
+                    z < c.z_top - self.opts.head_length
+                        && self.disk_touches(&layer.coverage, c.at, r)
+                }
                 Kind::Pillar => {
                     self.disk_touches(&layer.coverage, c.at, r)
                         || (!self.supports && !self.pixel_of(c.at).is_some_and(|k| layer.inside[k]))
@@ -746,7 +792,10 @@ impl Builder {
     /// The pixel (index) under a point, if it is on the grid.
     fn pixel_of(&self, p: DVec2) -> Option<usize> {
         let q = (p - self.grid.origin) / self.grid.pixel;
-        let ok = q.x >= 0.0 && q.y >= 0.0 && (q.x as usize) < self.grid.width && (q.y as usize) < self.grid.height;
+        let ok = q.x >= 0.0
+            && q.y >= 0.0
+            && (q.x as usize) < self.grid.width
+            && (q.y as usize) < self.grid.height;
         ok.then(|| q.y as usize * self.grid.width + q.x as usize)
     }
 
@@ -754,7 +803,8 @@ impl Builder {
     fn disk_touches(&self, cov: &[u16], at: DVec2, r: f64) -> bool {
         let g = &self.grid;
         let (x0, x1, y0, y1) = bbox(g, at, r);
-        (y0..y1).any(|y| (x0..x1).any(|x| cov[y * g.width + x] > 0 && disk_samples(g, x, y, at, r) > 0))
+        (y0..y1)
+            .any(|y| (x0..x1).any(|x| cov[y * g.width + x] > 0 && disk_samples(g, x, y, at, r) > 0))
     }
 
     /// The pad: the convex hull of the columns' axes, grown by the pillar radius and brim.
@@ -767,7 +817,9 @@ impl Builder {
         }
         let hull = convex_hull(pts);
         let grow = self.opts.pillar_radius + self.opts.pad_brim;
-        let (lo, hi) = hull.iter().fold((hull[0], hull[0]), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+        let (lo, hi) = hull
+            .iter()
+            .fold((hull[0], hull[0]), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
         let c = 0.5 * (lo + hi);
         let (x0, x1, y0, y1) = bbox(g, c, 0.5 * (hi - lo).length() + grow);
         let s = g.supersample;
@@ -799,7 +851,12 @@ fn bbox(g: &PixelGrid, at: DVec2, r: f64) -> (usize, usize, usize, usize) {
     let lo = ((at - DVec2::splat(r) - g.origin) / g.pixel).floor();
     let hi = ((at + DVec2::splat(r) - g.origin) / g.pixel).ceil();
     let cx = |v: f64, n: usize| v.clamp(0.0, n as f64) as usize;
-    (cx(lo.x, g.width), cx(hi.x, g.width), cx(lo.y, g.height), cx(hi.y, g.height))
+    (
+        cx(lo.x, g.width),
+        cx(hi.x, g.width),
+        cx(lo.y, g.height),
+        cx(hi.y, g.height),
+    )
 }
 
 /// How many samples of pixel (x, y) lie within the disk.
@@ -852,7 +909,11 @@ fn convex_hull(mut p: Vec<DVec2>) -> Vec<DVec2> {
     let mut h: Vec<DVec2> = Vec::new();
     for pass in 0..2 {
         let start = h.len();
-        let it: Box<dyn Iterator<Item = &DVec2>> = if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
+        let it: Box<dyn Iterator<Item = &DVec2>> = if pass == 0 {
+            Box::new(p.iter())
+        } else {
+            Box::new(p.iter().rev())
+        };
         for &q in it {
             while h.len() >= start + 2 && cross(h[h.len() - 2], h[h.len() - 1], q) <= 0.0 {
                 h.pop();
@@ -880,7 +941,9 @@ fn hull_distance(hull: &[DVec2], q: DVec2) -> f64 {
             if inside {
                 0.0
             } else {
-                (0..n).map(|i| seg(hull[i], hull[(i + 1) % n])).fold(f64::INFINITY, f64::min)
+                (0..n)
+                    .map(|i| seg(hull[i], hull[(i + 1) % n]))
+                    .fold(f64::INFINITY, f64::min)
             }
         }
     }

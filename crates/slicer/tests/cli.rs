@@ -6,9 +6,6 @@ use common::*;
 use geom::bvh::MeshBvh;
 use std::path::{Path, PathBuf};
 
-
-
-
 /// Slices the embedded 20 mm cube with these options into `<a fresh temp dir>/s`.
 fn slice_cube(name: &str, args: &[&str]) -> (PathBuf, PathBuf, std::process::Output) {
     let out = tmp(name);
@@ -27,7 +24,9 @@ fn slice_areas_match_exact_sections() {
         let out = tmp(&format!("area-{model}"));
         let dir = out.join("s");
         let path = assets().join(model);
-        let args = slicer::Args::from_args(["--supports", "none", 
+        let args = slicer::Args::from_args([
+            "--supports",
+            "none",
             path.to_str().unwrap(),
             "--infill",
             "solid",
@@ -234,7 +233,16 @@ fn a_second_run_replaces_a_previous_stack() {
     let spot = assets().join("spot.obj");
     let d = dir.to_str().unwrap();
     for lh in ["5", "10"] {
-        let o = slicer(&["--supports", "none", spot.to_str().unwrap(), "--layer-height", lh, "-q", "-o", d]);
+        let o = slicer(&[
+            "--supports",
+            "none",
+            spot.to_str().unwrap(),
+            "--layer-height",
+            lh,
+            "-q",
+            "-o",
+            d,
+        ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     // 60 mm at 10 mm: 6 slices + manifest + run.json, nothing left of the 12-slice stack.
@@ -252,7 +260,15 @@ fn foam_infill_lies_inside_the_solid_and_is_deterministic() {
     let out = tmp("cli-foam");
     let cube = assets().join("cube20.stl");
     let c = cube.to_str().unwrap();
-    let common = ["--layer-height", "4", "--pixel-size", "0.2", "-q", "--supports", "none"];
+    let common = [
+        "--layer-height",
+        "4",
+        "--pixel-size",
+        "0.2",
+        "-q",
+        "--supports",
+        "none",
+    ];
     let run = |dir: &str, extra: &[&str]| {
         let mut a = vec![c];
         a.extend(common);
@@ -297,7 +313,9 @@ fn foam_infill_lies_inside_the_solid_and_is_deterministic() {
     assert_eq!(m["infill"], "foam");
     assert_eq!(m["infill_params"]["seed"], 7);
     // A density below one seed per coarse cell is refused, naming the minimum.
-    let o = slicer(&["--supports", "none", 
+    let o = slicer(&[
+        "--supports",
+        "none",
         c,
         "--infill",
         "foam",
@@ -322,7 +340,9 @@ fn peak_memory_does_not_grow_with_the_number_of_slices() {
     let cube = assets().join("cube20.stl");
     let rss = |layer: &str, name: &str| -> (f64, u64) {
         let dir = out.join(name);
-        let o = slicer(&["--supports", "none", 
+        let o = slicer(&[
+            "--supports",
+            "none",
             cube.to_str().unwrap(),
             "--layer-height",
             layer,
@@ -521,7 +541,9 @@ fn a_skin_adds_solid_under_the_surface_and_only_there() {
     let (bare, skin, solid) = (out.join("bare"), out.join("skin"), out.join("solid"));
     run(&bare, &["--skin", "none"]);
     run(&skin, &["--skin", "solid", "--skin-mm", "0.8"]);
-    let o = slicer(&["--supports", "none", 
+    let o = slicer(&[
+        "--supports",
+        "none",
         c,
         "--infill",
         "solid",
@@ -559,7 +581,9 @@ fn a_skin_adds_solid_under_the_surface_and_only_there() {
         );
         assert!(ss > sb + 1000, "slice {i}: no skin");
     }
-    let o = slicer(&["--supports", "none", 
+    let o = slicer(&[
+        "--supports",
+        "none",
         c,
         "--infill",
         "foam",
@@ -631,7 +655,9 @@ fn a_model_larger_than_the_bed_is_refused() {
     );
     assert!(!dir.exists());
     // Turned by 90° about z it still does not fit 15 mm; a bed that fits takes it.
-    let o = slicer(&["--supports", "none", 
+    let o = slicer(&[
+        "--supports",
+        "none",
         cube.to_str().unwrap(),
         "--bed-mm",
         "0,15,50",
@@ -639,7 +665,9 @@ fn a_model_larger_than_the_bed_is_refused() {
         dir.to_str().unwrap(),
     ]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--bed-mm"));
-    let o = slicer(&["--supports", "none", 
+    let o = slicer(&[
+        "--supports",
+        "none",
         cube.to_str().unwrap(),
         "--infill",
         "solid",
@@ -669,7 +697,9 @@ fn an_sl1_archive_is_complete_and_byte_deterministic() {
     let mut bytes = Vec::new();
     for k in 0..2 {
         let (dir, sl1) = (out.join(format!("s{k}")), out.join(format!("cube{k}.sl1")));
-        let o = slicer(&["--supports", "none", 
+        let o = slicer(&[
+            "--supports",
+            "none",
             cube.to_str().unwrap(),
             "--infill",
             "solid",
@@ -742,7 +772,9 @@ fn an_sl1_archive_is_complete_and_byte_deterministic() {
     );
     assert!((cx / area - 720.0).abs() < 2.0 && (cy / area - 1280.0).abs() < 2.0);
     // The archive's grid is fixed: a pixel size of one's own is refused.
-    let o = slicer(&["--supports", "none", 
+    let o = slicer(&[
+        "--supports",
+        "none",
         cube.to_str().unwrap(),
         "--sl1",
         out.join("x.sl1").to_str().unwrap(),
@@ -760,7 +792,9 @@ fn svg_contours_enclose_the_slice_area() {
     let cube = assets().join("cube20.stl");
     let (out, dir, o) = slice_cube(
         "svg",
-        &["--supports", "none", 
+        &[
+            "--supports",
+            "none",
             "--infill",
             "solid",
             "--layer-height",
@@ -808,12 +842,24 @@ fn svg_contours_enclose_the_slice_area() {
     // In model millimetres, y up: the contour is the cube's own box (±10 mm, centred), and
     // counter-clockwise around the material, as y up makes it.
     let b = mesh.bounds();
-    for (got, want) in [(lo.0, b.min.x), (lo.1, b.min.y), (hi.0, b.max.x), (hi.1, b.max.y)] {
-        assert!((got - want as f64).abs() <= 0.1, "contour box {lo:?}..{hi:?} vs {b:?}");
+    for (got, want) in [
+        (lo.0, b.min.x),
+        (lo.1, b.min.y),
+        (hi.0, b.max.x),
+        (hi.1, b.max.y),
+    ] {
+        assert!(
+            (got - want as f64).abs() <= 0.1,
+            "contour box {lo:?}..{hi:?} vs {b:?}"
+        );
     }
     assert!(area > 0.0, "counter-clockwise in y-up coordinates: {area}");
     // Numbers to a sample's precision, no float noise.
-    assert!(!svg.contains("00000") && !svg.contains("99999"), "{}", &svg[..200]);
+    assert!(
+        !svg.contains("00000") && !svg.contains("99999"),
+        "{}",
+        &svg[..200]
+    );
     assert!(svg.contains("scale(1,-1)"));
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -842,7 +888,11 @@ fn graded_foams_follow_their_modulus_field() {
     };
     let grid = field("e.json", soft, stiff);
     let dir = out.join("g");
-    let o = slicer(&["--supports", "none", "--islands", "drop", 
+    let o = slicer(&[
+        "--supports",
+        "none",
+        "--islands",
+        "drop",
         c,
         "--foam-field",
         grid.to_str().unwrap(),
@@ -879,7 +929,11 @@ fn graded_foams_follow_their_modulus_field() {
     );
     // Crust rule: the outer 3 mm ring of a mid slice against its core.
     let crust = out.join("c");
-    let o = slicer(&["--supports", "none", "--islands", "drop", 
+    let o = slicer(&[
+        "--supports",
+        "none",
+        "--islands",
+        "drop",
         c,
         "--foam-crust",
         &stiff.to_string(),
@@ -927,7 +981,11 @@ fn graded_foams_follow_their_modulus_field() {
     // Out of range, and broken files: refused, nothing written.
     let bad = field("bad.json", soft, 10.0);
     let d = out.join("bad");
-    let o = slicer(&["--supports", "none", "--islands", "drop", 
+    let o = slicer(&[
+        "--supports",
+        "none",
+        "--islands",
+        "drop",
         c,
         "--foam-field",
         bad.to_str().unwrap(),
@@ -940,7 +998,11 @@ fn graded_foams_follow_their_modulus_field() {
         "{err}"
     );
     std::fs::write(out.join("bad.f32"), [0u8; 5]).unwrap();
-    let o = slicer(&["--supports", "none", "--islands", "drop", 
+    let o = slicer(&[
+        "--supports",
+        "none",
+        "--islands",
+        "drop",
         c,
         "--foam-field",
         bad.to_str().unwrap(),
@@ -952,7 +1014,11 @@ fn graded_foams_follow_their_modulus_field() {
         !o.status.success() && err.contains("bad.json") && err.contains("need 8"),
         "{err}"
     );
-    let o = slicer(&["--supports", "none", "--islands", "drop", 
+    let o = slicer(&[
+        "--supports",
+        "none",
+        "--islands",
+        "drop",
         c,
         "--foam-field",
         out.join("none.json").to_str().unwrap(),
@@ -979,7 +1045,9 @@ fn model_islands_are_kept_and_reported() {
     let path = out.join("two.stl");
     geom::io::save(&m, &path).unwrap();
     let dir = out.join("s");
-    let o = slicer(&["--supports", "none", 
+    let o = slicer(&[
+        "--supports",
+        "none",
         path.to_str().unwrap(),
         "--infill",
         "solid",

@@ -8,9 +8,6 @@ use common::*;
 use geom::field::Field;
 use std::path::Path;
 
-
-
-
 /// FNV-1a over the slice PNGs in order: a fingerprint of the stack's bytes.
 fn stack_hash(dir: &Path, slices: usize) -> u64 {
     let mut h = 0xcbf29ce484222325u64;
@@ -41,13 +38,32 @@ fn solid_and_foam_give_the_bytes_they_gave_before_the_interface() {
     let mut got = Vec::new();
     for (model, infill, slices, _) in want {
         let out = dir.join(format!("{model}-{infill}"));
-        let s = run(&assets().join(model), &out, &["--infill", infill, "--layer-height", "0.5", "--pixel-size", "0.2"]);
+        let s = run(
+            &assets().join(model),
+            &out,
+            &[
+                "--infill",
+                infill,
+                "--layer-height",
+                "0.5",
+                "--pixel-size",
+                "0.2",
+            ],
+        );
         assert_eq!(s.manifest.slices, slices, "{model} {infill}");
         got.push(stack_hash(&out, slices));
         let _ = std::fs::remove_dir_all(&out);
     }
     let expected: Vec<u64> = want.iter().map(|w| w.3).collect();
-    assert_eq!(got, expected, "{}", got.iter().map(|h| format!("{h:#018x}")).collect::<Vec<_>>().join(", "));
+    assert_eq!(
+        got,
+        expected,
+        "{}",
+        got.iter()
+            .map(|h| format!("{h:#018x}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
 }
 
 /// The Schwarz P solid {F < 0}, sampled independently on a fine grid of points (2 mm cells
@@ -82,16 +98,54 @@ fn a_field_infill_holds_its_exact_intersection_with_the_part() {
     // A cube of four whole periods: the solid is exactly half of it (F(x + P/2) = −F(x)).
     let cube = dir.join("cube.stl");
     geom::io::save(&geom::Mesh::cube(20.0), &cube).unwrap();
-    let m = run(&cube, &dir.join("c"), &["--infill", "schwarz-p", "--schwarz-period", "5", "--layer-height", "0.1", "--pixel-size", "0.1"]).manifest;
+    let m = run(
+        &cube,
+        &dir.join("c"),
+        &[
+            "--infill",
+            "schwarz-p",
+            "--schwarz-period",
+            "5",
+            "--layer-height",
+            "0.1",
+            "--pixel-size",
+            "0.1",
+        ],
+    )
+    .manifest;
     assert_eq!(m.infill, "schwarz-p");
     assert_eq!(m.infill_params["period_mm"], 5.0);
-    assert!((m.sliced_volume_mm3 / 4000.0 - 1.0).abs() < 0.01, "{}", m.sliced_volume_mm3);
+    assert!(
+        (m.sliced_volume_mm3 / 4000.0 - 1.0).abs() < 0.01,
+        "{}",
+        m.sliced_volume_mm3
+    );
     // The torus, not aligned with the lattice: against an independent point count.
     let torus = assets().join("torus.obj");
     let mesh = geom::io::load(&torus, &Default::default()).unwrap();
     let exact = exact_volume(&mesh, 7.0, 0.125);
-    let m = run(&torus, &dir.join("t"), &["--infill", "schwarz-p", "--schwarz-period", "7", "--layer-height", "0.1", "--pixel-size", "0.1", "--supports", "none"]).manifest;
-    assert!((m.sliced_volume_mm3 / exact - 1.0).abs() < 0.01, "{} vs {exact}", m.sliced_volume_mm3);
+    let m = run(
+        &torus,
+        &dir.join("t"),
+        &[
+            "--infill",
+            "schwarz-p",
+            "--schwarz-period",
+            "7",
+            "--layer-height",
+            "0.1",
+            "--pixel-size",
+            "0.1",
+            "--supports",
+            "none",
+        ],
+    )
+    .manifest;
+    assert!(
+        (m.sliced_volume_mm3 / exact - 1.0).abs() < 0.01,
+        "{} vs {exact}",
+        m.sliced_volume_mm3
+    );
 }
 
 #[test]
@@ -104,16 +158,29 @@ fn a_field_infill_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
     }
     let dir = tmp("infill-gpu");
     let model = assets().join("spot.obj");
-    let args = ["--infill", "schwarz-p", "--schwarz-period", "4", "--layer-height", "1", "--pixel-size", "0.1", "--supports", "none"];
+    let args = [
+        "--infill",
+        "schwarz-p",
+        "--schwarz-period",
+        "4",
+        "--layer-height",
+        "1",
+        "--pixel-size",
+        "0.1",
+        "--supports",
+        "none",
+    ];
     let cpu = run(&model, &dir.join("cpu"), &args).manifest;
     let gpu = run(&model, &dir.join("gpu"), &[&args[..], &["--gpu"]].concat()).manifest;
-    let run_json: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("gpu/run.json")).unwrap()).unwrap();
+    let run_json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("gpu/run.json")).unwrap()).unwrap();
     assert!(run_json["gpu"].is_string(), "the GPU path did not run");
     assert_eq!(cpu.slices, gpu.slices);
     for i in 0..cpu.slices {
         let name = format!("slice_{i:05}.png");
         assert!(
-            std::fs::read(dir.join("cpu").join(&name)).unwrap() == std::fs::read(dir.join("gpu").join(&name)).unwrap(),
+            std::fs::read(dir.join("cpu").join(&name)).unwrap()
+                == std::fs::read(dir.join("gpu").join(&name)).unwrap(),
             "slice {i} differs"
         );
     }
