@@ -8,7 +8,7 @@
 
 use crate::SliceError;
 use geom::bvh::MeshBvh;
-use geom::infill::{Infill, LayerQuery};
+use geom::infill::Infill;
 use geom::raster::{LayerPlan, PixelGrid};
 use serde::Serialize;
 use std::path::Path;
@@ -48,15 +48,7 @@ fn layer(
         geom::glam::Vec3::new(b.min.x, b.min.y, z as f32),
         geom::glam::Vec3::new(b.max.x, b.max.y, z as f32),
     );
-    let samples = grid.samples(&bvh.section(z));
-    let c = infill
-        .layer(&LayerQuery {
-            grid,
-            index: k,
-            z,
-            inside: &samples,
-        })
-        .map_err(|e| SliceError::Option(format!("the {} infill: {e}", infill.name())))?;
+    let c = crate::raw_layer(grid, bvh, infill, k, z)?;
     let full = (grid.supersample * grid.supersample) as f32;
     for (i, o) in out.iter_mut().enumerate() {
         let s = c.infill[i] + c.skin.get(i).copied().unwrap_or(0);
@@ -117,7 +109,7 @@ pub(crate) fn write(
     bvh: &MeshBvh,
     path: &Path,
     voxel: f64,
-    max_triangles: usize,
+    estimated: usize,
 ) -> Result<MeshReport, SliceError> {
     let (grid, plan) = voxels(bvh, voxel);
     let cells = grid.width as u64 * grid.height as u64 * plan.count as u64;
@@ -127,7 +119,6 @@ pub(crate) fn write(
             grid.width, grid.height, plan.count
         )));
     }
-    let estimated = check(infill, bvh, voxel, max_triangles)?;
     let origin = grid.pixel_centre(0, 0);
     let origin = geom::glam::Vec3::new(origin.x as f32, origin.y as f32, plan.z(0) as f32);
     let mut failed: Option<SliceError> = None;

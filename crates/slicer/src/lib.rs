@@ -68,6 +68,8 @@ fn model_stem(args: &Args) -> String {
 pub struct Summary {
     pub output: PathBuf,
     pub manifest: Manifest,
+    /// The mesh written with `--export-mesh`.
+    pub mesh: Option<MeshReport>,
     pub seconds: f64,
 }
 
@@ -289,6 +291,7 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         t0,
         t_load,
     } = plan_run(args)?;
+    let mesh = mesh_plan(args, &mut *infill, &bvh)?;
     let out_dir = args.output_dir();
     let mut fin = finish::Finisher::new(
         &spec,
@@ -325,10 +328,15 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
     if !args.quiet {
         summarize(&manifest, &out_dir, total, px / slice_s.max(1e-9));
     }
+    let mesh = match mesh {
+        Some(m) => Some(write_mesh(args, &mut *infill, &bvh, m)?),
+        None => None,
+    };
     Ok(Summary {
         output: out_dir,
         manifest,
-        seconds: total,
+        mesh,
+        seconds: t0.elapsed().as_secs_f64(),
     })
 }
 
@@ -367,18 +375,29 @@ pub fn run_shard(args: &Args) -> Result<PathBuf, SliceError> {
     Ok(out_dir)
 }
 
-/// Writes `--export-mesh`: the printed part as a watertight mesh (see [`Args::export_mesh`]).
-pub fn export_mesh(args: &Args) -> Result<MeshReport, SliceError> {
+/// The mesh export of the flags: its path and voxel, and its estimated triangles (refused
+/// above `--max-triangles`, before any other work).
+fn mesh_plan<'a>(
+    args: &'a Args,
+    infill: &mut dyn geom::infill::Infill,
+    bvh: &MeshBvh,
+) -> Result<Option<(&'a std::path::Path, f64, usize)>, SliceError> {
     let Some(path) = &args.export_mesh else {
-        return Err(SliceError::Option(
-            "export_mesh needs --export-mesh FILE".into(),
-        ));
+        return Ok(None);
     };
-    let Planned {
-        mut infill, bvh, ..
-    } = plan_run(args)?;
     let voxel = args.mesh_voxel.unwrap_or(2.0 * args.pixel_size);
-    let r = export::write(&mut *infill, &bvh, path, voxel, args.max_triangles)?;
+    let estimated = export::check(infill, bvh, voxel, args.max_triangles)?;
+    Ok(Some((path, voxel, estimated)))
+}
+
+/// Writes the planned mesh, saying what it holds.
+fn write_mesh(
+    args: &Args,
+    infill: &mut dyn geom::infill::Infill,
+    bvh: &MeshBvh,
+    (path, voxel, estimated): (&std::path::Path, f64, usize),
+) -> Result<MeshReport, SliceError> {
+    let r = export::write(infill, bvh, path, voxel, estimated)?;
     if !args.quiet {
         eprintln!(
             "mesh: {} triangles, {} vertices at {voxel} mm voxels, {:.1} mm³ → {}",
@@ -388,14 +407,18 @@ pub fn export_mesh(args: &Args) -> Result<MeshReport, SliceError> {
     Ok(r)
 }
 
-/// Estimates the triangles of `--export-mesh` from a few layers and refuses a mesh beyond
-/// `--max-triangles`: called before a run that also slices, so nothing is done in vain.
-pub fn check_mesh(args: &Args) -> Result<usize, SliceError> {
+/// Writes only `--export-mesh` (`--no-slices`): the printed part as a watertight mesh (see
+/// [`Args::export_mesh`]). [`run`] writes it too, after the slices, when it is asked for.
+pub fn export_mesh(args: &Args) -> Result<MeshReport, SliceError> {
     let Planned {
         mut infill, bvh, ..
     } = plan_run(args)?;
-    let voxel = args.mesh_voxel.unwrap_or(2.0 * args.pixel_size);
-    export::check(&mut *infill, &bvh, voxel, args.max_triangles)
+    let Some(m) = mesh_plan(args, &mut *infill, &bvh)? else {
+        return Err(SliceError::Option(
+            "export_mesh needs --export-mesh FILE".into(),
+        ));
+    };
+    write_mesh(args, &mut *infill, &bvh, m)
 }
 
 /// What the first stage decides: the spec of the run and what streams it.
@@ -599,26 +622,34 @@ fn stream(
     let inf: &dyn geom::infill::Infill = infill;
     chunk
         .par_iter()
-        .map(|&i| {
-            let z = plan.z(i);
-            let samples = grid.samples(&bvh.section(z));
-            let q = geom::infill::LayerQuery {
-                grid,
-                index: i,
-                z,
-                inside: &samples,
-            };
-            let c = inf
-                .layer(&q)
-                .map_err(|e| SliceError::Option(format!("the {} infill: {e}", inf.name())))?;
-            Ok(finish::RawSlice {
-                index: i,
-                inside: samples.coverage(),
-                infill: c.infill,
-                skin: c.skin,
-            })
-        })
+        .map(|&i| raw_layer(grid, bvh, inf, i, plan.z(i)))
         .collect()
+}
+
+/// Layer `index` at height z as the infill gives it, over the part's section.
+pub(crate) fn raw_layer(
+    grid: &PixelGrid,
+    bvh: &MeshBvh,
+    infill: &dyn geom::infill::Infill,
+    index: usize,
+    z: f64,
+) -> Result<finish::RawSlice, SliceError> {
+    let samples = grid.samples(&bvh.section(z));
+    let q = geom::infill::LayerQuery {
+        grid,
+        index,
+        z,
+        inside: &samples,
+    };
+    let c = infill
+        .layer(&q)
+        .map_err(|e| SliceError::Option(format!("the {} infill: {e}", infill.name())))?;
+    Ok(finish::RawSlice {
+        index,
+        inside: samples.coverage(),
+        infill: c.infill,
+        skin: c.skin,
+    })
 }
 
 /// The run's summary on stderr: what was printed, what holds it, and any loss or warning.

@@ -27,22 +27,12 @@ fn main() -> std::process::ExitCode {
         if args.slices.is_some() || args.shard.is_some() {
             slicer::run_shard(&args).map(|_| ())
         } else {
-            // The mesh's size is checked before the slices are made.
-            let checked = match (&args.export_mesh, args.no_slices) {
-                (Some(_), false) => slicer::check_mesh(&args).map(|_| ()),
-                _ => Ok(()),
-            };
-            let slices = checked.and_then(|_| {
-                if args.no_slices {
-                    Ok(())
-                } else {
-                    slicer::run(&args).map(|_| ())
-                }
-            });
-            slices.and_then(|_| match args.export_mesh {
-                Some(_) => slicer::export_mesh(&args).map(|_| ()),
-                None => Ok(()),
-            })
+            // `run` writes the mesh too, after the slices (its size checked before them).
+            if args.no_slices {
+                slicer::export_mesh(&args).map(|_| ())
+            } else {
+                slicer::run(&args).map(|_| ())
+            }
         }
     };
     match done {

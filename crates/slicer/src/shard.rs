@@ -330,6 +330,7 @@ pub fn merge(m: &MergeArgs) -> Result<Summary, SliceError> {
     Ok(Summary {
         output: m.output.clone(),
         manifest,
+        mesh: None,
         seconds: total,
     })
 }

@@ -703,13 +703,11 @@ impl Builder {
             *covered = layer.coverage.iter().map(|&c| c > 0).collect();
         }
         let (mut sup, mut pil) = (0u64, 0u64);
-        let none: &[u16] = &[];
         let (s, p) = (extra.support.as_slice(), extra.pillar.as_slice());
         if s.is_empty() && p.is_empty() {
             return;
         }
         let at = |b: &[u16], k: usize| if b.is_empty() { 0 } else { b[k] };
-        let _ = none;
         for k in 0..layer.coverage.len() {
             let (es, ep) = (at(s, k), at(p, k));
             let c = &mut layer.coverage[k];
