@@ -92,19 +92,7 @@ fn output_is_byte_deterministic() {
             dir.to_str().unwrap(),
         ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(&dir)
-            .unwrap()
-            .map(|e| e.unwrap())
-            .filter(|e| e.file_name() != "run.json")
-            .map(|e| {
-                (
-                    e.file_name().to_string_lossy().into_owned(),
-                    std::fs::read(e.path()).unwrap(),
-                )
-            })
-            .collect();
-        files.sort();
-        runs.push(files);
+        runs.push(files(&dir));
     }
     // 30 slices, 3 more under them for the supports' 5 mm lift, and the manifest.
     assert_eq!(runs[0].len(), 34);

@@ -36,3 +36,20 @@ pub fn run(model: &Path, dir: &Path, extra: &[&str]) -> slicer::Summary {
     a.extend(extra);
     slicer::run(&slicer::Args::from_args(a).unwrap()).unwrap()
 }
+
+/// Every file of a directory but `run.json` (timings), with its bytes, by name.
+pub fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap())
+        .filter(|e| e.file_name() != "run.json")
+        .map(|e| {
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
