@@ -7,7 +7,7 @@
 //! literal reference's speed on a 64×64 tile, and the GPU literal kernel's on the same tile.
 
 use foam::FoamParams;
-use foam::fast::SliceFoam;
+use foam::cells::SliceFoam;
 use geom::glam::Vec3;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -60,7 +60,9 @@ fn main() {
             runs: vec![vec![(0, (n * s) as u32)]; n * s],
         };
         let t = Instant::now();
-        let c = f.coverage(&grid, z as f64, &inside, &foam::slice::Frame::None, None);
+        let c = f
+            .coverage(&grid, z as f64, &inside, &foam::slice::Skin::None, None)
+            .expect("prepared above");
         let eval = t.elapsed().as_secs_f64();
         let solid = c.infill.iter().map(|&v| v as f64).sum::<f64>() / (s * s) as f64;
         println!(
@@ -77,7 +79,8 @@ fn main() {
         .into_par_iter()
         .map(|j| {
             let mut out = vec![false; n];
-            f.eval_row((j as f32 + 0.5) * px, z, &xs, &mut out);
+            f.eval_row((j as f32 + 0.5) * px, z, &xs, &mut out)
+                .expect("prepared above");
             out.iter().filter(|&&s| s).count()
         })
         .sum();
@@ -134,7 +137,7 @@ fn main() {
                 supersample: 1,
                 runs: vec![vec![(0, n as u32)]; n],
             };
-            let none = foam::slice::Frame::None;
+            let none = foam::slice::Skin::None;
             let _ = f.coverage_on(Some(g), &grid, z as f64, &inside, &none, None);
             let t = Instant::now();
             match f.coverage_on(Some(g), &grid, z as f64, &inside, &none, None) {

@@ -3,7 +3,7 @@
 //! a table ρ(E); the Gibson–Ashby law E/E_s = C·ωⁿ is fitted to the same samples.
 
 use crate::FoamParams;
-use crate::fast::SliceFoam;
+use crate::cells::SliceFoam;
 use glam::Vec3;
 use rayon::prelude::*;
 
@@ -19,10 +19,19 @@ pub struct Sample {
     pub isotropy_error: f64,
 }
 
+/// Why a foam cell could not be homogenized.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrateError {
+    #[error(transparent)]
+    Foam(#[from] crate::FoamError),
+    #[error(transparent)]
+    Fem(#[from] fem::FemError),
+}
+
 /// Voxelises a periodic foam cell of `period` coarse cells on `voxels`³ voxels and
 /// homogenizes it (solid E = 1, ν = 0.3; void 1e-9).
-pub fn homogenize_cell(p: &FoamParams, voxels: usize) -> Result<Sample, fem::FemError> {
-    let period = p.period.expect("a periodic foam");
+pub fn homogenize_cell(p: &FoamParams, voxels: usize) -> Result<Sample, CalibrateError> {
+    let period = p.period.ok_or(crate::FoamError::NoPeriod)?;
     let size = period as f32 * p.cell;
     let h = size / voxels as f32;
     let mut f = SliceFoam::new(p.clone());
@@ -32,10 +41,10 @@ pub fn homogenize_cell(p: &FoamParams, voxels: usize) -> Result<Sample, fem::Fem
     solid
         .par_chunks_mut(voxels)
         .enumerate()
-        .for_each(|(r, row)| {
+        .try_for_each(|(r, row)| {
             let (j, k) = (r % voxels, r / voxels);
-            f.eval_row((j as f32 + 0.5) * h, (k as f32 + 0.5) * h, &xs, row);
-        });
+            f.eval_row((j as f32 + 0.5) * h, (k as f32 + 0.5) * h, &xs, row)
+        })?;
     let mat: Vec<u8> = solid.iter().map(|&s| s as u8).collect();
     let hz = fem::homogenize(
         [voxels; 3],

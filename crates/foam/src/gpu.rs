@@ -2,7 +2,7 @@
 //! sources (the tiled fast path's kernel, `shaders/foam_tiles.wgsl`, runs from
 //! [`crate::slice`]).
 
-use crate::FoamParams;
+use crate::{EvalError, FoamError, FoamParams};
 use geom::gpu::{Gpu, GpuError};
 
 /// WGSL source of the literal foam kernel (`slice`).
@@ -56,14 +56,22 @@ pub struct TilesParams {
 }
 
 /// Evaluates Algorithm 1 at every (xs[i], ys[j], z) on the GPU: 1 solid, 0 void, row-major
-/// (x fastest). Errors if a pixel gathered more seeds than the kernel holds (512).
+/// (x fastest). The kernel draws seeds at the uniform density of an aperiodic foam: a graded
+/// or periodic foam is refused ([`FoamError::GpuUnsupported`]), as is a pixel that gathered
+/// more seeds than the kernel holds (512).
 pub fn eval_slice(
     gpu: &Gpu,
     p: &FoamParams,
     xs: &[f32],
     ys: &[f32],
     z: f32,
-) -> Result<Vec<bool>, GpuError> {
+) -> Result<Vec<bool>, EvalError> {
+    if p.grading.is_some() {
+        return Err(FoamError::GpuUnsupported("graded").into());
+    }
+    if p.period.is_some() {
+        return Err(FoamError::GpuUnsupported("periodic").into());
+    }
     let k = gpu.kernel("foam.slice", SHADER, "slice");
     let params = SliceParams {
         cell: p.cell,
@@ -88,7 +96,8 @@ pub fn eval_slice(
         return Err(GpuError::Readback(
             "foam kernel: too many seeds around a pixel (density too high for the literal kernel)"
                 .into(),
-        ));
+        )
+        .into());
     }
     Ok(v.into_iter().map(|x| x == 1.0).collect())
 }

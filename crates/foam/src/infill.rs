@@ -1,15 +1,15 @@
 //! The foam as a [`geom::infill::Infill`]: a [`SliceFoam`] whose cell cache streams along z,
-//! its object frame ([`Frame`]) held by the part's surface, and the GPU fast path when one
+//! its skin ([`Skin`], the paper's object frame) held by the part's surface, and the GPU fast path when one
 //! is given (a layer the device fails on is counted on the CPU, said once).
 
-use crate::fast::SliceFoam;
-use crate::slice::{Frame, Surface};
+use crate::cells::SliceFoam;
+use crate::slice::{Skin, Surface};
 use geom::bvh::MeshBvh;
 use geom::glam::Vec3;
 use geom::infill::{Infill, InfillError, LayerCoverage, LayerQuery};
 use std::sync::{Arc, Once};
 
-/// The part's surface, for the frame: the BVH's signed depth and normal.
+/// The part's surface, for the skin: the BVH's signed depth and normal.
 impl Surface for MeshBvh {
     fn near(&self, q: Vec3, r: f32) -> Option<(f32, Vec3)> {
         self.surface_near(q, r)
@@ -19,7 +19,7 @@ impl Surface for MeshBvh {
 /// The foam infill of a part.
 pub struct FoamInfill {
     foam: SliceFoam,
-    frame: Frame,
+    skin: Skin,
     surface: Arc<MeshBvh>,
     gpu: Option<&'static geom::gpu::Gpu>,
     /// What the manifest says of it beyond the foam's own parameters (the modulus field).
@@ -28,18 +28,18 @@ pub struct FoamInfill {
 }
 
 impl FoamInfill {
-    /// The foam of `params` in the part of `surface`, held by `frame`; `extra` is merged into
+    /// The foam of `params` in the part of `surface`, held by `skin`; `extra` is merged into
     /// its manifest entry.
     pub fn new(
         params: crate::FoamParams,
-        frame: Frame,
+        skin: Skin,
         surface: Arc<MeshBvh>,
         gpu: Option<&'static geom::gpu::Gpu>,
         extra: serde_json::Value,
     ) -> FoamInfill {
         FoamInfill {
             foam: SliceFoam::new(params),
-            frame,
+            skin,
             surface,
             gpu,
             extra,
@@ -66,15 +66,21 @@ impl Infill for FoamInfill {
             });
         }
         let surface: &dyn Surface = &*self.surface;
-        let c = self
-            .foam
-            .coverage_on(self.gpu, q.grid, q.z, q.inside, &self.frame, Some(surface))
-            .unwrap_or_else(|e| {
-                self.gpu_failed
-                    .call_once(|| eprintln!("note: {e}; those slices are computed on the CPU"));
-                self.foam
-                    .coverage(q.grid, q.z, q.inside, &self.frame, Some(surface))
-            });
+        let c =
+            match self
+                .foam
+                .coverage_on(self.gpu, q.grid, q.z, q.inside, &self.skin, Some(surface))
+            {
+                Ok(c) => c,
+                Err(crate::EvalError::Gpu(e)) => {
+                    self.gpu_failed
+                        .call_once(|| eprintln!("note: {e}; those slices are computed on the CPU"));
+                    self.foam
+                        .coverage(q.grid, q.z, q.inside, &self.skin, Some(surface))
+                        .map_err(|e| InfillError::Layer(e.to_string()))?
+                }
+                Err(e) => return Err(InfillError::Layer(e.to_string())),
+            };
         Ok(LayerCoverage {
             infill: c.infill,
             skin: c.skin,
@@ -87,10 +93,10 @@ impl Infill for FoamInfill {
 
     fn params(&self) -> serde_json::Value {
         let p = &self.foam.params;
-        let (skin, skin_mm, holes) = match &self.frame {
-            Frame::None => ("none", None, vec![]),
-            Frame::Foam { .. } => ("foam", None, vec![]),
-            Frame::Skin { thickness, holes } => (
+        let (skin, skin_mm, holes) = match &self.skin {
+            Skin::None => ("none", None, vec![]),
+            Skin::Foam { .. } => ("foam", None, vec![]),
+            Skin::Solid { thickness, holes } => (
                 "solid",
                 Some(*thickness),
                 holes

@@ -3,19 +3,19 @@
 //! The foam is the set of points within τ of the edges of the Voronoi diagram of seeds drawn
 //! on the fly from a virtual grid ([`seeds`]); nothing is stored, so any slice can be
 //! evaluated on its own. [`eval::eval_reference`] follows Algorithms 1–2 literally;
-//! [`fast`] builds each seed's edges once and tests a point against its closest seed's edges,
+//! [`cells`] builds each seed's Voronoi cell once and tests a point against its closest seed's edges,
 //! with the same semantics; `shaders/foam.wgsl` runs the literal algorithm per pixel on the GPU
 //! ([`gpu`]).
 //!
 //! [`slice`] is the slicer's path: a whole slice's supersampled coverage by tiles, with the
-//! object frame (§5.3), on the CPU or with its samples counted on the GPU
+//! skin (the paper's object frame, §5.3), on the CPU or with its samples counted on the GPU
 //! (`shaders/foam_tiles.wgsl`). [`field`] grades the foam from a target modulus field through
 //! the calibration table (`calibrate`, behind the `calibrate` feature; [`table`]).
 
 #[cfg(feature = "calibrate")]
 pub mod calibrate;
+pub mod cells;
 pub mod eval;
-pub mod fast;
 pub mod field;
 pub mod gpu;
 pub mod infill;
@@ -76,6 +76,27 @@ pub enum FoamError {
         "a foam density of {got} seeds/mm³ is above {max}, the densest the calibration table covers (cells of 0.5 mm: solid at any printable beam radius)"
     )]
     DensityAbove { got: f32, max: f32 },
+    #[error(
+        "the foam's cells were not prepared for the points of {lo:?}–{hi:?} mm (prepare the box first)"
+    )]
+    NotPrepared { lo: [f32; 3], hi: [f32; 3] },
+    #[error("the literal GPU kernel evaluates a uniform aperiodic foam; this one is {0}")]
+    GpuUnsupported(&'static str),
+    #[error("a periodic foam cell needs a period (coarse cells per side)")]
+    NoPeriod,
+    #[error("the foam table is malformed: {0}")]
+    Table(String),
+}
+
+/// Why the foam could not be evaluated on a device or a slice.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// The foam's cells were not built where the slice needs them.
+    #[error(transparent)]
+    Foam(#[from] FoamError),
+    /// The GPU could not count the samples (the CPU path can: [`cells::SliceFoam`]'s `coverage`).
+    #[error(transparent)]
+    Gpu(#[from] geom::gpu::GpuError),
 }
 
 /// The densest foam, seeds per mm³: the calibration table's ρ_max (its `rho_max`). Denser

@@ -6,15 +6,15 @@
 //! change within the pixel (the centre is farther than the pixel's half-diagonal h from
 //! every bisector) and every edge is clearly in (foot inside the edge by h, distance ≤ τ − h)
 //! or clearly out, all its samples agree and it costs one evaluation; otherwise its s×s
-//! samples are evaluated one by one, each exactly as [`crate::fast::eval_cells`] does. The
+//! samples are evaluated one by one, each exactly as [`crate::cells::eval_cells`] does. The
 //! result is therefore the supersampled coverage of Algorithm 1 (§3.2's grey levels), at the
 //! price of one sample for most pixels.
 //!
-//! Near the part's surface the [`Frame`] adds material: a solid skin (with drain holes) or
+//! Near the part's surface the [`Skin`] adds material: a solid skin (with drain holes) or
 //! the Voronoi faces cut by a shell under the surface (§5.3, Fig. 11a).
 
-use crate::FoamParams;
-use crate::fast::{Cell, Edge, EdgeCache, Geometry, SliceFoam, candidates, closest_candidates};
+use crate::cells::{Cell, Edge, EdgeCache, SliceFoam, VoronoiCell, candidates, closest_candidates};
+use crate::{EvalError, FoamError, FoamParams};
 use geom::raster::{PixelGrid, SampleRows};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -26,13 +26,13 @@ const BLOCK: usize = 8;
 /// Slack for float rounding in the conservative tests, mm.
 const SLACK: f32 = 1e-4;
 
-/// What holds the part's surface (§5.3).
+/// What holds the part's surface: the paper's object frame (§5.3).
 #[derive(Clone, Debug, PartialEq)]
-pub enum Frame {
+pub enum Skin {
     /// The foam is cut by the surface.
     None,
     /// Solid within `thickness` mm of the surface, except in the drain holes.
-    Skin {
+    Solid {
         thickness: f32,
         holes: Vec<DrainHole>,
     },
@@ -42,13 +42,13 @@ pub enum Frame {
     Foam { t: f32 },
 }
 
-impl Frame {
-    /// How deep under the surface the frame reaches, mm.
+impl Skin {
+    /// How deep under the surface the skin reaches, mm.
     pub fn band(&self) -> f32 {
         match self {
-            Frame::None => 0.0,
-            Frame::Skin { thickness, .. } => *thickness,
-            Frame::Foam { t } => 2.0 * t,
+            Skin::None => 0.0,
+            Skin::Solid { thickness, .. } => *thickness,
+            Skin::Foam { t } => 2.0 * t,
         }
     }
 }
@@ -81,11 +81,11 @@ pub trait Surface: Sync {
 }
 
 /// A slice's coverage in samples per pixel (bottom row first): the infill structure (foam
-/// and foam frame), and the solid skin apart (model solid: never filtered as an island).
+/// and foam skin), and the solid skin apart (model solid: never filtered as an island).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Coverage {
     pub infill: Vec<u16>,
-    /// Empty unless the frame is a skin.
+    /// Empty unless the skin is solid.
     pub skin: Vec<u16>,
 }
 
@@ -130,7 +130,7 @@ impl<'a> TileCands<'a> {
             let start = self.edges.len() as u32;
             let cr = c - cell.seed;
             self.edges
-                .extend(cell.geometry(p, cache).edges.iter().filter(|e| {
+                .extend(cell.voronoi(p, cache).edges.iter().filter(|e| {
                     let t = (cr - e.c).dot(e.d).clamp(e.t0, e.t1);
                     (cr - e.c - t * e.d).length_squared() <= r * r
                 }));
@@ -225,12 +225,12 @@ impl<'a> TileCands<'a> {
     }
 }
 
-/// Is q on the frame's beam along a face of its cell (Fig. 11a)? d: q's depth, n: the
+/// Is q on the foam skin's beam along a face of its cell (Fig. 11a)? d: q's depth, n: the
 /// outward normal there, assuming the surface planar near q as the paper does. The beam's
 /// axis is where the face's bisector plane meets the plane at depth t; q is on it iff within
 /// t of that line.
 #[inline]
-fn on_frame_face(cell: &Geometry, qr: Vec3, d: f32, n: Vec3, t: f32) -> bool {
+fn on_skin_face(cell: &VoronoiCell, qr: Vec3, d: f32, n: Vec3, t: f32) -> bool {
     let b = t - d;
     cell.faces.iter().any(|&(nb, hb)| {
         let a = nb.dot(qr) - hb;
@@ -244,10 +244,10 @@ fn on_frame_face(cell: &Geometry, qr: Vec3, d: f32, n: Vec3, t: f32) -> bool {
     })
 }
 
-/// [`on_frame_face`]'s answer shared by every sample within h of the pixel centre q (whose
+/// [`on_skin_face`]'s answer shared by every sample within h of the pixel centre q (whose
 /// depth d and normal n the samples extrapolate, so each face's beam axis is one line for
 /// the whole pixel and the distance to it is 1-Lipschitz), if there is one.
-fn frame_uniform(cell: &Geometry, qr: Vec3, d: f32, n: Vec3, t: f32, h: f32) -> Option<bool> {
+fn skin_uniform(cell: &VoronoiCell, qr: Vec3, d: f32, n: Vec3, t: f32, h: f32) -> Option<bool> {
     if d - h > 2.0 * t {
         return Some(false); // every sample is under the shell
     }
@@ -272,14 +272,14 @@ fn frame_uniform(cell: &Geometry, qr: Vec3, d: f32, n: Vec3, t: f32, h: f32) -> 
 
 /// Tiles for the GPU, flattened as `shaders/foam_tiles.wgsl` reads them.
 #[derive(Default)]
-struct Plan {
+struct GpuTiles {
     tiles: Vec<u32>,
     cands: Vec<u32>,
     edges: Vec<u32>,
     masks: Vec<u32>,
 }
 
-impl Plan {
+impl GpuTiles {
     fn push(&mut self, t: &TileCands, x0: u32, y0: u32, masks: &[u32]) {
         let c0 = (self.cands.len() / 8) as u32;
         self.tiles.extend([x0, y0, c0, t.cells.len() as u32]);
@@ -310,7 +310,7 @@ impl Plan {
     }
 
     /// Appends another strip's tiles, shifting its indices.
-    fn append(&mut self, o: Plan) {
+    fn append(&mut self, o: GpuTiles) {
         let (dc, de) = ((self.cands.len() / 8) as u32, (self.edges.len() / 8) as u32);
         self.tiles.extend(
             o.tiles
@@ -379,20 +379,24 @@ impl Plan {
 
 impl SliceFoam {
     /// The foam's coverage of a slice at height z over `grid`, inside the samples `inside`
-    /// (the part's section), with the frame near `surface`. Prepare the cache for z first.
+    /// (the part's section), with the skin near `surface`. The foam must be prepared for the
+    /// part of the slice that `inside` covers (else [`FoamError::NotPrepared`]).
     pub fn coverage(
         &self,
         grid: &PixelGrid,
         z: f64,
         inside: &SampleRows,
-        frame: &Frame,
+        skin: &Skin,
         surface: Option<&dyn Surface>,
-    ) -> Coverage {
-        self.coverage_on(None, grid, z, inside, frame, surface)
-            .expect("the CPU path does not fail")
+    ) -> Result<Coverage, FoamError> {
+        self.coverage_on(None, grid, z, inside, skin, surface)
+            .map_err(|e| match e {
+                EvalError::Foam(e) => e,
+                EvalError::Gpu(_) => unreachable!("no GPU was given"),
+            })
     }
 
-    /// As [`Self::coverage`], with the samples of tiles away from the frame counted by the
+    /// As [`Self::coverage`], with the samples of tiles away from the skin counted by the
     /// GPU when one is given (`shaders/foam_tiles.wgsl`; up to 5×5 samples per pixel, more
     /// stay on the CPU). The counts equal the CPU's except where a sample lies within float
     /// rounding of a beam's boundary.
@@ -402,40 +406,30 @@ impl SliceFoam {
         grid: &PixelGrid,
         z: f64,
         inside: &SampleRows,
-        frame: &Frame,
+        skin: &Skin,
         surface: Option<&dyn Surface>,
-    ) -> Result<Coverage, geom::gpu::GpuError> {
+    ) -> Result<Coverage, EvalError> {
         let (w, h) = (grid.width, grid.height);
         let gpu = gpu.filter(|_| grid.supersample <= 5);
         let inside_cov = inside.coverage();
-        let strips: Vec<(Vec<u16>, Vec<u16>, Plan)> = (0..h.div_ceil(TILE))
+        let strip = Strip::new(self, grid, z, inside, &inside_cov, skin, surface);
+        let strips: Vec<StripOut> = (0..h.div_ceil(TILE))
             .into_par_iter()
-            .map(|tr| {
-                self.strip(
-                    grid,
-                    z,
-                    inside,
-                    &inside_cov,
-                    tr,
-                    frame,
-                    surface,
-                    gpu.is_some(),
-                )
-            })
-            .collect();
+            .map(|tr| strip.run(tr, gpu.is_some()))
+            .collect::<Result<_, _>>()?;
         let mut out = Coverage {
             infill: Vec::with_capacity(w * h),
             skin: Vec::new(),
         };
-        let mut plan = Plan::default();
-        for (f, s, p) in strips {
-            out.infill.extend(f);
-            out.skin.extend(s);
-            plan.append(p);
+        let mut tiles = GpuTiles::default();
+        for s in strips {
+            out.infill.extend(s.infill);
+            out.skin.extend(s.skin);
+            tiles.append(s.gpu);
         }
         if let Some(gpu) = gpu {
-            let counts = plan.run(gpu, grid, z as f32, self.params.radius)?;
-            for (t, c) in plan.tiles.chunks(4).zip(counts.chunks(TILE * TILE)) {
+            let counts = tiles.run(gpu, grid, z as f32, self.params.radius)?;
+            for (t, c) in tiles.tiles.chunks(4).zip(counts.chunks(TILE * TILE)) {
                 for (l, &n) in c.iter().enumerate() {
                     let (col, row) = (t[0] as usize + l % TILE, t[1] as usize + l / TILE);
                     if col < w && row < h {
@@ -446,291 +440,429 @@ impl SliceFoam {
         }
         Ok(out)
     }
+}
 
-    /// One strip of TILE pixel rows.
-    #[allow(clippy::too_many_arguments)]
-    fn strip(
-        &self,
-        grid: &PixelGrid,
+/// What every tile of a slice shares: the foam, the slice's grid, the part's section and
+/// skin, and the margins that decide a pixel from its centre.
+struct Strip<'s> {
+    foam: &'s SliceFoam,
+    grid: &'s PixelGrid,
+    inside: &'s SampleRows,
+    inside_cov: &'s [u16],
+    skin: &'s Skin,
+    /// The surface, when the skin needs it.
+    surface: Option<&'s dyn Surface>,
+    z: f32,
+    /// A pixel's half-diagonal (with slack), mm.
+    hp: f32,
+    /// The margin deciding a pixel from its centre (none when testing every sample).
+    hm: f32,
+}
+
+/// One tile's pixels, [t0, t1) × [r0, r1), and the part's surface near it.
+struct TileAt {
+    t0: usize,
+    t1: usize,
+    r0: usize,
+    r1: usize,
+    centre: Vec3,
+    /// Half the tile's diagonal (with its pixel of margin), mm.
+    hd: f32,
+    /// Depth and normal at the centre, when the skin's band comes within hd of it.
+    near: Option<(f32, Vec3)>,
+}
+
+/// A strip's counts, row-major over its rows, and its tiles left to the GPU.
+struct StripOut {
+    infill: Vec<u16>,
+    skin: Vec<u16>,
+    gpu: GpuTiles,
+}
+
+/// The solid skin near a tile: its thickness, holes, and whether the whole tile is skin.
+struct SolidSkin<'s> {
+    thick: f32,
+    holes: &'s [DrainHole],
+    hole_near: bool,
+    whole: bool,
+}
+
+impl<'s> Strip<'s> {
+    fn new(
+        foam: &'s SliceFoam,
+        grid: &'s PixelGrid,
         z: f64,
-        inside: &SampleRows,
-        inside_cov: &[u16],
-        tr: usize,
-        frame: &Frame,
-        surface: Option<&dyn Surface>,
-        gpu: bool,
-    ) -> (Vec<u16>, Vec<u16>, Plan) {
-        let mut plan = gpu.then(Plan::default);
-        let p = &self.params;
-        let (w, s) = (grid.width, grid.supersample);
-        let full = (s * s) as u16;
-        let (r0, r1) = (tr * TILE, ((tr + 1) * TILE).min(grid.height));
-        let mut infill = vec![0u16; w * (r1 - r0)];
-        let skin_on = matches!(frame, Frame::Skin { .. });
-        let mut skin = if skin_on {
-            vec![0u16; infill.len()]
+        inside: &'s SampleRows,
+        inside_cov: &'s [u16],
+        skin: &'s Skin,
+        surface: Option<&'s dyn Surface>,
+    ) -> Strip<'s> {
+        let hp = 0.5 * std::f32::consts::SQRT_2 * grid.pixel as f32 * 1.001 + SLACK;
+        Strip {
+            foam,
+            grid,
+            inside,
+            inside_cov,
+            skin,
+            surface: surface.filter(|_| *skin != Skin::None),
+            z: z as f32,
+            hp,
+            hm: if foam.exhaustive { f32::INFINITY } else { hp },
+        }
+    }
+
+    fn corner(&self, col: usize, row: usize) -> Vec3 {
+        let v = self.grid.origin + geom::glam::DVec2::new(col as f64, row as f64) * self.grid.pixel;
+        Vec3::new(v.x as f32, v.y as f32, self.z)
+    }
+
+    /// The box of pixels [c0, c1) × [r0, r1), one pixel wider each side (for the pixels'
+    /// margins of h).
+    fn pixel_box(&self, c0: usize, c1: usize, r0: usize, r1: usize) -> (Vec3, Vec3) {
+        let px = self.grid.pixel as f32;
+        (
+            self.corner(c0, r0) - Vec3::new(px, px, 0.0),
+            self.corner(c1, r1) + Vec3::new(px, px, 0.0),
+        )
+    }
+
+    /// Does the part cover any pixel of [c0, c1) × [r0, r1)?
+    fn any_inside(&self, c0: usize, c1: usize, r0: usize, r1: usize) -> bool {
+        let w = self.grid.width;
+        (r0..r1).any(|r| {
+            self.inside_cov[r * w + c0..r * w + c1]
+                .iter()
+                .any(|&c| c > 0)
+        })
+    }
+
+    /// The box of the samples of the pixels of [c0, c1) × [r0, r1) that the part covers, if any.
+    fn inside_extent(&self, c0: usize, c1: usize, r0: usize, r1: usize) -> Option<(Vec3, Vec3)> {
+        let w = self.grid.width;
+        let (mut lo, mut hi) = ((usize::MAX, usize::MAX), (0, 0));
+        for r in r0..r1 {
+            for c in c0..c1 {
+                if self.inside_cov[r * w + c] > 0 {
+                    (lo, hi) = (
+                        (lo.0.min(c), lo.1.min(r)),
+                        (hi.0.max(c + 1), hi.1.max(r + 1)),
+                    );
+                }
+            }
+        }
+        // Its outermost samples lie half a sample spacing inside its pixels' corners.
+        let e = 0.5 * (self.grid.pixel / self.grid.supersample as f64) as f32;
+        let e = Vec3::new(e, e, 0.0);
+        (lo.0 < usize::MAX).then(|| (self.corner(lo.0, lo.1) + e, self.corner(hi.0, hi.1) - e))
+    }
+
+    /// The strip of TILE pixel rows `tr`: blocks of tiles share a pool of candidate seeds;
+    /// each tile is void, left to the GPU (away from the skin, when `gpu`), or counted here.
+    fn run(&self, tr: usize, gpu: bool) -> Result<StripOut, FoamError> {
+        let (w, p) = (self.grid.width, &self.foam.params);
+        let (r0, r1) = (tr * TILE, ((tr + 1) * TILE).min(self.grid.height));
+        let skin_len = if matches!(self.skin, Skin::Solid { .. }) {
+            w * (r1 - r0)
         } else {
-            Vec::new()
+            0
         };
-        let surface = surface.filter(|_| *frame != Frame::None);
-        let px = grid.pixel as f32;
-        let hp = 0.5 * std::f32::consts::SQRT_2 * px * 1.001 + SLACK;
-        // The margin deciding a pixel from its centre (none when testing every sample).
-        let hm = if self.exhaustive { f32::INFINITY } else { hp };
-        let tau = p.radius;
-        let tau2 = tau * tau;
-        let band = frame.band();
-        let zf = z as f32;
-        let corner = |col: usize, row: usize| {
-            let v = grid.origin + geom::glam::DVec2::new(col as f64, row as f64) * grid.pixel;
-            Vec3::new(v.x as f32, v.y as f32, zf)
+        let mut out = StripOut {
+            infill: vec![0u16; w * (r1 - r0)],
+            skin: vec![0u16; skin_len],
+            gpu: GpuTiles::default(),
         };
-        let sample = |col: usize, row: usize| {
-            let v = grid.sample_xy(col, row);
-            Vec3::new(v.x as f32, v.y as f32, zf)
-        };
+        let band = self.skin.band();
         let mut tile = TileCands::default();
         let block_px = TILE * BLOCK;
         for b0 in (0..w).step_by(block_px) {
             let b1 = (b0 + block_px).min(w);
-            let any = |c0: usize, c1: usize| {
-                (r0..r1).any(|r| inside_cov[r * w + c0..r * w + c1].iter().any(|&c| c > 0))
-            };
-            if !any(b0, b1) {
+            if !self.any_inside(b0, b1, r0, r1) {
                 continue;
             }
-            // The block's pool: seeds that can be closest in it (one pixel of margin, for
-            // the pixels' margins of h).
-            let (lo, hi) = (
-                corner(b0, r0) - Vec3::new(px, px, 0.0),
-                corner(b1, r1) + Vec3::new(px, px, 0.0),
-            );
-            let pool = candidates(&self.cache, p, lo, hi);
+            let (lo, hi) = self.pixel_box(b0, b1, r0, r1);
+            let pool = candidates(&self.foam.cache, p, lo, hi);
             for t0 in (b0..b1).step_by(TILE) {
                 let t1 = (t0 + TILE).min(w);
-                if !any(t0, t1) {
+                let Some((a, b)) = self.inside_extent(t0, t1, r0, r1) else {
                     continue;
-                }
-                let (lo, hi) = (
-                    corner(t0, r0) - Vec3::new(px, px, 0.0),
-                    corner(t1, r1) + Vec3::new(px, px, 0.0),
-                );
-                tile.gather((p, &self.cache), &pool, lo, hi, tau);
-                if tile.cells.is_empty() {
-                    debug_assert!(false, "SliceFoam::prepare was not called for z = {z}");
-                    continue;
-                }
-                let centre = 0.5 * (lo + hi);
-                let hd = 0.5 * (hi - lo).length();
-                let near = surface.and_then(|sf| sf.near(centre, band + hd + SLACK));
+                };
+                // The cells its samples need were built (missing cells farther out can only
+                // widen the candidates, never drop a closest seed).
+                self.foam.check_prepared(a, b)?;
+                let (lo, hi) = self.pixel_box(t0, t1, r0, r1);
+                tile.gather((p, &self.foam.cache), &pool, lo, hi, p.radius);
+                let (centre, hd) = (0.5 * (lo + hi), 0.5 * (hi - lo).length());
+                let near = self
+                    .surface
+                    .and_then(|sf| sf.near(centre, band + hd + SLACK));
                 if near.is_none() && tile.edges.is_empty() {
                     continue; // no beam comes near: void
                 }
-                if let (Some(plan), None) = (plan.as_mut(), near) {
-                    // Away from the frame, the GPU counts this tile's samples.
-                    let mut masks = [0u32; TILE * TILE];
-                    for (l, m) in masks.iter_mut().enumerate() {
-                        let (col, row) = (t0 + l % TILE, r0 + l / TILE);
-                        if col >= t1 || row >= r1 {
-                            continue;
-                        }
-                        let icov = inside_cov[row * w + col];
-                        for sy in 0..s {
-                            for sx in 0..s {
-                                let bit = icov == full
-                                    || (icov > 0 && inside.inside(col * s + sx, row * s + sy));
-                                *m |= (bit as u32) << (sy * s + sx);
-                            }
-                        }
-                    }
-                    plan.push(&tile, t0 as u32, r0 as u32, &masks);
+                let at = TileAt {
+                    t0,
+                    t1,
+                    r0,
+                    r1,
+                    centre,
+                    hd,
+                    near,
+                };
+                if gpu && near.is_none() {
+                    out.gpu
+                        .push(&tile, t0 as u32, r0 as u32, &self.sample_masks(&at));
+                } else {
+                    self.count_tile(&tile, &at, &mut out);
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Which of each pixel's samples are inside the part, a bit per sample, for the GPU.
+    fn sample_masks(&self, at: &TileAt) -> [u32; TILE * TILE] {
+        let (w, s) = (self.grid.width, self.grid.supersample);
+        let full = (s * s) as u16;
+        let mut masks = [0u32; TILE * TILE];
+        for (l, m) in masks.iter_mut().enumerate() {
+            let (col, row) = (at.t0 + l % TILE, at.r0 + l / TILE);
+            if col >= at.t1 || row >= at.r1 {
+                continue;
+            }
+            let icov = self.inside_cov[row * w + col];
+            for sy in 0..s {
+                for sx in 0..s {
+                    let bit = icov == full
+                        || (icov > 0 && self.inside.inside(col * s + sx, row * s + sy));
+                    *m |= (bit as u32) << (sy * s + sx);
+                }
+            }
+        }
+        masks
+    }
+
+    /// Away from the skin, the 2×2 pixel blocks whose samples all agree (by the same margins,
+    /// taken from the block's centre): quarters of the tile first, then the 2×2 blocks of
+    /// the undecided quarters.
+    fn uniform_blocks(
+        &self,
+        tile: &TileCands,
+        at: &TileAt,
+    ) -> [Option<bool>; (TILE / 2) * (TILE / 2)] {
+        let mut blocks = [None; (TILE / 2) * (TILE / 2)];
+        if at.near.is_some() || self.foam.exhaustive {
+            return blocks;
+        }
+        let tau = self.foam.params.radius;
+        let decide = |c0: usize, q0: usize, side: usize| {
+            let (c1, q1) = ((c0 + side).min(at.t1), (q0 + side).min(at.r1));
+            if c0 >= c1 || q0 >= q1 {
+                return None;
+            }
+            let (a, b) = (self.corner(c0, q0), self.corner(c1, q1));
+            tile.uniform(0.5 * (a + b), tau, 0.5 * (b - a).length() * 1.001 + SLACK)
+        };
+        const Q: usize = TILE / 2;
+        for qi in 0..4 {
+            let (qx, qy) = (qi % 2 * Q, qi / 2 * Q);
+            let whole = decide(at.t0 + qx, at.r0 + qy, Q);
+            for bi in 0..(Q / 2) * (Q / 2) {
+                let (bx, by) = (qx + bi % (Q / 2) * 2, qy + bi / (Q / 2) * 2);
+                blocks[by / 2 * (TILE / 2) + bx / 2] =
+                    whole.or_else(|| decide(at.t0 + bx, at.r0 + by, 2));
+            }
+        }
+        blocks
+    }
+
+    /// The solid skin's state over a tile (`None` unless the skin is solid).
+    fn solid_skin(&self, at: &TileAt) -> Option<SolidSkin<'s>> {
+        let Skin::Solid { thickness, holes } = self.skin else {
+            return None;
+        };
+        let thick = *thickness;
+        // A hole reaches √((thick + r)² + r²) from where its axis meets the surface.
+        let hole_near = holes.iter().any(|hl| {
+            (hl.at - at.centre).length() <= (thick + hl.radius).hypot(hl.radius) + at.hd + SLACK
+        });
+        // A tile deep in the skin and away from the holes is skin throughout.
+        let whole =
+            at.near.is_some_and(|(d, _)| d + at.hd <= thick) && !hole_near && !self.foam.exhaustive;
+        Some(SolidSkin {
+            thick,
+            holes,
+            hole_near,
+            whole,
+        })
+    }
+
+    /// Counts every pixel of a tile on the CPU, by the skin's case at each pixel.
+    fn count_tile(&self, tile: &TileCands, at: &TileAt, out: &mut StripOut) {
+        let w = self.grid.width;
+        let solid = self.solid_skin(at);
+        let blocks = self.uniform_blocks(tile, at);
+        let band = self.skin.band();
+        for row in at.r0..at.r1 {
+            for col in at.t0..at.t1 {
+                let icov = self.inside_cov[row * w + col];
+                if icov == 0 {
                     continue;
                 }
-                // Skin: a tile deep in the skin and away from the holes is skin throughout.
-                let (holes, thick) = match frame {
-                    Frame::Skin { thickness, holes } => (holes.as_slice(), *thickness),
-                    _ => (&[][..], 0.0),
+                let li = (row - at.r0) * w + col;
+                if let Some(v) = blocks[(row - at.r0) / 2 * (TILE / 2) + (col - at.t0) / 2] {
+                    out.infill[li] = if v { icov } else { 0 };
+                    continue;
+                }
+                let q = self.grid.pixel_centre(col, row);
+                let px = Pixel {
+                    col,
+                    row,
+                    icov,
+                    q: Vec3::new(q.x as f32, q.y as f32, self.z),
                 };
-                // A hole reaches √((thick + r)² + r²) from where its axis meets the surface.
-                let hole_near = holes.iter().any(|hl| {
-                    (hl.at - centre).length() <= (thick + hl.radius).hypot(hl.radius) + hd + SLACK
+                // The surface at this pixel: None (not near), or its depth and normal.
+                let here = at.near.and_then(|(dc, _)| {
+                    if solid.as_ref().is_some_and(|s| s.whole) {
+                        return Some((0.0, Vec3::Z));
+                    }
+                    // The distance is 1-Lipschitz: most pixels of a tile that only grazes
+                    // the band are out of it without a query.
+                    if dc - (px.q - at.centre).length() > band + self.hp {
+                        return None;
+                    }
+                    self.surface?.near(px.q, band + self.hp)
                 });
-                let tile_skin = matches!(frame, Frame::Skin { .. })
-                    && near.is_some_and(|(d, _)| d + hd <= thick)
-                    && !hole_near
-                    && !self.exhaustive;
-                // Away from the frame, a block of pixels whose samples all agree (by the same
-                // margins, taken from its centre) is decided at once: quarters of the tile,
-                // then the 2×2 blocks of the undecided quarters.
-                let mut blocks = [None; (TILE / 2) * (TILE / 2)];
-                if near.is_none() && !self.exhaustive {
-                    let decide = |c0: usize, q0: usize, side: usize| {
-                        let (c1, q1) = ((c0 + side).min(t1), (q0 + side).min(r1));
-                        if c0 >= c1 || q0 >= q1 {
-                            return None;
-                        }
-                        let (a, b) = (corner(c0, q0), corner(c1, q1));
-                        tile.uniform(0.5 * (a + b), tau, 0.5 * (b - a).length() * 1.001 + SLACK)
-                    };
-                    const Q: usize = TILE / 2;
-                    for qi in 0..4 {
-                        let (qx, qy) = (qi % 2 * Q, qi / 2 * Q);
-                        let whole = decide(t0 + qx, r0 + qy, Q);
-                        for bi in 0..(Q / 2) * (Q / 2) {
-                            let (bx, by) = (qx + bi % (Q / 2) * 2, qy + bi / (Q / 2) * 2);
-                            blocks[by / 2 * (TILE / 2) + bx / 2] =
-                                whole.or_else(|| decide(t0 + bx, r0 + by, 2));
+                match (self.skin, here, &solid) {
+                    (_, None, _) | (Skin::None, ..) => {
+                        if !tile.edges.is_empty() {
+                            out.infill[li] = self.foam_pixel(tile, &px);
                         }
                     }
-                }
-                for row in r0..r1 {
-                    for col in t0..t1 {
-                        let k = row * w + col;
-                        let icov = inside_cov[k];
-                        if icov == 0 {
-                            continue;
-                        }
-                        let li = (row - r0) * w + col;
-                        if let Some(v) = blocks[(row - r0) / 2 * (TILE / 2) + (col - t0) / 2] {
-                            infill[li] = if v { icov } else { 0 };
-                            continue;
-                        }
-                        let q = grid.pixel_centre(col, row);
-                        let q = Vec3::new(q.x as f32, q.y as f32, zf);
-                        // Frame at this pixel: None (not near), or the surface there.
-                        let here = near.and_then(|(dc, _)| {
-                            if tile_skin {
-                                return Some((0.0, Vec3::Z));
-                            }
-                            // The distance is 1-Lipschitz: most pixels of a tile that only
-                            // grazes the band are out of it without a query.
-                            if dc - (q - centre).length() > band + hp {
-                                return None;
-                            }
-                            surface.unwrap().near(q, band + hp)
-                        });
-                        let each_sample = |f: &mut dyn FnMut(Vec3)| {
-                            for sy in 0..s {
-                                for sx in 0..s {
-                                    let (c, r) = (col * s + sx, row * s + sy);
-                                    if icov == full || inside.inside(c, r) {
-                                        f(sample(c, r));
-                                    }
-                                }
-                            }
-                        };
-                        match (frame, here) {
-                            (_, None) | (Frame::None, _) => {
-                                if tile.edges.is_empty() {
-                                    continue;
-                                }
-                                // A pixel of one sample is that sample: margins would not help.
-                                let u = if s == 1 {
-                                    None
-                                } else {
-                                    tile.uniform(q, tau, hm)
-                                };
-                                infill[li] = match u {
-                                    Some(true) => icov,
-                                    Some(false) => 0,
-                                    None => {
-                                        let mut n = 0;
-                                        each_sample(&mut |x| n += tile.solid(x, tau2).1 as u16);
-                                        n
-                                    }
-                                };
-                            }
-                            (Frame::Skin { .. }, Some((d, _))) => {
-                                let foam_u = if tile.edges.is_empty() {
-                                    Some(false)
-                                } else {
-                                    tile.uniform(q, tau, hm)
-                                };
-                                let skin_u = if tile_skin || (d + hm <= thick && !hole_near) {
-                                    Some(true)
-                                } else {
-                                    None
-                                };
-                                match (foam_u, skin_u) {
-                                    (Some(true), _) => infill[li] = icov,
-                                    (Some(false), Some(true)) => skin[li] = icov,
-                                    _ => {
-                                        let (mut nf, mut ns) = (0, 0);
-                                        each_sample(&mut |x| {
-                                            let f = match foam_u {
-                                                Some(v) => v,
-                                                None => tile.solid(x, tau2).1,
-                                            };
-                                            if f {
-                                                nf += 1;
-                                            } else if skin_u.unwrap_or_else(|| {
-                                                surface.unwrap().near(x, thick).is_some()
-                                                    && !holes
-                                                        .iter()
-                                                        .any(|hl| hl.contains(x, thick + hl.radius))
-                                            }) {
-                                                ns += 1;
-                                            }
-                                        });
-                                        infill[li] = nf;
-                                        skin[li] = ns;
-                                    }
-                                }
-                            }
-                            (Frame::Foam { t }, Some((d, n))) => {
-                                // Decided from the centre when the foam says solid, or the
-                                // closest seed is the same over the pixel and its frame
-                                // beams agree with the foam.
-                                let foam_u = tile.uniform(q, tau, hm);
-                                let decided = match foam_u {
-                                    Some(true) => Some(true),
-                                    _ => tile.sole_closest(q, hm).and_then(|i| {
-                                        let c = tile.cells[i];
-                                        match (
-                                            foam_u,
-                                            frame_uniform(
-                                                c.geometry(p, &self.cache),
-                                                q - c.seed,
-                                                d,
-                                                n,
-                                                *t,
-                                                hm,
-                                            )?,
-                                        ) {
-                                            (_, true) => Some(true),
-                                            (Some(false), false) => Some(false),
-                                            _ => None,
-                                        }
-                                    }),
-                                };
-                                if let Some(v) = decided {
-                                    infill[li] = if v { icov } else { 0 };
-                                    continue;
-                                }
-                                let mut nf = 0;
-                                each_sample(&mut |x| {
-                                    let (i, on) = tile.solid(x, tau2);
-                                    let ds = d - n.dot(x - q);
-                                    if on
-                                        || (ds <= 2.0 * t
-                                            && on_frame_face(
-                                                tile.cells[i].geometry(p, &self.cache),
-                                                x - tile.cells[i].seed,
-                                                ds,
-                                                n,
-                                                *t,
-                                            ))
-                                    {
-                                        nf += 1;
-                                    }
-                                });
-                                infill[li] = nf;
-                            }
-                        }
+                    (Skin::Solid { .. }, Some((d, _)), Some(sk)) => {
+                        (out.infill[li], out.skin[li]) = self.solid_skin_pixel(tile, &px, d, sk);
+                    }
+                    (Skin::Foam { t }, Some((d, n)), _) => {
+                        out.infill[li] = self.foam_skin_pixel(tile, &px, d, n, *t);
+                    }
+                    (Skin::Solid { .. }, Some(_), None) => {
+                        unreachable!("a solid skin has its state")
                     }
                 }
             }
         }
-        (infill, skin, plan.unwrap_or_default())
     }
+
+    /// Calls f at each of the pixel's samples inside the part.
+    fn each_sample(&self, px: &Pixel, mut f: impl FnMut(Vec3)) {
+        let s = self.grid.supersample;
+        let full = (s * s) as u16;
+        for sy in 0..s {
+            for sx in 0..s {
+                let (c, r) = (px.col * s + sx, px.row * s + sy);
+                if px.icov == full || self.inside.inside(c, r) {
+                    let v = self.grid.sample_xy(c, r);
+                    f(Vec3::new(v.x as f32, v.y as f32, self.z));
+                }
+            }
+        }
+    }
+
+    /// A pixel of bare foam: decided from its centre when its margins allow, else sample by
+    /// sample.
+    fn foam_pixel(&self, tile: &TileCands, px: &Pixel) -> u16 {
+        let tau = self.foam.params.radius;
+        // A pixel of one sample is that sample: margins would not help.
+        let u = if self.grid.supersample == 1 {
+            None
+        } else {
+            tile.uniform(px.q, tau, self.hm)
+        };
+        match u {
+            Some(true) => px.icov,
+            Some(false) => 0,
+            None => {
+                let mut n = 0;
+                self.each_sample(px, |x| n += tile.solid(x, tau * tau).1 as u16);
+                n
+            }
+        }
+    }
+
+    /// A pixel within the solid skin's band at depth d: (foam, skin) sample counts.
+    fn solid_skin_pixel(&self, tile: &TileCands, px: &Pixel, d: f32, sk: &SolidSkin) -> (u16, u16) {
+        let tau = self.foam.params.radius;
+        let foam_u = if tile.edges.is_empty() {
+            Some(false)
+        } else {
+            tile.uniform(px.q, tau, self.hm)
+        };
+        let skin_u = (sk.whole || (d + self.hm <= sk.thick && !sk.hole_near)).then_some(true);
+        match (foam_u, skin_u) {
+            (Some(true), _) => (px.icov, 0),
+            (Some(false), Some(true)) => (0, px.icov),
+            _ => {
+                let (mut nf, mut ns) = (0, 0);
+                self.each_sample(px, |x| {
+                    let f = foam_u.unwrap_or_else(|| tile.solid(x, tau * tau).1);
+                    if f {
+                        nf += 1;
+                    } else if skin_u.unwrap_or_else(|| {
+                        self.surface
+                            .is_some_and(|sf| sf.near(x, sk.thick).is_some())
+                            && !sk
+                                .holes
+                                .iter()
+                                .any(|hl| hl.contains(x, sk.thick + hl.radius))
+                    }) {
+                        ns += 1;
+                    }
+                });
+                (nf, ns)
+            }
+        }
+    }
+
+    /// A pixel within the foam skin's band at depth d, normal n: the foam's beams and the
+    /// Voronoi faces the shell of beams of radius t cuts. Decided from the centre when the
+    /// foam says solid, or the closest seed is the same over the pixel and its skin beams
+    /// agree with the foam.
+    fn foam_skin_pixel(&self, tile: &TileCands, px: &Pixel, d: f32, n: Vec3, t: f32) -> u16 {
+        let (p, cache) = (&self.foam.params, &self.foam.cache);
+        let (tau, hm) = (p.radius, self.hm);
+        let foam_u = tile.uniform(px.q, tau, hm);
+        let decided = match foam_u {
+            Some(true) => Some(true),
+            _ => tile.sole_closest(px.q, hm).and_then(|i| {
+                let c = tile.cells[i];
+                match (
+                    foam_u,
+                    skin_uniform(c.voronoi(p, cache), px.q - c.seed, d, n, t, hm)?,
+                ) {
+                    (_, true) => Some(true),
+                    (Some(false), false) => Some(false),
+                    _ => None,
+                }
+            }),
+        };
+        if let Some(v) = decided {
+            return if v { px.icov } else { 0 };
+        }
+        let mut nf = 0;
+        self.each_sample(px, |x| {
+            let (i, on) = tile.solid(x, tau * tau);
+            let ds = d - n.dot(x - px.q);
+            let c = tile.cells[i];
+            if on || (ds <= 2.0 * t && on_skin_face(c.voronoi(p, cache), x - c.seed, ds, n, t)) {
+                nf += 1;
+            }
+        });
+        nf
+    }
+}
+
+/// A pixel being counted: its column, row, inside samples and centre.
+struct Pixel {
+    col: usize,
+    row: usize,
+    icov: u16,
+    q: Vec3,
 }

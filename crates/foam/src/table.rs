@@ -18,18 +18,25 @@ pub struct ModulusTable {
 pub const DEFAULT_TABLE: &str = include_str!("../../../assets/foam_modulus_table.json");
 
 impl ModulusTable {
-    pub fn parse(json: &str) -> Result<ModulusTable, String> {
-        let v: serde_json::Value = serde_json::from_str(json).map_err(|e| e.to_string())?;
-        let tau_min = v["tau_min_mm"].as_f64().ok_or("no tau_min_mm")? as f32;
+    /// Reads a table as `foam_calibrate` writes it.
+    pub fn parse(json: &str) -> Result<ModulusTable, FoamError> {
+        let bad = |why: &str| FoamError::Table(why.into());
+        let v: serde_json::Value =
+            serde_json::from_str(json).map_err(|e| FoamError::Table(e.to_string()))?;
+        let tau_min = v["tau_min_mm"]
+            .as_f64()
+            .ok_or_else(|| bad("no tau_min_mm"))? as f32;
         let pairs: Vec<(f64, f64)> = v["table_E_rel_to_rho_at_tau_min"]
             .as_array()
-            .ok_or("no table")?
+            .ok_or_else(|| bad("no table_E_rel_to_rho_at_tau_min"))?
             .iter()
             .map(|p| Some((p[0].as_f64()?, p[1].as_f64()?)))
             .collect::<Option<_>>()
-            .ok_or("malformed table")?;
+            .ok_or_else(|| bad("a pair of the table is not two numbers"))?;
         if pairs.len() < 2 || pairs.windows(2).any(|w| w[1].0 <= w[0].0) {
-            return Err("the table must increase in E".into());
+            return Err(bad(
+                "the table must have two pairs or more, increasing in E",
+            ));
         }
         let mut by_rho: std::collections::BTreeMap<u64, (f64, f64, f64)> = Default::default();
         for s in v["samples"].as_array().into_iter().flatten() {
@@ -38,7 +45,7 @@ impl ModulusTable {
                 s["tau"].as_f64(),
                 s["volume_fraction"].as_f64(),
             ) else {
-                return Err("malformed sample".into());
+                return Err(bad("a sample lacks rho, tau or volume_fraction"));
             };
             if (tau - tau_min as f64).abs() < 1e-6 {
                 let e = by_rho.entry(rho.to_bits()).or_insert((rho, 0.0, 0.0));

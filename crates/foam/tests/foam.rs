@@ -1,8 +1,8 @@
 //! Reference, fast path and GPU agree; density and solid fraction behave.
 
 use foam::FoamParams;
+use foam::cells::{EdgeCache, candidates, eval_cells};
 use foam::eval::{coarse_cell, eval_reference};
-use foam::fast::{EdgeCache, candidates, eval_cells};
 use foam::seeds::cell_seeds;
 use geom::glam::{IVec3, Vec3};
 
@@ -284,7 +284,7 @@ fn tiled_slice_coverage_counts_exactly_the_solid_samples() {
                 height: ny,
                 supersample: s,
             };
-            let mut f = foam::fast::SliceFoam::new(p.clone());
+            let mut f = foam::cells::SliceFoam::new(p.clone());
             f.prepare(Vec3::new(-4.0, 3.0, z), Vec3::new(5.0, 12.0, z));
             // Half of the samples inside: a disc of the part's section.
             let mut inside = all_inside(nx, ny, s);
@@ -292,7 +292,9 @@ fn tiled_slice_coverage_counts_exactly_the_solid_samples() {
                 let keep = (r * 7) % (nx * s);
                 runs[0] = (keep as u32 / 2, (keep + nx * s) as u32 / 2);
             }
-            let cov = f.coverage(&grid, z as f64, &inside, &foam::slice::Frame::None, None);
+            let cov = f
+                .coverage(&grid, z as f64, &inside, &foam::slice::Skin::None, None)
+                .unwrap();
             let mut expected = vec![0u16; nx * ny];
             let mut pixels_decided = 0;
             for row in 0..ny * s {
@@ -301,7 +303,7 @@ fn tiled_slice_coverage_counts_exactly_the_solid_samples() {
                     .map(|c| grid.sample_xy(c, row).x as f32)
                     .collect();
                 let mut out = vec![false; xs.len()];
-                f.eval_row(y, z, &xs, &mut out);
+                f.eval_row(y, z, &xs, &mut out).unwrap();
                 for (c, &o) in out.iter().enumerate() {
                     expected[(row / s) * nx + c / s] += (o && inside.inside(c, row)) as u16;
                 }
@@ -326,7 +328,7 @@ fn tiled_slice_coverage_counts_exactly_the_solid_samples() {
                         &grid,
                         z as f64,
                         &inside,
-                        &foam::slice::Frame::None,
+                        &foam::slice::Skin::None,
                         None,
                     )
                     .unwrap();
@@ -377,13 +379,17 @@ fn frames_add_material_only_under_the_surface() {
         supersample: s,
     };
     let inside = all_inside(n, n, s);
-    let mut f = foam::fast::SliceFoam::new(p.clone());
+    let mut f = foam::cells::SliceFoam::new(p.clone());
     f.prepare(Vec3::new(0.0, 0.0, -4.0), Vec3::new(10.0, 10.0, 0.0));
     let total = |c: &[u16]| c.iter().map(|&c| c as u64).sum::<u64>();
-    let frame = foam::slice::Frame::Foam { t: 0.25 };
+    let frame = foam::slice::Skin::Foam { t: 0.25 };
     for (z, extra) in [(-0.2f64, true), (-3.0, false)] {
-        let bare = f.coverage(&grid, z, &inside, &foam::slice::Frame::None, Some(&Ceiling));
-        let framed = f.coverage(&grid, z, &inside, &frame, Some(&Ceiling));
+        let bare = f
+            .coverage(&grid, z, &inside, &foam::slice::Skin::None, Some(&Ceiling))
+            .unwrap();
+        let framed = f
+            .coverage(&grid, z, &inside, &frame, Some(&Ceiling))
+            .unwrap();
         assert!(framed.infill.iter().zip(&bare.infill).all(|(a, b)| a >= b));
         let (a, b) = (total(&framed.infill), total(&bare.infill));
         assert_eq!(a > b + b / 10, extra, "z={z}: framed {a} vs bare {b}");
@@ -393,12 +399,14 @@ fn frames_add_material_only_under_the_surface() {
         axis: Vec3::Z,
         radius: 1.0,
     };
-    let skin = foam::slice::Frame::Skin {
+    let skin = foam::slice::Skin::Solid {
         thickness: 0.8,
         holes: vec![hole],
     };
     let full = (s * s) as u16;
-    let c = f.coverage(&grid, -0.5, &inside, &skin, Some(&Ceiling));
+    let c = f
+        .coverage(&grid, -0.5, &inside, &skin, Some(&Ceiling))
+        .unwrap();
     for (k, (&i, &sk)) in c.infill.iter().zip(&c.skin).enumerate() {
         let q = grid.pixel_centre(k % n, k / n);
         let in_hole = (q - geom::glam::DVec2::new(5.0, 5.0)).length() < 0.95;
@@ -410,13 +418,17 @@ fn frames_add_material_only_under_the_surface() {
             assert_eq!(i + sk, full, "skin missing at {q}");
         }
     }
-    let deep = f.coverage(&grid, -1.0, &inside, &skin, Some(&Ceiling));
+    let deep = f
+        .coverage(&grid, -1.0, &inside, &skin, Some(&Ceiling))
+        .unwrap();
     assert_eq!(total(&deep.skin), 0, "skin below its thickness");
     // With a GPU, the tiles away from the frame go to it, the frame's stay on the CPU: the
     // same coverage.
     if let Some(g) = gpu() {
         for z in [-0.2f64, -3.0] {
-            let cpu = f.coverage(&grid, z, &inside, &frame, Some(&Ceiling));
+            let cpu = f
+                .coverage(&grid, z, &inside, &frame, Some(&Ceiling))
+                .unwrap();
             let on = f
                 .coverage_on(Some(g), &grid, z, &inside, &frame, Some(&Ceiling))
                 .unwrap();
@@ -472,9 +484,9 @@ fn margins_decide_pixels_as_every_sample_would() {
         runs[0] = (0, c1.min((n * s) as u32));
     }
     let frames = [
-        foam::slice::Frame::None,
-        foam::slice::Frame::Foam { t: 0.25 },
-        foam::slice::Frame::Skin {
+        foam::slice::Skin::None,
+        foam::slice::Skin::Foam { t: 0.25 },
+        foam::slice::Skin::Solid {
             thickness: 0.8,
             holes: vec![foam::slice::DrainHole {
                 at: Vec3::new(-2.0, 5.0, 0.0),
@@ -484,16 +496,16 @@ fn margins_decide_pixels_as_every_sample_would() {
         },
     ];
     for frame in &frames {
-        let mut f = foam::fast::SliceFoam::new(p.clone());
+        let mut f = foam::cells::SliceFoam::new(p.clone());
         f.prepare(
             Vec3::new(-7.0, 0.0, z as f32),
             Vec3::new(3.0, 10.0, z as f32),
         );
-        let fast = f.coverage(&grid, z, &inside, frame, Some(&Tilted));
+        let fast = f.coverage(&grid, z, &inside, frame, Some(&Tilted)).unwrap();
         f.set_exhaustive(true);
-        let every = f.coverage(&grid, z, &inside, frame, Some(&Tilted));
+        let every = f.coverage(&grid, z, &inside, frame, Some(&Tilted)).unwrap();
         assert!(every.infill.iter().any(|&c| c > 0));
-        if let foam::slice::Frame::Skin { .. } = frame {
+        if let foam::slice::Skin::Solid { .. } = frame {
             let full = (s * s) as u16;
             let (some, partial) = (
                 every.skin.iter().filter(|&&c| c > 0).count(),
@@ -513,7 +525,7 @@ fn margins_decide_pixels_as_every_sample_would() {
 /// periodic and graded foams too.
 #[test]
 fn cells_from_the_cache_equal_the_direct_construction() {
-    use foam::fast::cell_of;
+    use foam::cells::cell_of;
     let graded = foam::Grading(std::sync::Arc::new(|p: Vec3| 0.02 + 0.01 * p.x));
     let cases = [
         (3.0, 0.2, None, None),
@@ -546,9 +558,9 @@ fn cells_from_the_cache_equal_the_direct_construction() {
                         p.cell_seeds(c + o, &mut ring);
                     }
                     for s in cache.get(c).unwrap().iter() {
-                        let (a, b) = (s.geometry(&p, &cache), cell_of(s.seed, &ring, 3.5 * cell));
+                        let (a, b) = (s.voronoi(&p, &cache), cell_of(s.seed, &ring, 3.5 * cell));
                         assert!(!a.edges.is_empty() && a.faces.len() >= 4);
-                        let bits = |g: &foam::fast::Geometry| {
+                        let bits = |g: &foam::cells::VoronoiCell| {
                             let e = g.edges.iter().flat_map(|e| {
                                 [e.c.x, e.c.y, e.c.z, e.d.x, e.d.y, e.d.z, e.t0, e.t1]
                             });
@@ -562,5 +574,59 @@ fn cells_from_the_cache_equal_the_direct_construction() {
             }
         }
         assert!(cells as f32 >= 0.9 * density * (5.0 * 5.0 * 4.0) * cell.powi(3));
+    }
+}
+
+/// An unprepared foam, or one prepared elsewhere, is an error, not an empty slice; the
+/// literal GPU kernel refuses the foams it cannot draw (graded, periodic).
+#[test]
+fn unprepared_and_unsupported_foams_are_errors() {
+    let p = FoamParams::default();
+    let grid = geom::raster::PixelGrid {
+        origin: geom::glam::DVec2::ZERO,
+        pixel: 0.5,
+        width: 20,
+        height: 20,
+        supersample: 1,
+    };
+    let inside = all_inside(20, 20, 1);
+    let none = foam::slice::Skin::None;
+    let mut f = foam::cells::SliceFoam::new(p.clone());
+    let unprepared = f.coverage(&grid, 0.0, &inside, &none, None);
+    assert!(
+        matches!(unprepared, Err(foam::FoamError::NotPrepared { .. })),
+        "{unprepared:?}"
+    );
+    f.prepare(Vec3::new(0.0, 0.0, 40.0), Vec3::new(10.0, 10.0, 41.0));
+    assert!(f.coverage(&grid, 0.0, &inside, &none, None).is_err());
+    let mut row = [false; 3];
+    assert!(f.eval_row(5.0, 0.0, &[1.0, 2.0, 3.0], &mut row).is_err());
+    f.prepare(Vec3::ZERO, Vec3::new(10.0, 10.0, 0.0));
+    let c = f.coverage(&grid, 0.0, &inside, &none, None).unwrap();
+    assert!(
+        c.infill.iter().any(|&v| v > 0),
+        "a prepared slice has beams"
+    );
+    if let Some(g) = gpu() {
+        let xs = [1.0f32, 2.0];
+        let graded = FoamParams {
+            grading: Some(foam::Grading(std::sync::Arc::new(|_| 0.01))),
+            ..p.clone()
+        };
+        let periodic = FoamParams {
+            period: Some(2),
+            ..p.clone()
+        };
+        for (q, what) in [(graded, "graded"), (periodic, "periodic")] {
+            let r = foam::gpu::eval_slice(g, &q, &xs, &xs, 0.0);
+            assert!(
+                matches!(
+                    r,
+                    Err(foam::EvalError::Foam(foam::FoamError::GpuUnsupported(w))) if w == what
+                ),
+                "{what}: {r:?}"
+            );
+        }
+        assert!(foam::gpu::eval_slice(g, &p, &xs, &xs, 0.0).is_ok());
     }
 }

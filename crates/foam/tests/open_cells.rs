@@ -1,7 +1,7 @@
 //! The foam is open-celled and in one piece (the structure test).
 
 use foam::FoamParams;
-use foam::fast::SliceFoam;
+use foam::cells::SliceFoam;
 use geom::glam::Vec3;
 use rayon::prelude::*;
 
@@ -13,7 +13,8 @@ fn voxels(p: &FoamParams, n: usize, h: f32) -> Vec<bool> {
     let mut out = vec![false; n * n * n];
     out.par_chunks_mut(n).enumerate().for_each(|(r, row)| {
         let (j, k) = (r % n, r / n);
-        f.eval_row((j as f32 + 0.5) * h, (k as f32 + 0.5) * h, &xs, row);
+        f.eval_row((j as f32 + 0.5) * h, (k as f32 + 0.5) * h, &xs, row)
+            .unwrap();
     });
     out
 }

@@ -66,9 +66,9 @@ fn foam(
         })));
     }
     let frame = match args.skin {
-        Skin::None => foam::slice::Frame::None,
-        Skin::Foam => foam::slice::Frame::Foam { t: p.radius },
-        Skin::Solid => foam::slice::Frame::Skin {
+        Skin::None => foam::slice::Skin::None,
+        Skin::Foam => foam::slice::Skin::Foam { t: p.radius },
+        Skin::Solid => foam::slice::Skin::Solid {
             thickness: args.skin_mm,
             holes: drain_holes(bvh.mesh(), args.drain_holes, 0.5 * args.drain_mm),
         },

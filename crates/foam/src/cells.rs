@@ -1,11 +1,11 @@
-//! The fast path with Algorithm 1's semantics: each seed's Voronoi edges are built once (the
+//! Voronoi cells of the seeds, for evaluating Algorithm 1 fast with its semantics: each seed's Voronoi edges are built once (the
 //! bisector line of every pair of candidate neighbours, clipped to the interval where no
 //! other candidate is nearer), then a point tests only the edges of its closest seed:
 //! solid iff the foot of the perpendicular from q lies on an edge and within τ of q.
 //! Edges are cached per coarse cell and shared by all the slices that cross it.
 
-use crate::FoamParams;
 use crate::eval::coarse_cell;
+use crate::{FoamError, FoamParams};
 use glam::{IVec3, Vec3};
 use rayon::prelude::*;
 use std::cell::RefCell;
@@ -23,7 +23,7 @@ pub struct Edge {
 
 /// A seed's Voronoi cell: its edges and the planes of its faces.
 #[derive(Debug, Default)]
-pub struct Geometry {
+pub struct VoronoiCell {
     pub edges: Vec<Edge>,
     /// Each face's bisector plane relative to the seed: points p with n·p = h (n unit,
     /// pointing to the neighbour); the cell is n·p ≤ h.
@@ -37,12 +37,12 @@ pub struct Cell {
     coarse: IVec3,
     /// The seeds of the 2-ring of the seed's coarse cell, shared by the cell's seeds.
     ring: Arc<OnceLock<Vec<Vec3>>>,
-    geometry: OnceLock<Geometry>,
+    geometry: OnceLock<VoronoiCell>,
 }
 
 impl Cell {
     /// The seed's Voronoi cell; `cache` supplies its neighbours' seeds where it has them.
-    pub fn geometry(&self, p: &FoamParams, cache: &EdgeCache) -> &Geometry {
+    pub fn voronoi(&self, p: &FoamParams, cache: &EdgeCache) -> &VoronoiCell {
         self.geometry.get_or_init(|| {
             let ring = self.ring.get_or_init(|| ring_seeds(p, cache, self.coarse));
             // Clip with the nearest first, sorting the rest only if they are needed: the
@@ -81,13 +81,13 @@ pub fn edges_of(s0: Vec3, others: &[Vec3], reach: f32) -> Vec<Edge> {
 }
 
 /// The Voronoi cell of `s0` among `others`: its edges and faces (see [`edges_of`]).
-pub fn cell_of(s0: Vec3, others: &[Vec3], reach: f32) -> Geometry {
+pub fn cell_of(s0: Vec3, others: &[Vec3], reach: f32) -> VoronoiCell {
     build_cell(s0, others, reach, f32::INFINITY)
 }
 
 /// [`cell_of`], sorting first the seeds nearer than `near` (> 0; any choice gives the same
 /// cell: the clipping order is the distance order either way).
-fn build_cell(s0: Vec3, others: &[Vec3], reach: f32, near: f32) -> Geometry {
+fn build_cell(s0: Vec3, others: &[Vec3], reach: f32, near: f32) -> VoronoiCell {
     let near2 = near * near;
     // Buffers reused across cells: building a cell then allocates only its result.
     thread_local! {
@@ -140,7 +140,7 @@ fn build_cell(s0: Vec3, others: &[Vec3], reach: f32, near: f32) -> Geometry {
                 (a.normalize(), 0.5 * a.length())
             })
             .collect();
-        Geometry {
+        VoronoiCell {
             edges: poly.edges(),
             faces,
         }
@@ -411,7 +411,7 @@ pub fn eval_cells(p: &FoamParams, cache: &EdgeCache, cands: &[&Cell], q: Vec3, t
     }
     let Some(cell) = cell else { return false };
     let qr = q - cell.seed;
-    cell.geometry(p, cache).edges.iter().any(|e| {
+    cell.voronoi(p, cache).edges.iter().any(|e| {
         let t = (qr - e.c).dot(e.d);
         t >= e.t0 && t <= e.t1 && (qr - e.c - t * e.d).length_squared() <= tau2
     })
@@ -465,11 +465,28 @@ pub(crate) fn closest_candidates<'a>(
     out.extend(pool.iter().filter(|c| near(c.seed) <= bound));
 }
 
-/// Evaluates the foam along rows of slices, sharing one edge cache (prepare it for the z
-/// range of the slices first, then evaluate rows from any number of threads).
+/// Evaluates the foam along rows of slices, sharing one edge cache (prepare it for the box
+/// of the slices first, then evaluate rows from any number of threads; a point outside the
+/// prepared box is an error, [`FoamError::NotPrepared`]).
+///
+/// ```
+/// use foam::{FoamParams, cells::SliceFoam};
+/// use glam::Vec3;
+///
+/// let mut f = SliceFoam::new(FoamParams::default());
+/// f.prepare(Vec3::ZERO, Vec3::new(20.0, 20.0, 0.0));
+/// let xs: Vec<f32> = (0..200).map(|i| 0.05 + 0.1 * i as f32).collect();
+/// let mut solid = vec![false; xs.len()];
+/// f.eval_row(10.0, 0.0, &xs, &mut solid)?;
+/// assert!(solid.contains(&true) && solid.contains(&false)); // beams and voids
+/// assert!(f.eval_row(10.0, 50.0, &xs, &mut solid).is_err()); // not prepared there
+/// # Ok::<(), foam::FoamError>(())
+/// ```
 pub struct SliceFoam {
     pub params: FoamParams,
     pub(crate) cache: EdgeCache,
+    /// The coarse cells built by the last [`Self::prepare`], inclusive.
+    window: Option<(IVec3, IVec3)>,
     /// Evaluate every sample, deciding no pixel from its centre (to test the margins).
     pub(crate) exhaustive: bool,
 }
@@ -479,6 +496,7 @@ impl SliceFoam {
         SliceFoam {
             params,
             cache: EdgeCache::default(),
+            window: None,
             exhaustive: false,
         }
     }
@@ -499,12 +517,33 @@ impl SliceFoam {
             coarse_cell(hi, self.params.cell) + r,
         );
         self.cache.ensure(&self.params, a, b);
+        self.window = Some((a, b));
+    }
+
+    /// Points of the box [lo, hi] find their candidates among the prepared cells (their
+    /// coarse cells' 2-rings were built), or the error says where they are.
+    pub(crate) fn check_prepared(&self, lo: Vec3, hi: Vec3) -> Result<(), FoamError> {
+        let r = IVec3::splat(2);
+        let (a, b) = (
+            coarse_cell(lo, self.params.cell) - r,
+            coarse_cell(hi, self.params.cell) + r,
+        );
+        match self.window {
+            Some((wa, wb)) if a.cmpge(wa).all() && b.cmple(wb).all() => Ok(()),
+            _ => Err(FoamError::NotPrepared {
+                lo: lo.to_array(),
+                hi: hi.to_array(),
+            }),
+        }
     }
 
     /// Solid flags of the points (xs[i], y, z), xs increasing. Candidates for the closest
     /// seed are found once per stretch of one cell (measured: a quarter cell was 1.5× slower,
     /// finding candidates dominating; two cells gained nothing).
-    pub fn eval_row(&self, y: f32, z: f32, xs: &[f32], out: &mut [bool]) {
+    pub fn eval_row(&self, y: f32, z: f32, xs: &[f32], out: &mut [bool]) -> Result<(), FoamError> {
+        if let (Some(&a), Some(&b)) = (xs.first(), xs.last()) {
+            self.check_prepared(Vec3::new(a, y, z), Vec3::new(b, y, z))?;
+        }
         let tau2 = self.params.radius * self.params.radius;
         let span = self.params.cell;
         let mut i = 0;
@@ -524,5 +563,6 @@ impl SliceFoam {
             }
             i = j;
         }
+        Ok(())
     }
 }
