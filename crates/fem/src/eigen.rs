@@ -56,7 +56,7 @@ pub enum EigenError {
     #[error(
         "K − σI could not be factored ({0}): K is not positive semi-definite, or σ is too small"
     )]
-    Factor(String),
+    Factor(#[from] crate::sparse::FactorError),
     #[error("{count} eigenpairs asked of a {n}-DOF problem with {rigid} rigid modes")]
     TooMany {
         count: usize,
@@ -183,7 +183,7 @@ pub fn smallest_positive(
             }
         }
     }
-    let chol = SparseCholesky::new(n, &tri).map_err(EigenError::Factor)?;
+    let chol = SparseCholesky::new(n, &tri)?;
     let factor_s = t.elapsed().as_secs_f64();
     let solve = |b: &[f64]| chol.solve(b);
 

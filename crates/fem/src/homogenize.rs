@@ -65,7 +65,7 @@ pub fn homogenize(
     let mut fixed = vec![false; 3 * n];
     fixed[..3].fill(true);
     let op = Level::new_periodic(dims, h, lm.clone(), fixed);
-    let mg = Multigrid::new(op.clone(), 2).map_err(FemError::Singular)?;
+    let mg = Multigrid::new(op.clone(), 2)?;
     let ke: Vec<[f64; 576]> = lm.iter().map(|&(l, m)| stiffness(h, l, m)).collect();
     let [ex, ey, _] = dims;
     let corners = |e: usize| -> [usize; 8] {

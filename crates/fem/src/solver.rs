@@ -70,7 +70,10 @@ pub struct Multigrid {
 const COARSEST_DOFS: usize = 1500;
 
 impl Multigrid {
-    pub fn new(fine: Level, smoothing: usize) -> Result<Multigrid, String> {
+    /// The hierarchy over `fine`, coarsened until a level is small enough to factor densely
+    /// (or cannot be coarsened further), with `smoothing` sweeps per level. Errors when the
+    /// coarsest operator is singular (part of the model is not held).
+    pub fn new(fine: Level, smoothing: usize) -> Result<Multigrid, crate::FemError> {
         let mut ops = vec![fine];
         loop {
             let l = ops.last().unwrap();
@@ -198,7 +201,7 @@ fn max_eig_jacobi(op: &Level) -> f64 {
 }
 
 /// Dense Cholesky of the (masked) coarsest operator, built column by column.
-fn dense_cholesky(op: &Level) -> Result<nalgebra::Cholesky<f64, nalgebra::Dyn>, String> {
+fn dense_cholesky(op: &Level) -> Result<nalgebra::Cholesky<f64, nalgebra::Dyn>, crate::FemError> {
     let n = op.n_dofs();
     let mut a = nalgebra::DMatrix::<f64>::zeros(n, n);
     let mut e = vec![0.0; n];
@@ -214,7 +217,11 @@ fn dense_cholesky(op: &Level) -> Result<nalgebra::Cholesky<f64, nalgebra::Dyn>, 
         a.column_mut(j).copy_from_slice(&col);
         e[j] = 0.0;
     }
-    a.cholesky().ok_or_else(|| "the coarsest grid operator is not positive definite (a part of the model is not held by any support)".into())
+    a.cholesky().ok_or_else(|| {
+        crate::FemError::Singular(
+            "the coarsest grid operator is not positive definite (a part of the model is not held by any support)".into(),
+        )
+    })
 }
 
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {

@@ -4,6 +4,22 @@
 use faer::linalg::solvers::Solve;
 use faer::sparse::{SparseColMat, Triplet};
 
+/// Why a sparse matrix could not be factored.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum FactorError {
+    /// An entry lies outside the n×n matrix.
+    #[error("entry ({row}, {col}) lies outside the {n}×{n} matrix")]
+    OutOfRange { row: usize, col: usize, n: usize },
+    /// A pivot was not positive: the matrix is singular or indefinite (a structure that is
+    /// not held, a shift that is too small).
+    #[error("the matrix is not positive definite")]
+    NotPositiveDefinite,
+    /// The factorisation itself failed (memory).
+    #[error("the factorisation failed: {0}")]
+    Failed(String),
+}
+
+/// The Cholesky factor L Lᵀ of a sparse symmetric positive definite matrix.
 pub struct SparseCholesky {
     n: usize,
     llt: faer::sparse::linalg::solvers::Llt<usize, f64>,
@@ -12,19 +28,24 @@ pub struct SparseCholesky {
 impl SparseCholesky {
     /// Factors the n×n matrix given by its lower-triangle entries (row ≥ col; duplicates are
     /// summed). Errors when it is not positive definite.
-    pub fn new(n: usize, lower: &[(usize, usize, f64)]) -> Result<SparseCholesky, String> {
+    pub fn new(n: usize, lower: &[(usize, usize, f64)]) -> Result<SparseCholesky, FactorError> {
+        if let Some(&(row, col, _)) = lower.iter().find(|&&(r, c, _)| r >= n || c >= n) {
+            return Err(FactorError::OutOfRange { row, col, n });
+        }
         let tri: Vec<Triplet<usize, usize, f64>> = lower
             .iter()
             .map(|&(r, c, v)| Triplet::new(r, c, v))
             .collect();
         let a = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &tri)
-            .map_err(|e| format!("{e:?}"))?;
-        let llt = a
-            .sp_cholesky(faer::Side::Lower)
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| FactorError::Failed(format!("{e:?}")))?;
+        let llt = a.sp_cholesky(faer::Side::Lower).map_err(|e| match e {
+            faer::sparse::linalg::LltError::Numeric(_) => FactorError::NotPositiveDefinite,
+            e => FactorError::Failed(e.to_string()),
+        })?;
         Ok(SparseCholesky { n, llt })
     }
 
+    /// x = A⁻¹ b.
     pub fn solve(&self, b: &[f64]) -> Vec<f64> {
         let mut x = faer::Mat::<f64>::from_fn(self.n, 1, |i, _| b[i]);
         self.llt.solve_in_place(&mut x);
@@ -47,7 +68,7 @@ pub fn solve_held(
     held: &[bool],
     f: &[f64],
     up: &[f64],
-) -> Result<Vec<f64>, String> {
+) -> Result<Vec<f64>, FactorError> {
     let n = f.len();
     let mut index = vec![usize::MAX; n];
     let mut free = Vec::new();

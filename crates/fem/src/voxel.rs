@@ -397,9 +397,7 @@ pub fn solve(model: &VoxelModel, opts: &SolveOptions) -> Result<Solution, FemErr
     }
     b.iter_mut().zip(&op.free).for_each(|(b, f)| *b *= f);
     let mg = match opts.preconditioner {
-        Preconditioner::Multigrid => {
-            Some(Multigrid::new(op.clone(), opts.smoothing).map_err(FemError::Singular)?)
-        }
+        Preconditioner::Multigrid => Some(Multigrid::new(op.clone(), opts.smoothing)?),
         _ => None,
     };
     let setup_s = t.elapsed().as_secs_f64();

@@ -150,3 +150,28 @@ fn asking_too_much_is_an_error() {
         .is_err()
     );
 }
+
+/// The sparse factor says why it refuses a matrix: an indefinite one, an entry outside it.
+#[test]
+fn sparse_cholesky_names_what_is_wrong() {
+    use fem::sparse::{FactorError, SparseCholesky};
+    // [[2, 1], [1, 2]] factors and solves; [[1, 2], [2, 1]] has eigenvalues 3 and −1.
+    let spd = SparseCholesky::new(2, &[(0, 0, 2.0), (1, 0, 1.0), (1, 1, 2.0)]).unwrap();
+    let x = spd.solve(&[3.0, 3.0]);
+    assert!(
+        (x[0] - 1.0).abs() < 1e-12 && (x[1] - 1.0).abs() < 1e-12,
+        "{x:?}"
+    );
+    assert_eq!(
+        SparseCholesky::new(2, &[(0, 0, 1.0), (1, 0, 2.0), (1, 1, 1.0)]).err(),
+        Some(FactorError::NotPositiveDefinite)
+    );
+    assert_eq!(
+        SparseCholesky::new(2, &[(0, 0, 1.0), (2, 0, 1.0)]).err(),
+        Some(FactorError::OutOfRange {
+            row: 2,
+            col: 0,
+            n: 2
+        })
+    );
+}
