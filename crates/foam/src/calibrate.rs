@@ -10,20 +10,27 @@ use rayon::prelude::*;
 /// One homogenized periodic foam cell.
 #[derive(Clone, Debug)]
 pub struct Sample {
+    /// Seeds per mm³.
     pub density: f32,
+    /// Beam radius τ, mm.
     pub radius: f32,
+    /// The realization's seed.
     pub seed: u32,
     /// Relative Young's modulus E/E_s of the nearest isotropic tensor.
     pub e_rel: f64,
+    /// Solid volume over the cell's volume.
     pub volume_fraction: f64,
+    /// Relative distance of the homogenized tensor from its nearest isotropic one.
     pub isotropy_error: f64,
 }
 
 /// Why a foam cell could not be homogenized.
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrateError {
+    /// The foam's values (no period, cells not prepared).
     #[error(transparent)]
     Foam(#[from] crate::FoamError),
+    /// The homogenization's solve.
     #[error(transparent)]
     Fem(#[from] fem::FemError),
 }
@@ -94,6 +101,7 @@ pub fn fit_polynomial(samples: &[Sample]) -> Vec<f64> {
         .collect()
 }
 
+/// E(ρ, τ) of the fitted coefficients `c` ([`fit_polynomial`]).
 pub fn eval_polynomial(c: &[f64], rho: f64, tau: f64) -> f64 {
     monomials(rho, tau).iter().zip(c).map(|(m, c)| m * c).sum()
 }

@@ -15,15 +15,20 @@ use std::sync::{Arc, OnceLock};
 /// One Voronoi edge of a seed, relative to the seed: points c + t·d (d unit), t ∈ [t0, t1].
 #[derive(Clone, Copy, Debug)]
 pub struct Edge {
+    /// A point of the edge's line, relative to the seed, mm.
     pub c: Vec3,
+    /// The line's unit direction.
     pub d: Vec3,
+    /// Where the edge starts along d from c, mm.
     pub t0: f32,
+    /// Where it ends, mm.
     pub t1: f32,
 }
 
 /// A seed's Voronoi cell: its edges and the planes of its faces.
 #[derive(Debug, Default)]
 pub struct VoronoiCell {
+    /// The cell's edges: the beams' axes.
     pub edges: Vec<Edge>,
     /// Each face's bisector plane relative to the seed: points p with n·p = h (n unit,
     /// pointing to the neighbour); the cell is n·p ≤ h.
@@ -33,6 +38,7 @@ pub struct VoronoiCell {
 /// A seed, and its cell built on first use (a slice needs only the cells of seeds near it).
 #[derive(Debug)]
 pub struct Cell {
+    /// The seed, mm.
     pub seed: Vec3,
     coarse: IVec3,
     /// The seeds of the 2-ring of the seed's coarse cell, shared by the cell's seeds.
@@ -113,6 +119,8 @@ fn build_cell(s0: Vec3, others: &[Vec3], reach: f32, near: f32) -> VoronoiCell {
         let mut k = 0;
         while k < a.len() {
             while k == head {
+                // The range is fixed at the loop's start; `head` grows within it on purpose.
+                #[allow(clippy::mut_range_bound)]
                 for i in head..a.len() {
                     if a[i].0 < bound2 {
                         a.swap(head, i);
@@ -384,13 +392,17 @@ impl EdgeCache {
         self.cells.extend(built);
     }
 
+    /// The cells of coarse cell `c`, if built.
     pub fn get(&self, c: IVec3) -> Option<&Arc<Vec<Cell>>> {
         self.cells.get(&c)
     }
 
+    /// How many coarse cells are built.
     pub fn len(&self) -> usize {
         self.cells.len()
     }
+
+    /// Whether none is.
     pub fn is_empty(&self) -> bool {
         self.cells.is_empty()
     }
@@ -483,6 +495,7 @@ pub(crate) fn closest_candidates<'a>(
 /// # Ok::<(), foam::FoamError>(())
 /// ```
 pub struct SliceFoam {
+    /// The foam it evaluates.
     pub params: FoamParams,
     pub(crate) cache: EdgeCache,
     /// The coarse cells built by the last [`Self::prepare`], inclusive.
@@ -492,6 +505,7 @@ pub struct SliceFoam {
 }
 
 impl SliceFoam {
+    /// The foam of `params`, with no cells built yet: [`Self::prepare`] a box before use.
     pub fn new(params: FoamParams) -> SliceFoam {
         SliceFoam {
             params,

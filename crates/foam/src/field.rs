@@ -16,15 +16,21 @@ use glam::Vec3;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+/// What is wrong with a modulus field or its files.
 #[derive(Debug, thiserror::Error)]
+// The variants' fields are the values their messages name.
+#[allow(missing_docs)]
 pub enum FieldError {
+    /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,
         source: std::io::Error,
     },
+    /// A header or data file that is not in the grid's format.
     #[error("{path}: {reason}")]
     Format { path: PathBuf, reason: String },
+    /// Values the table cannot print.
     #[error(
         "{what}: E/E_s spans {min:.5}–{max:.5}, outside the printable range {lo:.5}–{hi:.5} of the foam table"
     )]
@@ -43,8 +49,11 @@ pub enum FieldError {
 /// E/E_s on a regular grid of cell-centred values.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ModulusGrid {
+    /// Cells along x, y, z.
     pub dims: [usize; 3],
+    /// The grid's lowest corner, mm.
     pub origin: Vec3,
+    /// A cell's size, mm.
     pub spacing: Vec3,
     /// x fastest, then y, then z.
     pub values: Vec<f32>,
@@ -90,7 +99,10 @@ impl ModulusGrid {
             .ok_or_else(|| bad("`dims` must be three positive integers".into()))?;
         let origin = vec3("origin_mm", false)?;
         let spacing = vec3("spacing_mm", true)?;
-        if !(spacing.min_element() > 0.0) || !spacing.is_finite() || !origin.is_finite() {
+        if spacing.min_element().partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
+            || !spacing.is_finite()
+            || !origin.is_finite()
+        {
             return Err(bad(
                 "`spacing_mm` must be positive and `origin_mm` finite".into()
             ));
@@ -181,13 +193,18 @@ impl ModulusGrid {
 /// A target relative Young's modulus E/E_s over space.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ModulusField {
+    /// The same E/E_s everywhere.
     Constant(f64),
+    /// E/E_s sampled on a grid, in the model's own frame.
     Grid(ModulusGrid),
     /// Dense crust, light core: `crust` at the surface, `core` from `depth` mm inward, and
     /// log-linear in between (depth = distance to the surface).
     Crust {
+        /// E/E_s at the surface.
         crust: f64,
+        /// E/E_s in the core.
         core: f64,
+        /// Depth where the core starts, mm.
         depth: f32,
     },
 }

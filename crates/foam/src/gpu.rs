@@ -19,14 +19,21 @@ pub const SHADERS: &[(&str, &str)] = &[("foam.wgsl", SHADER), ("foam_tiles.wgsl"
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct SliceParams {
+    /// Coarse cell, mm.
     pub cell: f32,
+    /// Beam radius τ, mm.
     pub radius: f32,
+    /// Seeds per mm³.
     pub density: f32,
+    /// The slice's height, mm.
     pub z: f32,
+    /// Global seed of the hash.
     pub seed: u32,
     /// Columns and rows of the slice.
     pub nx: u32,
+    /// Rows of the slice.
     pub ny: u32,
+    /// Seeds a pixel may gather before the kernel gives up (its array's size).
     pub max_seeds: u32,
 }
 
@@ -37,21 +44,27 @@ pub struct SliceParams {
 pub struct TilesParams {
     /// x, y of the sample grid's origin (mm).
     pub ox: f32,
+    /// y of the origin, mm.
     pub oy: f32,
     /// Sample spacing (pixel / s), mm.
     pub sub: f32,
+    /// The slice's height, mm.
     pub z: f32,
     /// τ².
     pub tau2: f32,
     /// Samples per pixel along each axis (≤ 5).
     pub s: u32,
+    /// Tiles in the data buffer.
     pub n_tiles: u32,
     /// Workgroups along x of the dispatch.
     pub wg_x: u32,
     /// Word offsets into the data buffer.
     pub off_cands: u32,
+    /// Where the edges start.
     pub off_edges: u32,
+    /// Where the inside masks start.
     pub off_masks: u32,
+    /// Padding to 16 bytes.
     pub pad: u32,
 }
 
@@ -92,7 +105,7 @@ pub fn eval_slice(
         xs.len() * ys.len(),
         wg,
     )?;
-    if v.iter().any(|&x| x == 2.0) {
+    if v.contains(&2.0) {
         return Err(GpuError::Readback(
             "foam kernel: too many seeds around a pixel (density too high for the literal kernel)"
                 .into(),

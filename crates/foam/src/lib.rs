@@ -58,32 +58,44 @@ impl Default for FoamParams {
     }
 }
 
+/// What is wrong with a foam's values (the CLI names the flags that gave them).
 #[derive(Debug, thiserror::Error, PartialEq)]
+// The variants' fields are the values their messages name.
+#[allow(missing_docs)]
 pub enum FoamError {
+    /// A target modulus the calibration table cannot reach.
     #[error(
         "relative modulus {got} is outside the printable range {lo:.4}–{hi:.4} of the foam table"
     )]
     Modulus { got: f64, lo: f64, hi: f64 },
+    /// A coarse cell outside 2–5 mm (the paper's range, and the table's).
     #[error("the coarse cell must be between 2 and 5 mm, got {0}")]
     Cell(f32),
+    /// A beam radius that is not a positive number.
     #[error("the beam radius must be a positive number of mm, got {0}")]
     Radius(f32),
+    /// Fewer seeds than one per coarse cell.
     #[error(
         "a foam density of {got} seeds/mm³ is below the minimum {min:.5} (one seed per {cell} mm cell)"
     )]
     Density { got: f32, min: f32, cell: f32 },
+    /// More seeds than the table covers ([`MAX_DENSITY`]).
     #[error(
         "a foam density of {got} seeds/mm³ is above {max}, the densest the calibration table covers (cells of 0.5 mm: solid at any printable beam radius)"
     )]
     DensityAbove { got: f32, max: f32 },
+    /// Points outside the box the cells were built for.
     #[error(
         "the foam's cells were not prepared for the points of {lo:?}–{hi:?} mm (prepare the box first)"
     )]
     NotPrepared { lo: [f32; 3], hi: [f32; 3] },
+    /// A foam the literal GPU kernel cannot draw (`graded` or `periodic`).
     #[error("the literal GPU kernel evaluates a uniform aperiodic foam; this one is {0}")]
     GpuUnsupported(&'static str),
+    /// A periodic cell asked of an aperiodic foam.
     #[error("a periodic foam cell needs a period (coarse cells per side)")]
     NoPeriod,
+    /// A modulus table that is not as `foam_calibrate` writes it.
     #[error("the foam table is malformed: {0}")]
     Table(String),
 }
@@ -104,6 +116,7 @@ pub enum EvalError {
 pub const MAX_DENSITY: f32 = 8.0;
 
 impl FoamParams {
+    /// Checks the values against the ranges the method and its table hold for.
     pub fn check(&self) -> Result<(), FoamError> {
         if !(2.0..=5.0).contains(&self.cell) {
             return Err(FoamError::Cell(self.cell));
@@ -112,7 +125,13 @@ impl FoamParams {
             return Err(FoamError::Radius(self.radius));
         }
         let min = 1.0 / self.cell.powi(3);
-        if !(self.density >= min * (1.0 - 1e-6)) || !self.density.is_finite() {
+        // NaN fails the comparison too.
+        if self
+            .density
+            .partial_cmp(&(min * (1.0 - 1e-6)))
+            .is_none_or(|o| o.is_lt())
+            || !self.density.is_finite()
+        {
             return Err(FoamError::Density {
                 got: self.density,
                 min,

@@ -33,13 +33,18 @@ pub enum Skin {
     None,
     /// Solid within `thickness` mm of the surface, except in the drain holes.
     Solid {
+        /// The skin's thickness, mm.
         thickness: f32,
+        /// Where the skin is pierced.
         holes: Vec<DrainHole>,
     },
     /// The Voronoi faces are kept where they cross a shell of beams of radius `t` whose axes
     /// lie at depth t under the surface (Fig. 11a): a web of beams on the surface that joins
     /// the foam's own beams.
-    Foam { t: f32 },
+    Foam {
+        /// The shell's beam radius, mm.
+        t: f32,
+    },
 }
 
 impl Skin {
@@ -60,6 +65,7 @@ pub struct DrainHole {
     pub at: Vec3,
     /// Outward unit normal of the surface there.
     pub axis: Vec3,
+    /// The hole's radius, mm.
     pub radius: f32,
 }
 
@@ -84,6 +90,7 @@ pub trait Surface: Sync {
 /// and foam skin), and the solid skin apart (model solid: never filtered as an island).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Coverage {
+    /// Solid samples of the foam (and foam skin) per pixel.
     pub infill: Vec<u16>,
     /// Empty unless the skin is solid.
     pub skin: Vec<u16>,

@@ -6,6 +6,7 @@ use crate::FoamError;
 /// ρ(E/E_s) at the table's beam radius τ_min.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ModulusTable {
+    /// The beam radius the table holds for, mm.
     pub tau_min: f32,
     /// (E/E_s, ρ) pairs, E increasing.
     pub pairs: Vec<(f64, f64)>,
@@ -68,6 +69,7 @@ impl ModulusTable {
         serde_json::from_str::<serde_json::Value>(json).ok()?["rho_max"].as_f64()
     }
 
+    /// The table shipped in `assets/` (checked by the tests: it parses).
     pub fn shipped() -> ModulusTable {
         ModulusTable::parse(DEFAULT_TABLE).expect("the shipped table parses")
     }

@@ -230,6 +230,8 @@ pub struct Args {
     pub quiet: bool,
 }
 
+/// What becomes of the infill's islands, regions that start in mid-air inside the part
+/// (`--islands`).
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum IslandPolicy {
     /// A pillar down to the nearest structure below.
@@ -238,6 +240,7 @@ pub enum IslandPolicy {
     Drop,
 }
 
+/// Whether SLA supports are built into the stack (`--supports`).
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SupportMode {
     /// Supports where the part needs them.
@@ -253,10 +256,11 @@ pub enum Skin {
     None,
     /// A solid skin under the surface, with drain holes.
     Solid,
-    /// The foam's own object frame: Voronoi faces kept under the surface.
+    /// The foam's own skin (the paper's object frame): Voronoi faces kept under the surface.
     Foam,
 }
 
+/// The interior structure (`--infill`): each is a `geom::infill::Infill` (see `infills`).
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Infill {
     /// The whole inside is solid material.
@@ -571,6 +575,7 @@ impl Args {
         Ok(p)
     }
 
+    /// `--output`, or `<model stem>_slices` beside the working directory.
     pub fn output_dir(&self) -> PathBuf {
         self.output.clone().unwrap_or_else(|| {
             let stem = self

@@ -16,11 +16,17 @@ use std::path::Path;
 /// What the export wrote.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct MeshReport {
+    /// The mesh file.
     pub path: String,
+    /// The voxel it was sampled on, mm.
     pub voxel_mm: f64,
+    /// Triangles written.
     pub triangles: usize,
+    /// Vertices written.
     pub vertices: usize,
+    /// The count estimated before the work (checked against `--max-triangles`).
     pub estimated_triangles: usize,
+    /// The mesh's enclosed volume, mm³.
     pub volume_mm3: f64,
 }
 

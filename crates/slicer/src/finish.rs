@@ -269,7 +269,10 @@ impl<'a> Finisher<'a> {
             sliced_volume_mm3: self.solid_px * g.pixel_area() * s.layer_height,
         };
         let part = m.sliced_volume_mm3 - m.supports.volume_mm3 - m.islands.pillar_volume_mm3;
-        if !(part > 0.5 * g.pixel_area() * s.layer_height) {
+        // NaN (an empty part's 0/0) refuses too.
+        if part.partial_cmp(&(0.5 * g.pixel_area() * s.layer_height))
+            != Some(std::cmp::Ordering::Greater)
+        {
             let [x, y, z] = s.model_size_mm;
             return Err(SliceError::Option(format!(
                 "{}: the run would print none of the part ({x:.3} × {y:.3} × {z:.3} mm, {:.4} mm³): {}; nothing was written",

@@ -26,14 +26,25 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
+/// Why a run wrote nothing.
 #[derive(Debug, thiserror::Error)]
 pub enum SliceError {
+    /// The model could not be read, or is not a closed surface.
     #[error(transparent)]
     Mesh(#[from] geom::MeshError),
+    /// An option, or the combination of options and model, cannot give a print (the
+    /// message names the flag).
     #[error("{0}")]
     Option(String),
+    /// An output could not be written.
     #[error("{path}: {reason}")]
-    Output { path: PathBuf, reason: String },
+    Output {
+        /// The output.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// Ctrl-C or SIGTERM: the partial outputs were removed.
     #[error("interrupted: nothing was written")]
     Interrupted,
 }
@@ -66,10 +77,13 @@ fn model_stem(args: &Args) -> String {
 /// What a run produced.
 #[derive(Debug)]
 pub struct Summary {
+    /// The output directory.
     pub output: PathBuf,
+    /// What `manifest.json` says.
     pub manifest: Manifest,
     /// The mesh written with `--export-mesh`.
     pub mesh: Option<MeshReport>,
+    /// Wall time of the run, s.
     pub seconds: f64,
 }
 

@@ -9,17 +9,26 @@ use std::path::{Path, PathBuf};
 /// (timings go to `run.json`).
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Manifest {
+    /// The model file.
     pub model: String,
+    /// The infill's name (`--infill`).
     pub infill: String,
+    /// A pixel's side, mm.
     pub pixel_size_mm: f64,
+    /// A layer's height, mm.
     pub layer_height_mm: f64,
     /// x and y of the image's lower-left corner, and the plate's z (the model's lowest
     /// point less the supports' lift).
     pub origin_mm: [f64; 3],
+    /// Image width, pixels.
     pub width_px: usize,
+    /// Image height, pixels.
     pub height_px: usize,
+    /// Samples per pixel along each axis (a pixel's grey is its covered share).
     pub supersample: usize,
+    /// Slices in the stack.
     pub slices: usize,
+    /// The slices' file names (a pattern).
     pub slice_files: String,
     /// The infill's parameters (null for solid).
     pub infill_params: serde_json::Value,
@@ -35,6 +44,7 @@ pub struct Manifest {
     pub islands: crate::IslandReport,
     /// The SLA supports built into the stack.
     pub supports: crate::SupportReport,
+    /// The model's enclosed volume, mm³.
     pub model_volume_mm3: f64,
     /// Σ grey/255 · pixel area · layer height over all slices.
     pub sliced_volume_mm3: f64,
@@ -44,20 +54,28 @@ pub struct Manifest {
 /// from the manifest).
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct RunStats {
+    /// Reading and checking the model, s.
     pub load_s: f64,
+    /// Slicing and writing, s.
     pub slice_s: f64,
+    /// The whole run, s.
     pub total_s: f64,
+    /// Output pixels per second of slicing.
     pub pixels_per_s: f64,
+    /// Slices per second of slicing.
     pub slices_per_s: f64,
+    /// Worker threads.
     pub threads: usize,
     /// The GPU's name, when the infill ran on one.
     pub gpu: Option<String>,
+    /// Peak resident memory, MB.
     pub peak_rss_mb: f64,
     /// Shards assembled (`slicer merge`), or 0.
     pub shards: usize,
 }
 
 impl Manifest {
+    /// The manifest as written: pretty JSON with a final newline.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap() + "\n"
     }

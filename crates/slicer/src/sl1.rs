@@ -263,6 +263,7 @@ pub const PROFILES: [Profile; 2] = [
 ];
 
 impl Printer {
+    /// The printer's profile: its screen, its plate and the archive's settings.
     pub fn profile(self) -> &'static Profile {
         match self {
             Printer::Sl1 => &PROFILES[0],

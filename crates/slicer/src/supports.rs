@@ -159,7 +159,7 @@ pub fn plan(bvh: &MeshBvh, o: &SupportOptions, pixel: f64, layer: f64, plate: f6
     let dz = layer.max(0.2).max(vox);
     let g = PixelGrid::covering(b, pc, 2, 1);
     let (w, h) = (g.width, g.height);
-    let layers = ((size.z as f64) / dz).ceil().max(1.0) as usize;
+    let layers = (size.z / dz).ceil().max(1.0) as usize;
     let z = |m: usize| b.min.z as f64 + (m as f64 + 0.5) * dz;
     let masks: Vec<Vec<bool>> = {
         use rayon::prelude::*;
@@ -458,11 +458,16 @@ pub struct SupportReport {
     pub needed_because: Option<String>,
     /// Support points planned on the part, and supports started at regions the plan missed.
     pub supports: usize,
+    /// Diagonal braces between pillars.
     pub braces: usize,
     /// Printed volume of supports, braces and pad, mm³.
     pub volume_mm3: f64,
+    /// How far the part is lifted above the plate, mm (`--support-lift`).
     pub lift_mm: f64,
+    /// The pad's thickness, mm.
     pub pad_mm: f64,
+    /// Surfaces flatter than this to the horizontal need support, degrees
+    /// (`--support-angle`).
     pub angle_deg: f64,
 }
 
@@ -473,7 +478,9 @@ pub struct IslandReport {
     pub policy: String,
     /// Regions of the infill that started in mid-air inside the part.
     pub islands: usize,
+    /// Pillars built under them.
     pub pillars: usize,
+    /// The pillars' printed volume, mm³.
     pub pillar_volume_mm3: f64,
     /// Share of the infill's coverage removed (`drop`), %.
     pub dropped_percent: f64,
@@ -484,7 +491,9 @@ pub struct IslandReport {
 pub struct MidAir {
     /// The middle of the first slice it appears in.
     pub z_mm: f64,
+    /// x and y of a pixel of it, mm.
     pub at_mm: [f64; 2],
+    /// Its area in that slice, mm².
     pub area_mm2: f64,
 }
 
@@ -547,6 +556,7 @@ impl Builder {
     /// `plan`: the planned support points; `supports`: whether supports may be added at
     /// all; `pillar_radius`: the infill's beam radius; `pad_top`: the pad's top z (the pad
     /// fills the layers below it; none when it is at or below the plate).
+    #[allow(clippy::too_many_arguments)] // one call site, each value named there
     pub fn new(
         grid: PixelGrid,
         layer: f64,
