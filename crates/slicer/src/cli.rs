@@ -182,7 +182,7 @@ pub struct Args {
     pub allow_open: bool,
 
     /// Count the foam's samples on the GPU (wgpu over Vulkan/Metal/DX12; lavapipe in
-    /// software), tiles near the frame staying on the CPU. Without an adapter the CPU is
+    /// software), tiles near the skin staying on the CPU. Without an adapter the CPU is
     /// used, saying so.
     #[arg(long, conflicts_with = "cpu")]
     pub gpu: bool,

@@ -1,6 +1,24 @@
 //! The slicer as a library: [`Args`] (every flag, with its help) and [`run`], so scripts and
 //! tests drive exactly what the command line does. Geometry lives in `geom`; this crate only
 //! plans, streams slices to files and reports.
+//!
+//! ```
+//! // The embedded 20 mm cube (rounded edges), solid, in 1 mm pixels and layers, without
+//! // supports.
+//! let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/cube20.stl");
+//! let out = std::env::temp_dir().join(format!("trabecula-doc-{}", std::process::id()));
+//! let args = slicer::Args::from_args([
+//!     model, "-q", "--infill", "solid", "--pixel-size", "1", "--layer-height", "1",
+//!     "--supersample", "1", "--supports", "none", "-o", out.to_str().unwrap(),
+//! ])?;
+//! let run = slicer::run(&args)?;
+//! assert_eq!(run.manifest.slices, 20);
+//! // The slices hold the part's volume (the mesh's, by its divergence theorem) within 0.1 %.
+//! let (sliced, model) = (run.manifest.sliced_volume_mm3, run.manifest.model_volume_mm3);
+//! assert!((sliced - model).abs() < 1e-3 * model, "{sliced} vs {model} mm³");
+//! std::fs::remove_dir_all(&out)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod cli;
 mod export;
