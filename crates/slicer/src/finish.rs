@@ -226,6 +226,39 @@ impl<'a> Finisher<'a> {
         Ok(())
     }
 
+    /// Finishes the windows of `order` one after another (each window of `window` slices),
+    /// `produce` making the next window's slices while this one is finished: the builder's
+    /// top-down pass is serial, so the cores it leaves idle make the next window. The windows
+    /// reach the builder in the same order either way: the bytes do not change.
+    pub fn feed<F>(
+        &mut self,
+        order: &[usize],
+        window: usize,
+        mut produce: F,
+    ) -> Result<(), SliceError>
+    where
+        F: FnMut(&[usize]) -> Result<Vec<Ready>, SliceError> + Send,
+    {
+        let chunks: Vec<&[usize]> = order.chunks(window.max(1)).collect();
+        let Some(first) = chunks.first() else {
+            return Ok(());
+        };
+        let mut next = produce(first)?;
+        for k in 0..chunks.len() {
+            let (ready, last) = (std::mem::take(&mut next), k + 1 == chunks.len());
+            let (pushed, produced) = rayon::join(
+                || self.push(ready, last),
+                || match chunks.get(k + 1) {
+                    Some(c) => produce(c),
+                    None => Ok(Vec::new()),
+                },
+            );
+            pushed?;
+            next = produced?;
+        }
+        Ok(())
+    }
+
     /// The manifest of the finished stack; refuses a stack that holds none of the part.
     pub fn manifest(&self) -> Result<Manifest, SliceError> {
         let s = self.spec;

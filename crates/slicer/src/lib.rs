@@ -333,14 +333,10 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         args.quiet,
     )?;
     let t_slice = Instant::now();
-    let order = spec.order();
-    let window = 2 * rayon::current_num_threads().max(1);
-    let chunks: Vec<&[usize]> = order.chunks(window).collect();
-    for (k, chunk) in chunks.iter().enumerate() {
+    fin.feed(&spec.order(), window(), |chunk| {
         let raw = stream(&grid, &plan, &bvh, &mut *infill, chunk)?;
-        let ready: Vec<finish::Ready> = raw.into_par_iter().map(|r| spec.ready(r)).collect();
-        fin.push(ready, k + 1 == chunks.len())?;
-    }
+        Ok(raw.into_par_iter().map(|r| spec.ready(r)).collect())
+    })?;
     let slice_s = t_slice.elapsed().as_secs_f64();
     let manifest = fin.manifest()?;
     let total = t0.elapsed().as_secs_f64();
@@ -628,6 +624,11 @@ fn plan_run(args: &Args) -> Result<Planned, SliceError> {
         t0,
         t_load,
     })
+}
+
+/// Slices per window of the stream: a few per thread, so memory stays flat.
+pub(crate) fn window() -> usize {
+    2 * rayon::current_num_threads().max(1)
 }
 
 /// The first half of the stream: the raw slices of a window (the infill prepared for it

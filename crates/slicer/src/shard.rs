@@ -153,9 +153,8 @@ pub(crate) fn write(
     let run = run_hash(args)?;
     let stage = Stage::new(out_dir)?;
     let progress = output::progress((b - a) as u64, args.quiet);
-    let window = 2 * rayon::current_num_threads().max(1);
     let order: Vec<usize> = (a..b).collect();
-    for chunk in order.chunks(window) {
+    for chunk in order.chunks(crate::window()) {
         let raw = crate::stream(grid, plan, bvh, infill, chunk)?;
         let pngs: Vec<(usize, Vec<u8>)> =
             raw.par_iter().map(|r| (r.index, encode(r, grid))).collect();
@@ -277,19 +276,15 @@ pub fn merge(m: &MergeArgs) -> Result<Summary, SliceError> {
             .expect("every slice is in a shard (checked)")
     };
     let mut fin = Finisher::new(&spec, &m.output, sl1, m.svg, m.quiet)?;
-    let order = spec.order();
-    let window = 2 * rayon::current_num_threads().max(1);
-    let chunks: Vec<&[usize]> = order.chunks(window).collect();
-    for (k, chunk) in chunks.iter().enumerate() {
+    fin.feed(&spec.order(), crate::window(), |chunk| {
         if crate::cancelled() {
             return Err(SliceError::Interrupted);
         }
-        let ready = chunk
+        chunk
             .par_iter()
             .map(|&i| decode(&holder(i), i, &grid).map(|r| spec.ready(r)))
-            .collect::<Result<Vec<_>, _>>()?;
-        fin.push(ready, k + 1 == chunks.len())?;
-    }
+            .collect()
+    })?;
     let manifest = fin.manifest()?;
     let files = shards[0]
         .1

@@ -514,7 +514,7 @@ fn a_skin_adds_solid_under_the_surface_and_only_there() {
         "-q",
         "--supports",
         "none",
-        // Pillars would differ between the two frames: compare the foam itself.
+        // Pillars would differ between the two skins: compare the foam itself.
         "--islands",
         "drop",
     ];
@@ -590,9 +590,9 @@ fn manifest(dir: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap()
 }
 
-/// `slicer MODEL` alone: a foam of E/E_s = 0.01 from the table, held by the foam frame.
+/// `slicer MODEL` alone: a foam of E/E_s = 0.01 from the table, held by its foam skin.
 #[test]
-fn the_default_is_a_light_foam_with_its_frame() {
+fn the_default_is_a_light_foam_with_its_skin() {
     let cube = assets().join("cube20.stl");
     let (out, dir, o) = slice_cube(
         "default",
@@ -609,7 +609,7 @@ fn the_default_is_a_light_foam_with_its_frame() {
         (0.03..0.4).contains(&fraction),
         "volume fraction {fraction}"
     );
-    // The frame adds material at the surface: the same foam without it is lighter.
+    // The foam skin adds material at the surface: the same foam without it is lighter.
     let bare = out.join("bare");
     let o = slicer(&[
         cube.to_str().unwrap(),
@@ -627,7 +627,7 @@ fn the_default_is_a_light_foam_with_its_frame() {
     let b = manifest(&bare)["sliced_volume_mm3"].as_f64().unwrap();
     assert!(
         m["sliced_volume_mm3"].as_f64().unwrap() > 1.05 * b,
-        "frame adds nothing"
+        "the foam skin adds nothing"
     );
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -83,7 +83,7 @@ fn the_mesh_is_watertight_and_holds_the_stacks_volume() {
         "schwarz-p: {} vs {v}",
         mesh.signed_volume()
     );
-    // Foam, coarse: 1 mm beams at 0.1 mm voxels, its frame included.
+    // Foam, coarse: 1 mm beams at 0.1 mm voxels, its skin included.
     let small = dir.join("small.stl");
     geom::io::save(&geom::Mesh::cube(10.0), &small).unwrap();
     let (v, mesh) = both(

@@ -120,7 +120,7 @@ fn slice(dir: &Path, model: &Path, printer: &str, layer_height: &str) -> PathBuf
 /// contour point at (column · px_w, row · px_h); `invert_raster_trafo` swaps width and height
 /// if flipXY, then y → height − y if mirror_y, x → width − x if mirror_x, then swaps x and y
 /// if flipXY. Here every lit pixel is read at its centre: (x, y) mm in PrusaSlicer's bed
-/// frame, and the pixel's grey (its importer's iso-value is 128).
+/// coordinates, and the pixel's grey (its importer's iso-value is 128).
 fn prusaslicer_points(
     profile: &HashMap<String, String>,
     img: &image::GrayImage,

@@ -151,8 +151,8 @@ fn unreached(masks: &[Vec<bool>], width: usize) -> usize {
 fn a_sphere_on_the_plate_keeps_its_foam_and_stands_on_supports() {
     let dir = tmp("supports-sphere");
     let model = save(&sphere(10.0, 4), &dir, "sphere.stl");
-    for frame in ["foam", "none"] {
-        let out = dir.join(format!("s-{frame}"));
+    for skin in ["foam", "none"] {
+        let out = dir.join(format!("s-{skin}"));
         let s = run(
             &model,
             &out,
@@ -162,16 +162,16 @@ fn a_sphere_on_the_plate_keeps_its_foam_and_stands_on_supports() {
                 "--pixel-size",
                 "0.1",
                 "--skin",
-                frame,
+                skin,
             ],
         );
         let m = &s.manifest;
-        assert!(m.supports.supports >= 4, "{frame}: {:?}", m.supports);
+        assert!(m.supports.supports >= 4, "{skin}: {:?}", m.supports);
         assert!((m.supports.lift_mm - 5.0).abs() < 1e-9);
         assert_eq!(m.origin_mm[2], -5.0, "the plate lies a lift below the part");
         assert_eq!(m.filtered_percent, 0.0);
         // The foam is kept: the part's share is what the table gives for E/E_s = 0.01 (the
-        // frame adds to it), not the empty stack of the bottom-up filter.
+        // skin adds to it), not the empty stack of the bottom-up filter.
         let part = m.sliced_volume_mm3 - m.supports.volume_mm3 - m.islands.pillar_volume_mm3;
         let vf = part / m.model_volume_mm3;
         let want = foam::table::ModulusTable::shipped()
@@ -180,11 +180,11 @@ fn a_sphere_on_the_plate_keeps_its_foam_and_stands_on_supports() {
             .unwrap();
         assert!(
             vf > 0.8 * want && vf < 2.0 * want,
-            "{frame}: {vf} vs the table's {want}"
+            "{skin}: {vf} vs the table's {want}"
         );
         let mk = masks(&out, m);
-        assert_eq!(unheld(&mk, m.width_px), Vec::<usize>::new(), "{frame}");
-        assert_eq!(unreached(&mk, m.width_px), 0, "{frame}");
+        assert_eq!(unheld(&mk, m.width_px), Vec::<usize>::new(), "{skin}");
+        assert_eq!(unreached(&mk, m.width_px), 0, "{skin}");
     }
 }
 
@@ -229,11 +229,11 @@ fn models_keep_their_foam_and_every_region_of_every_slice_stands_on_what_is_belo
             &bad[..bad.len().min(10)]
         );
         assert_eq!(m.model_islands_needing_supports, 0, "{name}");
-        // The object frame only adds to the foam.
+        // The foam skin only adds to the foam.
         let vf = part_fraction(&m);
         assert!(
             vf >= 0.98 * want && vf < want + 0.07,
-            "{name}: {vf} with its frame, the table's foam {want}"
+            "{name}: {vf} with its skin, the table's foam {want}"
         );
         let _ = std::fs::remove_dir_all(&out);
         // The foam alone, cut by the surface: what the table says, within a few percent.
