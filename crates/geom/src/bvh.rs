@@ -1,11 +1,10 @@
-//! Solid queries on a mesh through a BVH (obvhs): ray casts, closest points, the inside test
-//! and the generalised winding number.
+//! Solid queries on a mesh through a BVH (obvhs): closest points, plane sections, the inside
+//! test and the generalised winding number.
 
 use crate::mesh::{Aabb, Mesh};
 use crate::section::Section;
 use glam::{DVec3, Vec3, Vec3A};
 use obvhs::bvh2::Bvh2;
-use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
 use std::f64::consts::PI;
 
@@ -25,12 +24,17 @@ pub struct MeshBvh {
 /// The closest point of the mesh to a query.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Closest {
+    /// Distance from the query to `point`, mm.
     pub distance: f32,
+    /// The closest point on the surface, mm.
     pub point: Vec3,
+    /// The index of the triangle it lies on.
     pub triangle: u32,
 }
 
 impl MeshBvh {
+    /// Builds the BVH over the mesh's triangles and the moments of the fast winding number;
+    /// the mesh is kept, unchanged.
     pub fn new(mesh: Mesh) -> MeshBvh {
         let tris: Vec<Triangle> = (0..mesh.triangles.len())
             .map(|t| {
@@ -60,6 +64,7 @@ impl MeshBvh {
         s
     }
 
+    /// The mesh the BVH was built on.
     pub fn mesh(&self) -> &Mesh {
         &self.mesh
     }
@@ -102,7 +107,7 @@ impl MeshBvh {
     }
 
     /// Indices of the triangles whose box meets `b`.
-    pub fn triangles_in(&self, b: Aabb) -> Vec<usize> {
+    fn triangles_in(&self, b: Aabb) -> Vec<usize> {
         let mut out = Vec::new();
         let q = obvhs::aabb::Aabb::new(b.min.into(), b.max.into());
         self.bvh.aabb_traverse(q, |bvh, node| {
@@ -119,7 +124,7 @@ impl MeshBvh {
         out
     }
 
-    /// The exact section of the mesh by the plane z = `z`.
+    /// The exact section of the mesh by the plane z = `z` (mm).
     pub fn section(&self, z: f64) -> Section {
         let b = self.mesh.bounds();
         let zf = z as f32;
@@ -128,17 +133,6 @@ impl MeshBvh {
             max: Vec3::new(b.max.x, b.max.y, zf.next_up()),
         };
         Section::new(&self.mesh, self.triangles_in(slab), z)
-    }
-
-    /// First hit of the ray `origin + t·dir`, t in [0, t_max]: (t, triangle).
-    pub fn ray_cast(&self, origin: Vec3, dir: Vec3, t_max: f32) -> Option<(f32, u32)> {
-        let ray = Ray::new(origin.into(), dir.into(), 0.0, t_max);
-        let mut hit = RayHit::none();
-        self.bvh.ray_traverse(ray, &mut hit, |r, id| {
-            self.tris[self.bvh.primitive_indices[id] as usize].intersect(r)
-        });
-        (hit.t < t_max && hit.t.is_finite())
-            .then(|| (hit.t, self.bvh.primitive_indices[hit.primitive_id as usize]))
     }
 
     /// Signed depth of q under the surface (negative outside) and the outward unit normal at
@@ -167,7 +161,7 @@ impl MeshBvh {
 
     /// [`Self::closest`] with a caller-owned traversal stack (no allocation per query).
     /// A triangle at exactly `max_dist` is found, so a known triangle's distance is a valid bound.
-    pub fn closest_with(
+    pub(crate) fn closest_with(
         &self,
         p: Vec3,
         max_dist: f32,
@@ -180,7 +174,7 @@ impl MeshBvh {
         let mut best_d2 = max_dist * max_dist;
         let mut best: Option<(Vec3A, u32)> = None;
         stack.clear();
-        stack.push((box_dist2(&self.bvh.nodes[0].aabb(), pa), 0));
+        stack.push((box_dist2(self.bvh.nodes[0].aabb(), pa), 0));
         while let Some((d2, node)) = stack.pop() {
             if d2 > best_d2 {
                 continue;
@@ -198,8 +192,8 @@ impl MeshBvh {
                 }
             } else {
                 let (l, r) = (n.first_index, n.first_index + 1);
-                let dl = box_dist2(&self.bvh.nodes[l as usize].aabb(), pa);
-                let dr = box_dist2(&self.bvh.nodes[r as usize].aabb(), pa);
+                let dl = box_dist2(self.bvh.nodes[l as usize].aabb(), pa);
+                let dr = box_dist2(self.bvh.nodes[r as usize].aabb(), pa);
                 // Nearer child on top of the stack.
                 let (near, far) = if dl <= dr {
                     ((dl, l), (dr, r))
@@ -223,7 +217,7 @@ impl MeshBvh {
 
     /// Appends to `out` every triangle whose box lies within `max_dist` of box `b`, with that
     /// box-to-box distance: a lower bound of the triangle's distance to any point of `b`.
-    pub fn triangles_near_box(&self, b: Aabb, max_dist: f32, out: &mut Vec<(f32, u32)>) {
+    pub(crate) fn triangles_near_box(&self, b: Aabb, max_dist: f32, out: &mut Vec<(f32, u32)>) {
         if self.bvh.nodes.is_empty() {
             return;
         }
@@ -259,7 +253,7 @@ impl MeshBvh {
     /// through a face, −1 where it enters. For a closed mesh it is the winding number of `p`.
     /// Ties (the ray through an edge or vertex) are broken by symbolic perturbation of `p`,
     /// evaluated identically for both faces of an edge, so no crossing is lost or doubled.
-    pub fn ray_winding(&self, p: DVec3) -> i32 {
+    fn ray_winding(&self, p: DVec3) -> i32 {
         let mut w = 0;
         if self.bvh.nodes.is_empty() {
             return 0;
@@ -326,12 +320,16 @@ impl MeshBvh {
         if x > p.x { sign[0] } else { 0 }
     }
 
-    /// Robust inside test for a closed mesh: the crossing count of a ray (see [`Self::ray_winding`]).
+    /// Robust inside test for a closed mesh (`p` in mm): the signed count of the surface
+    /// crossings of the +x ray from `p` is non-zero. Ties (the ray through an edge or a
+    /// vertex) are broken by symbolic perturbation, alike for both faces of an edge, so no
+    /// crossing is lost or doubled.
     pub fn inside(&self, p: Vec3) -> bool {
         self.ray_winding(p.as_dvec3()) != 0
     }
 
-    /// Signed distance: closest-point distance, negative inside.
+    /// Signed distance from `p` to the surface, mm: the exact closest-point distance, negative
+    /// where [`Self::inside`] holds (+∞ for a mesh without triangles).
     pub fn signed_distance(&self, p: Vec3) -> f32 {
         let d = self
             .closest(p, f32::INFINITY)
@@ -340,7 +338,7 @@ impl MeshBvh {
     }
 
     /// Generalised winding number (Jacobson et al. 2013), hierarchical: clusters seen from
-    /// farther than [`WINDING_BETA`] radii use their dipole moment (Barill et al. 2018); near
+    /// farther than `WINDING_BETA` (3) radii use their dipole moment (Barill et al. 2018); near
     /// triangles are summed exactly. ≈1 inside a closed outward mesh, ≈0 outside.
     pub fn winding_number(&self, p: Vec3) -> f64 {
         if self.bvh.nodes.is_empty() {
@@ -461,25 +459,8 @@ mod tests {
     use crate::mesh::tests_support::cube;
 
     #[test]
-    fn ray_cast_closest_and_inside_on_a_cube() {
+    fn closest_and_inside_on_a_cube() {
         let bvh = MeshBvh::new(cube(2.0));
-        let (t, tri) = bvh
-            .ray_cast(Vec3::new(0.5, 0.7, -3.0), Vec3::Z, 100.0)
-            .unwrap();
-        assert!((t - 3.0).abs() < 1e-6);
-        assert!(
-            bvh.mesh().corners(tri as usize).iter().all(|c| c.z == 0.0),
-            "hit the bottom face"
-        );
-        assert!(
-            bvh.ray_cast(Vec3::new(5.0, 0.7, -3.0), Vec3::Z, 100.0)
-                .is_none()
-        );
-        assert!(
-            bvh.ray_cast(Vec3::new(0.5, 0.7, -3.0), Vec3::Z, 2.0)
-                .is_none(),
-            "beyond t_max"
-        );
         let c = bvh
             .closest(Vec3::new(1.0, 1.0, 5.0), f32::INFINITY)
             .unwrap();

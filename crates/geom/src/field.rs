@@ -7,6 +7,8 @@ use rayon::prelude::*;
 
 /// A scalar field over space, negative inside the solid it describes.
 pub trait Field: Sync {
+    /// The field's value at `p` (mm): negative inside, positive outside (in mm for distance
+    /// fields).
     fn eval(&self, p: Vec3) -> f32;
 
     /// The field along a row of x values at (y, z), into `out`. Equal to calling
@@ -18,7 +20,8 @@ pub trait Field: Sync {
     }
 
     /// The field in f64 at a point given in f64: where a sign decided in f32 must not
-    /// depend on the device (see `infill::NEAR_ZERO`). Fields with an f64 form override it.
+    /// depend on the device ([`crate::infill::FieldInfill`] decides samples within 1e-5 of
+    /// zero with it). Fields with an f64 form override it.
     fn eval_precise(&self, p: glam::DVec3) -> f64 {
         self.eval(p.as_vec3()) as f64
     }
@@ -66,10 +69,15 @@ impl<F: Fn(Vec3) -> f32 + Sync> Field for F {
     }
 }
 
+/// The union of two fields, min(a, b): made by [`Field::union`].
 pub struct Union<A, B>(pub A, pub B);
+/// The intersection of two fields, max(a, b): made by [`Field::intersect`].
 pub struct Intersection<A, B>(pub A, pub B);
+/// The first solid minus the second, max(a, −b): made by [`Field::subtract`].
 pub struct Difference<A, B>(pub A, pub B);
+/// A field minus a distance in mm, f − d: made by [`Field::offset`].
 pub struct Offset<A>(pub A, pub f32);
+/// A shell of a thickness in mm, |f| − t/2: made by [`Field::shell`].
 pub struct Shell<A>(pub A, pub f32);
 
 impl<A: Field, B: Field> Field for Union<A, B> {
@@ -101,7 +109,9 @@ impl<A: Field> Field for Shell<A> {
 /// A ball: exact signed distance.
 #[derive(Clone, Copy, Debug)]
 pub struct Sphere {
+    /// The centre, mm.
     pub center: Vec3,
+    /// The radius, mm.
     pub radius: f32,
 }
 
@@ -135,14 +145,19 @@ pub struct SchwarzP {
 pub struct SchwarzPParams {
     /// 1 / period (mm⁻¹).
     pub inv_period: f32,
+    /// Iso level, as [`SchwarzP::level`].
     pub level: f32,
-    /// Grid mode: the numbers of x, y and z coordinates.
+    /// Grid mode: the number of x coordinates.
     pub nx: u32,
+    /// Grid mode: the number of y coordinates.
     pub ny: u32,
+    /// Grid mode: the number of z coordinates.
     pub nz: u32,
     /// Point mode: the number of points.
     pub count: u32,
+    /// Padding to 32 bytes, a whole number of 16-byte uniform rows (0).
     pub _pad0: u32,
+    /// Padding to 32 bytes, a whole number of 16-byte uniform rows (0).
     pub _pad1: u32,
 }
 
@@ -172,7 +187,7 @@ impl SchwarzP {
 
     /// The field over the grid `xs × ys × zs` (x fastest) on the GPU. Splits into z-slabs
     /// that fit the device's storage-buffer limit.
-    pub fn eval_grid_gpu(
+    fn eval_grid_gpu(
         &self,
         gpu: &Gpu,
         xs: &[f32],

@@ -24,19 +24,27 @@ pub const SHADERS: &[(&str, &str)] = &[("schwarz_p.wgsl", SCHWARZ_P)];
 
 /// A wgpu device and queue, with the kernels compiled for it.
 pub struct Gpu {
+    /// The wgpu device.
     pub device: wgpu::Device,
+    /// Its queue.
     pub queue: wgpu::Queue,
+    /// The adapter it was created on (name, type, backend).
     pub info: wgpu::AdapterInfo,
+    /// The limits it was created with: all the adapter offers.
     pub limits: wgpu::Limits,
     kernels: Mutex<HashMap<&'static str, Arc<OnceLock<Arc<Kernel>>>>>,
 }
 
+/// Why there is no GPU to use, or why a kernel call failed.
 #[derive(Clone, Debug, thiserror::Error)]
 pub enum GpuError {
+    /// No adapter: per backend tried, what it gave (or why `WGPU_ADAPTER_NAME` matched none).
     #[error("no GPU adapter (hardware or software Vulkan) is available: {0}")]
     NoAdapter(String),
+    /// The adapter was found but refused the device (the adapter, and wgpu's error).
     #[error("the GPU device could not be created: {0}")]
     Device(String),
+    /// Waiting for or mapping a kernel's results failed (wgpu's error).
     #[error("reading back GPU results failed: {0}")]
     Readback(String),
     /// A kernel call the kernel or the device cannot take (wrong number of inputs, a buffer
@@ -165,30 +173,15 @@ impl Gpu {
             .min(self.limits.max_buffer_size)
     }
 
-    /// The kernel `entry` of `wgsl` with one input binding ([`Kernel::new`]), compiled on
-    /// the first call for `key` and shared afterwards. `key` names the pair (`wgsl`, `entry`)
-    /// for the whole process: use one per kernel, e.g. `"geom.schwarz_p.grid"`.
+    /// The kernel `entry` of `wgsl` with one input binding (binding 1; the output at 2),
+    /// compiled on the first call for `key` and shared afterwards. `key` names the pair
+    /// (`wgsl`, `entry`) for the whole process: use one per kernel, e.g. `"geom.schwarz_p.grid"`.
     pub fn kernel(&self, key: &'static str, wgsl: &str, entry: &str) -> Arc<Kernel> {
         self.kernel_with_inputs(key, wgsl, entry, 1)
     }
 
-    /// Frees the buffers every cached kernel keeps between calls (after a big job, say);
-    /// the pipelines stay compiled.
-    pub fn release_buffers(&self) {
-        let slots: Vec<_> = self
-            .kernels
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .values()
-            .cloned()
-            .collect();
-        for k in slots.iter().filter_map(|s| s.get()) {
-            k.release_buffers();
-        }
-    }
-
     /// As [`Self::kernel`], for a kernel with `inputs` read-only storage bindings
-    /// ([`Kernel::with_inputs`]).
+    /// (1..=inputs) and the output at `inputs + 1`; the shader need not use every binding.
     pub fn kernel_with_inputs(
         &self,
         key: &'static str,
@@ -360,7 +353,8 @@ fn json_files(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
 
 /// A compute pipeline with the layout every Trabecula kernel uses: binding 0 a uniform
 /// parameter block, bindings 1..=n the read-only storage inputs, binding n + 1 the
-/// read-write f32 output (n = 1 for [`Kernel::new`]).
+/// read-write f32 output (n = 1 for [`Gpu::kernel`]). Made, and cached, by [`Gpu::kernel`]
+/// and [`Gpu::kernel_with_inputs`].
 ///
 /// The kernel keeps its buffers (parameters, inputs, output, readback) between calls and
 /// grows one only when a call needs more; each call writes its data with
@@ -399,14 +393,9 @@ fn padded(bytes: usize, align: u64) -> u64 {
 }
 
 impl Kernel {
-    /// The kernel `entry` of `wgsl` with one input binding (binding 1; output at 2).
-    pub fn new(gpu: &Gpu, wgsl: &str, entry: &str) -> Kernel {
-        Kernel::with_inputs(gpu, wgsl, entry, 1)
-    }
-
     /// The kernel `entry` of `wgsl` with `inputs` read-only storage bindings (1..=inputs) and
     /// the output at `inputs + 1`. The shader need not use every binding.
-    pub fn with_inputs(gpu: &Gpu, wgsl: &str, entry: &str, inputs: usize) -> Kernel {
+    fn with_inputs(gpu: &Gpu, wgsl: &str, entry: &str, inputs: usize) -> Kernel {
         let d = &gpu.device;
         let module = d.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some(entry),

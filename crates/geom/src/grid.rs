@@ -10,13 +10,18 @@ use rayon::prelude::*;
 /// Samples at `origin + spacing·(i, j, k)`, x fastest, then y, then z.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Grid3<T> {
+    /// The position of sample (0, 0, 0), mm.
     pub origin: Vec3,
+    /// The distance between neighbouring samples, mm (the same along every axis).
     pub spacing: f32,
+    /// The number of samples along x, y and z.
     pub dims: [usize; 3],
+    /// The samples, `dims[0]·dims[1]·dims[2]` of them, at [`Self::index`].
     pub data: Vec<T>,
 }
 
 impl<T: Clone + Send + Sync> Grid3<T> {
+    /// A grid with every sample set to `value`.
     pub fn filled(origin: Vec3, spacing: f32, dims: [usize; 3], value: T) -> Grid3<T> {
         Grid3 {
             origin,
@@ -67,11 +72,14 @@ impl<T> Grid3<T> {
         })
     }
 
+    /// Where sample (i, j, k) lies in [`Self::data`].
     #[inline]
     pub fn index(&self, i: usize, j: usize, k: usize) -> usize {
         (k * self.dims[1] + j) * self.dims[0] + i
     }
 
+    /// The position of sample (i, j, k), mm, computed in f64 and rounded once (as
+    /// [`Self::axes`]).
     #[inline]
     pub fn point(&self, i: usize, j: usize, k: usize) -> Vec3 {
         let o = self.origin.as_dvec3();
@@ -79,9 +87,11 @@ impl<T> Grid3<T> {
         (o + h * glam::DVec3::new(i as f64, j as f64, k as f64)).as_vec3()
     }
 
+    /// The number of samples.
     pub fn len(&self) -> usize {
         self.data.len()
     }
+    /// True when the grid has no samples.
     pub fn is_empty(&self) -> bool {
         self.data.is_empty()
     }
@@ -89,7 +99,7 @@ impl<T> Grid3<T> {
 
 impl Grid3<f32> {
     /// Trilinear interpolation, clamped to the grid's box.
-    pub fn sample_trilinear(&self, p: Vec3) -> f32 {
+    pub(crate) fn sample_trilinear(&self, p: Vec3) -> f32 {
         let g = ((p - self.origin) / self.spacing).to_array();
         let mut i0 = [0usize; 3];
         let mut t = [0f32; 3];

@@ -21,9 +21,11 @@ use rayon::prelude::*;
 
 /// One layer as an infill sees it.
 pub struct LayerQuery<'a> {
+    /// The slice's pixel grid (and its supersampling).
     pub grid: &'a PixelGrid,
-    /// The layer's index in the stack, and the z it samples, mm.
+    /// The layer's index in the stack.
     pub index: usize,
+    /// The z the layer samples, mm.
     pub z: f64,
     /// The part's inside at every sample of the grid.
     pub inside: &'a SampleRows,
@@ -104,13 +106,17 @@ pub trait GpuField: Field + Send {
 
 /// A sample whose f32 value lies this close to zero is decided by [`Field::eval_precise`],
 /// so that the GPU and the CPU (whose f32 results differ by a few ulp) decide it alike.
-pub const NEAR_ZERO: f32 = 1e-5;
+const NEAR_ZERO: f32 = 1e-5;
 
 /// Any [`Field`] solid (negative inside) as an infill, intersected sample by sample with the
 /// part's inside. With a GPU and a field that has a kernel, the samples are evaluated there.
 pub struct FieldInfill<F> {
+    /// The solid, negative inside, in mm.
     pub field: F,
+    /// Its name in the manifest ([`Infill::name`]).
     pub name: String,
+    /// The device for [`GpuFieldInfill`]; `None`, or a plain `FieldInfill`, evaluates on
+    /// the CPU.
     pub gpu: Option<&'static Gpu>,
     /// Its manifest entry.
     pub params: serde_json::Value,
@@ -219,7 +225,8 @@ impl<F: Field + Send> Infill for FieldInfill<F> {
 }
 
 /// A [`FieldInfill`] of a field with a kernel: the layer's inside samples go to the GPU when
-/// one is given, and to the CPU twin otherwise (or when the device fails, saying so once).
+/// one is given, and to the CPU twin otherwise. A device failure is the layer's error
+/// ([`InfillError::Layer`]).
 pub struct GpuFieldInfill<F>(pub FieldInfill<F>);
 
 impl<F: GpuField> Infill for GpuFieldInfill<F> {

@@ -400,6 +400,9 @@ struct Scratch {
 }
 
 #[inline]
+// Not `clamp`: `max` then `min` takes a NaN ratio (NaN or infinite samples) to T_MIN, where
+// `clamp` would keep the NaN.
+#[allow(clippy::manual_clamp)]
 fn cut_at(a: f32, b: f32, level: f32) -> f32 {
     ((level - a) / (b - a)).max(T_MIN).min(1.0 - T_MIN)
 }
@@ -444,7 +447,7 @@ impl LayerMesher {
     }
 
     /// Adds the layer at height `z`, whose samples `fill` writes in place (no copy).
-    pub fn push_with(&mut self, z: f32, fill: impl FnOnce(&mut [f32])) {
+    fn push_with(&mut self, z: f32, fill: impl FnOnce(&mut [f32])) {
         if self.hi.v.is_empty() {
             return; // fewer than 2 samples along x or y: no cells
         }
@@ -511,7 +514,7 @@ impl LayerMesher {
                             | ((r1[i + 1] < level) as u8) << 3;
                     }
                     let (b0, b2) = ((r0[nx - 1] < level) as u8, (r1[nx - 1] < level) as u8);
-                    qrow[nx - 1] = b0 * 3 | b2 * 12;
+                    qrow[nx - 1] = (b0 * 3) | (b2 * 12);
                     let qlo = &lo.q[j * nx..(j + 1) * nx];
                     let mut i = 0;
                     while i < nx {

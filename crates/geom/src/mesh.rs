@@ -7,48 +7,48 @@ use std::collections::HashMap;
 /// seen from outside (outward normals) once the mesh has been validated.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Mesh {
+    /// Vertex positions, mm.
     pub positions: Vec<Vec3>,
+    /// Triangles as indices into `positions`.
     pub triangles: Vec<[u32; 3]>,
 }
 
 /// Axis-aligned box in millimetres.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Aabb {
+    /// The lower corner, mm.
     pub min: Vec3,
+    /// The upper corner, mm.
     pub max: Vec3,
 }
 
 impl Aabb {
-    pub const EMPTY: Aabb = Aabb {
+    /// The box of no points (min +∞, max −∞): the start of a fold over points.
+    pub(crate) const EMPTY: Aabb = Aabb {
         min: Vec3::INFINITY,
         max: Vec3::NEG_INFINITY,
     };
 
+    /// The smallest box holding the points (min +∞, max −∞ for none).
     pub fn from_points<'a>(points: impl IntoIterator<Item = &'a Vec3>) -> Aabb {
         points.into_iter().fold(Aabb::EMPTY, |b, p| Aabb {
             min: b.min.min(*p),
             max: b.max.max(*p),
         })
     }
+    /// The extent along each axis, mm.
     pub fn size(&self) -> Vec3 {
         self.max - self.min
     }
+    /// The centre, mm.
     pub fn center(&self) -> Vec3 {
         0.5 * (self.min + self.max)
-    }
-    pub fn is_empty(&self) -> bool {
-        !(self.min.cmple(self.max).all())
-    }
-    /// The box grown by `d` on every side.
-    pub fn expanded(&self, d: f32) -> Aabb {
-        Aabb {
-            min: self.min - Vec3::splat(d),
-            max: self.max + Vec3::splat(d),
-        }
     }
 }
 
 impl Mesh {
+    /// A mesh of the given positions (mm) and triangles (indices into them), as they are:
+    /// not checked, welded or validated.
     pub fn new(positions: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> Mesh {
         Mesh {
             positions,
@@ -73,6 +73,7 @@ impl Mesh {
         (b - a).cross(c - a).normalize_or_zero()
     }
 
+    /// The bounding box of the vertices, mm (also of unused ones).
     pub fn bounds(&self) -> Aabb {
         Aabb::from_points(&self.positions)
     }
@@ -160,7 +161,7 @@ impl Mesh {
     }
 
     /// Removes triangles whose area is zero or that repeat a vertex; returns how many.
-    pub fn drop_degenerate(&mut self) -> usize {
+    pub(crate) fn drop_degenerate(&mut self) -> usize {
         let before = self.triangles.len();
         let pos = &self.positions;
         self.triangles.retain(|&t| !is_degenerate(pos, t));
@@ -175,6 +176,7 @@ pub(crate) fn is_degenerate(pos: &[Vec3], [a, b, c]: [u32; 3]) -> bool {
     }
 }
 
+/// The area of a triangle given by its corners, mm², computed in f64.
 pub fn triangle_area([a, b, c]: [Vec3; 3]) -> f64 {
     let (a, b, c) = (a.as_dvec3(), b.as_dvec3(), c.as_dvec3());
     0.5 * (b - a).cross(c - a).length()

@@ -12,12 +12,18 @@ use rayon::prelude::*;
 /// The z positions of a stack of layers.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LayerPlan {
+    /// The bottom of the stack, mm.
     pub z_min: f64,
+    /// The thickness of a layer, mm.
     pub layer_height: f64,
+    /// The number of layers.
     pub count: usize,
 }
 
 impl LayerPlan {
+    /// The layers of height `layer_height` from `z_min` up to `z_max` (mm):
+    /// ⌈(z_max − z_min) / layer_height⌉ of them (forgiving a millionth of a layer, for
+    /// bounds rounded to f32), at least one.
     pub fn new(z_min: f64, z_max: f64, layer_height: f64) -> LayerPlan {
         // ⌈height / h⌉, forgiving the f32 rounding of the model's bounds (0.3 mm in f32 is
         // 0.30000001: six 0.05 mm layers, not seven).
@@ -39,8 +45,11 @@ impl LayerPlan {
 pub struct PixelGrid {
     /// x and y of the image's lower-left corner, mm.
     pub origin: DVec2,
+    /// The side of a (square) pixel, mm.
     pub pixel: f64,
+    /// Pixels per row (along x).
     pub width: usize,
+    /// Rows of pixels (along y).
     pub height: usize,
     /// Samples per pixel along each axis (4: 4×4 samples).
     pub supersample: usize,
@@ -135,8 +144,11 @@ impl PixelGrid {
 /// columns for each sample row (bottom row first).
 #[derive(Clone, Debug, Default)]
 pub struct SampleRows {
+    /// The pixel grid's width, in pixels (a row has `width·supersample` sample columns).
     pub width: usize,
+    /// Samples per pixel along each axis, as [`PixelGrid::supersample`].
     pub supersample: usize,
+    /// Per sample row, bottom first: the inside runs [c0, c1) of sample columns, sorted.
     pub runs: Vec<Vec<(u32, u32)>>,
 }
 

@@ -13,14 +13,16 @@ use glam::DVec2;
 /// (outer contours counter-clockwise seen from +z).
 #[derive(Clone, Debug, Default)]
 pub struct Section {
+    /// The plane's height, mm.
     pub z: f64,
+    /// The oriented segments (x, y) in mm, in the order of their triangles.
     pub segments: Vec<[DVec2; 2]>,
 }
 
 impl Section {
     /// The section through the given triangles of `mesh` (others are ignored, so a caller may
     /// pass only those whose z-range spans the plane).
-    pub fn new(mesh: &Mesh, triangles: impl IntoIterator<Item = usize>, z: f64) -> Section {
+    pub(crate) fn new(mesh: &Mesh, triangles: impl IntoIterator<Item = usize>, z: f64) -> Section {
         let mut segments = Vec::new();
         for t in triangles {
             let ids = mesh.triangles[t];
@@ -49,7 +51,7 @@ impl Section {
 
     /// For the rows y = `y0` + r·`dy`, r < `rows`: each row's inside intervals [x0, x1) along x
     /// under the non-zero winding rule, sorted. Work is proportional to segments + crossings.
-    pub fn row_intervals(&self, y0: f64, dy: f64, rows: usize) -> Vec<Vec<(f64, f64)>> {
+    pub(crate) fn row_intervals(&self, y0: f64, dy: f64, rows: usize) -> Vec<Vec<(f64, f64)>> {
         let mut crossings: Vec<Vec<(f64, i32)>> = vec![Vec::new(); rows];
         for &[p, q] in &self.segments {
             if p.y == q.y {
@@ -101,20 +103,6 @@ fn intervals(mut c: Vec<(f64, i32)>) -> Vec<(f64, f64)> {
     out
 }
 
-/// Adds, for each sample column s (x = `x0` + (s + ½)·`dx`, s < `n`), whether it lies in an
-/// interval, into `counts` (one counter per column).
-pub fn accumulate_coverage(intervals: &[(f64, f64)], x0: f64, dx: f64, counts: &mut [u32]) {
-    let n = counts.len() as f64;
-    for &(a, b) in intervals {
-        // Columns with a <= x0 + (s + ½)dx < b.
-        let s0 = ((a - x0) / dx - 0.5).ceil().clamp(0.0, n) as usize;
-        let s1 = ((b - x0) / dx - 0.5).ceil().clamp(0.0, n) as usize;
-        for c in &mut counts[s0..s1] {
-            *c += 1;
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -137,12 +125,5 @@ mod tests {
             let want: &[(f64, f64)] = if r < 4 { &[(0.0, 2.0)] } else { &[] };
             assert_eq!(iv.as_slice(), want, "row {r}");
         }
-    }
-
-    #[test]
-    fn coverage_counts_sample_centres() {
-        let mut c = vec![0; 4];
-        accumulate_coverage(&[(0.25, 1.5)], 0.0, 0.5, &mut c);
-        assert_eq!(c, [1, 1, 1, 0]);
     }
 }

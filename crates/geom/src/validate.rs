@@ -22,7 +22,9 @@ pub struct ValidateOptions {
 /// The measured faults of a mesh.
 #[derive(Clone, Debug, Default)]
 pub struct ValidationReport {
+    /// The number of vertices.
     pub vertices: usize,
+    /// The number of triangles.
     pub triangles: usize,
     /// Vertices with NaN or infinite coordinates, and the first of them.
     pub non_finite: (usize, usize),
@@ -41,6 +43,8 @@ pub struct ValidationReport {
 }
 
 impl ValidationReport {
+    /// Measures every fault of `mesh` (changing nothing). With non-finite vertices only the
+    /// counts and `non_finite` are filled: the geometry is meaningless past them.
     pub fn of(mesh: &Mesh) -> ValidationReport {
         let pos = &mesh.positions;
         let mut r = ValidationReport {

@@ -301,7 +301,7 @@ fn every_cube_configuration_closed() {
                 let m = 64f32.powf(2.0 * rng.unit() - 1.0);
                 if ins(c) {
                     -m
-                } else if rng.next() % 8 == 0 {
+                } else if rng.next().is_multiple_of(8) {
                     0.0
                 } else {
                     m

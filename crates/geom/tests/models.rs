@@ -39,11 +39,14 @@ fn every_format_loads_to_the_same_volume_and_validates() {
     }
 }
 
+/// Whether an error is the one a broken file should get.
+type ErrorCheck = fn(&MeshError) -> bool;
+
 #[test]
 fn broken_meshes_get_their_own_error() {
     let Some(dir) = shared_models() else { return };
     let dir = dir.join("broken");
-    let expect: &[(&str, fn(&MeshError) -> bool)] = &[
+    let expect: &[(&str, ErrorCheck)] = &[
         ("camelhead_open.obj", |e| {
             matches!(
                 e,

@@ -4,7 +4,7 @@
 //! them. Every loader turns malformed bytes into a [`MeshError`], never a panic: the readers
 //! check what they read, and [`load_bytes`] contains any panic that would still escape one as
 //! an error naming the file. No declared count is trusted for an allocation, and no loader
-//! returns more than [`MAX_TRIANGLES`] triangles.
+//! returns more than 2²⁸ triangles (`MAX_TRIANGLES`).
 
 mod gltf_in;
 mod obj;
@@ -24,20 +24,24 @@ pub use threemf::write_3mf;
 /// too). A file's size bounds what STL and OBJ can hold, but 3MF components and glTF node
 /// instancing multiply a mesh: a small file could otherwise ask for billions of triangles.
 /// Larger models are refused with an error, before their triangles are made.
-pub const MAX_TRIANGLES: usize = 1 << 28;
+const MAX_TRIANGLES: usize = 1 << 28;
 
 /// Mesh file formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {
+    /// Wavefront OBJ (`.obj`), taken as mm.
     Obj,
+    /// STL, binary or ASCII (`.stl`), taken as mm.
     Stl,
+    /// glTF 2.0, JSON or binary (`.gltf`, `.glb`), in metres by its spec.
     Gltf,
+    /// 3MF (`.3mf`), in the unit its root model declares (mm by default).
     ThreeMf,
 }
 
 impl Format {
     /// The format a file name says, by its extension.
-    pub fn from_path(path: &Path) -> Option<Format> {
+    fn from_path(path: &Path) -> Option<Format> {
         let ext = path.extension()?.to_str()?.to_ascii_lowercase();
         Some(match ext.as_str() {
             "obj" => Format::Obj,
@@ -61,17 +65,23 @@ impl Format {
 /// Length units a file's numbers may be in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Units {
+    /// µm, 0.001 mm.
     Micron,
+    /// mm.
     Millimetre,
+    /// cm, 10 mm.
     Centimetre,
+    /// m, 1000 mm.
     Metre,
+    /// in, 25.4 mm.
     Inch,
+    /// ft, 304.8 mm.
     Foot,
 }
 
 impl Units {
     /// Millimetres per unit.
-    pub fn to_mm(self) -> f64 {
+    fn to_mm(self) -> f64 {
         match self {
             Units::Micron => 1e-3,
             Units::Millimetre => 1.0,
