@@ -6,7 +6,7 @@
 //! DOFs per node: (ux, uy, uz, θx, θy, θz). Section: A = πr², I = πr⁴/4, J = πr⁴/2. With
 //! I_y = I_z the element is invariant under rotation about its axis, so it can be written with
 //! the axis e₁ alone: the blocks are combinations of e₁e₁ᵀ (axial, torsion), P = 1 − e₁e₁ᵀ
-//! (bending) and the cross matrix [e₁]× (bending coupling). That makes the position
+//! (bending) and the cross matrix \[e₁\]× (bending coupling). That makes the position
 //! derivatives exact and simple: dL = e₁·d, de₁ = P d / L.
 
 use rayon::prelude::*;
@@ -19,8 +19,11 @@ pub type Mat12 = [[f64; 12]; 12];
 /// correction factor κ for Timoshenko beams (`None`: Euler–Bernoulli).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BeamMaterial {
+    /// Young's modulus, MPa.
     pub e: f64,
+    /// Shear modulus, MPa.
     pub g: f64,
+    /// The shear correction factor κ of Timoshenko beams; `None`: Euler–Bernoulli.
     pub timoshenko: Option<f64>,
 }
 
@@ -159,21 +162,22 @@ fn pieces(e1: [f64; 3]) -> (M3, M3, M3) {
     (ax, bend, cross_matrix(e1))
 }
 
-/// Global stiffness of the beam p1–p2 of radius r.
+/// Global stiffness (in N, mm, rad) of the beam p1–p2 of radius r, positions and r in mm.
 pub fn stiffness(m: BeamMaterial, p1: [f64; 3], p2: [f64; 3], r: f64) -> Mat12 {
     let (e1, l) = axis(p1, p2);
     let (ax, bend, cross) = pieces(e1);
     assemble(&coefficients(m, l, r).0, &ax, &bend, &cross)
 }
 
-/// ∂K/∂r.
+/// ∂K/∂r of [`stiffness`], per mm.
 pub fn d_stiffness_d_radius(m: BeamMaterial, p1: [f64; 3], p2: [f64; 3], r: f64) -> Mat12 {
     let (e1, l) = axis(p1, p2);
     let (ax, bend, cross) = pieces(e1);
     assemble(&coefficients(m, l, r).2, &ax, &bend, &cross)
 }
 
-/// ∂K/∂(end position) along direction `d`: `end` 0 moves p1, 1 moves p2.
+/// The derivative of [`stiffness`] as one end moves along `d` (mm; the directional
+/// derivative ∂K/∂p · d): `end` 0 moves p1, 1 moves p2.
 pub fn d_stiffness_d_position(
     m: BeamMaterial,
     p1: [f64; 3],
@@ -198,22 +202,35 @@ pub fn d_stiffness_d_position(
 /// A frame: nodes (mm), beams (end nodes, radius mm), one material.
 #[derive(Clone, Debug, Default)]
 pub struct Frame {
+    /// Node positions, mm.
     pub nodes: Vec<[f64; 3]>,
+    /// Beams: (first node, second node, radius in mm).
     pub beams: Vec<(usize, usize, f64)>,
+    /// The material of every beam (`None` is [`FrameError::NoMaterial`]).
     pub material: Option<BeamMaterial>,
 }
 
+/// Why a frame could not be assembled or solved.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum FrameError {
+    /// A beam names a missing node, has a radius that is not positive, or has zero length.
     #[error("beam {beam}: {why}")]
-    BadBeam { beam: usize, why: String },
+    BadBeam {
+        /// The beam's index.
+        beam: usize,
+        /// What is wrong with it.
+        why: String,
+    },
+    /// The free-DOF stiffness is not positive definite: the supports do not hold the frame.
     #[error("the frame is not held: the stiffness with the supports is singular")]
     Singular,
+    /// [`Frame::material`] is `None`.
     #[error("the frame has no material")]
     NoMaterial,
 }
 
 impl Frame {
+    /// Degrees of freedom: 6 per node (ux, uy, uz, θx, θy, θz).
     pub fn n_dofs(&self) -> usize {
         6 * self.nodes.len()
     }

@@ -11,6 +11,8 @@
 use crate::sparse::SparseCholesky;
 use rayon::prelude::*;
 
+/// Options of [`smallest_positive`] (default: 1 pair, tol 1e-12, 400 Lanczos steps, shift
+/// factor −1e-6).
 #[derive(Clone, Copy, Debug)]
 pub struct EigenOptions {
     /// How many of the smallest positive eigenpairs.
@@ -34,35 +36,55 @@ impl Default for EigenOptions {
     }
 }
 
+/// The eigenpairs [`smallest_positive`] found, and how it went.
 #[derive(Clone, Debug)]
 pub struct EigenResult {
-    /// The smallest positive eigenvalues, ascending.
+    /// The smallest positive eigenvalues, ascending (units of K).
     pub values: Vec<f64>,
+    /// Their eigenvectors, unit length, one per value.
     pub vectors: Vec<Vec<f64>>,
     /// ‖Ku − λu‖ / ‖Ku‖ per pair.
     pub residuals: Vec<f64>,
     /// Rayleigh quotients qᵀKq of the deflated (orthonormalised) rigid modes: ≈ 0.
     pub rigid: Vec<f64>,
+    /// The shift σ (units of K).
     pub sigma: f64,
+    /// Lanczos steps taken (the Krylov basis size).
     pub iterations: usize,
+    /// Time to factor K − σI, seconds.
     pub factor_s: f64,
+    /// Time of the rest (deflation basis, Lanczos, Ritz vectors), seconds.
     pub lanczos_s: f64,
 }
 
+/// Why [`smallest_positive`] gave no eigenpairs.
 #[derive(Debug, thiserror::Error)]
 pub enum EigenError {
+    /// The matrix is not square.
     #[error("the matrix is {rows}×{cols}, not square")]
-    NotSquare { rows: usize, cols: usize },
+    NotSquare {
+        /// Its rows.
+        rows: usize,
+        /// Its columns.
+        cols: usize,
+    },
+    /// The sparse Cholesky of K − σI failed.
     #[error(
         "K − σI could not be factored ({0}): K is not positive semi-definite, or σ is too small"
     )]
     Factor(#[from] crate::sparse::FactorError),
+    /// `count` is zero, or `count` plus the rigid modes reaches the matrix order.
     #[error("{count} eigenpairs asked of a {n}-DOF problem with {rigid} rigid modes")]
     TooMany {
+        /// Eigenpairs asked for.
         count: usize,
+        /// The matrix order.
         n: usize,
+        /// Rigid modes deflated.
         rigid: usize,
     },
+    /// The wanted Ritz pairs had not converged when the Krylov basis reached its limit; the
+    /// steps taken.
     #[error("Lanczos did not converge in {0} steps")]
     NotConverged(usize),
 }

@@ -8,25 +8,37 @@
 //! the exact fixed-end forces of Euler–Bernoulli members. Dynamic modes are not analysed (the
 //! file's modal section is ignored, and [`Frame3dd::skipped`] says so).
 //! Local axes follow Frame3DD's Z-vertical convention: x along the member, y horizontal for a
-//! non-vertical member with zero roll.
+//! non-vertical member with zero roll. Quantities are in the file's own consistent units (no
+//! conversion); node and member indices here are 0-based (1-based in the file).
 
 use crate::sparse::{matvec, solve_held};
 
-/// One member.
+/// One member: its nodes and its general section.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Member {
+    /// The first node.
     pub n1: usize,
+    /// The second node.
     pub n2: usize,
+    /// Cross-section area.
     pub ax: f64,
+    /// Shear area along local y.
     pub asy: f64,
+    /// Shear area along local z.
     pub asz: f64,
+    /// Torsion constant.
     pub jxx: f64,
+    /// Second moment of area about local y.
     pub iyy: f64,
+    /// Second moment of area about local z.
     pub izz: f64,
+    /// Young's modulus.
     pub e: f64,
+    /// Shear modulus.
     pub g: f64,
-    /// Roll about the member axis, radians.
+    /// Roll about the member axis, radians (degrees in the file).
     pub roll: f64,
+    /// Mass density (for self-weight).
     pub density: f64,
 }
 
@@ -34,39 +46,72 @@ pub struct Member {
 #[derive(Clone, Debug, PartialEq)]
 pub enum MemberLoad {
     /// Uniform load per length along local (x, y, z).
-    Uniform { member: usize, w: [f64; 3] },
+    Uniform {
+        /// The loaded member.
+        member: usize,
+        /// Load per length, local (x, y, z).
+        w: [f64; 3],
+    },
     /// Per local axis: from x1 to x2 (distance from node 1) the load goes linearly w1 → w2.
-    Trapezoidal { member: usize, segs: [[f64; 4]; 3] },
+    Trapezoidal {
+        /// The loaded member.
+        member: usize,
+        /// Per local axis (x, y, z): [x1, x2, w1, w2].
+        segs: [[f64; 4]; 3],
+    },
     /// A point force (local x, y, z) at distance x from node 1.
-    Point { member: usize, p: [f64; 3], x: f64 },
+    Point {
+        /// The loaded member.
+        member: usize,
+        /// The force, local (x, y, z).
+        p: [f64; 3],
+        /// Its distance from the first node.
+        x: f64,
+    },
     /// Expansion coefficient, section depths hy, hz, and the four face temperatures.
     Temperature {
+        /// The loaded member.
         member: usize,
+        /// Thermal expansion coefficient.
         alpha: f64,
+        /// Section depth along local y.
         hy: f64,
+        /// Section depth along local z.
         hz: f64,
+        /// Temperature changes of the faces +y, −y, +z, −z.
         t: [f64; 4],
     },
 }
 
+/// One static load case of a Frame3DD file.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct LoadCase {
+    /// Gravitational acceleration (x, y, z) for self-weight.
     pub gravity: [f64; 3],
     /// (node, Fx, Fy, Fz, Mxx, Myy, Mzz).
     pub nodal: Vec<(usize, [f64; 6])>,
+    /// Member loads.
     pub member: Vec<MemberLoad>,
+    /// (node, six displacements) prescribed on the node's restrained DOFs.
     pub prescribed: Vec<(usize, [f64; 6])>,
 }
 
+/// A Frame3DD model: nodes, restraints, members, analysis flags and static load cases.
 #[derive(Clone, Debug, Default)]
 pub struct Frame3dd {
+    /// The file's first line.
     pub title: String,
+    /// Node positions.
     pub nodes: Vec<[f64; 3]>,
     /// Per node, per DOF: restrained?
     pub restraints: Vec<[bool; 6]>,
+    /// The members.
     pub members: Vec<Member>,
+    /// Include shear deformation.
     pub shear: bool,
+    /// Include geometric stiffness (axial forces iterated to a fixed point).
     pub geometric: bool,
+    /// The static load cases.
     pub cases: Vec<LoadCase>,
     /// What the file holds that is not analysed.
     pub skipped: Vec<String>,
@@ -81,19 +126,31 @@ pub struct Frame3dd {
 /// Displacements (per node, 6) and reactions (per restrained node, 6) of one load case.
 #[derive(Clone, Debug)]
 pub struct CaseResult {
+    /// Per node: (ux, uy, uz, θx, θy, θz), global.
     pub displacements: Vec<[f64; 6]>,
+    /// Per node with a restraint: (node, forces and moments), zero on its free DOFs.
     pub reactions: Vec<(usize, [f64; 6])>,
     /// RMS relative equilibrium error ‖K u − F − R‖ / ‖F‖ over free DOFs.
     pub equilibrium_error: f64,
+    /// Linear solves done (geometric-stiffness iterations; 1 without).
     pub iterations: usize,
 }
 
+/// Why a Frame3DD file could not be read or solved.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum Frame3ddError {
+    /// The file is malformed.
     #[error("line {line}: {why}")]
-    Parse { line: usize, why: String },
+    Parse {
+        /// The line (1-based) where it went wrong.
+        line: usize,
+        /// What is wrong.
+        why: String,
+    },
+    /// A member has zero length (its nodes coincide); its number, 1-based as in the file.
     #[error("member {0}: zero length")]
     ZeroLength(usize),
+    /// The free-DOF stiffness is not positive definite: the restraints do not hold it.
     #[error("the structure is not stable under its restraints (singular stiffness)")]
     Singular,
 }
@@ -551,7 +608,7 @@ impl Frame3dd {
     pub fn solve(&self) -> Result<Vec<CaseResult>, Frame3ddError> {
         let n = 6 * self.nodes.len();
         let geo: Vec<([[f64; 3]; 3], f64)> = self.members.iter().map(|m| self.axes(m)).collect();
-        if let Some(i) = geo.iter().position(|g| !(g.1 > 0.0)) {
+        if let Some(i) = geo.iter().position(|g| g.1.is_nan() || g.1 <= 0.0) {
             return Err(Frame3ddError::ZeroLength(i + 1));
         }
         let held: Vec<bool> = self.restraints.iter().flatten().copied().collect();

@@ -7,10 +7,10 @@
 use std::sync::OnceLock;
 
 /// A 24×24 element matrix, row-major.
-pub type Mat24 = [f64; 576];
+pub(crate) type Mat24 = [f64; 576];
 
 /// Strain–displacement matrix (6×24, row-major) of the unit cube at local point ξ ∈ [0,1]³.
-pub fn b_matrix(xi: [f64; 3]) -> [f64; 144] {
+pub(crate) fn b_matrix(xi: [f64; 3]) -> [f64; 144] {
     let mut b = [0.0; 144];
     for c in 0..8 {
         let s = [(c & 1) as f64, ((c >> 1) & 1) as f64, ((c >> 2) & 1) as f64];
@@ -38,13 +38,13 @@ pub fn b_matrix(xi: [f64; 3]) -> [f64; 144] {
 }
 
 /// Gauss points of the unit cube (weights 1/8 each).
-pub fn gauss_points() -> [[f64; 3]; 8] {
+fn gauss_points() -> [[f64; 3]; 8] {
     let g = [0.5 - 0.5 / 3f64.sqrt(), 0.5 + 0.5 / 3f64.sqrt()];
     std::array::from_fn(|c| [g[c & 1], g[(c >> 1) & 1], g[(c >> 2) & 1]])
 }
 
 /// (K_λ, K_μ) of the unit cube: ∫ Bᵀ D B with D = m mᵀ (λ part) and diag(2,2,2,1,1,1) (μ part).
-pub fn unit_matrices() -> &'static (Mat24, Mat24) {
+fn unit_matrices() -> &'static (Mat24, Mat24) {
     static M: OnceLock<(Mat24, Mat24)> = OnceLock::new();
     M.get_or_init(|| {
         let (mut kl, mut km) = ([0.0; 576], [0.0; 576]);
@@ -76,12 +76,13 @@ pub fn lame(e: f64, nu: f64) -> (f64, f64) {
 }
 
 /// The stiffness of a cube of side `h` mm: h·(λ K_λ + μ K_μ).
-pub fn stiffness(h: f64, lam: f64, mu: f64) -> Mat24 {
+pub(crate) fn stiffness(h: f64, lam: f64, mu: f64) -> Mat24 {
     let (kl, km) = unit_matrices();
     std::array::from_fn(|i| h * (lam * kl[i] + mu * km[i]))
 }
 
-/// Isotropic elasticity matrix (6×6, Voigt, engineering shears).
+/// Isotropic elasticity matrix D (6×6, Voigt, engineering shears) of the Lamé parameters
+/// (MPa): σ = D ε, MPa.
 pub fn d_matrix(lam: f64, mu: f64) -> [[f64; 6]; 6] {
     let mut d = [[0.0; 6]; 6];
     for (i, row) in d.iter_mut().enumerate() {
@@ -108,7 +109,8 @@ mod tests {
             }
         }
         // Translations and a rotation about z.
-        let modes: [Box<dyn Fn([f64; 3]) -> [f64; 3]>; 4] = [
+        type Mode = Box<dyn Fn([f64; 3]) -> [f64; 3]>;
+        let modes: [Mode; 4] = [
             Box::new(|_| [1.0, 0.0, 0.0]),
             Box::new(|_| [0.0, 1.0, 0.0]),
             Box::new(|_| [0.0, 0.0, 1.0]),

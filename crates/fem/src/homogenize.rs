@@ -16,11 +16,13 @@ use rayon::prelude::*;
 pub struct Homogenized {
     /// C^H, MPa (Voigt, engineering shears).
     pub c: [[f64; 6]; 6],
-    /// The nearest isotropic tensor's E (MPa) and ν.
+    /// The nearest isotropic tensor's E, MPa.
     pub e_iso: f64,
+    /// The nearest isotropic tensor's ν.
     pub nu_iso: f64,
     /// ‖C^I − C^H‖_F / ‖C^H‖_F.
     pub isotropy_error: f64,
+    /// The fraction of voxels marked solid.
     pub volume_fraction: f64,
     /// PCG iterations of the six cases.
     pub iterations: [usize; 6],
@@ -28,7 +30,8 @@ pub struct Homogenized {
 
 /// Homogenizes a periodic cell of `dims` voxels of side `h`, voxel v of material `mat[v]`
 /// from `materials` as (E, ν); `solid[v]` says which voxels count as solid for the volume
-/// fraction. Void should be given a tiny E (e.g. 1e-9·E), which keeps K definite.
+/// fraction; `h` in mm, E in MPa, `tol` PCG's relative residual for each of the six cases.
+/// Void should be given a tiny E (e.g. 1e-9·E), which keeps K definite.
 pub fn homogenize(
     dims: [usize; 3],
     h: f64,
@@ -187,7 +190,7 @@ pub fn homogenize(
 
 /// The isotropic tensor λ·m mᵀ + μ·diag(2,2,2,1,1,1) nearest to `c` in the Frobenius norm:
 /// (E, ν, relative residual).
-pub fn nearest_isotropic(c: &[[f64; 6]; 6]) -> (f64, f64, f64) {
+fn nearest_isotropic(c: &[[f64; 6]; 6]) -> (f64, f64, f64) {
     let ac: f64 = (0..3)
         .flat_map(|i| (0..3).map(move |j| (i, j)))
         .map(|(i, j)| c[i][j])

@@ -31,28 +31,39 @@
 use crate::voxel::{Material, VoxelModel};
 use serde::Deserialize;
 
+/// A load case as its JSON file holds it (see the module docs).
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LoadCase {
+    /// When not empty, replaces the model's material table.
     #[serde(default)]
     pub materials: Vec<MaterialSpec>,
+    /// Acceleration for self-weight, m/s² (e.g. [0, 0, −9.81]).
     #[serde(default)]
     pub gravity_m_s2: Option<[f64; 3]>,
+    /// The supports.
     #[serde(default)]
     pub supports: Vec<Support>,
+    /// The loads.
     #[serde(default)]
     pub loads: Vec<Load>,
 }
 
+/// A material of a load case's table.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSpec {
+    /// Its name.
     pub name: String,
+    /// Young's modulus (`"E"`), MPa.
     #[serde(rename = "E")]
     pub e: f64,
+    /// Poisson's ratio.
     pub nu: f64,
+    /// Yield stress, MPa, if given.
     #[serde(default)]
     pub r#yield: Option<f64>,
+    /// Density, g/cm³ (default 1).
     #[serde(default = "one")]
     pub density: f64,
 }
@@ -61,17 +72,38 @@ fn one() -> f64 {
     1.0
 }
 
+/// A region of the model, mm.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(rename_all = "lowercase", deny_unknown_fields)]
 pub enum Region {
-    Box { min: [f64; 3], max: [f64; 3] },
-    Halfspace { point: [f64; 3], normal: [f64; 3] },
-    Sphere { center: [f64; 3], radius: f64 },
+    /// An axis-aligned box, faces included.
+    Box {
+        /// The low corner.
+        min: [f64; 3],
+        /// The high corner.
+        max: [f64; 3],
+    },
+    /// The side of a plane that its normal points to, the plane included.
+    Halfspace {
+        /// A point of the plane.
+        point: [f64; 3],
+        /// The normal (any length).
+        normal: [f64; 3],
+    },
+    /// A ball, its surface included.
+    Sphere {
+        /// The centre.
+        center: [f64; 3],
+        /// The radius.
+        radius: f64,
+    },
+    /// Everywhere (the JSON string `"all"`).
     All,
 }
 
 impl Region {
-    pub fn contains(&self, p: [f64; 3]) -> bool {
+    /// Whether point `p` (mm) lies in the region.
+    fn contains(&self, p: [f64; 3]) -> bool {
         match self {
             Region::Box { min, max } => (0..3).all(|a| p[a] >= min[a] && p[a] <= max[a]),
             Region::Halfspace { point, normal } => {
@@ -85,45 +117,76 @@ impl Region {
     }
 }
 
+/// A load's filter on face orientation: only faces whose outward normal is within `angle_deg`
+/// of `direction`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Facing {
+    /// The wanted outward normal (any length but zero).
     pub direction: [f64; 3],
+    /// The largest angle from it, degrees.
     pub angle_deg: f64,
 }
 
+/// A support: holds the listed components of every solid node in its region.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Support {
+    /// Its name, in errors and in [`Applied`].
     pub name: String,
+    /// The region whose solid nodes it holds.
     pub region: Region,
     /// Components held: any of "x", "y", "z".
     pub fix: Vec<String>,
 }
 
+/// A load on the boundary faces of the solid whose centres lie in its region: exactly one of
+/// `force_n` and `pressure_mpa`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Load {
+    /// Its name, in errors and in [`Applied`].
     pub name: String,
+    /// The faces it loads (by their centres).
     pub region: Region,
+    /// Only faces facing this way, if given.
     #[serde(default)]
     pub facing: Option<Facing>,
+    /// Total force (`"force_N"`), N, spread over the faces by area.
     #[serde(default, rename = "force_N")]
     pub force_n: Option<[f64; 3]>,
+    /// Pressure (`"pressure_MPa"`), MPa, on each face along its inward normal.
     #[serde(default, rename = "pressure_MPa")]
     pub pressure_mpa: Option<f64>,
 }
 
+/// Why a load case could not be read or applied.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum LoadCaseError {
+    /// The file could not be read, or is not a valid load case.
     #[error("{path}: not a valid load case: {why}")]
-    Parse { path: String, why: String },
+    Parse {
+        /// The file (or the name given to [`LoadCase::from_json`]).
+        path: String,
+        /// The reader's or the JSON parser's message.
+        why: String,
+    },
+    /// A support or load selects nothing on the model.
     #[error("{what} {name:?}: its region selects nothing on the model")]
-    EmptyRegion { what: &'static str, name: String },
+    EmptyRegion {
+        /// `"support"` or `"load"`.
+        what: &'static str,
+        /// Its name.
+        name: String,
+    },
+    /// A support or load is malformed.
     #[error("{what} {name:?}: {why}")]
     Invalid {
+        /// `"support"` or `"load"`.
         what: &'static str,
+        /// Its name.
         name: String,
+        /// What is wrong.
         why: String,
     },
 }
@@ -138,6 +201,7 @@ pub struct Applied {
 }
 
 impl LoadCase {
+    /// Parses the JSON `text`; `path` names it in errors.
     pub fn from_json(text: &str, path: &str) -> Result<LoadCase, LoadCaseError> {
         serde_json::from_str(text).map_err(|e| LoadCaseError::Parse {
             path: path.into(),
@@ -145,6 +209,7 @@ impl LoadCase {
         })
     }
 
+    /// Reads and parses the load case file at `path`.
     pub fn load(path: &std::path::Path) -> Result<LoadCase, LoadCaseError> {
         let p = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| LoadCaseError::Parse {
@@ -253,7 +318,7 @@ impl LoadCase {
             let cos_max = match &l.facing {
                 Some(f) => {
                     let n = f.direction.iter().map(|x| x * x).sum::<f64>().sqrt();
-                    if !(n > 0.0) {
+                    if n.is_nan() || n <= 0.0 {
                         return Err(invalid("facing direction is zero"));
                     }
                     Some((f.direction.map(|x| x / n), f.angle_deg.to_radians().cos()))

@@ -9,40 +9,45 @@ use crate::hex8::{Mat24, lame, stiffness};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
-pub const VOID: u32 = u32::MAX;
+/// The index meaning "none": a void element in `id`, a node without a stencil in `node_stencil`.
+const VOID: u32 = u32::MAX;
 
 /// At most this many distinct node stencils a level (2 KiB each); nodes of further
 /// arrangements are summed element by element.
-pub const MAX_STENCILS: usize = 4096;
+const MAX_STENCILS: usize = 4096;
 
 /// One grid level: element dims, element size, per-element matrix index, fixed DOFs.
 #[derive(Clone)]
-pub struct Level {
+pub(crate) struct Level {
     /// Elements per axis.
-    pub dims: [usize; 3],
-    pub h: f64,
+    dims: [usize; 3],
+    /// Element edge, mm.
+    h: f64,
     /// Per element: index into `mats`, or [`VOID`].
-    pub id: Vec<u32>,
-    pub mats: Vec<Mat24>,
+    id: Vec<u32>,
+    /// The element matrices, one per distinct (λ, μ).
+    pub(crate) mats: Vec<Mat24>,
     /// The assembled 27-point stencils (27 blocks of 3×3, see [`stencil`]) of the distinct
     /// arrangements of matrices around a node: 243 products a node, against 576 element by
     /// element, and contiguous loads. A periodic foam cell of two materials has at most 256.
-    pub stencils: Vec<[f64; 243]>,
+    stencils: Vec<[f64; 243]>,
     /// Per node: its stencil in `stencils`, or [`VOID`] (summed element by element: the
     /// boundary nodes of a non-periodic grid, nodes without elements, and arrangements past
     /// [`MAX_STENCILS`]).
-    pub node_stencil: Vec<u32>,
+    node_stencil: Vec<u32>,
     /// Per element (λ, μ), kept to build coarser levels.
-    pub lam_mu: Vec<(f64, f64)>,
+    lam_mu: Vec<(f64, f64)>,
     /// Per DOF: 1.0 free, 0.0 fixed.
-    pub free: Vec<f64>,
-    pub diag: Vec<f64>,
+    pub(crate) free: Vec<f64>,
+    /// Per DOF: the diagonal of K (1.0 on fixed DOFs), for Jacobi and Chebyshev.
+    pub(crate) diag: Vec<f64>,
     /// Periodic cell: node indices wrap, there are `dims` nodes per axis.
-    pub periodic: bool,
+    periodic: bool,
 }
 
 impl Level {
-    pub fn nodes(&self) -> [usize; 3] {
+    /// Nodes per axis.
+    fn nodes(&self) -> [usize; 3] {
         if self.periodic {
             self.dims
         } else {
@@ -50,20 +55,26 @@ impl Level {
         }
     }
 
-    pub fn n_nodes(&self) -> usize {
+    fn n_nodes(&self) -> usize {
         self.nodes().iter().product()
     }
-    pub fn n_dofs(&self) -> usize {
+    /// Degrees of freedom: 3 per node.
+    pub(crate) fn n_dofs(&self) -> usize {
         3 * self.n_nodes()
     }
 
     /// A level from per-element Lamé pairs (μ = 0: void); `fixed` per DOF.
-    pub fn new(dims: [usize; 3], h: f64, lam_mu: Vec<(f64, f64)>, fixed: Vec<bool>) -> Level {
+    pub(crate) fn new(
+        dims: [usize; 3],
+        h: f64,
+        lam_mu: Vec<(f64, f64)>,
+        fixed: Vec<bool>,
+    ) -> Level {
         Level::build(dims, h, lam_mu, fixed, false)
     }
 
     /// A periodic cell (`dims` nodes per axis, wrapping).
-    pub fn new_periodic(
+    pub(crate) fn new_periodic(
         dims: [usize; 3],
         h: f64,
         lam_mu: Vec<(f64, f64)>,
@@ -214,7 +225,7 @@ impl Level {
     /// then be zero on them, which every vector of the Krylov and multigrid iterations is, so
     /// no column masking is needed. Without, the full stiffness (to move prescribed
     /// displacements to the right-hand side).
-    pub fn apply(&self, x: &[f64], y: &mut [f64], masked: bool) {
+    pub(crate) fn apply(&self, x: &[f64], y: &mut [f64], masked: bool) {
         let [nx, ny, nz] = self.nodes();
         let [ex, ey, ez] = self.dims;
         // Node coordinates at offsets −1, 0, +1 of a: wrapped on a periodic cell; off the grid
@@ -312,16 +323,16 @@ impl Level {
         });
     }
 
-    /// The next coarser level: 2×2×2 elements merged with averaged (λ, μ) (rediscretisation),
-    /// a coarse DOF fixed when any fine DOF it interpolates to is fixed.
     /// Whether [`Self::coarsen`] applies (a periodic cell needs even sizes).
-    pub fn can_coarsen(&self) -> bool {
+    pub(crate) fn can_coarsen(&self) -> bool {
         self.dims
             .iter()
             .all(|&d| d >= 2 && (!self.periodic || d % 2 == 0))
     }
 
-    pub fn coarsen(&self) -> Level {
+    /// The next coarser level: 2×2×2 elements merged with averaged (λ, μ) (rediscretisation),
+    /// a coarse DOF fixed when any fine DOF it interpolates to is fixed.
+    pub(crate) fn coarsen(&self) -> Level {
         let cd = self.dims.map(|d| d.div_ceil(2));
         let mut lm = vec![(0.0, 0.0); cd.iter().product()];
         lm.par_iter_mut().enumerate().for_each(|(ce, out)| {
@@ -422,7 +433,7 @@ fn stencil(ms: [Option<&Mat24>; 8]) -> [f64; 243] {
 }
 
 /// Per-element Lamé pairs from materials (E, ν) by index; index 0 = void.
-pub fn lam_mu_of(material: &[u8], table: &[(f64, f64)]) -> Vec<(f64, f64)> {
+pub(crate) fn lam_mu_of(material: &[u8], table: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let lm: Vec<(f64, f64)> = table.iter().map(|&(e, nu)| lame(e, nu)).collect();
     material
         .iter()
@@ -437,7 +448,7 @@ pub fn lam_mu_of(material: &[u8], table: &[(f64, f64)]) -> Vec<(f64, f64)> {
 }
 
 /// Trilinear prolongation from `coarse` nodes to `fine` nodes (fine node 2i ↔ coarse i).
-pub fn prolong(fine: &Level, coarse: &Level, xc: &[f64], xf: &mut [f64]) {
+pub(crate) fn prolong(fine: &Level, coarse: &Level, xc: &[f64], xf: &mut [f64]) {
     let [fx, fy, _] = fine.nodes();
     let [cx, cy, cz] = coarse.nodes();
     let split = |i: usize, n: usize| split(i, n, coarse.periodic);
@@ -469,7 +480,7 @@ pub fn prolong(fine: &Level, coarse: &Level, xc: &[f64], xf: &mut [f64]) {
 }
 
 /// Restriction, the transpose of [`prolong`].
-pub fn restrict(fine: &Level, coarse: &Level, rf: &[f64], rc: &mut [f64]) {
+pub(crate) fn restrict(fine: &Level, coarse: &Level, rf: &[f64], rc: &mut [f64]) {
     let [fx, fy, fz] = fine.nodes();
     let [cx, cy, _] = coarse.nodes();
     rc.par_chunks_mut(3 * cx)
@@ -503,7 +514,7 @@ pub fn restrict(fine: &Level, coarse: &Level, rf: &[f64], rc: &mut [f64]) {
 #[inline]
 fn split(i: usize, n: usize, periodic: bool) -> [(usize, f64); 2] {
     let wrap = |c: usize| if periodic { c % n } else { c };
-    if i % 2 == 0 {
+    if i.is_multiple_of(2) {
         [(wrap(i / 2), 1.0), (wrap(i / 2), 0.0)]
     } else {
         [(wrap(i / 2), 0.5), (wrap(i / 2 + 1), 0.5)]

@@ -1,5 +1,6 @@
 //! Conjugate gradients preconditioned by a geometric multigrid V-cycle (Chebyshev smoothing,
-//! dense Cholesky on the coarsest grid), on the operators of [`crate::operator`].
+//! dense Cholesky on the coarsest grid), on the matrix-free voxel operators, and the options
+//! and statistics of a solve.
 
 use crate::operator::{Level, prolong, restrict};
 use rayon::prelude::*;
@@ -15,11 +16,15 @@ pub enum Preconditioner {
     Identity,
 }
 
+/// How [`crate::solve`] iterates (default: tol 1e-6, 2000 iterations, multigrid, 2 smoothing
+/// steps).
 #[derive(Clone, Copy, Debug)]
 pub struct SolveOptions {
     /// Stop when ‖f − K u‖ ≤ tol·‖f‖.
     pub tol: f64,
+    /// Most PCG iterations; a solve that needs more is [`crate::FemError::NotConverged`].
     pub max_iter: usize,
+    /// The preconditioner of PCG.
     pub preconditioner: Preconditioner,
     /// Chebyshev smoothing steps before and after each coarse correction.
     pub smoothing: usize,
@@ -39,11 +44,18 @@ impl Default for SolveOptions {
 /// What a solve reports.
 #[derive(Clone, Debug, Default)]
 pub struct SolveStats {
+    /// PCG iterations done.
     pub iterations: usize,
+    /// The true relative residual ‖f − K u‖ / ‖f‖ at the end.
     pub rel_residual: f64,
+    /// Whether PCG converged: the true residual ≤ `tol`, or the recurrence's ≤ `tol` and the
+    /// true one ≤ 100·`tol` (near the f64 floor).
     pub converged: bool,
+    /// Multigrid levels (1 without multigrid).
     pub levels: usize,
+    /// Setup time of [`crate::solve`] (checks, operator, multigrid hierarchy), seconds.
     pub setup_s: f64,
+    /// PCG time, seconds.
     pub solve_s: f64,
 }
 
@@ -61,7 +73,7 @@ enum Coarsest {
 }
 
 /// The hierarchy, fine level first.
-pub struct Multigrid {
+pub(crate) struct Multigrid {
     levels: Vec<MgLevel>,
     coarse: Coarsest,
     smoothing: usize,
@@ -73,7 +85,7 @@ impl Multigrid {
     /// The hierarchy over `fine`, coarsened until a level is small enough to factor densely
     /// (or cannot be coarsened further), with `smoothing` sweeps per level. Errors when the
     /// coarsest operator is singular (part of the model is not held).
-    pub fn new(fine: Level, smoothing: usize) -> Result<Multigrid, crate::FemError> {
+    pub(crate) fn new(fine: Level, smoothing: usize) -> Result<Multigrid, crate::FemError> {
         let mut ops = vec![fine];
         loop {
             let l = ops.last().unwrap();
@@ -104,12 +116,13 @@ impl Multigrid {
         })
     }
 
-    pub fn levels(&self) -> usize {
+    /// Grid levels, the fine one included.
+    fn levels(&self) -> usize {
         self.levels.len()
     }
 
     /// z = M⁻¹ r: one V-cycle from zero.
-    pub fn apply(&self, r: &[f64], z: &mut [f64]) {
+    fn apply(&self, r: &[f64], z: &mut [f64]) {
         self.vcycle(0, r, z);
     }
 
@@ -224,7 +237,8 @@ fn dense_cholesky(op: &Level) -> Result<nalgebra::Cholesky<f64, nalgebra::Dyn>, 
     })
 }
 
-pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+/// aᵀb, summed in fixed chunks so the result does not depend on the thread count.
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     // Chunked so the sum is the same whatever the thread count.
     a.par_chunks(4096)
         .zip(b.par_chunks(4096))
@@ -234,12 +248,13 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
         .sum()
 }
 
-pub fn norm(a: &[f64]) -> f64 {
+/// The Euclidean norm ‖a‖.
+fn norm(a: &[f64]) -> f64 {
     dot(a, a).sqrt()
 }
 
 /// Solves K u = b (masked operator of `op`) from u = 0.
-pub fn pcg(
+pub(crate) fn pcg(
     op: &Level,
     mg: Option<&Multigrid>,
     b: &[f64],

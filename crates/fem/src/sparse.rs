@@ -9,7 +9,14 @@ use faer::sparse::{SparseColMat, Triplet};
 pub enum FactorError {
     /// An entry lies outside the n×n matrix.
     #[error("entry ({row}, {col}) lies outside the {n}×{n} matrix")]
-    OutOfRange { row: usize, col: usize, n: usize },
+    OutOfRange {
+        /// The entry's row.
+        row: usize,
+        /// The entry's column.
+        col: usize,
+        /// The matrix order.
+        n: usize,
+    },
     /// A pivot was not positive: the matrix is singular or indefinite (a structure that is
     /// not held, a shift that is too small).
     #[error("the matrix is not positive definite")]
@@ -54,7 +61,7 @@ impl SparseCholesky {
 }
 
 /// y = K x for a CSR matrix.
-pub fn matvec(k: &sprs::CsMat<f64>, x: &[f64]) -> Vec<f64> {
+pub(crate) fn matvec(k: &sprs::CsMat<f64>, x: &[f64]) -> Vec<f64> {
     k.outer_iterator()
         .map(|row| row.iter().map(|(c, v)| v * x[c]).sum())
         .collect()
@@ -63,7 +70,7 @@ pub fn matvec(k: &sprs::CsMat<f64>, x: &[f64]) -> Vec<f64> {
 /// Solves K u = f for the DOFs that are not `held`, with u = `up` on the held ones (their
 /// couplings moved to the right-hand side); sparse Cholesky of the free block. Errors when the
 /// free block is not positive definite (the structure is not held).
-pub fn solve_held(
+pub(crate) fn solve_held(
     k: &sprs::CsMat<f64>,
     held: &[bool],
     f: &[f64],

@@ -13,14 +13,21 @@ use std::path::Path;
 /// An isotropic material. E and yield in MPa, density in g/cm³.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {
+    /// A name for reports and errors.
     pub name: String,
+    /// Young's modulus, MPa.
     pub e: f64,
+    /// Poisson's ratio (−1 < ν < 0.5).
     pub nu: f64,
+    /// Density, g/cm³ (for self-weight).
     pub density: f64,
+    /// Yield stress, MPa, where known (carried for reports; the solve does not use it).
     pub yield_mpa: Option<f64>,
 }
 
 impl Material {
+    /// A material of Young's modulus `e` (MPa) and Poisson's ratio `nu`, density 1 g/cm³, no
+    /// yield stress.
     pub fn new(name: &str, e: f64, nu: f64) -> Material {
         Material {
             name: name.into(),
@@ -52,34 +59,70 @@ impl Material {
     }
 }
 
+/// Why a voxel model could not be solved or a cell homogenized: ill-posed input is an error,
+/// not a diverging solve.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum FemError {
+    /// No DOF is held, so the body floats freely.
     #[error("the model has no supports: fix some nodes, or the body floats freely")]
     NoSupports,
+    /// Every voxel is void.
     #[error("the model has no solid voxels")]
     Empty,
+    /// A force or prescribed displacement is NaN or infinite.
     #[error("{what} is not a finite number at node {node}")]
-    NonFinite { what: &'static str, node: usize },
+    NonFinite {
+        /// Which input: "a force" or "a prescribed displacement".
+        what: &'static str,
+        /// The node's index.
+        node: usize,
+    },
+    /// A force acts on a free DOF of a node that no solid voxel touches.
     #[error("a load acts on node {node} at {pos_mm:?} mm, which no solid voxel holds")]
-    LoadOnVoid { node: usize, pos_mm: [f64; 3] },
+    LoadOnVoid {
+        /// The node's index.
+        node: usize,
+        /// The node's position, mm.
+        pos_mm: [f64; 3],
+    },
+    /// A material's E is not positive and finite, or ν is outside (−1, 0.5).
     #[error("material {index} ({name}): E must be > 0 and −1 < ν < 0.5, got E = {e}, ν = {nu}")]
     BadMaterial {
+        /// Its place in the table: 1-based in a [`VoxelModel`] (as voxel values count),
+        /// 0-based in [`crate::homogenize()`]'s.
         index: usize,
+        /// Its name.
         name: String,
+        /// Its Young's modulus, MPa.
         e: f64,
+        /// Its Poisson's ratio.
         nu: f64,
     },
+    /// A face-connected group of solid voxels touches no held node.
     #[error("{count} solid voxels (e.g. near {near_mm:?} mm) are not connected to any support")]
-    Disconnected { count: usize, near_mm: [f64; 3] },
+    Disconnected {
+        /// Voxels in the group.
+        count: usize,
+        /// The centre of one of them, mm.
+        near_mm: [f64; 3],
+    },
+    /// The coarsest multigrid operator is not positive definite (part of the model is not
+    /// held); why.
     #[error("the stiffness is singular: {0}")]
     Singular(String),
+    /// PCG did not reach the tolerance within `max_iter` iterations (or its residual is not
+    /// finite).
     #[error(
         "the solver did not converge: relative residual {rel_residual:.3e} after {iterations} iterations"
     )]
     NotConverged {
+        /// Iterations done.
         iterations: usize,
+        /// The final relative residual ‖f − K u‖ / ‖f‖.
         rel_residual: f64,
     },
+    /// Array lengths do not match the grid (or a cell has a zero size), or a voxel names a
+    /// missing material; what is wrong.
     #[error("grid sizes do not match: {0}")]
     Shape(String),
 }
@@ -91,9 +134,11 @@ pub struct VoxelModel {
     pub dims: [usize; 3],
     /// Voxel edge, mm.
     pub h: f64,
+    /// The position of node (0, 0, 0), mm.
     pub origin: [f64; 3],
     /// Per element: 0 = void, m ≥ 1 = `materials[m − 1]`.
     pub material: Vec<u8>,
+    /// The material table.
     pub materials: Vec<Material>,
     /// Per DOF (3 per node): held?
     pub fixed: Vec<bool>,
@@ -157,21 +202,26 @@ impl VoxelModel {
         s / ((ny + 1) * (nz + 1)) as f64
     }
 
+    /// Nodes per axis (`dims` + 1).
     pub fn nodes(&self) -> [usize; 3] {
         self.dims.map(|d| d + 1)
     }
+    /// The index of node (i, j, k) (x fastest); its DOFs are 3n, 3n + 1, 3n + 2.
     pub fn node(&self, i: usize, j: usize, k: usize) -> usize {
         let [nx, ny, _] = self.nodes();
         (k * ny + j) * nx + i
     }
+    /// The grid coordinates (i, j, k) of node `n`.
     pub fn node_ijk(&self, n: usize) -> [usize; 3] {
         let [nx, ny, _] = self.nodes();
         [n % nx, n / nx % ny, n / (nx * ny)]
     }
+    /// The position of node `n`, mm.
     pub fn node_position(&self, n: usize) -> [f64; 3] {
         let ijk = self.node_ijk(n);
         std::array::from_fn(|a| self.origin[a] + self.h * ijk[a] as f64)
     }
+    /// The index of element (i, j, k) in `material` (x fastest).
     pub fn element(&self, i: usize, j: usize, k: usize) -> usize {
         (k * self.dims[1] + j) * self.dims[0] + i
     }
@@ -186,6 +236,7 @@ impl VoxelModel {
         }
     }
 
+    /// Adds force `f` (N) to node `n`.
     pub fn add_force(&mut self, n: usize, f: [f64; 3]) {
         for r in 0..3 {
             self.force[3 * n + r] += f[r];
@@ -364,6 +415,7 @@ impl VoxelModel {
 pub struct Solution {
     /// Displacement per DOF, mm.
     pub u: Vec<f64>,
+    /// How the solve went.
     pub stats: SolveStats,
     /// fᵀu, N·mm.
     pub compliance: f64,
@@ -455,6 +507,7 @@ impl Solution {
         std::array::from_fn(|r| (0..6).map(|c| d[r][c] * eps[c]).sum())
     }
 
+    /// Von Mises stress (MPa) at the centre of element e; zero in void.
     pub fn von_mises(&self, model: &VoxelModel, e: usize) -> f64 {
         von_mises(self.stress(model, e))
     }
@@ -497,7 +550,7 @@ impl Solution {
 }
 
 /// Von Mises equivalent stress of a Voigt stress vector.
-pub fn von_mises(s: [f64; 6]) -> f64 {
+fn von_mises(s: [f64; 6]) -> f64 {
     let [xx, yy, zz, yz, zx, xy] = s;
     (0.5 * ((xx - yy).powi(2) + (yy - zz).powi(2) + (zz - xx).powi(2))
         + 3.0 * (yz * yz + zx * zx + xy * xy))

@@ -5,8 +5,11 @@
 use fem::frame3dd::Frame3dd;
 use std::path::Path;
 
-/// Per load case: node displacement rows and reaction rows (node, 6 values) of a `.out` file.
-fn parse_out(text: &str) -> Vec<(Vec<(usize, [f64; 6])>, Vec<(usize, [f64; 6])>)> {
+/// Rows of a `.out` table: (node, 6 values).
+type Rows = Vec<(usize, [f64; 6])>;
+
+/// Per load case: node displacement rows and reaction rows of a `.out` file.
+fn parse_out(text: &str) -> Vec<(Rows, Rows)> {
     let body = text
         .split("E L A S T I C   S T I F F N E S S")
         .nth(1)
@@ -15,7 +18,7 @@ fn parse_out(text: &str) -> Vec<(Vec<(usize, [f64; 6])>, Vec<(usize, [f64; 6])>)
     body.split("L O A D   C A S E")
         .skip(1)
         .map(|case| {
-            let table = |head: &str| -> Vec<(usize, [f64; 6])> {
+            let table = |head: &str| -> Rows {
                 let Some(rest) = case.split(head).nth(1) else {
                     return vec![];
                 };
