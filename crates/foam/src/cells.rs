@@ -14,7 +14,7 @@ use std::sync::{Arc, OnceLock};
 
 /// One Voronoi edge of a seed, relative to the seed: points c + t·d (d unit), t ∈ [t0, t1].
 #[derive(Clone, Copy, Debug)]
-pub struct Edge {
+pub(crate) struct Edge {
     /// A point of the edge's line, relative to the seed, mm.
     pub c: Vec3,
     /// The line's unit direction.
@@ -27,7 +27,7 @@ pub struct Edge {
 
 /// A seed's Voronoi cell: its edges and the planes of its faces.
 #[derive(Debug, Default)]
-pub struct VoronoiCell {
+pub(crate) struct VoronoiCell {
     /// The cell's edges: the beams' axes.
     pub edges: Vec<Edge>,
     /// Each face's bisector plane relative to the seed: points p with n·p = h (n unit,
@@ -37,7 +37,7 @@ pub struct VoronoiCell {
 
 /// A seed, and its cell built on first use (a slice needs only the cells of seeds near it).
 #[derive(Debug)]
-pub struct Cell {
+pub(crate) struct Cell {
     /// The seed, mm.
     pub seed: Vec3,
     coarse: IVec3,
@@ -48,7 +48,7 @@ pub struct Cell {
 
 impl Cell {
     /// The seed's Voronoi cell; `cache` supplies its neighbours' seeds where it has them.
-    pub fn voronoi(&self, p: &FoamParams, cache: &EdgeCache) -> &VoronoiCell {
+    pub(crate) fn voronoi(&self, p: &FoamParams, cache: &EdgeCache) -> &VoronoiCell {
         self.geometry.get_or_init(|| {
             let ring = self.ring.get_or_init(|| ring_seeds(p, cache, self.coarse));
             // Clip with the nearest first, sorting the rest only if they are needed: the
@@ -76,18 +76,14 @@ fn ring_seeds(p: &FoamParams, cache: &EdgeCache, c: IVec3) -> Vec<Vec3> {
     n
 }
 
-/// The Voronoi edges of seed `s0` among the candidates `others` (its 2-ring: a superset of
+/// The Voronoi cell (edges and faces) of seed `s0` among the candidates `others` (its 2-ring: a superset of
 /// its Voronoi neighbours, by the paper's shadow argument). The cell is built by clipping a
 /// box of half-size `reach` around the seed with the bisector half-spaces, nearest seeds
 /// first, stopping once the next bisector lies beyond the cell's farthest vertex; an edge is
 /// where the faces of two seeds meet — the points equidistant to s0 and both, nearer than any
 /// other seed: exactly the lines and intervals Algorithm 1 accepts.
-pub fn edges_of(s0: Vec3, others: &[Vec3], reach: f32) -> Vec<Edge> {
-    cell_of(s0, others, reach).edges
-}
-
-/// The Voronoi cell of `s0` among `others`: its edges and faces (see [`edges_of`]).
-pub fn cell_of(s0: Vec3, others: &[Vec3], reach: f32) -> VoronoiCell {
+#[cfg(test)]
+fn cell_of(s0: Vec3, others: &[Vec3], reach: f32) -> VoronoiCell {
     build_cell(s0, others, reach, f32::INFINITY)
 }
 
@@ -358,14 +354,14 @@ impl Poly {
 
 /// Cached cells (seeds with their edges) by coarse cell; a window that slides with z.
 #[derive(Default)]
-pub struct EdgeCache {
+pub(crate) struct EdgeCache {
     cells: HashMap<IVec3, Arc<Vec<Cell>>>,
 }
 
 impl EdgeCache {
     /// Makes sure every coarse cell in [lo, hi] is built (in parallel), dropping cells whose
     /// z is below `lo.z`.
-    pub fn ensure(&mut self, p: &FoamParams, lo: IVec3, hi: IVec3) {
+    pub(crate) fn ensure(&mut self, p: &FoamParams, lo: IVec3, hi: IVec3) {
         // Slices may come bottom up or top down: keep only the cells near the window.
         self.cells.retain(|c, _| c.z >= lo.z - 2 && c.z <= hi.z + 2);
         let missing: Vec<IVec3> = (lo.z..=hi.z)
@@ -393,25 +389,21 @@ impl EdgeCache {
     }
 
     /// The cells of coarse cell `c`, if built.
-    pub fn get(&self, c: IVec3) -> Option<&Arc<Vec<Cell>>> {
+    pub(crate) fn get(&self, c: IVec3) -> Option<&Arc<Vec<Cell>>> {
         self.cells.get(&c)
-    }
-
-    /// How many coarse cells are built.
-    pub fn len(&self) -> usize {
-        self.cells.len()
-    }
-
-    /// Whether none is.
-    pub fn is_empty(&self) -> bool {
-        self.cells.is_empty()
     }
 }
 
 /// Is q solid, given the cells that may hold its closest seed (those of the 2-ring of its
 /// coarse cell)?
 #[inline]
-pub fn eval_cells(p: &FoamParams, cache: &EdgeCache, cands: &[&Cell], q: Vec3, tau2: f32) -> bool {
+pub(crate) fn eval_cells(
+    p: &FoamParams,
+    cache: &EdgeCache,
+    cands: &[&Cell],
+    q: Vec3,
+    tau2: f32,
+) -> bool {
     let mut best = f32::INFINITY;
     let mut cell: Option<&Cell> = None;
     for c in cands {
@@ -431,7 +423,12 @@ pub fn eval_cells(p: &FoamParams, cache: &EdgeCache, cands: &[&Cell], q: Vec3, t
 
 /// Candidates for the closest seed of any point in the box [lo, hi]: the seeds whose nearest
 /// distance to the box is at most the smallest farthest distance.
-pub fn candidates<'a>(cache: &'a EdgeCache, p: &FoamParams, lo: Vec3, hi: Vec3) -> Vec<&'a Cell> {
+pub(crate) fn candidates<'a>(
+    cache: &'a EdgeCache,
+    p: &FoamParams,
+    lo: Vec3,
+    hi: Vec3,
+) -> Vec<&'a Cell> {
     let (a, b) = (coarse_cell(lo, p.cell), coarse_cell(hi, p.cell));
     let cells = |c0: IVec3, c1: IVec3| {
         (c0.z..=c1.z).flat_map(move |z| {
@@ -578,5 +575,67 @@ impl SliceFoam {
             i = j;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A cell built on demand (ring copied from the cache, nearest seeds sorted first) is bit for
+    /// bit the cell clipped by the whole 2-ring in distance order, at several densities, in
+    /// periodic and graded foams too.
+    #[test]
+    fn cells_from_the_cache_equal_the_direct_construction() {
+        let graded = crate::Grading(std::sync::Arc::new(|p: Vec3| 0.02 + 0.01 * p.x));
+        let cases = [
+            (3.0, 0.2, None, None),
+            (3.0, 1.0 / 27.0, None, None),
+            (5.0, 0.008, Some(3), None),
+            (2.0, 0.5, Some(4), None),
+            (3.0, 0.05, None, Some(graded)),
+        ];
+        for (cell, density, period, grading) in cases {
+            let p = FoamParams {
+                cell,
+                radius: 0.25,
+                density,
+                seed: 9,
+                period,
+                grading,
+            };
+            let mut cache = EdgeCache::default();
+            let (lo, hi) = (IVec3::new(-1, -1, -1), IVec3::new(3, 3, 2));
+            cache.ensure(&p, lo, hi);
+            let mut cells = 0;
+            for z in lo.z..=hi.z {
+                for y in lo.y..=hi.y {
+                    for x in lo.x..=hi.x {
+                        let c = IVec3::new(x, y, z);
+                        let mut ring = Vec::new();
+                        for o in (-2..=2).flat_map(|k| {
+                            (-2..=2).flat_map(move |j| (-2..=2).map(move |i| IVec3::new(i, j, k)))
+                        }) {
+                            p.cell_seeds(c + o, &mut ring);
+                        }
+                        for s in cache.get(c).unwrap().iter() {
+                            let (a, b) =
+                                (s.voronoi(&p, &cache), cell_of(s.seed, &ring, 3.5 * cell));
+                            assert!(!a.edges.is_empty() && a.faces.len() >= 4);
+                            let bits = |g: &VoronoiCell| {
+                                let e = g.edges.iter().flat_map(|e| {
+                                    [e.c.x, e.c.y, e.c.z, e.d.x, e.d.y, e.d.z, e.t0, e.t1]
+                                });
+                                let f = g.faces.iter().flat_map(|(n, h)| [n.x, n.y, n.z, *h]);
+                                e.chain(f).map(f32::to_bits).collect::<Vec<_>>()
+                            };
+                            assert_eq!(bits(a), bits(&b), "cell of {} (ρ = {density})", s.seed);
+                            cells += 1;
+                        }
+                    }
+                }
+            }
+            assert!(cells as f32 >= 0.9 * density * (5.0 * 5.0 * 4.0) * cell.powi(3));
+        }
     }
 }

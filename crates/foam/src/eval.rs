@@ -6,17 +6,17 @@ use glam::{IVec3, Vec3};
 
 /// Relative tolerance of the "no other seed claims pl" test: pl is equidistant to N[0], N[i]
 /// and N[j] only up to rounding.
-pub const CLAIM_TOL: f32 = 1e-5;
+pub(crate) const CLAIM_TOL: f32 = 1e-5;
 
 /// The coarse cell containing p.
 #[inline]
-pub fn coarse_cell(p: Vec3, l0: f32) -> IVec3 {
+pub(crate) fn coarse_cell(p: Vec3, l0: f32) -> IVec3 {
     (p / l0).floor().as_ivec3()
 }
 
 /// Algorithm 2: the seeds of the 2-ring around q's cell, then of the 2-ring around the
 /// closest seed's cell; the closest seed first.
-pub fn gather_seeds(p: &FoamParams, q: Vec3) -> Vec<Vec3> {
+pub(crate) fn gather_seeds(p: &FoamParams, q: Vec3) -> Vec<Vec3> {
     let cq = coarse_cell(q, p.cell);
     let mut n = Vec::with_capacity(256);
     let ring = |c: IVec3| {
@@ -46,14 +46,14 @@ pub fn gather_seeds(p: &FoamParams, q: Vec3) -> Vec<Vec3> {
 
 /// |v|² summed as the WGSL kernel does.
 #[inline]
-pub fn len2(v: Vec3) -> f32 {
+pub(crate) fn len2(v: Vec3) -> f32 {
     v.x * v.x + v.y * v.y + v.z * v.z
 }
 
 /// The line of points equidistant to a, b, c: (circumcentre, direction), or None when the
 /// three are (nearly) collinear.
 #[inline]
-pub fn bisector_line(a: Vec3, b: Vec3, c: Vec3) -> Option<(Vec3, Vec3)> {
+pub(crate) fn bisector_line(a: Vec3, b: Vec3, c: Vec3) -> Option<(Vec3, Vec3)> {
     let (u, v) = (b - a, c - a);
     let w = u.cross(v);
     let ww = len2(w);

@@ -1,42 +1,18 @@
 //! Reference, fast path and GPU agree; density and solid fraction behave.
 
 use foam::FoamParams;
-use foam::cells::{EdgeCache, candidates, eval_cells};
-use foam::eval::{coarse_cell, eval_reference};
+use foam::eval::eval_reference;
 use foam::seeds::cell_seeds;
 use geom::glam::{IVec3, Vec3};
 
-/// The fast path over a slice grid (x fastest), candidates per 8×8-pixel tile.
+/// The fast path over a slice grid (x fastest), row by row.
 fn fast_slice(p: &FoamParams, xs: &[f32], ys: &[f32], z: f32) -> Vec<bool> {
-    let mut cache = EdgeCache::default();
-    let lo = coarse_cell(Vec3::new(xs[0], ys[0], z), p.cell) - IVec3::splat(3);
-    let hi = coarse_cell(
-        Vec3::new(*xs.last().unwrap(), *ys.last().unwrap(), z),
-        p.cell,
-    ) + IVec3::splat(3);
-    cache.ensure(p, lo, hi);
+    let mut f = foam::cells::SliceFoam::new(p.clone());
+    let (x1, y1) = (*xs.last().unwrap(), *ys.last().unwrap());
+    f.prepare(Vec3::new(xs[0], ys[0], z), Vec3::new(x1, y1, z));
     let mut out = vec![false; xs.len() * ys.len()];
-    for ty in (0..ys.len()).step_by(8) {
-        for tx in (0..xs.len()).step_by(8) {
-            let (x1, y1) = ((tx + 8).min(xs.len()) - 1, (ty + 8).min(ys.len()) - 1);
-            let c = candidates(
-                &cache,
-                p,
-                Vec3::new(xs[tx], ys[ty], z),
-                Vec3::new(xs[x1], ys[y1], z),
-            );
-            for j in ty..=y1 {
-                for i in tx..=x1 {
-                    out[j * xs.len() + i] = eval_cells(
-                        p,
-                        &cache,
-                        &c,
-                        Vec3::new(xs[i], ys[j], z),
-                        p.radius * p.radius,
-                    );
-                }
-            }
-        }
+    for (row, &y) in out.chunks_mut(xs.len()).zip(ys) {
+        f.eval_row(y, z, xs, row).unwrap();
     }
     out
 }
@@ -517,63 +493,6 @@ fn margins_decide_pixels_as_every_sample_would() {
             );
         }
         assert_eq!(fast, every, "{frame:?}: margins changed the coverage");
-    }
-}
-
-/// A cell built on demand (ring copied from the cache, nearest seeds sorted first) is bit for
-/// bit the cell clipped by the whole 2-ring in distance order, at several densities, in
-/// periodic and graded foams too.
-#[test]
-fn cells_from_the_cache_equal_the_direct_construction() {
-    use foam::cells::cell_of;
-    let graded = foam::Grading(std::sync::Arc::new(|p: Vec3| 0.02 + 0.01 * p.x));
-    let cases = [
-        (3.0, 0.2, None, None),
-        (3.0, 1.0 / 27.0, None, None),
-        (5.0, 0.008, Some(3), None),
-        (2.0, 0.5, Some(4), None),
-        (3.0, 0.05, None, Some(graded)),
-    ];
-    for (cell, density, period, grading) in cases {
-        let p = FoamParams {
-            cell,
-            radius: 0.25,
-            density,
-            seed: 9,
-            period,
-            grading,
-        };
-        let mut cache = EdgeCache::default();
-        let (lo, hi) = (IVec3::new(-1, -1, -1), IVec3::new(3, 3, 2));
-        cache.ensure(&p, lo, hi);
-        let mut cells = 0;
-        for z in lo.z..=hi.z {
-            for y in lo.y..=hi.y {
-                for x in lo.x..=hi.x {
-                    let c = IVec3::new(x, y, z);
-                    let mut ring = Vec::new();
-                    for o in (-2..=2).flat_map(|k| {
-                        (-2..=2).flat_map(move |j| (-2..=2).map(move |i| IVec3::new(i, j, k)))
-                    }) {
-                        p.cell_seeds(c + o, &mut ring);
-                    }
-                    for s in cache.get(c).unwrap().iter() {
-                        let (a, b) = (s.voronoi(&p, &cache), cell_of(s.seed, &ring, 3.5 * cell));
-                        assert!(!a.edges.is_empty() && a.faces.len() >= 4);
-                        let bits = |g: &foam::cells::VoronoiCell| {
-                            let e = g.edges.iter().flat_map(|e| {
-                                [e.c.x, e.c.y, e.c.z, e.d.x, e.d.y, e.d.z, e.t0, e.t1]
-                            });
-                            let f = g.faces.iter().flat_map(|(n, h)| [n.x, n.y, n.z, *h]);
-                            e.chain(f).map(f32::to_bits).collect::<Vec<_>>()
-                        };
-                        assert_eq!(bits(a), bits(&b), "cell of {} (ρ = {density})", s.seed);
-                        cells += 1;
-                    }
-                }
-            }
-        }
-        assert!(cells as f32 >= 0.9 * density * (5.0 * 5.0 * 4.0) * cell.powi(3));
     }
 }
 
