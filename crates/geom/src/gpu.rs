@@ -731,17 +731,32 @@ pub mod layout {
         format!("{k}{}", s.width * 8)
     }
 
+    /// Why a WGSL struct's layout could not be read.
+    #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+    pub enum LayoutError {
+        /// The source does not parse (naga's report).
+        #[error("the WGSL does not parse: {0}")]
+        Parse(String),
+        /// No type of that name.
+        #[error("no type {0:?} in the WGSL")]
+        NoType(String),
+        /// A type of that name that is not a struct.
+        #[error("{0:?} is not a struct")]
+        NotStruct(String),
+    }
+
     /// The struct `name` of the WGSL source `wgsl`.
-    pub fn layout_of(wgsl: &str, name: &str) -> Result<Struct, String> {
-        let module = naga::front::wgsl::parse_str(wgsl).map_err(|e| e.emit_to_string(wgsl))?;
+    pub fn layout_of(wgsl: &str, name: &str) -> Result<Struct, LayoutError> {
+        let module = naga::front::wgsl::parse_str(wgsl)
+            .map_err(|e| LayoutError::Parse(e.emit_to_string(wgsl)))?;
         let ty = module
             .types
             .iter()
             .find(|(_, t)| t.name.as_deref() == Some(name))
-            .ok_or_else(|| format!("no type {name:?} in the WGSL"))?
+            .ok_or_else(|| LayoutError::NoType(name.into()))?
             .1;
         let naga::TypeInner::Struct { members, span } = &ty.inner else {
-            return Err(format!("{name:?} is not a struct"));
+            return Err(LayoutError::NotStruct(name.into()));
         };
         let members = members
             .iter()
