@@ -3,8 +3,12 @@
 //! Planned: a beam frame inside the shape whose node positions and radii maximise the smallest
 //! positive eigenvalue of its stiffness matrix, turned into a printable shell + struts solid.
 //!
-//! Built so far: the initial frame's tetrahedralisation, [`delaunay`] (exact predicates,
-//! near-linear time); the frame's beams are its edges. The sites' relaxation, the saddle-point
-//! optimisation and the solid are not built yet.
+//! Built so far: the initial frame (§4.1, [`initial`]): sites relaxed by constrained CVT, their
+//! [`delaunay`] tetrahedralisation (exact predicates, near-linear time) cut to the shape, its
+//! edges as beams at their lower radius bound; and the frame's stiffness and smallest positive
+//! eigenpair ([`stiffness`], through `fem`). The saddle-point optimisation, the topology
+//! clean-up and the printed solid are not built yet.
 
 pub mod delaunay;
+pub mod initial;
+pub mod stiffness;

@@ -1,0 +1,173 @@
+//! The initial frame of a 20 mm cube: nodes on and in the shape, the CVT energy falling, beams
+//! at their bounds, one connected rigid frame; its eigen-mode bounds every equilibrated load.
+
+use fem::beam::BeamMaterial;
+use frame::initial::{InitialError, InitialOptions, initial_frame};
+use frame::stiffness::{beams, smallest_mode};
+use geom::bvh::MeshBvh;
+use geom::glam::{DVec3, Vec3};
+
+fn cube() -> MeshBvh {
+    MeshBvh::new(geom::Mesh::cube(20.0))
+}
+
+fn options() -> InitialOptions {
+    InitialOptions {
+        sites: 120,
+        lloyd_iterations: 8,
+        samples_per_site: 30,
+        ..InitialOptions::default()
+    }
+}
+
+#[test]
+fn the_initial_frame_fills_the_shape_at_its_radius_bounds() {
+    let bvh = cube();
+    let o = options();
+    let (m, r) = initial_frame(&bvh, &o).unwrap();
+    // V/h³ + A/(√3/2 h²) = 120 at h = 5.87 mm: 80 sites on the cube's 2400 mm², 40 inside.
+    assert_eq!((m.nodes.len(), r.surface_sites), (120, 80), "{r:?}");
+    for (p, &s) in m.nodes.iter().zip(&m.on_surface) {
+        let q = Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32);
+        if s {
+            let d = bvh.closest(q, f32::INFINITY).unwrap().distance;
+            assert!(d < 1e-4, "surface node {p:?} is {d} mm off the surface");
+        } else {
+            assert!(bvh.inside(q), "interior node {p:?} is outside");
+        }
+    }
+    // Lloyd lowers the CVT energy.
+    let (first, last) = (r.energy[0], *r.energy.last().unwrap());
+    assert!(last < 0.8 * first, "CVT energy {first} → {last}");
+    // Bounds, surface beams between surface nodes, their areas the cube's surface.
+    let mut area = 0.0;
+    for (j, &[a, b]) in m.beams.iter().enumerate() {
+        let l = (DVec3::from(m.nodes[a as usize]) - DVec3::from(m.nodes[b as usize])).length();
+        assert_eq!(m.lower[j], (l / o.slenderness).max(o.r_min));
+        assert_eq!(m.radii[j], m.lower[j]);
+        if m.beam_on_surface[j] {
+            assert!(m.on_surface[a as usize] && m.on_surface[b as usize]);
+            assert!(m.area[j] > 0.0);
+            area += m.area[j];
+        } else {
+            assert_eq!(m.area[j], 0.0);
+        }
+    }
+    // The frame's outer faces are inscribed in the cube (its edges and corners cut at the
+    // sites' spacing): their area is most of the cube's 2400 mm², never more.
+    assert!(
+        (0.8 * 2400.0..=2400.0).contains(&area),
+        "surface beams cover {area} of 2400 mm²"
+    );
+    // One connected frame.
+    let mut seen = vec![false; m.nodes.len()];
+    let mut stack = vec![0usize];
+    seen[0] = true;
+    while let Some(v) = stack.pop() {
+        for &[a, b] in &m.beams {
+            for (x, y) in [(a, b), (b, a)] {
+                if x as usize == v && !seen[y as usize] {
+                    seen[y as usize] = true;
+                    stack.push(y as usize);
+                }
+            }
+        }
+    }
+    assert!(seen.iter().all(|&s| s), "the frame is in pieces");
+    assert_eq!(initial_frame(&bvh, &o).unwrap().0, m, "deterministic");
+}
+
+/// ‖K̂⁻¹F‖ / ‖F‖ ≤ 1/λ*_min for every load F with zero net force and moment, with equality
+/// for F = ũ (the eigen-mode property, §3.3): random loads on the surface nodes, each solved
+/// with one node clamped (an equilibrated load needs no reaction) and the rigid motions
+/// projected out of the displacement.
+#[test]
+fn no_equilibrated_load_deforms_the_frame_more_than_the_eigen_mode() {
+    let (m, _) = initial_frame(&cube(), &options()).unwrap();
+    let mat = BeamMaterial::isotropic(2000.0, 0.35);
+    let (lambda, u) = smallest_mode(&m, mat).unwrap();
+    assert!(lambda > 0.0);
+    let f = beams(&m, mat);
+    let n = f.n_dofs();
+    let rigid = fem::eigen::rigid_modes(&m.nodes, true);
+    // Orthonormal rigid basis (Gram–Schmidt).
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    for mut v in rigid {
+        for b in &basis {
+            let d: f64 = v.iter().zip(b).map(|(x, y)| x * y).sum();
+            v.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
+        }
+        let l = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        v.iter_mut().for_each(|x| *x /= l);
+        basis.push(v);
+    }
+    let project = |v: &mut Vec<f64>| {
+        for b in &basis {
+            let d: f64 = v.iter().zip(b).map(|(x, y)| x * y).sum();
+            v.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
+        }
+    };
+    let mut held = vec![false; n];
+    held[..6].iter_mut().for_each(|h| *h = true);
+    let ratio = |mut load: Vec<f64>| {
+        project(&mut load);
+        let mut d = f.solve(&held, &load).unwrap();
+        project(&mut d);
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        norm(&d) / norm(&load)
+    };
+    let mut s = 7u64;
+    let mut rnd = move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let mut worst: f64 = 0.0;
+    for _ in 0..40 {
+        // Forces (no torques) on the surface nodes, made equilibrated by the projection.
+        let load: Vec<f64> = (0..n)
+            .map(|k| {
+                if k % 6 < 3 && m.on_surface[k / 6] {
+                    rnd()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        worst = worst.max(ratio(load));
+    }
+    assert!(
+        worst <= (1.0 + 1e-8) / lambda,
+        "a load deforms by {worst}, above 1/λ = {}",
+        1.0 / lambda
+    );
+    let along_mode = ratio(u);
+    assert!(
+        (along_mode * lambda - 1.0).abs() < 1e-6,
+        "ũ deforms by {along_mode}, 1/λ = {}",
+        1.0 / lambda
+    );
+}
+
+#[test]
+fn too_few_sites_and_bad_bounds_are_refused() {
+    let bvh = cube();
+    let few = InitialOptions {
+        sites: 4,
+        ..options()
+    };
+    let r = initial_frame(&bvh, &few);
+    assert!(
+        matches!(r, Err(InitialError::TooFewSites { sites: 4, .. })),
+        "{r:?}"
+    );
+    let bad = InitialOptions {
+        r_min: 0.0,
+        ..options()
+    };
+    assert!(matches!(
+        initial_frame(&bvh, &bad),
+        Err(InitialError::Bounds { .. })
+    ));
+}
