@@ -11,4 +11,5 @@
 
 pub mod delaunay;
 pub mod initial;
+pub mod optimize;
 pub mod stiffness;

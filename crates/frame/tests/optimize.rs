@@ -1,0 +1,136 @@
+//! The saddle-point algorithm: analytic ∂Q against finite differences, and on a cube frame
+//! λ*_min rising without a fall, within the budget, the bounds and the shape.
+
+use fem::beam::BeamMaterial;
+use frame::initial::{FrameModel, InitialOptions, initial_frame};
+use frame::optimize::{
+    OptimizeError, OptimizeOptions, optimize, rayleigh, rayleigh_gradient, volume,
+};
+use frame::stiffness::smallest_mode;
+use geom::bvh::MeshBvh;
+use geom::glam::DVec3;
+
+fn cube_frame() -> (MeshBvh, FrameModel, InitialOptions) {
+    let bvh = MeshBvh::new(geom::Mesh::cube(20.0));
+    let o = InitialOptions {
+        sites: 120,
+        lloyd_iterations: 8,
+        samples_per_site: 30,
+        ..InitialOptions::default()
+    };
+    let (m, _) = initial_frame(&bvh, &o).unwrap();
+    (bvh, m, o)
+}
+
+/// ∂Q/∂r and ∂Q/∂v against central differences, at radii off their bounds.
+#[test]
+fn analytic_rayleigh_gradients_match_finite_differences() {
+    let (_, mut m, _) = cube_frame();
+    for (j, r) in m.radii.iter_mut().enumerate() {
+        *r *= 1.0 + 0.5 * ((j * 37 % 11) as f64 / 11.0);
+    }
+    let mat = BeamMaterial::isotropic(2000.0, 0.35);
+    let (_, u) = smallest_mode(&m, mat).unwrap();
+    let (dr, dv) = rayleigh_gradient(&m, mat, &u).unwrap();
+    let q = |m: &FrameModel| rayleigh(m, mat, &u).unwrap();
+    let scale = dr.iter().map(|g| g.abs()).fold(0.0, f64::max);
+    for j in (0..m.beams.len()).step_by(m.beams.len() / 15) {
+        let h = 1e-5 * m.radii[j];
+        let (mut a, mut b) = (m.clone(), m.clone());
+        a.radii[j] += h;
+        b.radii[j] -= h;
+        let fd = (q(&a) - q(&b)) / (2.0 * h);
+        assert!(
+            (fd - dr[j]).abs() <= 1e-5 * dr[j].abs().max(1e-3 * scale),
+            "beam {j}: ∂Q/∂r = {} analytic, {fd} by differences",
+            dr[j]
+        );
+    }
+    let vscale = dv.iter().flatten().map(|g| g.abs()).fold(0.0, f64::max);
+    for i in (0..m.nodes.len()).filter(|&i| !m.on_surface[i]).step_by(7) {
+        for k in 0..3 {
+            let h = 1e-5;
+            let (mut a, mut b) = (m.clone(), m.clone());
+            a.nodes[i][k] += h;
+            b.nodes[i][k] -= h;
+            let fd = (q(&a) - q(&b)) / (2.0 * h);
+            assert!(
+                (fd - dv[i][k]).abs() <= 1e-5 * dv[i][k].abs().max(1e-3 * vscale),
+                "node {i}, axis {k}: ∂Q/∂v = {} analytic, {fd} by differences",
+                dv[i][k]
+            );
+        }
+    }
+}
+
+#[test]
+fn optimisation_raises_lambda_within_budget_bounds_and_shape() {
+    let (bvh, m0, io) = cube_frame();
+    let budget = 1.6 * volume(&m0);
+    let o = OptimizeOptions {
+        budget_mm3: budget,
+        max_outer: 12,
+        ..OptimizeOptions::default()
+    };
+    let r = optimize(&bvh, m0.clone(), io.r_min, io.slenderness, &o).unwrap();
+    assert!(
+        r.lambda_final > 1.2 * r.lambda_initial,
+        "λ*_min {} → {}",
+        r.lambda_initial,
+        r.lambda_final
+    );
+    let mut prev = r.lambda_initial;
+    for it in &r.history {
+        assert!(
+            it.lambda >= prev * (1.0 - o.eps),
+            "λ*_min fell: {prev} → {}",
+            it.lambda
+        );
+        assert!(
+            it.volume <= budget * (1.0 + 1e-9),
+            "volume {} over {budget}",
+            it.volume
+        );
+        prev = it.lambda;
+    }
+    let m = &r.model;
+    assert!(volume(m) <= budget * (1.0 + 1e-9));
+    for j in 0..m.beams.len() {
+        let [a, b] = m.beams[j].map(|v| DVec3::from(m.nodes[v as usize]));
+        let l = (a - b).length();
+        let eta = (l / io.slenderness).max(io.r_min);
+        assert!(
+            m.radii[j] >= eta * (1.0 - 1e-12) && m.radii[j] <= o.r_max,
+            "beam {j}: r = {}",
+            m.radii[j]
+        );
+        if !m.beam_on_surface[j] {
+            for s in 1..=o.test_points {
+                let t = s as f64 / (o.test_points + 1) as f64;
+                assert!(
+                    bvh.inside((a + (b - a) * t).as_vec3()),
+                    "beam {j} leaves the shape"
+                );
+            }
+        }
+    }
+    for i in 0..m.nodes.len() {
+        if m.on_surface[i] {
+            assert_eq!(m.nodes[i], m0.nodes[i], "surface node {i} moved");
+        }
+    }
+    // The eigen-solve agrees with the reported λ.
+    let (l, _) = smallest_mode(m, o.material).unwrap();
+    assert!((l - r.lambda_final).abs() <= 1e-9 * l);
+}
+
+#[test]
+fn a_budget_below_the_thinnest_frame_is_refused() {
+    let (bvh, m, io) = cube_frame();
+    let o = OptimizeOptions {
+        budget_mm3: 0.5 * volume(&m),
+        ..OptimizeOptions::default()
+    };
+    let r = optimize(&bvh, m, io.r_min, io.slenderness, &o);
+    assert!(matches!(r, Err(OptimizeError::Budget { .. })), "{r:?}");
+}
