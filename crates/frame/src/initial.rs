@@ -63,6 +63,9 @@ pub struct FrameModel {
     /// The surface area a surface beam stands for (a third of each boundary face it borders),
     /// mm²; 0 for interior beams (eq. 6).
     pub area: Vec<f64>,
+    /// The frame's outer faces (the kept tetrahedra's boundary), as node triples: the
+    /// triangles the shell's thickness is interpolated on (§4.3).
+    pub faces: Vec<[u32; 3]>,
 }
 
 /// What the relaxation did.
@@ -487,6 +490,7 @@ fn frame_of(
             (l / o.slenderness).max(o.r_min)
         })
         .collect();
+    let faces = boundary.iter().map(|f| f.map(|v| id[v as usize])).collect();
     FrameModel {
         nodes,
         on_surface,
@@ -495,5 +499,6 @@ fn frame_of(
         radii: lower.clone(),
         lower,
         area,
+        faces,
     }
 }

@@ -10,6 +10,9 @@
 //! clean-up and the printed solid are not built yet.
 
 pub mod delaunay;
+pub mod evaluate;
+pub mod infill;
 pub mod initial;
 pub mod optimize;
+pub mod solid;
 pub mod stiffness;

@@ -171,3 +171,52 @@ fn too_few_sites_and_bad_bounds_are_refused() {
         Err(InitialError::Bounds { .. })
     ));
 }
+
+/// The printed solid (§4.3): inside on every strut's axis and within ζ under the surface,
+/// outside away from both.
+#[test]
+fn the_solid_holds_the_struts_and_the_shell() {
+    use geom::field::Field;
+    let bvh = std::sync::Arc::new(cube());
+    let (m, _) = initial_frame(&bvh, &options()).unwrap();
+    let solid = frame::solid::FrameSolid::new(&m, bvh.clone());
+    let p = |i: u32| DVec3::from(m.nodes[i as usize]);
+    let mut struts = 0;
+    for (j, &[a, b]) in m.beams.iter().enumerate() {
+        if !m.beam_on_surface[j] {
+            let mid = (0.5 * (p(a) + p(b))).as_vec3();
+            assert!(
+                solid.eval(mid) <= -(m.radii[j] as f32) * 0.99,
+                "strut {j} axis at {mid}"
+            );
+            struts += 1;
+        }
+    }
+    assert!(struts > 20);
+    // Under the middle of a face, 0.3 mm deep: within the shell (ζ ≥ 2 r_min = 0.8 mm).
+    assert!(solid.eval(Vec3::new(10.0, 10.0, 0.3)) < 0.0);
+    // A point farther than every ζ from the surface and from every strut is void.
+    let far = (0..2000)
+        .map(|k| {
+            Vec3::new(
+                2.0 + (k % 16) as f32,
+                2.0 + (k / 16 % 16) as f32,
+                2.0 + (k / 256) as f32 * 2.0,
+            )
+        })
+        .find(|&q| {
+            let d_struts = m
+                .beams
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| !m.beam_on_surface[*j])
+                .all(|(j, &[a, b])| {
+                    let (a, b, qd) = (p(a), p(b), q.as_dvec3());
+                    let t = ((qd - a).dot(b - a) / (b - a).length_squared()).clamp(0.0, 1.0);
+                    (qd - (a + (b - a) * t)).length() > m.radii[j] + 0.1
+                });
+            d_struts && bvh.signed_distance(q) < -3.0
+        })
+        .expect("a point away from the struts, deep inside");
+    assert!(solid.eval(far) > 0.0, "{far} is void");
+}

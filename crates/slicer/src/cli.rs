@@ -24,11 +24,22 @@ pub struct Args {
     pub model: PathBuf,
 
     /// What fills the inside of the part: `foam` (a procedural Voronoi open-cell foam of
-    /// controlled stiffness), `solid`, or `schwarz-p` (the Schwarz P solid {F < 0} of
-    /// --schwarz-period, half of the volume). tpms, octet and frame infills join as their
-    /// methods land.
+    /// controlled stiffness), `solid`, `schwarz-p` (the Schwarz P solid {F < 0} of
+    /// --schwarz-period, half of the volume), or `frame` (a shell and struts optimised for
+    /// the stiffness under unknown loads, of --material-fraction; report.json and
+    /// history.csv beside the slices). tpms and octet infills join as their methods land.
     #[arg(long, value_enum, default_value_t = Infill::Foam)]
     pub infill: Infill,
+
+    /// Frame: the printed material (shell and struts) as a share of the part's volume, in
+    /// (0, 1). It must exceed the frame at its thinnest printable beams (0.4 mm): a small
+    /// part needs a larger share or fewer --frame-sites.
+    #[arg(long, default_value_t = 0.2, value_name = "FRACTION")]
+    pub material_fraction: f64,
+
+    /// Frame: sites (nodes) of the initial frame, on the surface and inside.
+    #[arg(long, default_value_t = 200, value_name = "N")]
+    pub frame_sites: usize,
 
     /// Schwarz P infill: its period, mm.
     #[arg(long, default_value_t = 5.0, value_name = "MM")]
@@ -269,6 +280,9 @@ pub enum Infill {
     Foam,
     /// The Schwarz P solid of `geom::field::SchwarzP` (any `geom::Field` can be an infill).
     SchwarzP,
+    /// A global-stiffness frame under unknown loads (Wang et al. 2016): a shell of adaptive
+    /// thickness and interior struts, optimised for λ*_min.
+    Frame,
 }
 
 fn parse_triple(s: &str) -> Result<[f64; 3], String> {
@@ -415,6 +429,18 @@ impl Args {
                     p.display()
                 )));
             }
+        }
+        if !(self.material_fraction > 0.0 && self.material_fraction < 1.0) {
+            return Err(SliceError::Option(format!(
+                "--material-fraction must lie strictly between 0 and 1, got {}",
+                self.material_fraction
+            )));
+        }
+        if self.frame_sites < 5 {
+            return Err(SliceError::Option(format!(
+                "--frame-sites {}: a frame needs at least 5 sites (4 on the surface, 1 inside)",
+                self.frame_sites
+            )));
         }
         if !(self.schwarz_period > 0.0 && self.schwarz_period.is_finite()) {
             return Err(SliceError::Option(format!(

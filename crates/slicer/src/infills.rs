@@ -27,7 +27,29 @@ pub fn build(
             }))
         }
         Infill::Foam => Box::new(foam(args, bvh, gpu)?),
+        Infill::Frame => Box::new(frame(args, bvh)?),
     })
+}
+
+/// The frame of the flags, optimised for the part (the stages named on stderr).
+fn frame(args: &Args, bvh: &Arc<MeshBvh>) -> Result<frame::infill::FrameInfill, SliceError> {
+    let o = frame::infill::FrameOptions {
+        material_fraction: args.material_fraction,
+        initial: frame::initial::InitialOptions {
+            sites: args.frame_sites,
+            seed: u64::from(args.seed),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let quiet = args.quiet;
+    let say = move |stage: &str| {
+        if !quiet {
+            eprintln!("frame: {stage}");
+        }
+    };
+    frame::infill::FrameInfill::new(bvh.clone(), &o, &say)
+        .map_err(|e| SliceError::Option(format!("--infill frame: {e}")))
 }
 
 /// The foam of the flags: its parameters through the table, graded in the model's own frame,

@@ -1,0 +1,199 @@
+//! The frame as a [`geom::infill::Infill`]: prepared once for the part (the initial frame,
+//! Algorithm 1, the evaluation against the uniform frame), then its solid sliced as any
+//! [`geom::field::Field`]; `report.json` and `history.csv` beside the slices.
+
+use crate::evaluate::{Deformations, random_loads, uniform_of_volume};
+use crate::initial::{InitialError, InitialOptions, initial_frame};
+use crate::optimize::{OptimizeError, OptimizeOptions, optimize, volume};
+use crate::solid::FrameSolid;
+use crate::stiffness::{StiffnessError, smallest_mode};
+use geom::bvh::MeshBvh;
+use geom::glam::Vec3;
+use geom::infill::{FieldInfill, Infill, InfillError, LayerCoverage, LayerQuery};
+use serde::Serialize;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// What the user asks of the frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameOptions {
+    /// Material of the printed solid as a share of the part's volume, in (0, 1).
+    pub material_fraction: f64,
+    /// The initial frame's sites and bounds.
+    pub initial: InitialOptions,
+    /// The optimisation (its budget is set from `material_fraction`).
+    pub optimize: OptimizeOptions,
+    /// Random loads of the evaluation (the paper: 4000).
+    pub loads: usize,
+}
+
+impl Default for FrameOptions {
+    fn default() -> Self {
+        FrameOptions {
+            material_fraction: 0.2,
+            initial: InitialOptions::default(),
+            optimize: OptimizeOptions::default(),
+            loads: 4000,
+        }
+    }
+}
+
+/// Why the frame infill could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameInfillError {
+    /// A material fraction outside (0, 1).
+    #[error("the material fraction must lie strictly between 0 and 1, got {0}")]
+    Fraction(f64),
+    /// The initial frame.
+    #[error(transparent)]
+    Initial(#[from] InitialError),
+    /// The optimisation.
+    #[error(transparent)]
+    Optimize(#[from] OptimizeError),
+    /// The stiffness or an eigen-solve of the evaluation.
+    #[error(transparent)]
+    Stiffness(#[from] StiffnessError),
+}
+
+/// `report.json`: the frame, λ*_min before and after, Table 1 for the uniform and the
+/// optimised frame, and each stage's time.
+#[derive(Clone, Debug, Serialize)]
+pub struct FrameReport {
+    /// Frame nodes.
+    pub nodes: usize,
+    /// Frame beams.
+    pub beams: usize,
+    /// λ*_min of the initial frame (radii at their lower bounds), N/mm.
+    pub lambda_min_initial: f64,
+    /// λ*_min of the optimised frame, N/mm.
+    pub lambda_min_final: f64,
+    /// The frame's material volume (eq. 6) over the part's, the budget's share.
+    pub volume_fraction: f64,
+    /// The uniform-radius frame of the same volume under the random loads.
+    pub uniform: Deformations,
+    /// The optimised frame under the same loads.
+    pub optimised: Deformations,
+    /// Random loads of 10 N evaluated.
+    pub loads: usize,
+    /// Seconds of the initial frame (CVT and Delaunay).
+    pub initial_s: f64,
+    /// Seconds of the optimisation.
+    pub optimisation_s: f64,
+    /// Seconds of the evaluation.
+    pub evaluation_s: f64,
+}
+
+/// The frame infill of a part.
+pub struct FrameInfill {
+    field: FieldInfill<FrameSolid>,
+    report: FrameReport,
+    history: Vec<crate::optimize::Iteration>,
+    r_min: f64,
+}
+
+impl FrameInfill {
+    /// Optimises the frame of the part of `surface` and makes its solid; `progress` is told
+    /// each stage's name as it starts.
+    pub fn new(
+        surface: Arc<MeshBvh>,
+        o: &FrameOptions,
+        progress: &dyn Fn(&str),
+    ) -> Result<FrameInfill, FrameInfillError> {
+        let f = o.material_fraction;
+        if !(f > 0.0 && f < 1.0) {
+            return Err(FrameInfillError::Fraction(f));
+        }
+        let solid = surface.mesh().signed_volume();
+        progress("initial frame (constrained CVT, Delaunay)");
+        let t = Instant::now();
+        let (m0, _) = initial_frame(&surface, &o.initial)?;
+        let initial_s = t.elapsed().as_secs_f64();
+        progress("optimisation (λ*_min, MMA)");
+        let t = Instant::now();
+        let oo = OptimizeOptions {
+            budget_mm3: f * solid,
+            ..o.optimize.clone()
+        };
+        let r = optimize(
+            &surface,
+            m0.clone(),
+            o.initial.r_min,
+            o.initial.slenderness,
+            &oo,
+        )?;
+        let optimisation_s = t.elapsed().as_secs_f64();
+        progress("evaluation (random loads)");
+        let t = Instant::now();
+        let v = volume(&r.model);
+        let uniform = uniform_of_volume(&m0, v);
+        let (lu, _) = smallest_mode(&uniform, oo.material)?;
+        let report = FrameReport {
+            nodes: r.model.nodes.len(),
+            beams: r.model.beams.len(),
+            lambda_min_initial: r.lambda_initial,
+            lambda_min_final: r.lambda_final,
+            volume_fraction: v / solid,
+            uniform: random_loads(&uniform, oo.material, lu, o.loads, 1)?,
+            optimised: random_loads(&r.model, oo.material, r.lambda_final, o.loads, 1)?,
+            loads: o.loads,
+            initial_s,
+            optimisation_s,
+            evaluation_s: t.elapsed().as_secs_f64(),
+        };
+        let params = serde_json::json!({
+            "material_fraction": f,
+            "sites": o.initial.sites,
+            "r_min_mm": o.initial.r_min,
+            "r_max_mm": oo.r_max,
+            "slenderness": o.initial.slenderness,
+            "nodes": report.nodes,
+            "beams": report.beams,
+            "lambda_min_final": report.lambda_min_final,
+        });
+        Ok(FrameInfill {
+            field: FieldInfill::new(FrameSolid::new(&r.model, surface), "frame", params),
+            report,
+            history: r.history,
+            r_min: o.initial.r_min,
+        })
+    }
+
+    /// What `report.json` says.
+    pub fn report(&self) -> &FrameReport {
+        &self.report
+    }
+}
+
+impl Infill for FrameInfill {
+    fn name(&self) -> &str {
+        "frame"
+    }
+
+    fn prepare(&mut self, lo: Vec3, hi: Vec3) {
+        self.field.prepare(lo, hi);
+    }
+
+    fn layer(&self, q: &LayerQuery) -> Result<LayerCoverage, InfillError> {
+        self.field.layer(q)
+    }
+
+    fn pillar_radius(&self) -> f64 {
+        self.r_min
+    }
+
+    fn params(&self) -> serde_json::Value {
+        self.field.params()
+    }
+
+    fn files(&self) -> Vec<(String, Vec<u8>)> {
+        let report = serde_json::to_string_pretty(&self.report).expect("plain numbers") + "\n";
+        let mut csv = String::from("iteration,lambda_min_n_per_mm,volume_mm3,accepted\n");
+        for (k, it) in self.history.iter().enumerate() {
+            csv += &format!("{k},{:e},{},{}\n", it.lambda, it.volume, it.accepted);
+        }
+        vec![
+            ("report.json".into(), report.into_bytes()),
+            ("history.csv".into(), csv.into_bytes()),
+        ]
+    }
+}

@@ -1,0 +1,98 @@
+//! `--infill frame`: the optimised frame's solid sliced, with its report and history; bad
+//! values refused with nothing written.
+
+mod common;
+use common::*;
+
+/// The embedded 20 mm cube with a frame of 60 sites: the report's λ*_min rises, the optimised
+/// frame deforms less than the uniform one of the same volume, and the slices hold a solid
+/// of about the budget's share.
+#[test]
+fn a_frame_infill_is_optimised_reported_and_sliced() {
+    let dir = tmp("frame-cube");
+    let s = run(
+        &assets().join("cube20.stl"),
+        &dir,
+        &[
+            "--infill",
+            "frame",
+            "--material-fraction",
+            "0.4",
+            "--frame-sites",
+            "60",
+            "--pixel-size",
+            "0.4",
+            "--layer-height",
+            "0.4",
+            "--supersample",
+            "2",
+            "--supports",
+            "none",
+        ],
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap();
+    let num = |k: &str| {
+        report[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{k} in {report}"))
+    };
+    assert_eq!(report["nodes"].as_u64(), Some(60));
+    assert!(
+        num("lambda_min_final") > num("lambda_min_initial"),
+        "{report}"
+    );
+    let (u, o) = (&report["uniform"], &report["optimised"]);
+    let max = |d: &serde_json::Value| d["max_deformation_mm"].as_f64().unwrap();
+    assert!(max(o) < max(u), "optimised {o} vs uniform {u}");
+    // No load deforms more than the eigen-mode's worst case.
+    for d in [u, o] {
+        assert!(max(d) <= d["worst_case_deformation_mm"].as_f64().unwrap() * (1.0 + 1e-9));
+    }
+    let history = std::fs::read_to_string(dir.join("history.csv")).unwrap();
+    assert!(history.starts_with("iteration,lambda_min_n_per_mm,volume_mm3,accepted\n"));
+    assert!(history.lines().count() >= 2);
+    // Eq. 6 estimates the solid's volume (the shell as 2r·a, the struts as cylinders): the
+    // slices hold a solid of that order, and a frame, not the solid part.
+    let m = &s.manifest;
+    let fraction = (m.sliced_volume_mm3 - m.islands.pillar_volume_mm3) / m.model_volume_mm3;
+    assert!(
+        (0.5 * 0.4..=1.5 * 0.4).contains(&fraction),
+        "sliced fraction {fraction}"
+    );
+    assert_eq!(m.infill, "frame");
+    assert_eq!(m.infill_params["nodes"].as_u64(), Some(60));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_frame_values_are_refused_with_nothing_written() {
+    let cube = assets().join("cube20.stl");
+    for (args, says) in [
+        (
+            vec!["--material-fraction", "1.5"],
+            "--material-fraction must lie strictly between 0 and 1",
+        ),
+        (vec!["--frame-sites", "3"], "--frame-sites 3"),
+        // A budget below the frame at its thinnest printable beams.
+        (vec!["--material-fraction", "0.01"], "below the"),
+    ] {
+        let dir = tmp("frame-bad");
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut a = vec![
+            cube.to_str().unwrap(),
+            "--infill",
+            "frame",
+            "-o",
+            dir.to_str().unwrap(),
+        ];
+        a.extend(&args);
+        let out = slicer(&a);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(says),
+            "{args:?}: {err}"
+        );
+        assert!(!dir.exists(), "{args:?} wrote {}", dir.display());
+    }
+}
