@@ -3,7 +3,11 @@
 #[test]
 fn every_shader_parses_and_validates() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
-    let owned = [("geom", geom::gpu::SHADERS), ("foam", foam::gpu::SHADERS)];
+    let owned = [
+        ("geom", geom::gpu::SHADERS),
+        ("foam", foam::gpu::SHADERS),
+        ("frame", frame::solid::SHADERS),
+    ];
     let mut n = 0;
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();

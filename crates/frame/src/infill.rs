@@ -9,7 +9,7 @@ use crate::solid::FrameSolid;
 use crate::stiffness::{StiffnessError, smallest_mode};
 use geom::bvh::MeshBvh;
 use geom::glam::Vec3;
-use geom::infill::{FieldInfill, Infill, InfillError, LayerCoverage, LayerQuery};
+use geom::infill::{FieldInfill, GpuFieldInfill, Infill, InfillError, LayerCoverage, LayerQuery};
 use serde::Serialize;
 use std::sync::Arc;
 use std::time::Instant;
@@ -85,18 +85,21 @@ pub struct FrameReport {
 
 /// The frame infill of a part.
 pub struct FrameInfill {
-    field: FieldInfill<FrameSolid>,
+    /// The solid as a field infill, on the GPU when one was given.
+    field: Box<dyn Infill>,
     report: FrameReport,
     history: Vec<crate::optimize::Iteration>,
     r_min: f64,
 }
 
 impl FrameInfill {
-    /// Optimises the frame of the part of `surface` and makes its solid; `progress` is told
-    /// each stage's name as it starts.
+    /// Optimises the frame of the part of `surface` and makes its solid, evaluated through
+    /// its WGSL kernel on `gpu` when one is given; `progress` is told each stage's name as it
+    /// starts.
     pub fn new(
         surface: Arc<MeshBvh>,
         o: &FrameOptions,
+        gpu: Option<&'static geom::gpu::Gpu>,
         progress: &dyn Fn(&str),
     ) -> Result<FrameInfill, FrameInfillError> {
         let f = o.material_fraction;
@@ -150,8 +153,16 @@ impl FrameInfill {
             "beams": report.beams,
             "lambda_min_final": report.lambda_min_final,
         });
+        let field = FieldInfill::new(FrameSolid::new(&r.model, &surface), "frame", params);
+        let field: Box<dyn Infill> = match gpu {
+            Some(g) => Box::new(GpuFieldInfill(FieldInfill {
+                gpu: Some(g),
+                ..field
+            })),
+            None => Box::new(field),
+        };
         Ok(FrameInfill {
-            field: FieldInfill::new(FrameSolid::new(&r.model, surface), "frame", params),
+            field,
             report,
             history: r.history,
             r_min: o.initial.r_min,

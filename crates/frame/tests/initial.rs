@@ -179,7 +179,7 @@ fn the_solid_holds_the_struts_and_the_shell() {
     use geom::field::Field;
     let bvh = std::sync::Arc::new(cube());
     let (m, _) = initial_frame(&bvh, &options()).unwrap();
-    let solid = frame::solid::FrameSolid::new(&m, bvh.clone());
+    let solid = frame::solid::FrameSolid::new(&m, &bvh);
     let p = |i: u32| DVec3::from(m.nodes[i as usize]);
     let mut struts = 0;
     for (j, &[a, b]) in m.beams.iter().enumerate() {

@@ -27,12 +27,16 @@ pub fn build(
             }))
         }
         Infill::Foam => Box::new(foam(args, bvh, gpu)?),
-        Infill::Frame => Box::new(frame(args, bvh)?),
+        Infill::Frame => Box::new(frame(args, bvh, gpu)?),
     })
 }
 
 /// The frame of the flags, optimised for the part (the stages named on stderr).
-fn frame(args: &Args, bvh: &Arc<MeshBvh>) -> Result<frame::infill::FrameInfill, SliceError> {
+fn frame(
+    args: &Args,
+    bvh: &Arc<MeshBvh>,
+    gpu: Option<&'static geom::gpu::Gpu>,
+) -> Result<frame::infill::FrameInfill, SliceError> {
     let o = frame::infill::FrameOptions {
         material_fraction: args.material_fraction,
         initial: frame::initial::InitialOptions {
@@ -48,7 +52,7 @@ fn frame(args: &Args, bvh: &Arc<MeshBvh>) -> Result<frame::infill::FrameInfill, 
             eprintln!("frame: {stage}");
         }
     };
-    frame::infill::FrameInfill::new(bvh.clone(), &o, &say)
+    frame::infill::FrameInfill::new(bvh.clone(), &o, gpu, &say)
         .map_err(|e| SliceError::Option(format!("--infill frame: {e}")))
 }
 

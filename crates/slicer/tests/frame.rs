@@ -96,3 +96,46 @@ fn bad_frame_values_are_refused_with_nothing_written() {
         assert!(!dir.exists(), "{args:?} wrote {}", dir.display());
     }
 }
+
+/// The frame's solid through its WGSL kernel (`--gpu`, lavapipe in CI) gives the slices'
+/// bytes of the CPU twin.
+#[test]
+fn the_frame_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
+    let required = std::env::var_os("REQUIRE_GPU").is_some_and(|v| v != "0");
+    if let Err(e) = geom::gpu::Gpu::get() {
+        assert!(!required, "REQUIRE_GPU is set: {e}");
+        eprintln!("no GPU here ({e}): the GPU path is not compared");
+        return;
+    }
+    let dir = tmp("frame-gpu");
+    let args = [
+        "--infill",
+        "frame",
+        "--material-fraction",
+        "0.4",
+        "--frame-sites",
+        "60",
+        "--pixel-size",
+        "0.4",
+        "--layer-height",
+        "0.8",
+        "--supports",
+        "none",
+    ];
+    let model = assets().join("cube20.stl");
+    let cpu = run(&model, &dir.join("cpu"), &args).manifest;
+    let gpu = run(&model, &dir.join("gpu"), &[&args[..], &["--gpu"]].concat()).manifest;
+    let run_json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("gpu/run.json")).unwrap()).unwrap();
+    assert!(run_json["gpu"].is_string(), "the GPU path did not run");
+    assert_eq!(cpu.slices, gpu.slices);
+    for i in 0..cpu.slices {
+        let name = format!("slice_{i:05}.png");
+        assert!(
+            std::fs::read(dir.join("cpu").join(&name)).unwrap()
+                == std::fs::read(dir.join("gpu").join(&name)).unwrap(),
+            "slice {i} differs"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
