@@ -69,6 +69,10 @@ pub struct FrameReport {
     pub lambda_min_final: f64,
     /// The frame's material volume (eq. 6) over the part's, the budget's share.
     pub volume_fraction: f64,
+    /// The printed solid's volume, mm³ (Monte Carlo: the share of 200 000 uniform points of
+    /// the part's box inside both the part and the solid; its standard error is below 0.3 %
+    /// of the part's volume).
+    pub solid_volume_mm3: f64,
     /// The uniform-radius frame of the same volume under the random loads.
     pub uniform: Deformations,
     /// The optimised frame under the same loads.
@@ -136,6 +140,7 @@ impl FrameInfill {
             lambda_min_initial: r.lambda_initial,
             lambda_min_final: r.lambda_final,
             volume_fraction: v / solid,
+            solid_volume_mm3: 0.0,
             uniform: random_loads(&uniform, oo.material, lu, o.loads, 1)?,
             optimised: random_loads(&r.model, oo.material, r.lambda_final, o.loads, 1)?,
             loads: o.loads,
@@ -153,7 +158,13 @@ impl FrameInfill {
             "beams": report.beams,
             "lambda_min_final": report.lambda_min_final,
         });
-        let field = FieldInfill::new(FrameSolid::new(&r.model, &surface), "frame", params);
+        let solid_field = FrameSolid::new(&r.model, &surface);
+        let solid_volume_mm3 = solid_volume(&surface, &solid_field, 200_000);
+        let report = FrameReport {
+            solid_volume_mm3,
+            ..report
+        };
+        let field = FieldInfill::new(solid_field, "frame", params);
         let field: Box<dyn Infill> = match gpu {
             Some(g) => Box::new(GpuFieldInfill(FieldInfill {
                 gpu: Some(g),
@@ -173,6 +184,30 @@ impl FrameInfill {
     pub fn report(&self) -> &FrameReport {
         &self.report
     }
+}
+
+/// The volume of the part of `surface` inside `solid`, by `n` uniform points of its box
+/// (seeded: the same every run).
+fn solid_volume(surface: &MeshBvh, solid: &FrameSolid, n: usize) -> f64 {
+    use geom::field::Field;
+    use rayon::prelude::*;
+    let b = surface.mesh().bounds();
+    let (lo, size) = (b.min, b.size());
+    let mut state = 0x2545_F491_4F6C_DD1Du64;
+    let mut u = move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let points: Vec<Vec3> = (0..n)
+        .map(|_| lo + size * Vec3::new(u(), u(), u()))
+        .collect();
+    let hits = points
+        .par_iter()
+        .filter(|&&p| surface.inside(p) && solid.eval(p) < 0.0)
+        .count();
+    hits as f64 / n as f64 * (size.x * size.y * size.z) as f64
 }
 
 impl Infill for FrameInfill {

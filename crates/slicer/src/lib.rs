@@ -189,10 +189,10 @@ fn check_outputs(args: &Args) -> Result<(), SliceError> {
         ));
     }
     if let Some(mesh) = &args.export_mesh {
-        check_archive(mesh, &out, Some(&args.model), args.force)?;
+        check_archive("--export-mesh", mesh, &out, Some(&args.model), args.force)?;
     }
     match &args.sl1 {
-        Some(sl1) => check_archive(sl1, &out, Some(&args.model), args.force),
+        Some(sl1) => check_archive("--sl1", sl1, &out, Some(&args.model), args.force),
         None => Ok(()),
     }
 }
@@ -200,6 +200,7 @@ fn check_outputs(args: &Args) -> Result<(), SliceError> {
 /// An archive path that destroys nothing: not the model, not a directory, not inside the
 /// slice directory `out`, not an existing file without `force`.
 pub(crate) fn check_archive(
+    flag: &str,
     sl1: &std::path::Path,
     out: &std::path::Path,
     model: Option<&std::path::Path>,
@@ -212,13 +213,13 @@ pub(crate) fn check_archive(
     if model.is_some_and(|m| same_file(sl1, m)) {
         return Err(bad(
             sl1,
-            "is the input model: the archive would destroy it".into(),
+            format!("is the input model: {flag} would destroy it"),
         ));
     }
     if sl1.is_dir() {
         return Err(bad(
             sl1,
-            "is a directory: --sl1 names the archive file to write".into(),
+            format!("is a directory: {flag} names the file to write"),
         ));
     }
     let parent = match sl1.parent() {
@@ -240,7 +241,7 @@ pub(crate) fn check_archive(
         return Err(bad(
             sl1,
             format!(
-                "lies in the slice directory {}, which each run replaces: write the archive elsewhere",
+                "lies in the slice directory {}, which each run replaces: write {flag} elsewhere",
                 out.display()
             ),
         ));

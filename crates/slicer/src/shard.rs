@@ -256,7 +256,7 @@ pub fn merge(m: &MergeArgs) -> Result<Summary, SliceError> {
     }
     let sl1 = match (&m.sl1, spec.printer) {
         (Some(p), Some(printer)) => {
-            crate::check_archive(p, &m.output, None, m.force)?;
+            crate::check_archive("--sl1", p, &m.output, None, m.force)?;
             Some((p.as_path(), printer))
         }
         (Some(_), None) => {

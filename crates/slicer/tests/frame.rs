@@ -10,6 +10,7 @@ use common::*;
 #[test]
 fn a_frame_infill_is_optimised_reported_and_sliced() {
     let dir = tmp("frame-cube");
+    let stl = tmp("frame-cube-mesh").join("frame.stl");
     let s = run(
         &assets().join("cube20.stl"),
         &dir,
@@ -28,6 +29,10 @@ fn a_frame_infill_is_optimised_reported_and_sliced() {
             "2",
             "--supports",
             "none",
+            "--export-mesh",
+            stl.to_str().unwrap(),
+            "--mesh-voxel",
+            "0.2",
         ],
     );
     let report: serde_json::Value =
@@ -52,17 +57,35 @@ fn a_frame_infill_is_optimised_reported_and_sliced() {
     let history = std::fs::read_to_string(dir.join("history.csv")).unwrap();
     assert!(history.starts_with("iteration,lambda_min_n_per_mm,volume_mm3,accepted\n"));
     assert!(history.lines().count() >= 2);
-    // Eq. 6 estimates the solid's volume (the shell as 2r·a, the struts as cylinders): the
-    // slices hold a solid of that order, and a frame, not the solid part.
+    // The slices and the exported mesh (closed, manifold, outward as loaded back) hold the
+    // solid the report measured (Monte Carlo, 0.3 % standard error), within the 0.4 mm
+    // pixels' error on 0.8 mm walls.
     let m = &s.manifest;
-    let fraction = (m.sliced_volume_mm3 - m.islands.pillar_volume_mm3) / m.model_volume_mm3;
+    let solid = num("solid_volume_mm3");
+    let sliced = m.sliced_volume_mm3 - m.islands.pillar_volume_mm3;
     assert!(
-        (0.5 * 0.4..=1.5 * 0.4).contains(&fraction),
-        "sliced fraction {fraction}"
+        (sliced - solid).abs() <= 0.03 * solid,
+        "sliced {sliced} vs {solid} mm³"
+    );
+    let mesh = s.mesh.as_ref().expect("the mesh was exported");
+    assert!(
+        (mesh.volume_mm3 - solid).abs() <= 0.03 * solid,
+        "mesh {} vs {solid} mm³",
+        mesh.volume_mm3
+    );
+    let (back, _) = geom::validate::load_valid(&stl, &Default::default(), &Default::default())
+        .expect("the exported mesh loads back closed and manifold");
+    assert!((back.signed_volume() - mesh.volume_mm3).abs() <= 1e-3 * solid);
+    // Eq. 6 (the shell as 2r·a, the struts as cylinders) estimates the same solid.
+    let eq6 = num("volume_fraction") * m.model_volume_mm3;
+    assert!(
+        (solid - eq6).abs() <= 0.25 * eq6,
+        "eq. 6 gives {eq6}, the solid is {solid} mm³"
     );
     assert_eq!(m.infill, "frame");
     assert_eq!(m.infill_params["nodes"].as_u64(), Some(60));
     let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(stl.parent().unwrap());
 }
 
 #[test]
