@@ -134,3 +134,46 @@ fn a_budget_below_the_thinnest_frame_is_refused() {
     let r = optimize(&bvh, m, io.r_min, io.slenderness, &o);
     assert!(matches!(r, Err(OptimizeError::Budget { .. })), "{r:?}");
 }
+
+/// The paper's Table 1 on the two embedded models: under 4000 random equilibrated loads of
+/// 10 N, the optimised frame's largest deformation is at least 15 % below the uniform frame's
+/// of the same volume (the paper: 6–35 %), and no load exceeds the eigen-mode's worst case.
+#[test]
+fn the_optimised_frame_deforms_less_than_the_uniform_one_on_two_models() {
+    use frame::infill::{FrameInfill, FrameOptions};
+    for (model, sites, fraction) in [("spot.obj", 80, 0.35), ("torus.obj", 60, 0.5)] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../assets")
+            .join(model);
+        let mesh = geom::io::load(&path, &geom::io::LoadOptions::default()).unwrap();
+        let bvh = std::sync::Arc::new(MeshBvh::new(mesh));
+        let o = FrameOptions {
+            material_fraction: fraction,
+            initial: InitialOptions {
+                sites,
+                ..InitialOptions::default()
+            },
+            ..FrameOptions::default()
+        };
+        let f = FrameInfill::new(bvh, &o, None, &|_| {}).unwrap();
+        let r = f.report();
+        let (u, opt) = (r.uniform, r.optimised);
+        assert!(
+            opt.max_deformation_mm <= 0.85 * u.max_deformation_mm,
+            "{model}: max deformation {} optimised vs {} uniform",
+            opt.max_deformation_mm,
+            u.max_deformation_mm
+        );
+        for d in [u, opt] {
+            assert!(
+                d.max_deformation_mm <= d.worst_case_deformation_mm * (1.0 + 1e-9),
+                "{model}: {d:?}"
+            );
+        }
+        assert!(
+            (r.volume_fraction - fraction).abs() < 0.01 * fraction,
+            "{model}: {}",
+            r.volume_fraction
+        );
+    }
+}
