@@ -10,6 +10,7 @@ use crate::initial::FrameModel;
 use crate::stiffness::{StiffnessError, beams};
 use fem::beam::BeamMaterial;
 use fem::sparse::SparseCholesky;
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// Deformations under random loads, mm.
@@ -106,24 +107,31 @@ pub fn random_loads(
             .wrapping_add(1442695040888963407);
         (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
     };
-    let (mut sum, mut max) = (0.0, 0.0f64);
-    for _ in 0..count {
-        let mut load: Vec<f64> = (0..s.n)
-            .map(|k| {
-                if k % 6 < 3 && m.on_surface[k / 6] {
-                    rnd()
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        project(&s.basis, &mut load);
-        let scale = 10.0 / norm(&load);
-        load.iter_mut().for_each(|x| *x *= scale);
-        let d = norm(&s.displacement(&load));
-        sum += d;
-        max = max.max(d);
-    }
+    // The loads drawn in order (seeded), solved in parallel, summed in order.
+    let loads: Vec<Vec<f64>> = (0..count)
+        .map(|_| {
+            (0..s.n)
+                .map(|k| {
+                    if k % 6 < 3 && m.on_surface[k / 6] {
+                        rnd()
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let norms: Vec<f64> = loads
+        .into_par_iter()
+        .map(|mut load| {
+            project(&s.basis, &mut load);
+            let scale = 10.0 / norm(&load);
+            load.iter_mut().for_each(|x| *x *= scale);
+            norm(&s.displacement(&load))
+        })
+        .collect();
+    let sum: f64 = norms.iter().sum();
+    let max = norms.iter().copied().fold(0.0f64, f64::max);
     Ok(Deformations {
         mean_deformation_mm: sum / count.max(1) as f64,
         max_deformation_mm: max,

@@ -73,6 +73,8 @@ pub struct FrameReport {
     /// the part's box inside both the part and the solid; its standard error is below 0.3 %
     /// of the part's volume).
     pub solid_volume_mm3: f64,
+    /// The topology clean-up after the optimisation.
+    pub cleanup: crate::cleanup::Cleanup,
     /// The uniform-radius frame of the same volume under the random loads.
     pub uniform: Deformations,
     /// The optimised frame under the same loads.
@@ -128,6 +130,27 @@ impl FrameInfill {
             o.initial.slenderness,
             &oo,
         )?;
+        progress("topology clean-up");
+        let (model, cleanup) = crate::cleanup::clean(
+            &surface,
+            r.model.clone(),
+            oo.material,
+            &crate::cleanup::CleanupOptions {
+                min_length: 4.0 * o.initial.r_min,
+                eps: 0.01,
+                r_min: o.initial.r_min,
+                slenderness: o.initial.slenderness,
+                test_points: oo.test_points,
+            },
+        )?;
+        // Interleaved (as the paper's abstract says): the material the clean-up freed goes back
+        // into the struts that are left.
+        let again = optimize(&surface, model, o.initial.r_min, o.initial.slenderness, &oo)?;
+        let r = crate::optimize::Optimized {
+            lambda_initial: r.lambda_initial,
+            history: r.history.into_iter().chain(again.history).collect(),
+            ..again
+        };
         let optimisation_s = t.elapsed().as_secs_f64();
         progress("evaluation (random loads)");
         let t = Instant::now();
@@ -139,6 +162,7 @@ impl FrameInfill {
             beams: r.model.beams.len(),
             lambda_min_initial: r.lambda_initial,
             lambda_min_final: r.lambda_final,
+            cleanup,
             volume_fraction: v / solid,
             solid_volume_mm3: 0.0,
             uniform: random_loads(&uniform, oo.material, lu, o.loads, 1)?,

@@ -9,6 +9,7 @@
 //! eigenpair ([`stiffness`], through `fem`). The saddle-point optimisation, the topology
 //! clean-up and the printed solid are not built yet.
 
+pub mod cleanup;
 pub mod delaunay;
 pub mod evaluate;
 pub mod infill;

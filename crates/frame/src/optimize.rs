@@ -216,7 +216,13 @@ pub fn optimize(
         for _ in 0..o.inner {
             mma_step(bvh, &mut trial, &at, &u, o, limit, r_min, slenderness)?;
         }
-        let (l2, u2) = smallest_mode(&trial, o.material)?;
+        // A trial whose eigen-solve fails (Lanczos not converging on a near-degenerate
+        // design) is refused like one that lowers λ*_min.
+        let (l2, u2) = match smallest_mode(&trial, o.material) {
+            Ok(pair) => pair,
+            Err(StiffnessError::Eigen(_)) => (f64::NEG_INFINITY, Vec::new()),
+            Err(e) => return Err(e.into()),
+        };
         let accepted = l2 >= lambda * (1.0 - o.eps);
         if accepted {
             let gain = l2 - lambda;

@@ -38,6 +38,12 @@ pub fn smallest_mode(
 ) -> Result<(f64, Vec<f64>), StiffnessError> {
     let f = beams(m, material);
     let k = f.stiffness()?;
-    let r = smallest_positive(&k, &rigid_modes(&m.nodes, true), &EigenOptions::default())?;
+    // Ritz pairs to 1e-8 (λ to about that, ũ to its square root): ample for the gradients,
+    // and the Lanczos basis stays short.
+    let opts = EigenOptions {
+        tol: 1e-8,
+        ..EigenOptions::default()
+    };
+    let r = smallest_positive(&k, &rigid_modes(&m.nodes, true), &opts)?;
     Ok((r.values[0], r.vectors[0].clone()))
 }

@@ -177,3 +177,65 @@ fn the_optimised_frame_deforms_less_than_the_uniform_one_on_two_models() {
         );
     }
 }
+
+/// The clean-up merges the ends of a too-short strut and drops thin struts that carry little,
+/// keeping the frame connected, inside the shape and λ*_min within ε.
+#[test]
+fn the_clean_up_merges_short_struts_and_drops_idle_ones() {
+    use frame::cleanup::{CleanupOptions, clean};
+    let (bvh, m0, io) = cube_frame();
+    let o = OptimizeOptions {
+        budget_mm3: 1.6 * volume(&m0),
+        max_outer: 12,
+        ..OptimizeOptions::default()
+    };
+    let mut m = optimize(&bvh, m0, io.r_min, io.slenderness, &o)
+        .unwrap()
+        .model;
+    // Bring one interior strut's ends within 1 mm of each other.
+    let j = (0..m.beams.len())
+        .find(|&j| {
+            let [a, b] = m.beams[j];
+            !m.on_surface[a as usize] && !m.on_surface[b as usize]
+        })
+        .unwrap();
+    let [a, b] = m.beams[j];
+    let (pa, pb) = (
+        DVec3::from(m.nodes[a as usize]),
+        DVec3::from(m.nodes[b as usize]),
+    );
+    m.nodes[b as usize] = (pa + (pb - pa).normalize() * 0.5).to_array();
+    let co = CleanupOptions {
+        min_length: 1.6,
+        eps: 0.01,
+        r_min: io.r_min,
+        slenderness: io.slenderness,
+        test_points: o.test_points,
+    };
+    let (c, r) = clean(&bvh, m.clone(), o.material, &co).unwrap();
+    assert!(
+        r.merged >= 1 && c.nodes.len() == m.nodes.len() - r.merged,
+        "{r:?}"
+    );
+    assert!(r.dropped > 0, "{r:?}");
+    assert!(c.beams.len() + r.dropped <= m.beams.len());
+    assert!(r.lambda_after >= r.lambda_before * (1.0 - co.eps), "{r:?}");
+    let (l, _) = smallest_mode(&c, o.material).unwrap();
+    assert!((l - r.lambda_after).abs() <= 1e-9 * l);
+    for j in 0..c.beams.len() {
+        let [a, b] = c.beams[j].map(|v| DVec3::from(c.nodes[v as usize]));
+        assert!(
+            (a - b).length() >= 1.6 || c.beam_on_surface[j],
+            "a short strut is left"
+        );
+        if !c.beam_on_surface[j] {
+            for s in 1..=o.test_points {
+                let t = s as f64 / (o.test_points + 1) as f64;
+                assert!(
+                    bvh.inside((a + (b - a) * t).as_vec3()),
+                    "strut {j} leaves the shape"
+                );
+            }
+        }
+    }
+}
