@@ -100,13 +100,8 @@ pub fn random_loads(
     seed: u64,
 ) -> Result<Deformations, StiffnessError> {
     let s = Solver::new(m, material)?;
-    let mut state = seed ^ 0x9E37_79B9_7F4A_7C15;
-    let mut rnd = move || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    let mut rng = crate::initial::Rng(seed ^ 0x9E37_79B9_7F4A_7C15);
+    let mut rnd = move || rng.next() - 0.5;
     // The loads drawn in order (seeded), solved in parallel, summed in order.
     let loads: Vec<Vec<f64>> = (0..count)
         .map(|_| {

@@ -217,13 +217,8 @@ fn solid_volume(surface: &MeshBvh, solid: &FrameSolid, n: usize) -> f64 {
     use rayon::prelude::*;
     let b = surface.mesh().bounds();
     let (lo, size) = (b.min, b.size());
-    let mut state = 0x2545_F491_4F6C_DD1Du64;
-    let mut u = move || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 40) as f32 / (1u64 << 24) as f32
-    };
+    let mut rng = crate::initial::Rng(0x2545_F491_4F6C_DD1D);
+    let mut u = move || rng.next() as f32;
     let points: Vec<Vec3> = (0..n)
         .map(|_| lo + size * Vec3::new(u(), u(), u()))
         .collect();

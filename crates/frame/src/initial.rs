@@ -110,11 +110,12 @@ pub enum InitialError {
     Delaunay(#[from] DelaunayError),
 }
 
-/// A small deterministic generator of uniform numbers in [0, 1).
-struct Rng(u64);
+/// The crate's small deterministic generator of uniform numbers in [0, 1) (an LCG mod 2⁶⁴,
+/// its top 53 bits): the samplings, the random loads and the volume estimate.
+pub(crate) struct Rng(pub(crate) u64);
 
 impl Rng {
-    fn next(&mut self) -> f64 {
+    pub(crate) fn next(&mut self) -> f64 {
         self.0 = self
             .0
             .wrapping_mul(6364136223846793005)

@@ -38,10 +38,12 @@ pub fn smallest_mode(
 ) -> Result<(f64, Vec<f64>), StiffnessError> {
     let f = beams(m, material);
     let k = f.stiffness()?;
-    // Ritz pairs to 1e-8 (λ to about that, ũ to its square root): ample for the gradients,
-    // and the Lanczos basis stays short.
+    // Ritz residuals to 1e-6: ũ to about that, λ far better (its error goes as the residual
+    // squared), enough for a step whose λ is checked afterwards. Tighter, the optimiser's
+    // trial designs often did not converge in 400 Lanczos steps (BENCHMARKS: a 2000-node
+    // frame's optimisation took 412 s at 1e-8, 75 s at 1e-6).
     let opts = EigenOptions {
-        tol: 1e-8,
+        tol: 1e-6,
         ..EigenOptions::default()
     };
     let r = smallest_positive(&k, &rigid_modes(&m.nodes, true), &opts)?;

@@ -146,19 +146,6 @@ fn the_frame_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
         "none",
     ];
     let model = assets().join("cube20.stl");
-    let cpu = run(&model, &dir.join("cpu"), &args).manifest;
-    let gpu = run(&model, &dir.join("gpu"), &[&args[..], &["--gpu"]].concat()).manifest;
-    let run_json: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("gpu/run.json")).unwrap()).unwrap();
-    assert!(run_json["gpu"].is_string(), "the GPU path did not run");
-    assert_eq!(cpu.slices, gpu.slices);
-    for i in 0..cpu.slices {
-        let name = format!("slice_{i:05}.png");
-        assert!(
-            std::fs::read(dir.join("cpu").join(&name)).unwrap()
-                == std::fs::read(dir.join("gpu").join(&name)).unwrap(),
-            "slice {i} differs"
-        );
-    }
+    assert_gpu_gives_cpu_bytes(&model, &dir, &args);
     let _ = std::fs::remove_dir_all(&dir);
 }

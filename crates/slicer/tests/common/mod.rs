@@ -53,3 +53,22 @@ pub fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     v.sort();
     v
 }
+
+/// Slices `model` with `args` on the CPU and with `--gpu` (into `dir/cpu`, `dir/gpu`), checks
+/// that the GPU path ran, and asserts the two stacks' PNGs are the same bytes.
+pub fn assert_gpu_gives_cpu_bytes(model: &Path, dir: &Path, args: &[&str]) {
+    let cpu = run(model, &dir.join("cpu"), args).manifest;
+    let gpu = run(model, &dir.join("gpu"), &[args, &["--gpu"]].concat()).manifest;
+    let run_json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("gpu/run.json")).unwrap()).unwrap();
+    assert!(run_json["gpu"].is_string(), "the GPU path did not run");
+    assert_eq!(cpu.slices, gpu.slices);
+    for i in 0..cpu.slices {
+        let name = format!("slice_{i:05}.png");
+        assert!(
+            std::fs::read(dir.join("cpu").join(&name)).unwrap()
+                == std::fs::read(dir.join("gpu").join(&name)).unwrap(),
+            "slice {i} differs"
+        );
+    }
+}
