@@ -182,7 +182,7 @@ pub fn clean(
         for k in 0..trial.beams.len() {
             let [x, y] = trial.beams[k];
             let l = (p(&trial, x) - p(&trial, y)).length();
-            trial.lower[k] = (l / o.slenderness).max(o.r_min);
+            trial.lower[k] = crate::initial::lower_bound(l, o.r_min, o.slenderness);
             trial.radii[k] = trial.radii[k].max(trial.lower[k]);
         }
         let ok = (0..trial.beams.len()).all(|k| trial.beam_on_surface[k] || inside(&trial, k))

@@ -157,6 +157,7 @@ impl FrameInfill {
         let v = volume(&r.model);
         let uniform = uniform_of_volume(&m0, v);
         let (lu, _) = smallest_mode(&uniform, oo.material)?;
+        let solid_field = FrameSolid::new(&r.model, &surface);
         let report = FrameReport {
             nodes: r.model.nodes.len(),
             beams: r.model.beams.len(),
@@ -164,7 +165,7 @@ impl FrameInfill {
             lambda_min_final: r.lambda_final,
             cleanup,
             volume_fraction: v / solid,
-            solid_volume_mm3: 0.0,
+            solid_volume_mm3: solid_volume(&surface, &solid_field, 200_000),
             uniform: random_loads(&uniform, oo.material, lu, o.loads, 1)?,
             optimised: random_loads(&r.model, oo.material, r.lambda_final, o.loads, 1)?,
             loads: o.loads,
@@ -182,12 +183,6 @@ impl FrameInfill {
             "beams": report.beams,
             "lambda_min_final": report.lambda_min_final,
         });
-        let solid_field = FrameSolid::new(&r.model, &surface);
-        let solid_volume_mm3 = solid_volume(&surface, &solid_field, 200_000);
-        let report = FrameReport {
-            solid_volume_mm3,
-            ..report
-        };
         let field = FieldInfill::new(solid_field, "frame", params);
         let field: Box<dyn Infill> = match gpu {
             Some(g) => Box::new(GpuFieldInfill(FieldInfill {

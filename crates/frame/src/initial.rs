@@ -301,6 +301,11 @@ fn lloyd(sites: &mut [DVec3], samples: &[DVec3], h: f64) -> f64 {
     energy / samples.len().max(1) as f64
 }
 
+/// η = max(l/α, r̲): a beam of length l's lower radius bound (eq. 5), mm.
+pub(crate) fn lower_bound(l: f64, r_min: f64, slenderness: f64) -> f64 {
+    (l / slenderness).max(r_min)
+}
+
 /// The sites' spacing h and how many lie on the surface: the h at which V/h³ interior sites
 /// and A/(√3/2 · h²) surface sites make `sites` (bisection; both counts fall with h).
 fn spacing(volume: f64, area: f64, sites: usize) -> (f64, usize) {
@@ -488,7 +493,7 @@ fn frame_of(
         .iter()
         .map(|&[a, b]| {
             let l = (DVec3::from(nodes[a as usize]) - DVec3::from(nodes[b as usize])).length();
-            (l / o.slenderness).max(o.r_min)
+            lower_bound(l, o.r_min, o.slenderness)
         })
         .collect();
     let faces = boundary.iter().map(|f| f.map(|v| id[v as usize])).collect();

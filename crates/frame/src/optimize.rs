@@ -170,7 +170,7 @@ fn barrier_holds(bvh: &MeshBvh, m: &FrameModel, at: &[Vec<usize>], i: usize, k: 
 /// η_j = max(l_j/α, r̲) for the current lengths.
 fn lower_bounds(m: &FrameModel, r_min: f64, alpha: f64) -> Vec<f64> {
     (0..m.beams.len())
-        .map(|j| (length(m, j) / alpha).max(r_min))
+        .map(|j| crate::initial::lower_bound(length(m, j), r_min, alpha))
         .collect()
 }
 
