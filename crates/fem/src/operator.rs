@@ -4,6 +4,11 @@
 //! arrangement of element matrices around a node, or else gathering the 8 elements around it),
 //! so rows are independent and run in parallel without atomics. Elements carry an index into a
 //! small table of 24×24 matrices (one per distinct material); fixed DOFs have identity rows.
+//!
+//! An optional per-element stiffness scale s ≥ 0 multiplies an element's matrix (K_e = s·K₀,
+//! as a density-scaled super element needs) without a matrix per distinct value: a node whose
+//! solid elements share one scale keeps its assembled stencil (times that scale), so uniform
+//! regions stay on the fast path; a node between different scales sums element by element.
 
 use crate::hex8::{Mat24, lame, stiffness};
 use rayon::prelude::*;
@@ -37,6 +42,10 @@ pub(crate) struct Level {
     node_stencil: Vec<u32>,
     /// Per element (λ, μ), kept to build coarser levels.
     lam_mu: Vec<(f64, f64)>,
+    /// Per element: the stiffness scale of its matrix; empty when every scale is 1.
+    scale: Vec<f64>,
+    /// Per node with a stencil: the scale its solid elements share (empty without `scale`).
+    node_scale: Vec<f64>,
     /// Per DOF: 1.0 free, 0.0 fixed.
     pub(crate) free: Vec<f64>,
     /// Per DOF: the diagonal of K (1.0 on fixed DOFs), for Jacobi and Chebyshev.
@@ -70,7 +79,18 @@ impl Level {
         lam_mu: Vec<(f64, f64)>,
         fixed: Vec<bool>,
     ) -> Level {
-        Level::build(dims, h, lam_mu, fixed, false)
+        Level::build(dims, h, lam_mu, Vec::new(), fixed, false)
+    }
+
+    /// As [`Self::new`], each element's matrix times `scale[e]` (one per element, ≥ 0).
+    pub(crate) fn new_scaled(
+        dims: [usize; 3],
+        h: f64,
+        lam_mu: Vec<(f64, f64)>,
+        scale: Vec<f64>,
+        fixed: Vec<bool>,
+    ) -> Level {
+        Level::build(dims, h, lam_mu, scale, fixed, false)
     }
 
     /// A periodic cell (`dims` nodes per axis, wrapping).
@@ -80,13 +100,14 @@ impl Level {
         lam_mu: Vec<(f64, f64)>,
         fixed: Vec<bool>,
     ) -> Level {
-        Level::build(dims, h, lam_mu, fixed, true)
+        Level::build(dims, h, lam_mu, Vec::new(), fixed, true)
     }
 
     fn build(
         dims: [usize; 3],
         h: f64,
         lam_mu: Vec<(f64, f64)>,
+        scale: Vec<f64>,
         mut fixed: Vec<bool>,
         periodic: bool,
     ) -> Level {
@@ -94,8 +115,9 @@ impl Level {
         let mut mats = Vec::new();
         let id = lam_mu
             .iter()
-            .map(|&(l, m)| {
-                if m <= 0.0 {
+            .enumerate()
+            .map(|(e, &(l, m))| {
+                if m <= 0.0 || scale.get(e).is_some_and(|&s| s <= 0.0) {
                     return VOID;
                 }
                 *table.entry((l.to_bits(), m.to_bits())).or_insert_with(|| {
@@ -112,6 +134,8 @@ impl Level {
             stencils: vec![],
             node_stencil: vec![],
             lam_mu,
+            scale,
+            node_scale: vec![],
             free: vec![],
             diag: vec![],
             periodic,
@@ -136,10 +160,12 @@ impl Level {
     /// Finds each node's arrangement of element matrices (in corner order, [`VOID`] where no
     /// element) and assembles one stencil per distinct arrangement; past [`MAX_STENCILS`]
     /// arrangements (a coarse level of averaged materials, where nearly every node differs),
-    /// only for the nodes whose eight elements share one matrix.
+    /// only for the nodes whose eight elements share one matrix. With per-element scales, only
+    /// nodes whose solid elements share one scale get a stencil (times that scale).
     fn assign_stencils(&mut self) {
         let [nx, ny, nz] = self.nodes();
-        let keys: Vec<Option<[u32; 8]>> = (0..self.n_nodes())
+        let scaled = !self.scale.is_empty();
+        let keys: Vec<Option<([u32; 8], f64)>> = (0..self.n_nodes())
             .into_par_iter()
             .with_min_len(1024)
             .map(|n| {
@@ -149,10 +175,22 @@ impl Level {
                     return None;
                 }
                 let mut key = [VOID; 8];
-                self.for_each_element(i, j, k, |e, c| key[c] = self.id[e]);
-                (key != [VOID; 8]).then_some(key)
+                let (mut s, mut same) = (None::<f64>, true);
+                self.for_each_element(i, j, k, |e, c| {
+                    key[c] = self.id[e];
+                    if scaled {
+                        let se = self.scale[e];
+                        same &= s.is_none_or(|s| s.to_bits() == se.to_bits());
+                        s = Some(se);
+                    }
+                });
+                (key != [VOID; 8] && same).then_some((key, s.unwrap_or(1.0)))
             })
             .collect();
+        if scaled {
+            self.node_scale = keys.iter().map(|k| k.map_or(1.0, |k| k.1)).collect();
+        }
+        let keys: Vec<Option<[u32; 8]>> = keys.into_iter().map(|k| k.map(|k| k.0)).collect();
         let mut index: HashMap<[u32; 8], u32> = HashMap::new();
         let mut order = Vec::new();
         for key in keys.iter().flatten() {
@@ -192,8 +230,9 @@ impl Level {
             for i in 0..nx {
                 self.for_each_element(i, j, k, |e, c| {
                     let m = &self.mats[self.id[e] as usize];
+                    let s = self.scale.get(e).copied().unwrap_or(1.0);
                     for r in 0..3 {
-                        out[3 * i + r] += m[(3 * c + r) * 25];
+                        out[3 * i + r] += s * m[(3 * c + r) * 25];
                     }
                 });
             }
@@ -297,6 +336,8 @@ impl Level {
                             continue;
                         }
                         let m = &self.mats[self.id[e] as usize];
+                        // ×1 is exact: unscaled levels give the same bits as without.
+                        let s = self.scale.get(e).copied().unwrap_or(1.0);
                         for c2 in 0..8 {
                             let (oi, oj, ok) = (
                                 (c2 & 1) + 1 - di,
@@ -307,10 +348,14 @@ impl Level {
                             for (r, a) in acc.iter_mut().enumerate() {
                                 let kr =
                                     &m[(3 * c + r) * 24 + 3 * c2..(3 * c + r) * 24 + 3 * c2 + 3];
-                                *a += kr[0] * v[0] + kr[1] * v[1] + kr[2] * v[2];
+                                *a += s * (kr[0] * v[0] + kr[1] * v[1] + kr[2] * v[2]);
                             }
                         }
                     }
+                }
+                if sid != VOID && !self.node_scale.is_empty() {
+                    let s = self.node_scale[n];
+                    acc.iter_mut().for_each(|a| *a *= s);
                 }
                 for r in 0..3 {
                     out[3 * i + r] = if masked && self.free[3 * n + r] == 0.0 {
@@ -335,25 +380,57 @@ impl Level {
     pub(crate) fn coarsen(&self) -> Level {
         let cd = self.dims.map(|d| d.div_ceil(2));
         let mut lm = vec![(0.0, 0.0); cd.iter().product()];
-        lm.par_iter_mut().enumerate().for_each(|(ce, out)| {
+        let scaled = !self.scale.is_empty();
+        let mut cscale = vec![1.0; if scaled { lm.len() } else { 0 }];
+        let children = |ce: usize| {
             let (ci, cj, ck) = (ce % cd[0], ce / cd[0] % cd[1], ce / (cd[0] * cd[1]));
-            let mut s = (0.0, 0.0);
-            for c in 0..8 {
+            (0..8).filter_map(move |c| {
                 let (i, j, k) = (
                     2 * ci + (c & 1),
                     2 * cj + ((c >> 1) & 1),
                     2 * ck + ((c >> 2) & 1),
                 );
-                if i < self.dims[0] && j < self.dims[1] && k < self.dims[2] {
-                    let e = self.elem(i, j, k);
-                    if self.id[e] != VOID {
-                        s.0 += self.lam_mu[e].0;
-                        s.1 += self.lam_mu[e].1;
-                    }
+                (i < self.dims[0] && j < self.dims[1] && k < self.dims[2])
+                    .then(|| self.elem(i, j, k))
+                    .filter(|&e| self.id[e] != VOID)
+            })
+        };
+        if !scaled {
+            lm.par_iter_mut().enumerate().for_each(|(ce, out)| {
+                let mut s = (0.0, 0.0);
+                for e in children(ce) {
+                    s.0 += self.lam_mu[e].0;
+                    s.1 += self.lam_mu[e].1;
                 }
-            }
-            *out = (s.0 / 8.0, s.1 / 8.0);
-        });
+                *out = (s.0 / 8.0, s.1 / 8.0);
+            });
+        } else {
+            // Children of one material: that material, scaled by the mean scale (one matrix
+            // per material on every level); of several: the scaled (λ, μ) averaged.
+            lm.par_iter_mut()
+                .zip(cscale.par_iter_mut())
+                .enumerate()
+                .for_each(|(ce, (out, sc))| {
+                    let first = children(ce).next();
+                    let one = first.is_some_and(|f| {
+                        children(ce).all(|e| {
+                            self.lam_mu[e].0.to_bits() == self.lam_mu[f].0.to_bits()
+                                && self.lam_mu[e].1.to_bits() == self.lam_mu[f].1.to_bits()
+                        })
+                    });
+                    if let (true, Some(f)) = (one, first) {
+                        *out = self.lam_mu[f];
+                        *sc = children(ce).map(|e| self.scale[e]).sum::<f64>() / 8.0;
+                    } else {
+                        let mut s = (0.0, 0.0);
+                        for e in children(ce) {
+                            s.0 += self.scale[e] * self.lam_mu[e].0;
+                            s.1 += self.scale[e] * self.lam_mu[e].1;
+                        }
+                        *out = (s.0 / 8.0, s.1 / 8.0);
+                    }
+                });
+        }
         let [fx, fy, fz] = self.nodes();
         let cn = if self.periodic { cd } else { cd.map(|d| d + 1) };
         let mut fixed = vec![false; 3 * cn.iter().product::<usize>()];
@@ -394,7 +471,7 @@ impl Level {
                     }
                 }
             });
-        Level::build(cd, 2.0 * self.h, lm, fixed, self.periodic)
+        Level::build(cd, 2.0 * self.h, lm, cscale, fixed, self.periodic)
     }
 
     /// A held DOF of a node that some solid element touches: a real support, not a node held

@@ -140,6 +140,10 @@ pub struct VoxelModel {
     pub material: Vec<u8>,
     /// The material table.
     pub materials: Vec<Material>,
+    /// Per element: a factor on its material's stiffness (E·s, same ν), as a density-scaled
+    /// super element needs; empty means 1 everywhere. Regions of one scale keep the operator's
+    /// assembled stencils.
+    pub stiffness_scale: Vec<f64>,
     /// Per DOF (3 per node): held?
     pub fixed: Vec<bool>,
     /// Per DOF: the displacement of held DOFs (mm; zero unless prescribed).
@@ -158,6 +162,7 @@ impl VoxelModel {
             origin: [0.0; 3],
             material: vec![1; dims.iter().product()],
             materials: vec![material],
+            stiffness_scale: Vec::new(),
             fixed: vec![false; n],
             prescribed: vec![0.0; n],
             force: vec![0.0; n],
@@ -285,6 +290,25 @@ impl VoxelModel {
                 });
             }
         }
+        if !self.stiffness_scale.is_empty() {
+            if self.stiffness_scale.len() != self.material.len() {
+                return Err(FemError::Shape(format!(
+                    "{} stiffness scales for {} voxels",
+                    self.stiffness_scale.len(),
+                    self.material.len()
+                )));
+            }
+            if let Some((e, s)) = self
+                .stiffness_scale
+                .iter()
+                .enumerate()
+                .find(|(e, s)| self.material[*e] != 0 && !(s.is_finite() && **s > 0.0))
+            {
+                return Err(FemError::Shape(format!(
+                    "solid voxel {e} has stiffness scale {s} (must be finite and > 0)"
+                )));
+            }
+        }
         if let Some(&m) = self
             .material
             .iter()
@@ -384,7 +408,8 @@ impl VoxelModel {
             if self.material[e] == 0 {
                 continue;
             }
-            let k = crate::hex8::stiffness(self.h, l, mu);
+            let s = self.stiffness_scale.get(e).copied().unwrap_or(1.0);
+            let k = crate::hex8::stiffness(self.h, s * l, s * mu);
             let (i, j, kk) = (e % ex, e / ex % ey, e / (ex * ey));
             let dof = |a: usize| {
                 let c = a / 3;
@@ -401,12 +426,18 @@ impl VoxelModel {
 
     fn level(&self) -> Level {
         let table: Vec<(f64, f64)> = self.materials.iter().map(|m| (m.e, m.nu)).collect();
-        Level::new(
-            self.dims,
-            self.h,
-            lam_mu_of(&self.material, &table),
-            self.fixed.clone(),
-        )
+        let lm = lam_mu_of(&self.material, &table);
+        if self.stiffness_scale.is_empty() {
+            Level::new(self.dims, self.h, lm, self.fixed.clone())
+        } else {
+            Level::new_scaled(
+                self.dims,
+                self.h,
+                lm,
+                self.stiffness_scale.clone(),
+                self.fixed.clone(),
+            )
+        }
     }
 }
 
@@ -501,7 +532,8 @@ impl Solution {
             return [0.0; 6];
         }
         let mat = &model.materials[m as usize - 1];
-        let (l, mu) = lame(mat.e, mat.nu);
+        let s = model.stiffness_scale.get(e).copied().unwrap_or(1.0);
+        let (l, mu) = lame(s * mat.e, mat.nu);
         let d = d_matrix(l, mu);
         let eps = self.strain(model, e);
         std::array::from_fn(|r| (0..6).map(|c| d[r][c] * eps[c]).sum())

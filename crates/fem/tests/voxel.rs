@@ -284,3 +284,97 @@ fn a_voxelised_mesh_becomes_a_model_in_place() {
     let e = Material::pla().e;
     assert!(d > 0.8 * 20.0 / e && d < 1.0 * 20.0 / e * 1.01, "{d}");
 }
+
+/// The rollers-and-traction bar of the series test, `dims` voxels, pulled by `f` N along x.
+fn pulled_bar(dims: [usize; 3], mat: Material, f: f64) -> VoxelModel {
+    let mut m = VoxelModel::solid(dims, 1.0, mat);
+    let a = (dims[1] * dims[2]) as f64;
+    let [nx, ny, nz] = m.nodes();
+    for n in 0..nx * ny * nz {
+        let [i, j, k] = m.node_ijk(n);
+        m.fix(n, [i == 0, j == 0, k == 0], [0.0; 3]);
+        if i + 1 == nx {
+            let w = |x: usize, n: usize| if x == 0 || x + 1 == n { 0.5 } else { 1.0 };
+            m.add_force(n, [f * w(j, ny) * w(k, nz) / a, 0.0, 0.0]);
+        }
+    }
+    m
+}
+
+/// A cantilever (bending, shear, Poisson: every stencil entry matters) with every voxel's
+/// stiffness scaled by s gives the unscaled displacements divided by s, to solver tolerance;
+/// stresses are unchanged (statically determinate loads).
+#[test]
+fn a_uniformly_scaled_model_gives_displacements_divided_by_the_scale() {
+    let m = cantilever(24, 4, 6, Material::new("m", 1000.0, 0.3));
+    let s = 0.37;
+    let mut ms = m.clone();
+    ms.stiffness_scale = vec![s; m.material.len()];
+    let (a, b) = (solve(&m, &tight()).unwrap(), solve(&ms, &tight()).unwrap());
+    let umax = a.u.iter().fold(0.0f64, |x, u| x.max(u.abs()));
+    for (ua, ub) in a.u.iter().zip(&b.u) {
+        assert!((ub * s - ua).abs() < 1e-8 * umax, "{ub} · {s} vs {ua}");
+    }
+    assert!((b.compliance * s / a.compliance - 1.0).abs() < 1e-8);
+    let e = m.element(3, 2, 3);
+    assert!((b.von_mises(&ms, e) / a.von_mises(&m, e) - 1.0).abs() < 1e-6);
+}
+
+/// Two scaled regions in series under uniaxial stress (ν = 0): the end moves by
+/// F (L₁/(s₁E) + L₂/(s₂E)) / A, the series-spring answer, and the voxel scale acts exactly
+/// as a second material of modulus s·E would.
+#[test]
+fn a_two_region_scaled_bar_is_two_springs_in_series() {
+    let (e, f, a) = (1200.0, 50.0, 12.0);
+    let (s1, s2) = (0.6, 0.15);
+    let mut m = pulled_bar([10, 4, 3], Material::new("PLA", e, 0.0), f);
+    m.stiffness_scale = (0..m.material.len())
+        .map(|el| if el % 10 < 6 { s1 } else { s2 })
+        .collect();
+    let sol = solve(&m, &tight()).unwrap();
+    let want = f * (6.0 / (s1 * e) + 4.0 / (s2 * e)) / a;
+    let [nx, ny, nz] = m.nodes();
+    for n in (0..nx * ny * nz).filter(|&n| m.node_ijk(n)[0] + 1 == nx) {
+        assert!(
+            (sol.u[3 * n] - want).abs() < 1e-9 * want,
+            "{} vs {want}",
+            sol.u[3 * n]
+        );
+    }
+    // The same bar made of two materials instead.
+    let mut two = pulled_bar([10, 4, 3], Material::new("a", s1 * e, 0.0), f);
+    two.materials.push(Material::new("b", s2 * e, 0.0));
+    for (el, m) in two.material.iter_mut().enumerate() {
+        if el % 10 >= 6 {
+            *m = 2;
+        }
+    }
+    let ref_sol = solve(&two, &tight()).unwrap();
+    for (x, y) in sol.u.iter().zip(&ref_sol.u) {
+        assert!((x - y).abs() < 1e-9 * want, "{x} vs {y}");
+    }
+    let sigma = f / a;
+    assert!((sol.stress(&m, m.element(8, 1, 1))[0] - sigma).abs() < 1e-9 * sigma);
+}
+
+/// A graded bar (a different scale in every voxel column, so no node keeps a stencil) and
+/// bad scales: a non-positive scale on a solid voxel is an error, not a singular solve.
+#[test]
+fn graded_scales_solve_and_bad_scales_are_refused() {
+    let (e, f, a) = (1000.0, 10.0, 4.0);
+    let mut m = pulled_bar([8, 2, 2], Material::new("m", e, 0.0), f);
+    let s = |i: usize| 0.2 + 0.1 * i as f64;
+    m.stiffness_scale = (0..m.material.len()).map(|el| s(el % 8)).collect();
+    let sol = solve(&m, &tight()).unwrap();
+    let want: f64 = (0..8).map(|i| f / (a * s(i) * e)).sum();
+    let end = m.node(8, 2, 2);
+    assert!(
+        (sol.u[3 * end] / want - 1.0).abs() < 1e-9,
+        "{}",
+        sol.u[3 * end]
+    );
+    m.stiffness_scale[5] = 0.0;
+    assert!(matches!(solve(&m, &tight()), Err(FemError::Shape(_))));
+    m.stiffness_scale.pop();
+    assert!(matches!(solve(&m, &tight()), Err(FemError::Shape(_))));
+}
