@@ -316,6 +316,17 @@ fn a_uniformly_scaled_model_gives_displacements_divided_by_the_scale() {
         assert!((ub * s - ua).abs() < 1e-8 * umax, "{ub} · {s} vs {ua}");
     }
     assert!((b.compliance * s / a.compliance - 1.0).abs() < 1e-8);
+    // The element energies sum to the compliance, and scale by 1/s.
+    let energy: f64 = (0..ms.material.len())
+        .map(|e| b.element_energy(&ms, e))
+        .sum();
+    assert!(
+        (energy / b.compliance - 1.0).abs() < 1e-6,
+        "{energy} vs {}",
+        b.compliance
+    );
+    let e0 = m.element(5, 1, 2);
+    assert!((b.element_energy(&ms, e0) * s / a.element_energy(&m, e0) - 1.0).abs() < 1e-6);
     let e = m.element(3, 2, 3);
     assert!((b.von_mises(&ms, e) / a.von_mises(&m, e) - 1.0).abs() < 1e-6);
 }

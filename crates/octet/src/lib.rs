@@ -1,6 +1,59 @@
-//! # octet — self-supporting octahedron/tetrahedron infill
+//! # octet — self-supporting octahedron–tetrahedron infill (Wang et al., Pacific Graphics 2023)
 //!
-//! Planned: an octet lattice whose cavity wall thicknesses are optimised (BESO-like) on a coarse
-//! hex FEM, printable with no supports.
+//! The part's inside is filled with the octahedra and tetrahedra of the tetrahedral–octahedral
+//! honeycomb stretched along z ([`lattice`], §3.1); each cell holds a cavity, the cell shrunk
+//! by its wall ([`cavity`], §3.2), whose faces are all self-supporting when h/w ≥ tan α.
+//! The printed solid ([`solid`]) is a [`geom::field::Field`] with a WGSL kernel.
 //!
-//! Built so far: nothing of the method; it waits for `fem`'s voxel elasticity.
+//! Built so far: the lattice (subdivision from one enclosing octahedron, classification, the
+//! point → cell table), the cavities and their bounds (eq. 1, 3–4, 17–18), and the solid
+//! (shell + walls) with its kernel.
+
+pub mod cavity;
+pub mod lattice;
+pub mod solid;
+pub mod superfem;
+
+/// Why an octet infill could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum OctetError {
+    /// A target volume fraction outside (x_lo, 1].
+    #[error(
+        "the target volume fraction must lie in ({x_lo}, 1] (above the thinnest level), got {target}"
+    )]
+    Target {
+        /// The target asked for.
+        target: f64,
+        /// The thinnest level's volume fraction.
+        x_lo: f64,
+    },
+    /// Cells too flat to print without support (eq. 2).
+    #[error(
+        "h/w = {ratio:.3} is below tan α = {tan_alpha:.3} (eq. 2): the cells' faces would overhang; raise h or lower w"
+    )]
+    Aspect {
+        /// h/w asked for.
+        ratio: f64,
+        /// tan α.
+        tan_alpha: f64,
+    },
+    /// Another option out of its range.
+    #[error("{what} must be {why}, got {value}")]
+    Option {
+        /// The option.
+        what: &'static str,
+        /// Its range.
+        why: &'static str,
+        /// The value given.
+        value: f64,
+    },
+    /// The load case does not apply to the part.
+    #[error("the load case: {0}")]
+    Loads(#[from] fem::loadcase::LoadCaseError),
+    /// The super-element solve failed.
+    #[error("the super-element solve: {0}")]
+    Fem(#[from] fem::FemError),
+    /// No cell lies in the part.
+    #[error("the part holds no lattice cell (is it smaller than one cell?)")]
+    Empty,
+}
