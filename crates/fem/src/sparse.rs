@@ -58,6 +58,16 @@ impl SparseCholesky {
         self.llt.solve_in_place(&mut x);
         (0..self.n).map(|i| x[(i, 0)]).collect()
     }
+
+    /// X = A⁻¹ B for the columns of B (each of length n) at once: one pass over the factor
+    /// for the whole block, which is several times faster per column than [`Self::solve`].
+    pub fn solve_columns(&self, b: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let mut x = faer::Mat::<f64>::from_fn(self.n, b.len(), |i, j| b[j][i]);
+        self.llt.solve_in_place(&mut x);
+        (0..b.len())
+            .map(|j| (0..self.n).map(|i| x[(i, j)]).collect())
+            .collect()
+    }
 }
 
 /// y = K x for a CSR matrix.

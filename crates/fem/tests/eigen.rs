@@ -162,6 +162,14 @@ fn sparse_cholesky_names_what_is_wrong() {
         (x[0] - 1.0).abs() < 1e-12 && (x[1] - 1.0).abs() < 1e-12,
         "{x:?}"
     );
+    // A block of right-hand sides gives each column's own solution.
+    let xs = spd.solve_columns(&[vec![3.0, 3.0], vec![2.0, 1.0], vec![0.0, 3.0]]);
+    for (x, want) in xs.iter().zip([[1.0, 1.0], [1.0, 0.0], [-1.0, 2.0]]) {
+        assert!(
+            (x[0] - want[0]).abs() < 1e-12 && (x[1] - want[1]).abs() < 1e-12,
+            "{x:?}"
+        );
+    }
     assert_eq!(
         SparseCholesky::new(2, &[(0, 0, 1.0), (1, 0, 2.0), (1, 1, 1.0)]).err(),
         Some(FactorError::NotPositiveDefinite)

@@ -2,10 +2,13 @@
 //! Algorithm 1, the evaluation against the uniform frame), then its solid sliced as any
 //! [`geom::field::Field`]; `report.json` and `history.csv` beside the slices.
 
-use crate::evaluate::{Deformations, random_loads, uniform_of_volume};
+use crate::evaluate::{
+    Deformations, draw_loads, picture, random_loads, transfer, uniform_of_volume,
+};
 use crate::initial::{InitialError, InitialOptions, initial_frame};
 use crate::optimize::{OptimizeError, OptimizeOptions, optimize, volume};
 use crate::solid::FrameSolid;
+use crate::solid_fem::{SolidComparison, SolidFemError, SolidFemOptions};
 use crate::stiffness::{StiffnessError, smallest_mode};
 use geom::bvh::MeshBvh;
 use geom::glam::Vec3;
@@ -25,6 +28,8 @@ pub struct FrameOptions {
     pub optimize: OptimizeOptions,
     /// Random loads of the evaluation (the paper: 4000).
     pub loads: usize,
+    /// The voxel FEM of the printed solid against a uniformly hollowed part (Table 2).
+    pub solid_fem: SolidFemOptions,
 }
 
 impl Default for FrameOptions {
@@ -34,6 +39,7 @@ impl Default for FrameOptions {
             initial: InitialOptions::default(),
             optimize: OptimizeOptions::default(),
             loads: 4000,
+            solid_fem: SolidFemOptions::default(),
         }
     }
 }
@@ -53,6 +59,9 @@ pub enum FrameInfillError {
     /// The stiffness or an eigen-solve of the evaluation.
     #[error(transparent)]
     Stiffness(#[from] StiffnessError),
+    /// The voxel FEM of the printed solids.
+    #[error(transparent)]
+    SolidFem(#[from] SolidFemError),
 }
 
 /// `report.json`: the frame, λ*_min before and after, Table 1 for the uniform and the
@@ -81,12 +90,23 @@ pub struct FrameReport {
     pub optimised: Deformations,
     /// Random loads of 10 N evaluated.
     pub loads: usize,
+    /// `deformation_frame.png`: the uniform frame (left) and the optimised one under the
+    /// load that deforms the uniform frame most, as an index into the loads; its colour scale
+    /// runs from 0 to `frame_picture_scale_mm`.
+    pub frame_pictured_load: usize,
+    /// The top of `deformation_frame.png`'s colour scale, mm.
+    pub frame_picture_scale_mm: f64,
+    /// Table 2: the printed solid against a uniformly hollowed part of the same volume in
+    /// voxel FEM, under the first of the same loads (`deformation_solid.png` pictures one).
+    pub voxel_fem: SolidComparison,
     /// Seconds of the initial frame (CVT and Delaunay).
     pub initial_s: f64,
     /// Seconds of the optimisation.
     pub optimisation_s: f64,
-    /// Seconds of the evaluation.
+    /// Seconds of the frame evaluation (random loads, Table 1).
     pub evaluation_s: f64,
+    /// Seconds of the voxel FEM of the solids (Table 2).
+    pub voxel_fem_s: f64,
 }
 
 /// The frame infill of a part.
@@ -96,6 +116,8 @@ pub struct FrameInfill {
     report: FrameReport,
     history: Vec<crate::optimize::Iteration>,
     r_min: f64,
+    /// `deformation_frame.png` and `deformation_solid.png`.
+    pictures: [Vec<u8>; 2],
 }
 
 impl FrameInfill {
@@ -157,7 +179,26 @@ impl FrameInfill {
         let v = volume(&r.model);
         let uniform = uniform_of_volume(&m0, v);
         let (lu, _) = smallest_mode(&uniform, oo.material)?;
+        // One set of loads on the initial frame's surface nodes, moved onto the optimised one.
+        let loads = draw_loads(&uniform, o.loads, 1);
+        let moved = transfer(&loads, &uniform, &r.model);
+        let on_uniform = random_loads(&uniform, oo.material, lu, &loads)?;
+        let on_optimised = random_loads(&r.model, oo.material, r.lambda_final, &moved)?;
+        let k = on_uniform.worst_load;
+        let (frame_png, frame_scale) =
+            picture(&[(&uniform, &loads[k]), (&r.model, &moved[k])], oo.material)?;
+        let evaluation_s = t.elapsed().as_secs_f64();
+        progress("voxel FEM of the solid against a uniform hollowing");
+        let t = Instant::now();
         let solid_field = FrameSolid::new(&r.model, &surface);
+        let (voxel_fem, solid_png) = crate::solid_fem::compare(
+            &surface,
+            &uniform,
+            &solid_field,
+            &loads,
+            oo.material,
+            &o.solid_fem,
+        )?;
         let report = FrameReport {
             nodes: r.model.nodes.len(),
             beams: r.model.beams.len(),
@@ -166,12 +207,16 @@ impl FrameInfill {
             cleanup,
             volume_fraction: v / solid,
             solid_volume_mm3: solid_volume(&surface, &solid_field, 200_000),
-            uniform: random_loads(&uniform, oo.material, lu, o.loads, 1)?,
-            optimised: random_loads(&r.model, oo.material, r.lambda_final, o.loads, 1)?,
+            uniform: on_uniform.deformations,
+            optimised: on_optimised.deformations,
             loads: o.loads,
+            frame_pictured_load: k,
+            frame_picture_scale_mm: frame_scale,
+            voxel_fem,
             initial_s,
             optimisation_s,
-            evaluation_s: t.elapsed().as_secs_f64(),
+            evaluation_s,
+            voxel_fem_s: t.elapsed().as_secs_f64(),
         };
         let params = serde_json::json!({
             "material_fraction": f,
@@ -196,6 +241,7 @@ impl FrameInfill {
             report,
             history: r.history,
             r_min: o.initial.r_min,
+            pictures: [frame_png.png(), solid_png.png()],
         })
     }
 
@@ -254,6 +300,8 @@ impl Infill for FrameInfill {
         vec![
             ("report.json".into(), report.into_bytes()),
             ("history.csv".into(), csv.into_bytes()),
+            ("deformation_frame.png".into(), self.pictures[0].clone()),
+            ("deformation_solid.png".into(), self.pictures[1].clone()),
         ]
     }
 }

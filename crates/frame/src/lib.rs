@@ -16,4 +16,5 @@ pub mod infill;
 pub mod initial;
 pub mod optimize;
 pub mod solid;
+pub mod solid_fem;
 pub mod stiffness;

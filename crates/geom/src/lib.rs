@@ -45,6 +45,7 @@ pub mod isosurface;
 pub mod mesh;
 pub mod process;
 pub mod raster;
+pub mod render;
 pub mod section;
 pub mod validate;
 

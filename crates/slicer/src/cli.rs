@@ -41,6 +41,18 @@ pub struct Args {
     #[arg(long, default_value_t = 200, value_name = "N")]
     pub frame_sites: usize,
 
+    /// Frame: voxels along the part's longest side in the voxel FEM that compares the
+    /// printed solid with a uniformly hollowed part of the same volume (report.json's
+    /// `voxel_fem`, the paper's Table 2). Walls thinner than a voxel count by their share of
+    /// it. At least 8.
+    #[arg(long, default_value_t = 64, value_name = "N")]
+    pub frame_fem_voxels: usize,
+
+    /// Frame: how many of the random loads (the first ones) the voxel FEM applies to both
+    /// solids; each is one solve of each solid. At least 1.
+    #[arg(long, default_value_t = 200, value_name = "N")]
+    pub frame_fem_loads: usize,
+
     /// Schwarz P infill: its period, mm.
     #[arg(long, default_value_t = 5.0, value_name = "MM")]
     pub schwarz_period: f32,
@@ -434,6 +446,12 @@ impl Args {
             return Err(SliceError::Option(format!(
                 "--material-fraction must lie strictly between 0 and 1, got {}",
                 self.material_fraction
+            )));
+        }
+        if self.frame_fem_voxels < 8 || self.frame_fem_loads < 1 {
+            return Err(SliceError::Option(format!(
+                "--frame-fem-voxels {} / --frame-fem-loads {}: the voxel FEM needs at least 8 voxels and 1 load",
+                self.frame_fem_voxels, self.frame_fem_loads
             )));
         }
         if self.frame_sites < 5 {

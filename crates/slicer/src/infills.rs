@@ -44,6 +44,10 @@ fn frame(
             seed: u64::from(args.seed),
             ..Default::default()
         },
+        solid_fem: frame::solid_fem::SolidFemOptions {
+            voxels: args.frame_fem_voxels,
+            loads: args.frame_fem_loads,
+        },
         ..Default::default()
     };
     let quiet = args.quiet;

@@ -21,6 +21,10 @@ fn a_frame_infill_is_optimised_reported_and_sliced() {
             "0.4",
             "--frame-sites",
             "60",
+            "--frame-fem-voxels",
+            "24",
+            "--frame-fem-loads",
+            "50",
             "--pixel-size",
             "0.4",
             "--layer-height",
@@ -53,6 +57,35 @@ fn a_frame_infill_is_optimised_reported_and_sliced() {
     // No load deforms more than the eigen-mode's worst case.
     for d in [u, o] {
         assert!(max(d) <= d["worst_case_deformation_mm"].as_f64().unwrap() * (1.0 + 1e-9));
+    }
+    // Table 2: the voxel FEM of the solid and of a uniform hollowing of the same volume, under
+    // the same loads; both deform, and the colour maps of both are written.
+    let t2 = &report["voxel_fem"];
+    let vol = |k: &str| t2[k].as_f64().unwrap_or_else(|| panic!("{k} in {t2}"));
+    assert!(
+        (vol("frame_volume_mm3") - num("solid_volume_mm3")).abs() <= 0.05 * num("solid_volume_mm3"),
+        "{t2}"
+    );
+    assert!(vol("hollowing_volume_mm3") <= vol("frame_volume_mm3"));
+    for solid in ["uniform_hollowing", "optimised"] {
+        let d = &t2[solid];
+        let (mean, max) = (
+            d["mean_deformation_mm"].as_f64().unwrap(),
+            d["max_deformation_mm"].as_f64().unwrap(),
+        );
+        assert!(mean > 0.0 && mean <= max && max.is_finite(), "{solid}: {d}");
+    }
+    for png in ["deformation_frame.png", "deformation_solid.png"] {
+        let img = image::open(dir.join(png)).unwrap().to_rgb8();
+        // Coloured (not white, not grey) pixels: the colour map is drawn.
+        let coloured = img
+            .pixels()
+            .filter(|p| p.0.iter().max().unwrap() - p.0.iter().min().unwrap() > 60)
+            .count();
+        assert!(
+            coloured > img.len() / 3 / 50,
+            "{png}: {coloured} coloured pixels"
+        );
     }
     let history = std::fs::read_to_string(dir.join("history.csv")).unwrap();
     assert!(history.starts_with("iteration,lambda_min_n_per_mm,volume_mm3,accepted\n"));
@@ -97,6 +130,7 @@ fn bad_frame_values_are_refused_with_nothing_written() {
             "--material-fraction must lie strictly between 0 and 1",
         ),
         (vec!["--frame-sites", "3"], "--frame-sites 3"),
+        (vec!["--frame-fem-voxels", "4"], "--frame-fem-voxels 4"),
         // A budget below the frame at its thinnest printable beams.
         (vec!["--material-fraction", "0.01"], "below the"),
     ] {
@@ -138,6 +172,10 @@ fn the_frame_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
         "0.4",
         "--frame-sites",
         "60",
+        "--frame-fem-voxels",
+        "16",
+        "--frame-fem-loads",
+        "8",
         "--pixel-size",
         "0.4",
         "--layer-height",

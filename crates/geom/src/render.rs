@@ -1,0 +1,365 @@
+//! Colour maps of a scalar on a mesh's surface, rendered to an image on the CPU: the
+//! deformation and stress pictures the methods write beside their slices (the frame paper's
+//! Fig. 3–5), with no window or GPU needed, so they come out the same on every machine.
+//!
+//! An orthographic view fitted to the mesh, a depth buffer, per-vertex values interpolated
+//! across each triangle and shaded by the face's angle to the viewer.
+
+use crate::Mesh;
+use glam::Vec3;
+
+/// An RGBA image, rows top to bottom.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    /// Pixels across.
+    pub width: usize,
+    /// Pixels down.
+    pub height: usize,
+    /// 4 bytes per pixel.
+    pub rgba: Vec<u8>,
+}
+
+impl Image {
+    /// An image filled with one colour.
+    pub fn filled(width: usize, height: usize, rgba: [u8; 4]) -> Image {
+        Image {
+            width,
+            height,
+            rgba: rgba.repeat(width * height),
+        }
+    }
+
+    /// The pixel at (x, y).
+    pub fn pixel(&self, x: usize, y: usize) -> [u8; 4] {
+        let i = 4 * (y * self.width + x);
+        [
+            self.rgba[i],
+            self.rgba[i + 1],
+            self.rgba[i + 2],
+            self.rgba[i + 3],
+        ]
+    }
+
+    fn set(&mut self, x: usize, y: usize, c: [u8; 4]) {
+        let i = 4 * (y * self.width + x);
+        self.rgba[i..i + 4].copy_from_slice(&c);
+    }
+
+    /// `parts` side by side, top-aligned, on `background`.
+    pub fn beside(parts: &[Image], background: [u8; 4]) -> Image {
+        let width = parts.iter().map(|p| p.width).sum();
+        let height = parts.iter().map(|p| p.height).max().unwrap_or(0);
+        let mut out = Image::filled(width, height, background);
+        let mut x0 = 0;
+        for p in parts {
+            for y in 0..p.height {
+                for x in 0..p.width {
+                    out.set(x0 + x, y, p.pixel(x, y));
+                }
+            }
+            x0 += p.width;
+        }
+        out
+    }
+
+    /// The image as PNG bytes.
+    pub fn png(&self) -> Vec<u8> {
+        use image::ImageEncoder;
+        let mut out = Vec::new();
+        image::codecs::png::PngEncoder::new(&mut out)
+            .write_image(
+                &self.rgba,
+                self.width as u32,
+                self.height as u32,
+                image::ExtendedColorType::Rgba8,
+            )
+            .expect("in-memory PNG encoding of a well-sized image");
+        out
+    }
+}
+
+/// Turbo (Mikhailov, Google 2019), its published polynomial fit: blue for low through green
+/// to red for high, the "cool to warm" of the papers' figures, and perceptually ordered.
+/// `t` is clamped to [0, 1].
+pub fn turbo(t: f32) -> [u8; 3] {
+    let t = t.clamp(0.0, 1.0) as f64;
+    let poly = |c: [f64; 6]| {
+        let v = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))));
+        (v.clamp(0.0, 1.0) * 255.0).round() as u8
+    };
+    [
+        poly([
+            0.13572138,
+            4.61539260,
+            -42.66032258,
+            132.13108234,
+            -152.94239396,
+            59.28637943,
+        ]),
+        poly([
+            0.09140261,
+            2.19418839,
+            4.84296658,
+            -14.18503333,
+            4.27729857,
+            2.82956604,
+        ]),
+        poly([
+            0.10667330,
+            12.64194608,
+            -60.58204836,
+            110.36276771,
+            -89.90310912,
+            27.34824973,
+        ]),
+    ]
+}
+
+/// How a mesh is looked at.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    /// The direction the viewer looks along (need not be unit).
+    pub look: Vec3,
+    /// Which way is up on the image (made orthogonal to `look`).
+    pub up: Vec3,
+}
+
+impl View {
+    /// Looking along +y with z up: the front of a part standing on the plate.
+    pub const FRONT: View = View {
+        look: Vec3::Y,
+        up: Vec3::Z,
+    };
+}
+
+/// An orthographic camera fitted to a set of points: mm → pixel x (right), y (down) and depth.
+struct Camera {
+    right: Vec3,
+    up: Vec3,
+    look: Vec3,
+    min: Vec3,
+    scale: f32,
+    offset: Vec3,
+}
+
+impl Camera {
+    fn fit(view: View, points: impl Iterator<Item = Vec3> + Clone, size: usize) -> Camera {
+        let look = view.look.normalize();
+        let right = look.cross(view.up).normalize();
+        let up = right.cross(look);
+        let mut cam = Camera {
+            right,
+            up,
+            look,
+            min: Vec3::ZERO,
+            scale: 1.0,
+            offset: Vec3::ZERO,
+        };
+        let q: Vec<Vec3> = points.map(|p| cam.raw(p)).collect();
+        let b = crate::mesh::Aabb::from_points(&q);
+        let margin = 0.04 * size as f32;
+        cam.scale = (size as f32 - 2.0 * margin) / b.size().x.max(b.size().y).max(1e-12);
+        cam.min = b.min;
+        cam.offset = Vec3::new(
+            0.5 * (size as f32 - cam.scale * b.size().x),
+            0.5 * (size as f32 - cam.scale * b.size().y),
+            0.0,
+        );
+        cam
+    }
+
+    fn raw(&self, p: Vec3) -> Vec3 {
+        Vec3::new(p.dot(self.right), -p.dot(self.up), p.dot(self.look))
+    }
+
+    /// Pixel coordinates, with the depth (mm along the look) kept as z.
+    fn screen(&self, p: Vec3) -> Vec3 {
+        let r = self.raw(p);
+        let s = (r - self.min) * self.scale + self.offset;
+        Vec3::new(s.x, s.y, r.z)
+    }
+}
+
+/// A pixel of colour `turbo((value − lo) / span)` dimmed by `shade`, if nearer than the depth
+/// buffer says.
+fn plot(img: &mut Image, depth: &mut [f32], (x, y, z): (usize, usize, f32), t: f32, shade: f32) {
+    let d = &mut depth[y * img.width + x];
+    if z < *d {
+        *d = z;
+        let rgb = turbo(t).map(|k| (k as f32 * shade).round() as u8);
+        img.set(x, y, [rgb[0], rgb[1], rgb[2], 255]);
+    }
+}
+
+/// The mesh seen through `view`, fitted into `size` × `size` pixels, each vertex coloured by
+/// `turbo((value − lo) / (hi − lo))` and shaded; the background is white. `values` has one
+/// entry per vertex.
+pub fn colour_map(
+    mesh: &Mesh,
+    values: &[f32],
+    [lo, hi]: [f32; 2],
+    view: View,
+    size: usize,
+) -> Image {
+    assert_eq!(values.len(), mesh.positions.len(), "one value per vertex");
+    let cam = Camera::fit(view, mesh.positions.iter().copied(), size);
+    let screen: Vec<Vec3> = mesh.positions.iter().map(|&p| cam.screen(p)).collect();
+    let mut img = Image::filled(size, size, [255; 4]);
+    let mut depth = vec![f32::INFINITY; size * size];
+    let span = (hi - lo).max(1e-30);
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        let [a, bb, c] = tri.map(|i| screen[i as usize]);
+        let area = (bb.x - a.x) * (c.y - a.y) - (bb.y - a.y) * (c.x - a.x);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let shade = 0.35 + 0.65 * mesh.triangle_normal(t).dot(cam.look).abs();
+        let v = tri.map(|i| values[i as usize]);
+        let x0 = a.x.min(bb.x).min(c.x).floor().max(0.0) as usize;
+        let x1 = (a.x.max(bb.x).max(c.x).ceil().max(0.0) as usize).min(size);
+        let y0 = a.y.min(bb.y).min(c.y).floor().max(0.0) as usize;
+        let y1 = (a.y.max(bb.y).max(c.y).ceil().max(0.0) as usize).min(size);
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
+                let w0 = ((bb.x - px) * (c.y - py) - (bb.y - py) * (c.x - px)) / area;
+                let w1 = ((c.x - px) * (a.y - py) - (c.y - py) * (a.x - px)) / area;
+                let w2 = 1.0 - w0 - w1;
+                if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                    continue;
+                }
+                let z = w0 * a.z + w1 * bb.z + w2 * c.z;
+                let value = w0 * v[0] + w1 * v[1] + w2 * v[2];
+                plot(&mut img, &mut depth, (x, y, z), (value - lo) / span, shade);
+            }
+        }
+    }
+    img
+}
+
+/// Segments (a beam frame) seen through `view`, fitted into `size` × `size` pixels, drawn as
+/// shaded tubes of `width` pixels coloured by the value at their ends (interpolated along
+/// them) on the scale `[lo, hi]`; the background is white.
+pub fn colour_segments(
+    segments: &[[Vec3; 2]],
+    values: &[[f32; 2]],
+    [lo, hi]: [f32; 2],
+    view: View,
+    size: usize,
+    width: f32,
+) -> Image {
+    assert_eq!(values.len(), segments.len(), "two values per segment");
+    let cam = Camera::fit(view, segments.iter().flatten().copied(), size);
+    let mut img = Image::filled(size, size, [255; 4]);
+    let mut depth = vec![f32::INFINITY; size * size];
+    let span = (hi - lo).max(1e-30);
+    let r = 0.5 * width.max(1.0);
+    for (s, v) in segments.iter().zip(values) {
+        let [a, b] = s.map(|p| cam.screen(p));
+        let ab = b - a;
+        let len2 = (ab.x * ab.x + ab.y * ab.y).max(1e-12);
+        let x0 = (a.x.min(b.x) - r).floor().max(0.0) as usize;
+        let x1 = ((a.x.max(b.x) + r).ceil().max(0.0) as usize).min(size);
+        let y0 = (a.y.min(b.y) - r).floor().max(0.0) as usize;
+        let y1 = ((a.y.max(b.y) + r).ceil().max(0.0) as usize).min(size);
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let (px, py) = (x as f32 + 0.5 - a.x, y as f32 + 0.5 - a.y);
+                let t = ((px * ab.x + py * ab.y) / len2).clamp(0.0, 1.0);
+                let (dx, dy) = (px - t * ab.x, py - t * ab.y);
+                let d2 = (dx * dx + dy * dy) / (r * r);
+                if d2 > 1.0 {
+                    continue;
+                }
+                // A tube: nearer and brighter along its axis.
+                let z = a.z + t * ab.z - (1.0 - d2).sqrt() * r / cam.scale;
+                let value = v[0] + t * (v[1] - v[0]);
+                plot(
+                    &mut img,
+                    &mut depth,
+                    (x, y, z),
+                    (value - lo) / span,
+                    0.45 + 0.55 * (1.0 - d2).sqrt(),
+                );
+            }
+        }
+    }
+    img
+}
+
+/// A vertical colour bar `height` pixels tall, high values at the top, with a black tick
+/// every quarter: the legend of [`colour_map`] (the numbers go in the caption or report).
+pub fn colour_bar(width: usize, height: usize) -> Image {
+    let mut img = Image::filled(width, height, [255; 4]);
+    let (x0, x1) = (width / 4, width - width / 4);
+    let (y0, y1) = (height / 20, height - height / 20);
+    for y in y0..y1 {
+        let t = 1.0 - (y - y0) as f32 / (y1 - y0 - 1).max(1) as f32;
+        let rgb = turbo(t);
+        let tick = (0..=4).any(|k| y == y0 + k * (y1 - y0 - 1) / 4);
+        for x in x0..x1 {
+            let c = if tick && x >= x1 - (x1 - x0) / 3 {
+                [0, 0, 0, 255]
+            } else {
+                [rgb[0], rgb[1], rgb[2], 255]
+            };
+            img.set(x, y, c);
+        }
+    }
+    img
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Turbo runs from blue through green to red.
+    #[test]
+    fn turbo_runs_cool_to_warm() {
+        let [r0, _, b0] = turbo(0.1);
+        let [r1, _, b1] = turbo(0.9);
+        assert!(
+            b0 > 2 * r0 && r1 > 2 * b1,
+            "{:?} {:?}",
+            turbo(0.1),
+            turbo(0.9)
+        );
+        let [r, g, b] = turbo(0.5);
+        assert!(g > r && g > b, "{:?}", turbo(0.5));
+    }
+
+    /// A cube seen from the front covers the middle of the image with its front face, coloured
+    /// by the value at its vertices; the corners stay background.
+    #[test]
+    fn a_cube_seen_from_the_front_fills_the_middle_with_its_colour() {
+        let m = Mesh::cube(2.0);
+        let hot = vec![1.0; m.positions.len()];
+        let img = colour_map(&m, &hot, [0.0, 1.0], View::FRONT, 64);
+        assert_eq!(img.pixel(0, 0), [255; 4]);
+        let [r, g, b, a] = img.pixel(32, 32);
+        let want = turbo(1.0);
+        // Front face: normal ∥ look, full shade.
+        assert_eq!([r, g, b, a], [want[0], want[1], want[2], 255]);
+        let cold = vec![0.0; m.positions.len()];
+        let img = colour_map(&m, &cold, [0.0, 1.0], View::FRONT, 64);
+        let want = turbo(0.0);
+        assert_eq!(img.pixel(32, 32), [want[0], want[1], want[2], 255]);
+        assert_eq!(img.png()[1..4], *b"PNG");
+    }
+
+    /// A horizontal segment coloured cold to hot runs left to right across the middle row,
+    /// full colour on its axis, and leaves the rows far from it white.
+    #[test]
+    fn a_segment_is_drawn_along_its_length_with_its_end_values() {
+        let s = [[Vec3::new(0.0, 0.0, 0.0), Vec3::new(10.0, 0.0, 0.0)]];
+        let img = colour_segments(&s, &[[0.1, 0.9]], [0.0, 1.0], View::FRONT, 100, 6.0);
+        let (left, right) = (img.pixel(5, 50), img.pixel(94, 50));
+        // Turbo's blue end on the left, its red end on the right.
+        assert!(
+            left[2] > 2 * left[0] && right[0] > 2 * right[2],
+            "{left:?} {right:?}"
+        );
+        assert_eq!(img.pixel(50, 10), [255; 4]);
+        assert_eq!(img.pixel(50, 90), [255; 4]);
+    }
+}
