@@ -3,14 +3,23 @@
 //! The part's inside is filled with the octahedra and tetrahedra of the tetrahedral–octahedral
 //! honeycomb stretched along z ([`lattice`], §3.1); each cell holds a cavity, the cell shrunk
 //! by its wall ([`cavity`], §3.2), whose faces are all self-supporting when h/w ≥ tan α.
-//! The printed solid ([`solid`]) is a [`geom::field::Field`] with a WGSL kernel.
+//! The printed solid ([`solid`]) is a [`geom::field::Field`] with a WGSL kernel. The wall
+//! thicknesses follow the stress of a load case: hexahedral super elements aligned with the
+//! lattice ([`superfem`], §4.3, eq. 15–16) on `fem`'s multigrid PCG with a per-voxel
+//! stiffness scale, BESO on discrete levels with Table 1's five cases, then thin cells
+//! merged into their parents ([`optimize`], §4.2, §4.4). [`infill::OctetInfill`] runs it all
+//! for the slicer and writes `report.json`, `history.csv` and `history.png` ([`plot`]);
+//! [`overhang`] checks a printed mesh against eq. 1 and 3.
 //!
-//! Built so far: the lattice (subdivision from one enclosing octahedron, classification, the
-//! point → cell table), the cavities and their bounds (eq. 1, 3–4, 17–18), and the solid
-//! (shell + walls) with its kernel.
+//! Not built: the viewer panel; the stress-free cells' wall bound T_min is the paper's
+//! (an axial thickness, see [`cavity`]), thinner normal to the faces.
 
 pub mod cavity;
+pub mod infill;
 pub mod lattice;
+pub mod optimize;
+pub mod overhang;
+pub mod plot;
 pub mod solid;
 pub mod superfem;
 

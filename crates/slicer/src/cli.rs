@@ -53,6 +53,25 @@ pub struct Args {
     #[arg(long, default_value_t = 200, value_name = "N")]
     pub frame_fem_loads: usize,
 
+    /// Octet: the load case (supports, loads, material; the JSON of `fem::loadcase`) the
+    /// cells' wall thicknesses are optimised for. Required with --infill octet.
+    #[arg(long, value_name = "FILE")]
+    pub loads: Option<PathBuf>,
+
+    /// Octet: the target volume fraction of the cells (eq. 9), in (0, 1]; the shell comes on
+    /// top (report.json's `volume_fraction` is the printed solid's share of the part).
+    #[arg(long, default_value_t = 0.45, value_name = "FRACTION")]
+    pub volume_fraction: f64,
+
+    /// Octet: the finest octahedron's horizontal and vertical axial lengths w,h in mm; h/w
+    /// must be at least tan 45° = 1 (eq. 2) so that no cavity face overhangs.
+    #[arg(long, value_name = "W,H", value_parser = parse_pair, default_value = "2,4")]
+    pub octet_cell: [f64; 2],
+
+    /// Octet: discrete wall-thickness levels from solid to empty (Fig. 4), at least 2.
+    #[arg(long, default_value_t = 6, value_name = "N")]
+    pub octet_levels: usize,
+
     /// Schwarz P infill: its period, mm.
     #[arg(long, default_value_t = 5.0, value_name = "MM")]
     pub schwarz_period: f32,
@@ -295,6 +314,21 @@ pub enum Infill {
     /// A global-stiffness frame under unknown loads (Wang et al. 2016): a shell of adaptive
     /// thickness and interior struts, optimised for λ*_min.
     Frame,
+    /// Self-supporting octahedra and tetrahedra with cavities whose walls follow the stress
+    /// of --loads (Wang et al. 2023), at --volume-fraction: report.json, history.csv and
+    /// history.png beside the slices.
+    Octet,
+}
+
+fn parse_pair(s: &str) -> Result<[f64; 2], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [w, h] => Ok([w, h]),
+        _ => Err(format!("expected W,H (two numbers), got {s:?}")),
+    }
 }
 
 fn parse_triple(s: &str) -> Result<[f64; 3], String> {
@@ -447,6 +481,26 @@ impl Args {
                 "--material-fraction must lie strictly between 0 and 1, got {}",
                 self.material_fraction
             )));
+        }
+        if self.infill == Infill::Octet {
+            if self.loads.is_none() {
+                return Err(SliceError::Option(
+                    "--infill octet needs --loads FILE (the load case the walls are optimised for)"
+                        .into(),
+                ));
+            }
+            if !(self.volume_fraction > 0.0 && self.volume_fraction <= 1.0) {
+                return Err(SliceError::Option(format!(
+                    "--volume-fraction must lie in (0, 1], got {}",
+                    self.volume_fraction
+                )));
+            }
+            if self.octet_levels < 2 {
+                return Err(SliceError::Option(format!(
+                    "--octet-levels {}: at least 2 (solid and the thinnest)",
+                    self.octet_levels
+                )));
+            }
         }
         if self.frame_fem_voxels < 8 || self.frame_fem_loads < 1 {
             return Err(SliceError::Option(format!(

@@ -28,6 +28,45 @@ pub fn build(
         }
         Infill::Foam => Box::new(foam(args, bvh, gpu)?),
         Infill::Frame => Box::new(frame(args, bvh, gpu)?),
+        Infill::Octet => Box::new(octet(args, bvh, gpu)?),
+    })
+}
+
+/// The octet infill of the flags, optimised for --loads (the stages named on stderr).
+fn octet(
+    args: &Args,
+    bvh: &Arc<MeshBvh>,
+    gpu: Option<&'static geom::gpu::Gpu>,
+) -> Result<octet::infill::OctetInfill, SliceError> {
+    let path = args
+        .loads
+        .as_ref()
+        .ok_or_else(|| SliceError::Option("--infill octet needs --loads FILE".into()))?;
+    let load = fem::loadcase::LoadCase::load(path)
+        .map_err(|e| SliceError::Option(format!("--loads: {e}")))?;
+    let mut o = octet::infill::OctetOptions {
+        lattice: octet::lattice::LatticeOptions {
+            w: args.octet_cell[0],
+            h: args.octet_cell[1],
+        },
+        ..Default::default()
+    };
+    o.beso.target = args.volume_fraction;
+    o.beso.levels = args.octet_levels;
+    let quiet = args.quiet;
+    let say = move |stage: &str| {
+        if !quiet {
+            eprintln!("octet: {stage}");
+        }
+    };
+    octet::infill::OctetInfill::new(bvh.clone(), &load, &o, gpu, &say).map_err(|e| {
+        let flag = match e {
+            octet::OctetError::Target { .. } => "--volume-fraction",
+            octet::OctetError::Aspect { .. } => "--octet-cell",
+            octet::OctetError::Loads(_) => "--loads",
+            _ => "--infill octet",
+        };
+        SliceError::Option(format!("{flag}: {e}"))
     })
 }
 

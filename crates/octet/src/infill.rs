@@ -1,0 +1,594 @@
+//! The octet infill as a [`geom::infill::Infill`]: prepared once for the part (the lattice,
+//! the super elements under the load case, the thickness optimisation, the topology merge,
+//! the comparison with the uniform infill), then its solid sliced as any
+//! [`geom::field::Field`]; `report.json`, `history.csv` and `history.png` beside the slices.
+
+use crate::OctetError;
+use crate::cavity::{self, axial_length, x_min_bridge, x_min_wall};
+use crate::lattice::{Lattice, LatticeOptions};
+use crate::optimize::{BesoOptions, Merged, merge_thin, optimize};
+use crate::solid::{OctetSolid, distance_grid};
+use crate::superfem::{SuperModel, SuperOptions};
+use fem::loadcase::LoadCase;
+use fem::{Material, SolveOptions, VoxelModel};
+use geom::bvh::MeshBvh;
+use geom::field::Field;
+use geom::glam::Vec3;
+use geom::infill::{FieldInfill, GpuFieldInfill, Infill, InfillError, LayerCoverage, LayerQuery};
+use serde::Serialize;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// What the user asks of the octet infill; defaults are the paper's (§5) where it gives them.
+#[derive(Clone, Debug)]
+pub struct OctetOptions {
+    /// The cells (w, h). Default value: w = 2 mm, h = 4 mm.
+    pub lattice: LatticeOptions,
+    /// The overhang limit α, degrees (eq. 1–2). Default value: 45.
+    pub alpha_deg: f64,
+    /// The thickness optimisation (levels, target, Table 1's band).
+    pub beso: BesoOptions,
+    /// The minimum printable wall T_min, mm (eq. 17–18). Default value: 0.4 (one nozzle).
+    pub t_min_mm: f64,
+    /// The longest unsupported bridge ε_max, mm (eq. 3–4). Default value: 5.
+    pub eps_max_mm: f64,
+    /// The shell's thickness, mm. Default value: 0.8.
+    pub shell_mm: f64,
+    /// The super elements.
+    pub super_elements: SuperOptions,
+    /// Merge thin cells into their parents (§4.4). Default value: true.
+    pub merge: bool,
+    /// The material when the load case names none. Default value: PLA.
+    pub material: Material,
+}
+
+impl Default for OctetOptions {
+    fn default() -> Self {
+        OctetOptions {
+            lattice: LatticeOptions::default(),
+            alpha_deg: 45.0,
+            beso: BesoOptions::default(),
+            t_min_mm: 0.4,
+            eps_max_mm: 5.0,
+            shell_mm: 0.8,
+            super_elements: SuperOptions::default(),
+            merge: true,
+            material: Material::pla(),
+        }
+    }
+}
+
+impl OctetOptions {
+    /// Refuses values out of range, naming them.
+    pub fn check(&self) -> Result<(), OctetError> {
+        let bad = |what, why, value| Err(OctetError::Option { what, why, value });
+        let (w, h) = (self.lattice.w, self.lattice.h);
+        if !(w > 0.0 && w.is_finite()) {
+            return bad("the cell width w (mm)", "positive", w);
+        }
+        if !(h > 0.0 && h.is_finite()) {
+            return bad("the cell height h (mm)", "positive", h);
+        }
+        if !(self.alpha_deg > 0.0 && self.alpha_deg < 90.0) {
+            return bad(
+                "the overhang angle α (degrees)",
+                "in (0, 90)",
+                self.alpha_deg,
+            );
+        }
+        let tan = self.alpha_deg.to_radians().tan();
+        if h / w < tan - 1e-12 {
+            return Err(OctetError::Aspect {
+                ratio: h / w,
+                tan_alpha: tan,
+            });
+        }
+        if self.beso.levels < 2 {
+            return bad(
+                "the thickness levels",
+                "at least 2",
+                self.beso.levels as f64,
+            );
+        }
+        if !(self.beso.x_lo >= 0.0 && self.beso.x_lo < 1.0) {
+            return bad(
+                "the thinnest level's volume fraction",
+                "in [0, 1)",
+                self.beso.x_lo,
+            );
+        }
+        let t = self.beso.target;
+        if !(t > self.beso.x_lo && t <= 1.0) {
+            return Err(OctetError::Target {
+                target: t,
+                x_lo: self.beso.x_lo,
+            });
+        }
+        for (what, v) in [
+            ("the minimum wall T_min (mm)", self.t_min_mm),
+            ("the shell (mm)", self.shell_mm),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return bad(what, "zero or positive", v);
+            }
+        }
+        if !(self.eps_max_mm > 0.0 && self.eps_max_mm.is_finite()) {
+            return bad("the longest bridge ε_max (mm)", "positive", self.eps_max_mm);
+        }
+        Ok(())
+    }
+}
+
+/// `report.json`: Table 2's columns, the compliances, the volume and the overhang check.
+#[derive(Clone, Debug, Serialize)]
+pub struct OctetReport {
+    /// Seconds of the preprocessing: lattice, distance grid, super elements, shell support.
+    pub preprocess_s: f64,
+    /// Thickness-optimisation iterations.
+    pub iterations: usize,
+    /// Seconds of the thickness optimisation.
+    pub optimisation_s: f64,
+    /// Seconds of the postprocessing: merge, final and uniform solves, volume, overhangs.
+    pub postprocess_s: f64,
+    /// Cells of the output (after the merge).
+    pub cells: usize,
+    /// Cells before the merge.
+    pub cells_initial: usize,
+    /// The printed solid (shell and walls) inside the part, mm³ (Monte Carlo on 200 000
+    /// seeded points of the part's box).
+    pub volume_mm3: f64,
+    /// volume_mm3 over the part's volume.
+    pub volume_fraction: f64,
+    /// The cells' volume fraction of eq. 9 (Σ x_j v_j / Σ v_j), after the merge.
+    pub lattice_volume_fraction: f64,
+    /// The target of eq. 9 asked for.
+    pub target_volume_fraction: f64,
+    /// The super-element model's compliance fᵀu (N·mm) with every cell at the output's mean
+    /// volume fraction (the uniform infill of the same cell volume).
+    pub compliance_uniform: f64,
+    /// The super-element compliance of the output (after the merge).
+    pub compliance_optimised: f64,
+    /// The super-element compliance at the end of the thickness optimisation.
+    pub compliance_levels: f64,
+    /// Whether the thickness optimisation met its convergence rule.
+    pub converged: bool,
+    /// The topology step.
+    pub merge: Merged,
+    /// Cells holding an overhanging shell facet (eq. 3–4 bound).
+    pub shell_support_cells: usize,
+    /// Super elements of the model.
+    pub super_elements: usize,
+    /// The thinnest wall a cell keeps normal to its faces, mm (see [`cavity`]).
+    pub thinnest_normal_half_wall_mm: f64,
+    /// The overhang check of the solid's mesh extracted at `overhang_voxel_mm`.
+    pub overhang: crate::overhang::Overhang,
+    /// The voxel of that mesh, mm.
+    pub overhang_voxel_mm: f64,
+    /// Equal to `overhang.violation_percent`.
+    pub overhang_violation_percent: f64,
+}
+
+/// The octet infill of a part.
+pub struct OctetInfill {
+    field: Box<dyn Infill>,
+    report: OctetReport,
+    history: Vec<crate::optimize::Iteration>,
+    uniform: OctetSolid,
+    optimised: OctetSolid,
+    sdf: geom::grid::Grid3<f32>,
+}
+
+/// The leaves cut by a surface facet that overhangs as a ceiling (eq. 1), found by points
+/// on every such facet spaced a quarter of the finest cell apart.
+fn shell_support(lattice: &Lattice, bvh: &MeshBvh, alpha: f64) -> Vec<bool> {
+    let mut out = vec![false; lattice.leaves.len()];
+    let mesh = bvh.mesh();
+    let step = 0.25 * lattice.frame.b.x.min(lattice.frame.b.z);
+    for t in 0..mesh.triangles.len() {
+        let n = mesh.triangle_normal(t).as_dvec3().to_array();
+        if cavity::ceiling_supported(n, alpha) {
+            continue;
+        }
+        let [a, b, c] = mesh.corners(t).map(|p| p.as_dvec3());
+        let longest = (b - a).length().max((c - a).length()).max((c - b).length());
+        let k = ((longest / step).ceil() as usize).max(1);
+        for i in 0..=k {
+            for j in 0..=k - i {
+                let (u, v) = (i as f64 / k as f64, j as f64 / k as f64);
+                let p = a + (b - a) * u + (c - a) * v;
+                if let Some(l) = lattice.leaf_at(lattice.frame.to_q(p)) {
+                    out[l] = true;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The volume of the part of `surface` inside `solid`, by `n` seeded uniform points of its
+/// box.
+fn solid_volume(surface: &MeshBvh, solid: &OctetSolid, n: usize) -> f64 {
+    use rayon::prelude::*;
+    let b = surface.mesh().bounds();
+    let (lo, size) = (b.min, b.size());
+    let mut seed = 0x2545_F491_4F6C_DD1Du64;
+    let mut u = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let points: Vec<Vec3> = (0..n)
+        .map(|_| lo + size * Vec3::new(u(), u(), u()))
+        .collect();
+    let hits = points
+        .par_iter()
+        .filter(|&&p| surface.inside(p) && solid.eval(p) < 0.0)
+        .count();
+    hits as f64 / n as f64 * (size.x * size.y * size.z) as f64
+}
+
+/// The solid intersected with the part (through the distance grid), for meshing.
+struct InPart<'a>(&'a OctetSolid, &'a geom::grid::Grid3<f32>);
+
+impl Field for InPart<'_> {
+    fn eval(&self, p: Vec3) -> f32 {
+        self.0.eval(p).max(self.1.eval(p))
+    }
+}
+
+/// A full-resolution voxel FEM of a solid in its part: compliance and the largest von Mises
+/// stress.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct FullResolution {
+    /// fᵀu, N·mm.
+    pub compliance: f64,
+    /// The largest element von Mises stress, MPa (of the voxel's material share: the stress
+    /// in the solid it holds is this over the share for a wall along the load).
+    pub max_von_mises: f64,
+    /// Voxels holding solid.
+    pub voxels: usize,
+    /// The solid's volume in the model, Σ share · voxel volume, mm³.
+    pub solid_mm3: f64,
+}
+
+/// Voxelises `solid` ∩ part at `voxel` mm, applies `load` and solves. Each voxel's share of
+/// solid comes from `samples`³ midpoint samples (1: the centre alone, a plain mask); a voxel
+/// holding any is solid, its stiffness scaled by its share (`fem`'s per-voxel scale), so
+/// walls thinner than a voxel count by their share of it. Pieces that no support holds are
+/// dropped.
+pub fn full_resolution(
+    surface: &MeshBvh,
+    solid: &dyn Field,
+    load: &LoadCase,
+    material: Material,
+    voxel: f32,
+    samples: usize,
+) -> Result<FullResolution, OctetError> {
+    let b = surface.mesh().bounds();
+    let (origin, h, dims) =
+        geom::grid::cell_centres(b, (b.size().max_element() / voxel).ceil() as usize, 1);
+    let inside = geom::grid::voxelize(surface, origin, h, dims);
+    let n = samples.max(1);
+    let share: Vec<f64> = {
+        use rayon::prelude::*;
+        let (nx, ny) = (dims[0], dims[1]);
+        (0..inside.data.len())
+            .into_par_iter()
+            .map(|e| {
+                let (i, j, k) = (e % nx, e / nx % ny, e / (nx * ny));
+                let c = origin + Vec3::new(i as f32, j as f32, k as f32) * h;
+                let mut hits = 0usize;
+                for s in 0..n * n * n {
+                    let d = Vec3::new((s % n) as f32, (s / n % n) as f32, (s / (n * n)) as f32);
+                    let p = c + ((d + 0.5) / n as f32 - 0.5) * h;
+                    if surface.inside(p) && solid.eval(p) < 0.0 {
+                        hits += 1;
+                    }
+                }
+                hits as f64 / (n * n * n) as f64
+            })
+            .collect()
+    };
+    let mut mask = inside.clone();
+    mask.data = share.iter().map(|&s| s > 0.0).collect();
+    let mut m = VoxelModel::from_mask(&mask, material.clone());
+    load.apply(&mut m)?;
+    keep_held(&mut mask, &m);
+    let mut m = VoxelModel::from_mask(&mask, material);
+    m.stiffness_scale = share
+        .iter()
+        .map(|&s| if s > 0.0 { s } else { 1.0 })
+        .collect();
+    load.apply(&mut m)?;
+    let sol = fem::solve(&m, &SolveOptions::default())?;
+    let max_von_mises = {
+        use rayon::prelude::*;
+        (0..m.material.len())
+            .into_par_iter()
+            .map(|e| sol.von_mises(&m, e))
+            .reduce(|| 0.0, f64::max)
+    };
+    let v = (h as f64).powi(3);
+    Ok(FullResolution {
+        compliance: sol.compliance,
+        max_von_mises,
+        voxels: m.material.iter().filter(|&&x| x != 0).count(),
+        solid_mm3: (0..share.len())
+            .filter(|&e| m.material[e] != 0)
+            .map(|e| share[e] * v)
+            .sum(),
+    })
+}
+
+/// Clears the voxels of `mask` whose face-connected piece touches no held node of `m` (the
+/// model of that mask with its supports).
+fn keep_held(mask: &mut geom::grid::Grid3<bool>, m: &VoxelModel) {
+    let [ex, ey, ez] = m.dims;
+    let n = mask.data.len();
+    let mut seen = vec![false; n];
+    for start in 0..n {
+        if seen[start] || !mask.data[start] {
+            continue;
+        }
+        let (mut stack, mut piece, mut held) = (vec![start], Vec::new(), false);
+        seen[start] = true;
+        while let Some(e) = stack.pop() {
+            piece.push(e);
+            let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
+            held |= (0..8).any(|c| {
+                let nd = m.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
+                m.fixed[3 * nd..3 * nd + 3].iter().any(|&f| f)
+            });
+            let nb = [
+                (i > 0).then(|| e - 1),
+                (i + 1 < ex).then(|| e + 1),
+                (j > 0).then(|| e - ex),
+                (j + 1 < ey).then(|| e + ex),
+                (k > 0).then(|| e - ex * ey),
+                (k + 1 < ez).then(|| e + ex * ey),
+            ];
+            for q in nb.into_iter().flatten() {
+                if !seen[q] && mask.data[q] {
+                    seen[q] = true;
+                    stack.push(q);
+                }
+            }
+        }
+        if !held {
+            for e in piece {
+                mask.data[e] = false;
+            }
+        }
+    }
+}
+
+impl OctetInfill {
+    /// Optimises the octet infill of the part of `surface` under `load` and makes its solid,
+    /// evaluated through its WGSL kernel on `gpu` when one is given; `progress` is told each
+    /// stage's name as it starts.
+    pub fn new(
+        surface: Arc<MeshBvh>,
+        load: &LoadCase,
+        o: &OctetOptions,
+        gpu: Option<&'static geom::gpu::Gpu>,
+        progress: &dyn Fn(&str),
+    ) -> Result<OctetInfill, OctetError> {
+        o.check()?;
+        let alpha = o.alpha_deg.to_radians();
+        let material = load
+            .materials
+            .first()
+            .map_or(o.material.clone(), |m| Material {
+                name: m.name.clone(),
+                e: m.e,
+                nu: m.nu,
+                density: m.density,
+                yield_mpa: m.r#yield,
+            });
+        progress("preprocessing (lattice, distance, super elements)");
+        let t = Instant::now();
+        let mut lattice = Lattice::new(&surface, &o.lattice);
+        if lattice.leaves.is_empty() {
+            return Err(OctetError::Empty);
+        }
+        let w = o.lattice.w;
+        let spacing = (0.5 * o.shell_mm).clamp(0.05, 0.25 * w) as f32;
+        let sdf = distance_grid(
+            &surface,
+            spacing,
+            (w as f32).max(2.0 * spacing),
+            (o.shell_mm as f32 + 4.0 * spacing).max(2.0 * spacing),
+        );
+        let mut sm0 = SuperModel::new(&lattice, &sdf, load, material.clone(), &o.super_elements)?;
+        let support = shell_support(&lattice, &surface, alpha);
+        let xs = cavity::levels(o.beso.levels, o.beso.x_lo);
+        let thinnest: Vec<usize> = lattice
+            .cells()
+            .zip(&support)
+            .map(|(k, &s)| {
+                if !s {
+                    return o.beso.levels - 1;
+                }
+                let lo = x_min_bridge(axial_length(&lattice.frame, k), o.eps_max_mm);
+                (0..o.beso.levels).rev().find(|&l| xs[l] >= lo).unwrap_or(0)
+            })
+            .collect();
+        let preprocess_s = t.elapsed().as_secs_f64();
+        progress("thickness optimisation (BESO on super elements)");
+        let t = Instant::now();
+        let opt = optimize(&mut sm0, &thinnest, &o.beso, &mut |_, _, _| true)?;
+        let optimisation_s = t.elapsed().as_secs_f64();
+        progress("topology merge, comparison, volume");
+        let t = Instant::now();
+        let cells_initial = lattice.leaves.len();
+        let compliance_levels = opt.history.last().map_or(f64::NAN, |h| h.compliance);
+        let v_all: f64 = sm0.cell_volume.iter().sum();
+        let frame = lattice.frame;
+        let x_min = |k: &crate::lattice::CellKey| x_min_wall(axial_length(&frame, k), o.t_min_mm);
+        let lattice0 = lattice.clone();
+        let (x, merge) = if o.merge {
+            let (x, _, m) = merge_thin(&mut lattice, &opt.x, &support, &x_min);
+            (x, m)
+        } else {
+            let mut raised = 0;
+            let x = lattice
+                .cells()
+                .zip(&opt.x)
+                .map(|(k, &v)| {
+                    let lo = x_min(k);
+                    if v < lo {
+                        raised += 1;
+                        lo
+                    } else {
+                        v
+                    }
+                })
+                .collect();
+            (x, Merged { merged: 0, raised })
+        };
+        let mut sm1 = SuperModel::new(&lattice, &sdf, load, material.clone(), &o.super_elements)?;
+        let final_sol = sm1.solve(&x, &o.beso.solve)?;
+        let lattice_fraction = x
+            .iter()
+            .zip(&sm1.cell_volume)
+            .map(|(x, v)| x * v)
+            .sum::<f64>()
+            / v_all;
+        let xu = lattice_fraction.min(1.0);
+        let uniform_sol = sm0.solve(&vec![xu; cells_initial], &o.beso.solve)?;
+        let sigma: Vec<f64> = x.iter().map(|&v| cavity::sigma_of(v)).collect();
+        let optimised = OctetSolid::new(&lattice, &sigma, &sdf, o.shell_mm);
+        let uniform = OctetSolid::new(
+            &lattice0,
+            &vec![cavity::sigma_of(xu); cells_initial],
+            &sdf,
+            o.shell_mm,
+        );
+        let part = surface.mesh().signed_volume();
+        let volume_mm3 = solid_volume(&surface, &optimised, 200_000);
+        let thinnest_wall = lattice
+            .cells()
+            .zip(&x)
+            .map(|(k, &v)| cavity::normal_half_wall(&frame, k, v))
+            .fold(f64::INFINITY, f64::min);
+        // The overhang check on the solid's mesh at an eighth of the finest cell.
+        let voxel = (0.125 * w).max(0.05) as f32;
+        let b = surface.mesh().bounds();
+        let lo = b.min - Vec3::splat(2.0 * voxel);
+        let dims = (b.size() + Vec3::splat(4.0 * voxel))
+            .to_array()
+            .map(|s| (s / voxel).ceil() as usize + 1);
+        let mesh = geom::isosurface::extract_field(&InPart(&optimised, &sdf), lo, voxel, dims, 0.0);
+        let depth = (0.5 * o.shell_mm as f32).max(voxel);
+        let overhang =
+            crate::overhang::measure(&mesh, alpha, o.eps_max_mm, &|p| sdf.eval(p) < -depth);
+        let report = OctetReport {
+            preprocess_s,
+            iterations: opt.history.len(),
+            optimisation_s,
+            postprocess_s: t.elapsed().as_secs_f64(),
+            cells: lattice.leaves.len(),
+            cells_initial,
+            volume_mm3,
+            volume_fraction: volume_mm3 / part,
+            lattice_volume_fraction: lattice_fraction,
+            target_volume_fraction: o.beso.target,
+            compliance_uniform: uniform_sol.compliance,
+            compliance_optimised: final_sol.compliance,
+            compliance_levels,
+            converged: opt.converged,
+            merge,
+            shell_support_cells: support.iter().filter(|&&s| s).count(),
+            super_elements: sm1.model.material.iter().filter(|&&m| m != 0).count(),
+            thinnest_normal_half_wall_mm: thinnest_wall,
+            overhang,
+            overhang_voxel_mm: voxel as f64,
+            overhang_violation_percent: overhang.violation_percent,
+        };
+        let params = serde_json::json!({
+            "cell_mm": [o.lattice.w, o.lattice.h],
+            "volume_fraction": o.beso.target,
+            "levels": o.beso.levels,
+            "x_lo": o.beso.x_lo,
+            "alpha_deg": o.alpha_deg,
+            "t_min_mm": o.t_min_mm,
+            "eps_max_mm": o.eps_max_mm,
+            "shell_mm": o.shell_mm,
+            "cells": report.cells,
+        });
+        let field_solid = OctetSolid::new(&lattice, &sigma, &sdf, o.shell_mm);
+        let field = FieldInfill::new(field_solid, "octet", params);
+        let field: Box<dyn Infill> = match gpu {
+            Some(g) => Box::new(GpuFieldInfill(FieldInfill {
+                gpu: Some(g),
+                ..field
+            })),
+            None => Box::new(field),
+        };
+        Ok(OctetInfill {
+            field,
+            report,
+            history: opt.history,
+            uniform,
+            optimised,
+            sdf,
+        })
+    }
+
+    /// What `report.json` says.
+    pub fn report(&self) -> &OctetReport {
+        &self.report
+    }
+
+    /// The optimised solid (shell and walls, negative inside; intersect with the part).
+    pub fn solid(&self) -> &OctetSolid {
+        &self.optimised
+    }
+
+    /// The uniform infill of the same cell volume: every initial cell at the output's mean x.
+    pub fn uniform_solid(&self) -> &OctetSolid {
+        &self.uniform
+    }
+
+    /// The part's signed-distance grid the solids use.
+    pub fn distance(&self) -> &geom::grid::Grid3<f32> {
+        &self.sdf
+    }
+}
+
+impl Infill for OctetInfill {
+    fn name(&self) -> &str {
+        "octet"
+    }
+
+    fn prepare(&mut self, lo: Vec3, hi: Vec3) {
+        self.field.prepare(lo, hi);
+    }
+
+    fn layer(&self, q: &LayerQuery) -> Result<LayerCoverage, InfillError> {
+        self.field.layer(q)
+    }
+
+    fn params(&self) -> serde_json::Value {
+        self.field.params()
+    }
+
+    fn files(&self) -> Vec<(String, Vec<u8>)> {
+        let report = serde_json::to_string_pretty(&self.report).expect("plain numbers") + "\n";
+        let mut csv = String::from("iteration,compliance_n_mm,volume_fraction,case,p_add,p_dec\n");
+        for (k, it) in self.history.iter().enumerate() {
+            csv += &format!(
+                "{k},{:e},{},{},{},{}\n",
+                it.compliance, it.volume_fraction, it.case, it.p_add, it.p_dec
+            );
+        }
+        let c: Vec<f64> = self.history.iter().map(|h| h.compliance).collect();
+        let v: Vec<f64> = self.history.iter().map(|h| h.volume_fraction).collect();
+        vec![
+            ("report.json".into(), report.into_bytes()),
+            ("history.csv".into(), csv.into_bytes()),
+            ("history.png".into(), crate::plot::history_png(&c, &v)),
+        ]
+    }
+}

@@ -1,0 +1,299 @@
+//! Wall-thickness optimisation (§4.2) and topology optimisation (§4.4).
+//!
+//! BESO on discrete levels: every cell starts solid (level 0, x = 1). Each iteration solves
+//! the super-element model (eq. 15), ranks the cells by their sensitivity per unit volume
+//! (eq. 16's cell compliance C_j = −∂C/∂x_j over the cell's volume, averaged with the previous
+//! iteration's as BESO does [HX08] for stability), thickens the top p_add share of the cells
+//! by one level and thins the bottom p_dec share by one, p_add and p_dec from the five cases
+//! of Table 1. It stops when the volume is at the target (Table 1's "≈", within `band`) and
+//! the compliance summed over the last `window` iterations differs from the `window` before
+//! by at most `tol`, or after `max_iterations`.
+//!
+//! Topology (§4.4): the children of a parent whose cells are all leaves merge into the parent
+//! (the inverse of Fig. 2's subdivision) when their volume-weighted mean x lies below X_min
+//! of their level (eq. 18): the region wants less material than cells that small can print.
+//! The parent takes that mean, raised to its own X_min; repeated up the tree. Cells left
+//! below their X_min are then raised to it. Cells that carry an overhanging shell facet
+//! (eq. 3–4) neither thin past their bound nor merge.
+
+use crate::lattice::{CellKey, Lattice};
+use crate::superfem::SuperModel;
+use fem::SolveOptions;
+use serde::Serialize;
+
+/// The optimisation's options.
+#[derive(Clone, Copy, Debug)]
+pub struct BesoOptions {
+    /// Discrete thickness levels, solid included. Default value: 6 (§5.2).
+    pub levels: usize,
+    /// The thinnest level's volume fraction. Default value: 0 (Fig. 4: solid to empty).
+    pub x_lo: f64,
+    /// The target volume fraction of the cells, in (x_lo, 1]. Default value: 0.45.
+    pub target: f64,
+    /// Table 1's "≈": |V_now − V_target|/V_all within this. Default value: 0.005.
+    pub band: f64,
+    /// At most this many iterations. Default value: 60.
+    pub max_iterations: usize,
+    /// Convergence: relative change of the compliance summed over `window` iterations.
+    /// Default value: 1e-3.
+    pub tol: f64,
+    /// Convergence window. Default value: 5.
+    pub window: usize,
+    /// The super-element solves. Default value: tolerance 1e-6, multigrid.
+    pub solve: SolveOptions,
+}
+
+impl Default for BesoOptions {
+    fn default() -> Self {
+        BesoOptions {
+            levels: 6,
+            x_lo: 0.0,
+            target: 0.45,
+            band: 0.005,
+            max_iterations: 60,
+            tol: 1e-3,
+            window: 5,
+            solve: SolveOptions::default(),
+        }
+    }
+}
+
+/// One iteration, as `history.csv` has it.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct Iteration {
+    /// The super-element model's compliance fᵀu at this iteration's design, N·mm.
+    pub compliance: f64,
+    /// The cells' volume fraction V_now/V_all of that design.
+    pub volume_fraction: f64,
+    /// Table 1's case (1–5, top to bottom) for the next step.
+    pub case: u8,
+    /// Share of the cells thickened next.
+    pub p_add: f64,
+    /// Share of the cells thinned next.
+    pub p_dec: f64,
+    /// PCG iterations of the solve.
+    pub pcg_iterations: usize,
+}
+
+/// Table 1: (case, p_add, p_dec) for the current and target volume fractions (of V_all).
+pub fn table1(now: f64, target: f64, band: f64) -> (u8, f64, f64) {
+    let d = target - now;
+    if now <= target - 0.05 {
+        (1, d, d / 2.0)
+    } else if (now - target).abs() <= band {
+        (3, 0.025, 0.025)
+    } else if now < target {
+        (2, 0.05, 0.025)
+    } else if now < target + 0.05 {
+        (4, 0.025, 0.05)
+    } else {
+        (5, -d / 2.0, -d)
+    }
+}
+
+/// What the optimisation gives.
+#[derive(Clone, Debug)]
+pub struct Optimized {
+    /// Per cell: its level (0 solid … levels − 1 thinnest).
+    pub level: Vec<usize>,
+    /// Per cell: its volume fraction.
+    pub x: Vec<f64>,
+    /// Per iteration.
+    pub history: Vec<Iteration>,
+    /// Whether it stopped by the convergence rule (else by `max_iterations`).
+    pub converged: bool,
+}
+
+/// Runs BESO on the super-element model. `thinnest[j]` is the thinnest level cell j may
+/// take (a bound of eq. 4, or levels − 1). `progress(iteration, compliance, fraction)` is told
+/// each iteration and stops the run when it returns false.
+pub fn optimize(
+    sm: &mut SuperModel,
+    thinnest: &[usize],
+    o: &BesoOptions,
+    progress: &mut dyn FnMut(usize, f64, f64) -> bool,
+) -> Result<Optimized, crate::OctetError> {
+    let xs = crate::cavity::levels(o.levels, o.x_lo);
+    let n = sm.cell_volume.len();
+    let active: Vec<usize> = (0..n).filter(|&j| sm.cell_volume[j] > 0.0).collect();
+    let v_all: f64 = active.iter().map(|&j| sm.cell_volume[j]).sum();
+    let mut level = vec![0usize; n];
+    let mut history = Vec::new();
+    let mut previous: Option<Vec<f64>> = None;
+    let mut converged = false;
+    for it in 0..o.max_iterations {
+        let x: Vec<f64> = level.iter().map(|&k| xs[k]).collect();
+        let sol = sm.solve(&x, &o.solve)?;
+        let now = active
+            .iter()
+            .map(|&j| x[j] * sm.cell_volume[j])
+            .sum::<f64>()
+            / v_all;
+        let raw = sm.cell_sensitivity(&sol.unit_energy);
+        let mut alpha: Vec<f64> = (0..n)
+            .map(|j| {
+                if sm.cell_volume[j] > 0.0 {
+                    raw[j] / sm.cell_volume[j]
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        if let Some(p) = &previous {
+            alpha
+                .iter_mut()
+                .zip(p)
+                .for_each(|(a, p)| *a = 0.5 * (*a + p));
+        }
+        let (case, p_add, p_dec) = table1(now, o.target, o.band);
+        history.push(Iteration {
+            compliance: sol.compliance,
+            volume_fraction: now,
+            case,
+            p_add,
+            p_dec,
+            pcg_iterations: sol.solution.stats.iterations,
+        });
+        if !progress(it, sol.compliance, now) {
+            break;
+        }
+        let w = o.window.max(1);
+        if case == 3 && history.len() >= 2 * w {
+            let c =
+                |r: std::ops::Range<usize>| history[r].iter().map(|h| h.compliance).sum::<f64>();
+            let k = history.len();
+            let (last, before) = (c(k - w..k), c(k - 2 * w..k - w));
+            if (last - before).abs() <= o.tol * last {
+                converged = true;
+                break;
+            }
+        }
+        if it + 1 == o.max_iterations {
+            break;
+        }
+        // Rank: highest sensitivity first (ties by index, deterministic). The top n_add of
+        // the cells that can thicken thicken one level; the bottom n_dec of those that can
+        // thin (and were not just thickened) thin one level.
+        let mut order = active.clone();
+        order.sort_by(|&a, &b| alpha[b].total_cmp(&alpha[a]).then(a.cmp(&b)));
+        let m = order.len() as f64;
+        let n_add = (p_add * m).round() as usize;
+        let n_dec = (p_dec * m).round() as usize;
+        let mut moved = vec![false; n];
+        let up: Vec<usize> = order
+            .iter()
+            .copied()
+            .filter(|&j| level[j] > 0)
+            .take(n_add)
+            .collect();
+        for j in up {
+            level[j] -= 1;
+            moved[j] = true;
+        }
+        let down: Vec<usize> = order
+            .iter()
+            .rev()
+            .copied()
+            .filter(|&j| !moved[j] && level[j] < thinnest[j])
+            .take(n_dec)
+            .collect();
+        for j in down {
+            level[j] += 1;
+        }
+        previous = Some(alpha);
+    }
+    let x = level.iter().map(|&k| xs[k]).collect();
+    Ok(Optimized {
+        level,
+        x,
+        history,
+        converged,
+    })
+}
+
+/// What the topology step did.
+#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
+pub struct Merged {
+    /// Parents that took their children's place.
+    pub merged: usize,
+    /// Cells raised to their X_min afterwards.
+    pub raised: usize,
+}
+
+/// §4.4 on `lattice` with per-leaf volume fractions `x` and per-leaf `fixed` flags (cells that
+/// must not merge); `x_min(cell)` is eq. 18's bound. Returns the new per-leaf x and fixed
+/// flags (the lattice's leaves and table are updated).
+pub fn merge_thin(
+    lattice: &mut Lattice,
+    x: &[f64],
+    fixed: &[bool],
+    x_min: &dyn Fn(&CellKey) -> f64,
+) -> (Vec<f64>, Vec<bool>, Merged) {
+    let nn = lattice.nodes.len();
+    let (mut xn, mut fixn) = (vec![0.0; nn], vec![false; nn]);
+    for (l, &node) in lattice.leaves.iter().enumerate() {
+        xn[node as usize] = x[l];
+        fixn[node as usize] = fixed[l];
+    }
+    let mut report = Merged::default();
+    let is_leaf = |nodes: &[crate::lattice::Node], n: u32| nodes[n as usize].children.is_empty();
+    loop {
+        let mut changed = false;
+        for p in 0..nn as u32 {
+            let ch = lattice.nodes[p as usize].children.clone();
+            if ch.is_empty() || !ch.iter().all(|&c| is_leaf(&lattice.nodes, c)) {
+                continue;
+            }
+            if ch.iter().any(|&c| fixn[c as usize]) {
+                continue;
+            }
+            let vol = |n: u32| lattice.frame.volume(&lattice.nodes[n as usize].key);
+            let total: f64 = ch.iter().map(|&c| vol(c)).sum();
+            let mean = ch.iter().map(|&c| xn[c as usize] * vol(c)).sum::<f64>() / total;
+            let child_min = x_min(&lattice.nodes[ch[0] as usize].key);
+            if mean < child_min {
+                let key = lattice.nodes[p as usize].key;
+                xn[p as usize] = mean.max(x_min(&key)).min(1.0);
+                lattice.merge(p);
+                report.merged += 1;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    lattice.rebuild_table();
+    let mut xo = Vec::with_capacity(lattice.leaves.len());
+    let mut fo = Vec::with_capacity(lattice.leaves.len());
+    for &n in &lattice.leaves {
+        let lo = x_min(&lattice.nodes[n as usize].key);
+        let mut v = xn[n as usize];
+        if v < lo {
+            v = lo;
+            report.raised += 1;
+        }
+        xo.push(v);
+        fo.push(fixn[n as usize]);
+    }
+    (xo, fo, report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_1_gives_its_five_cases() {
+        let t = 0.45;
+        let (c, a, d) = table1(0.30, t, 0.005);
+        assert_eq!(c, 1);
+        assert!((a - 0.15).abs() < 1e-12 && (d - 0.075).abs() < 1e-12);
+        assert_eq!(table1(0.42, t, 0.005), (2, 0.05, 0.025));
+        assert_eq!(table1(0.452, t, 0.005), (3, 0.025, 0.025));
+        assert_eq!(table1(0.47, t, 0.005), (4, 0.025, 0.05));
+        let (c, a, d) = table1(1.0, t, 0.005);
+        assert_eq!(c, 5);
+        assert!((d - 0.55).abs() < 1e-12 && (a - 0.275).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,128 @@
+//! The octet infill end to end on the embedded 20 mm cube: optimised against the uniform
+//! infill of the same volume, in the super-element model and in a full-resolution voxel FEM
+//! of both solids; bad input refused.
+
+use fem::loadcase::LoadCase;
+use geom::bvh::MeshBvh;
+use geom::field::Field;
+use geom::infill::Infill;
+use octet::OctetError;
+use octet::infill::{OctetInfill, OctetOptions, full_resolution};
+use octet::lattice::LatticeOptions;
+use std::sync::Arc;
+
+fn cube() -> Arc<MeshBvh> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/cube20.stl");
+    let (mesh, _) =
+        geom::validate::load_valid(&path, &Default::default(), &Default::default()).unwrap();
+    Arc::new(MeshBvh::new(mesh))
+}
+
+/// A cantilever: the face x = −10 held, 40 N down on the top of the far end.
+fn cantilever() -> LoadCase {
+    LoadCase::from_json(
+        r#"{ "supports": [{ "name": "wall", "region": { "halfspace": { "point": [-9.7, 0, 0], "normal": [-1, 0, 0] } }, "fix": ["x", "y", "z"] }],
+             "loads": [{ "name": "tip", "region": { "box": { "min": [6, -11, 19], "max": [11, 11, 21] } },
+                         "facing": { "direction": [0, 0, 1], "angle_deg": 10 }, "force_N": [0, 0, -40] }] }"#,
+        "cantilever",
+    )
+    .unwrap()
+}
+
+fn options() -> OctetOptions {
+    let mut o = OctetOptions {
+        lattice: LatticeOptions { w: 4.0, h: 8.0 },
+        ..Default::default()
+    };
+    o.beso.target = 0.45;
+    o
+}
+
+#[test]
+fn the_optimised_infill_is_stiffer_than_the_uniform_one() {
+    let bvh = cube();
+    let load = cantilever();
+    let t = std::time::Instant::now();
+    let inf = OctetInfill::new(bvh.clone(), &load, &options(), None, &|_| {}).unwrap();
+    let r = inf.report();
+    eprintln!("{}", serde_json::to_string_pretty(r).unwrap());
+    eprintln!("octet infill: {:.2} s", t.elapsed().as_secs_f64());
+    let files = inf.files();
+    eprintln!("{}", String::from_utf8_lossy(&files[1].1));
+    assert!(r.iterations >= 2);
+    assert!(
+        (r.lattice_volume_fraction - 0.45).abs() < 0.05,
+        "{}",
+        r.lattice_volume_fraction
+    );
+    assert!(
+        r.compliance_optimised < r.compliance_uniform,
+        "optimised {} vs uniform {}",
+        r.compliance_optimised,
+        r.compliance_uniform
+    );
+}
+
+/// Full resolution: both extracted solids voxelised (`OCTET_VOXEL_MM`, default 0.4 mm; each
+/// voxel's share of solid from 4³ samples scales its stiffness) and solved under the same
+/// load: the optimised one uses no more material (within 1 %) and has both the lower
+/// compliance and the lower largest von Mises stress.
+#[test]
+fn a_full_resolution_fem_of_both_solids_confirms_it() {
+    let bvh = cube();
+    let load = cantilever();
+    let inf = OctetInfill::new(bvh.clone(), &load, &options(), None, &|_| {}).unwrap();
+    let voxel: f32 = std::env::var("OCTET_VOXEL_MM")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.4);
+    let t = std::time::Instant::now();
+    let sdf = inf.distance();
+    let opt = |p| inf.solid().eval(p).max(sdf.eval(p));
+    let uni = |p| inf.uniform_solid().eval(p).max(sdf.eval(p));
+    let mat = fem::Material::pla();
+    let fo = full_resolution(&bvh, &opt, &load, mat.clone(), voxel, 4).unwrap();
+    let fu = full_resolution(&bvh, &uni, &load, mat, voxel, 4).unwrap();
+    eprintln!(
+        "full resolution at {voxel} mm: optimised {fo:?}, uniform {fu:?} ({:.2} s)",
+        t.elapsed().as_secs_f64()
+    );
+    assert!(
+        fo.voxels as f64 <= 1.01 * fu.voxels as f64,
+        "solid voxels {fo:?} vs {fu:?}"
+    );
+    assert!(fo.compliance < fu.compliance, "{fo:?} vs {fu:?}");
+    assert!(fo.max_von_mises < fu.max_von_mises, "{fo:?} vs {fu:?}");
+}
+
+#[test]
+fn bad_input_is_refused_with_a_clear_error() {
+    let bvh = cube();
+    let load = cantilever();
+    let run =
+        |o: OctetOptions, l: &LoadCase| OctetInfill::new(bvh.clone(), l, &o, None, &|_| {}).err();
+    let mut o = options();
+    o.beso.target = 1.2;
+    assert!(matches!(run(o, &load), Some(OctetError::Target { .. })));
+    let mut o = options();
+    o.beso.target = 0.0;
+    assert!(matches!(run(o, &load), Some(OctetError::Target { .. })));
+    let mut o = options();
+    o.lattice.h = 3.0;
+    let e = run(o, &load).unwrap();
+    assert!(
+        matches!(e, OctetError::Aspect { .. }) && e.to_string().contains("eq. 2"),
+        "{e}"
+    );
+    let nothing = LoadCase::from_json(
+        r#"{ "supports": [{ "name": "wall", "region": { "halfspace": { "point": [-9.7, 0, 0], "normal": [-1, 0, 0] } }, "fix": ["x"] }],
+             "loads": [{ "name": "air", "region": { "box": { "min": [50, 50, 50], "max": [60, 60, 60] } }, "force_N": [0, 0, -1] }] }"#,
+        "air",
+    )
+    .unwrap();
+    let e = run(options(), &nothing).unwrap();
+    assert!(
+        e.to_string().contains("\"air\"") && e.to_string().contains("selects nothing"),
+        "{e}"
+    );
+}
