@@ -11,8 +11,9 @@
 //! for the slicer and writes `report.json`, `history.csv` and `history.png` ([`plot`]);
 //! [`overhang`] checks a printed mesh against eq. 1 and 3.
 //!
-//! Not built: the viewer panel; the stress-free cells' wall bound T_min is the paper's
-//! (an axial thickness, see [`cavity`]), thinner normal to the faces.
+//! Not built: the viewer panel (the viewer is a stub). Note that the wall bound T_min is the
+//! paper's (eq. 17–18, an axial thickness, see [`cavity`]): walls are thinner normal to
+//! their faces, and `report.json` says how thin.
 
 pub mod cavity;
 pub mod infill;

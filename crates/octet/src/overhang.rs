@@ -107,3 +107,35 @@ pub fn measure(mesh: &Mesh, alpha: f64, eps_max: f64, interior: &dyn Fn(Vec3) ->
     };
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 20 mm box with a closed 12 mm cubic cavity: the cavity's ceiling (144 mm², flat,
+    /// 12 mm wide) violates; the cavity's walls and floor face sideways or up; the box's own
+    /// faces are left out as exterior. With ε_max above 12 mm it is a bridge.
+    #[test]
+    fn a_wide_flat_ceiling_violates_and_a_narrow_one_bridges() {
+        let mut m = Mesh::cube(20.0);
+        let mut void = Mesh::cube(12.0);
+        void.positions
+            .iter_mut()
+            .for_each(|p| *p += Vec3::splat(4.0));
+        void.flip();
+        m.append(&void);
+        let interior = |p: Vec3| p.min_element() > 1.0 && p.max_element() < 19.0;
+        let o = measure(&m, std::f64::consts::FRAC_PI_4, 5.0, &interior);
+        assert!((o.downward_mm2 - 144.0).abs() < 1e-3, "{o:?}");
+        assert!((o.violation_percent - 100.0).abs() < 1e-9, "{o:?}");
+        assert_eq!((o.regions, o.wide_regions), (1, 1));
+        let o = measure(&m, std::f64::consts::FRAC_PI_4, 13.0, &interior);
+        assert_eq!(o.violation_percent, 0.0, "{o:?}");
+        // A flat ceiling (n_z = −1) overhangs at any α below 90°.
+        let o = measure(&m, 89f64.to_radians(), 5.0, &interior);
+        assert_eq!(
+            o.violation_percent, 100.0,
+            "a flat ceiling overhangs even at 89°: {o:?}"
+        );
+    }
+}
