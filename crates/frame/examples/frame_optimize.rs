@@ -3,8 +3,9 @@
 //! against the uniform frame of the same volume (4000 random 10 N loads); prints
 //! `report.json` and the λ*_min history.
 //!
-//! `cargo run --release -p frame --example frame_optimize -- assets/spot.obj 150 0.35`
-//! (model, sites, material fraction of the solid volume)
+//! `cargo run --release -p frame --example frame_optimize -- assets/spot.obj 150 0.35 [64 200]`
+//! (model, sites, material fraction of the solid volume; the voxel FEM's voxels along the
+//! longest side and its loads)
 
 use frame::infill::{FrameInfill, FrameOptions};
 use frame::initial::InitialOptions;
@@ -16,6 +17,13 @@ fn main() {
     let model = args.next().unwrap_or_else(|| "assets/spot.obj".into());
     let sites: usize = args.next().map_or(1000, |a| a.parse().expect("sites"));
     let fraction: f64 = args.next().map_or(0.2, |a| a.parse().expect("a fraction"));
+    let mut solid_fem = frame::solid_fem::SolidFemOptions::default();
+    if let Some(v) = args.next() {
+        solid_fem.voxels = v.parse().expect("voxels along the longest side");
+    }
+    if let Some(l) = args.next() {
+        solid_fem.loads = l.parse().expect("voxel FEM loads");
+    }
     let mesh = geom::io::load(
         std::path::Path::new(&model),
         &geom::io::LoadOptions::default(),
@@ -28,13 +36,21 @@ fn main() {
             sites,
             ..InitialOptions::default()
         },
+        solid_fem,
         ..FrameOptions::default()
     };
     let t = Instant::now();
     let f = FrameInfill::new(bvh, &o, None, &|s| eprintln!("{s}")).expect("a frame");
     let total = t.elapsed().as_secs_f64();
+    // The text files printed; the pictures written to the temporary directory.
     for (name, bytes) in f.files() {
-        println!("--- {name}\n{}", String::from_utf8_lossy(&bytes));
+        if name.ends_with(".png") {
+            let path = std::env::temp_dir().join(&name);
+            std::fs::write(&path, &bytes).expect("a writable temporary directory");
+            println!("--- {name} written to {}", path.display());
+        } else {
+            println!("--- {name}\n{}", String::from_utf8_lossy(&bytes));
+        }
     }
     let r = f.report();
     println!(
@@ -45,5 +61,16 @@ fn main() {
         r.uniform.max_deformation_mm,
         r.optimised.max_deformation_mm,
         100.0 * (r.optimised.max_deformation_mm / r.uniform.max_deformation_mm - 1.0)
+    );
+    let t2 = &r.voxel_fem;
+    println!(
+        "voxel FEM ({} mm voxels, {} loads): max deformation uniform hollowing {:.4} → frame solid {:.4} mm ({:+.1} %), mean {:.4} → {:.4} mm",
+        t2.voxel_mm,
+        t2.loads,
+        t2.uniform_hollowing.max_deformation_mm,
+        t2.optimised.max_deformation_mm,
+        100.0 * (t2.optimised.max_deformation_mm / t2.uniform_hollowing.max_deformation_mm - 1.0),
+        t2.uniform_hollowing.mean_deformation_mm,
+        t2.optimised.mean_deformation_mm,
     );
 }

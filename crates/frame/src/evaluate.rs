@@ -57,7 +57,6 @@ pub fn norm(v: &[f64]) -> f64 {
 pub struct Solver {
     chol: SparseCholesky,
     basis: Vec<Vec<f64>>,
-    n: usize,
 }
 
 impl Solver {
@@ -76,41 +75,106 @@ impl Solver {
         Ok(Solver {
             chol,
             basis: rigid_basis(&m.nodes, true),
-            n,
         })
     }
 
     /// K̂⁻¹F for a load F (6 per node), made equilibrated first (its rigid part removed).
     pub fn displacement(&self, load: &[f64]) -> Vec<f64> {
-        let mut f = load.to_vec();
-        project(&self.basis, &mut f);
-        let x = self.chol.solve(&f[6..]);
-        let mut d = vec![0.0; self.n];
-        d[6..].copy_from_slice(&x);
-        project(&self.basis, &mut d);
-        d
+        self.displacements(std::slice::from_ref(&load.to_vec()))
+            .pop()
+            .expect("one load")
+    }
+
+    /// [`Self::displacement`] for a block of loads at once (one pass over the factor).
+    pub fn displacements(&self, loads: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let rhs: Vec<Vec<f64>> = loads
+            .iter()
+            .map(|l| {
+                let mut f = l.clone();
+                project(&self.basis, &mut f);
+                f.split_off(6)
+            })
+            .collect();
+        self.chol
+            .solve_columns(&rhs)
+            .into_iter()
+            .map(|x| {
+                let mut d = vec![0.0; 6];
+                d.extend(x);
+                project(&self.basis, &mut d);
+                d
+            })
+            .collect()
     }
 }
 
-/// `count` random loads of the paper's §5, seeded: a force with independent components in
-/// [−½, ½) on every surface node (6 DOFs per node, moments zero), drawn in order. Not yet
-/// equilibrated or scaled: [`equilibrated`] does that for the positions it is applied at.
-pub fn draw_loads(m: &FrameModel, count: usize, seed: u64) -> Vec<Vec<f64>> {
-    let mut rng = crate::initial::Rng(seed ^ 0x9E37_79B9_7F4A_7C15);
-    let mut rnd = move || rng.next() - 0.5;
-    (0..count)
-        .map(|_| {
-            (0..6 * m.nodes.len())
-                .map(|k| {
-                    if k % 6 < 3 && m.on_surface[k / 6] {
-                        rnd()
-                    } else {
-                        0.0
-                    }
-                })
-                .collect()
-        })
-        .collect()
+/// The paper's random loads (§5): load k puts on every loaded point (the surface nodes of
+/// the frame they were drawn for) a force with independent components in [−½, ½), from a
+/// generator seeded by (seed, k), so any load is made on demand and none is stored. Not yet
+/// equilibrated or scaled: [`equilibrated`] does that where they are applied.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RandomLoads {
+    /// How many loads.
+    pub count: usize,
+    /// The loaded points, mm.
+    pub points: Vec<[f64; 3]>,
+    seed: u64,
+}
+
+impl RandomLoads {
+    /// `count` loads on the surface nodes of `m`.
+    pub fn new(m: &FrameModel, count: usize, seed: u64) -> RandomLoads {
+        RandomLoads {
+            count,
+            points: (0..m.nodes.len())
+                .filter(|&i| m.on_surface[i])
+                .map(|i| m.nodes[i])
+                .collect(),
+            seed,
+        }
+    }
+
+    /// Load k: one force per point, N.
+    pub fn forces(&self, k: usize) -> Vec<[f64; 3]> {
+        // SplitMix64 of (seed, k): independent streams for neighbouring k.
+        let mut z = (self.seed ^ 0x9E37_79B9_7F4A_7C15)
+            .wrapping_add((k as u64 + 1).wrapping_mul(0xBF58_476D_1CE4_E5B9));
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        let mut rng = crate::initial::Rng(z ^ (z >> 31));
+        (0..self.points.len())
+            .map(|_| std::array::from_fn(|_| rng.next() - 0.5))
+            .collect()
+    }
+
+    /// For each point, the surface node of frame `m` nearest to it: where its force acts on
+    /// `m` (forces meeting at a node add up), so two frames of one part (the initial and the
+    /// cleaned-up one) carry the same loads.
+    pub fn targets(&self, m: &FrameModel) -> Vec<usize> {
+        let surface: Vec<usize> = (0..m.nodes.len()).filter(|&i| m.on_surface[i]).collect();
+        let d2 = |a: [f64; 3], b: [f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>();
+        self.points
+            .par_iter()
+            .map(|&p| {
+                surface
+                    .iter()
+                    .copied()
+                    .min_by(|&a, &b| d2(m.nodes[a], p).total_cmp(&d2(m.nodes[b], p)))
+                    .expect("a frame has surface nodes")
+            })
+            .collect()
+    }
+
+    /// Load k on frame `m` as a load vector (6 DOFs per node), through `targets`.
+    pub fn on_frame(&self, k: usize, m: &FrameModel, targets: &[usize]) -> Vec<f64> {
+        let mut out = vec![0.0; 6 * m.nodes.len()];
+        for (f, &j) in self.forces(k).iter().zip(targets) {
+            for a in 0..3 {
+                out[6 * j + a] += f[a];
+            }
+        }
+        out
+    }
 }
 
 /// `load` with its rigid part removed (zero net force and moment, eq. 2) and scaled to
@@ -127,23 +191,31 @@ pub fn equilibrated(basis: &[Vec<f64>], mut load: Vec<f64>) -> Vec<f64> {
 pub struct LoadResponse {
     /// Mean, max and worst case.
     pub deformations: Deformations,
-    /// The index (in [`draw_loads`] order) of the load with the largest ‖D‖.
+    /// The index of the load with the largest ‖D‖.
     pub worst_load: usize,
 }
 
-/// Mean and max ‖D‖ over `loads` (as [`draw_loads`] gives, 10 N each once equilibrated),
-/// and the worst case from λ*_min.
+/// Mean and max ‖D‖ of frame `m` under `loads` (10 N each once equilibrated), and the worst
+/// case from λ*_min.
 pub fn random_loads(
     m: &FrameModel,
     material: BeamMaterial,
     lambda_min: f64,
-    loads: &[Vec<f64>],
+    loads: &RandomLoads,
 ) -> Result<LoadResponse, StiffnessError> {
     let s = Solver::new(m, material)?;
-    // Solved in parallel, summed in order.
-    let norms: Vec<f64> = loads
-        .par_iter()
-        .map(|load| norm(&s.displacement(&equilibrated(&s.basis, load.clone()))))
+    let targets = loads.targets(m);
+    // Solved in blocks, in parallel, summed in order.
+    let index: Vec<usize> = (0..loads.count).collect();
+    let norms: Vec<f64> = index
+        .par_chunks(32)
+        .flat_map_iter(|block| {
+            let f: Vec<Vec<f64>> = block
+                .iter()
+                .map(|&k| equilibrated(&s.basis, loads.on_frame(k, m, &targets)))
+                .collect();
+            s.displacements(&f).into_iter().map(|d| norm(&d))
+        })
         .collect();
     let sum: f64 = norms.iter().sum();
     let (worst_load, max) = norms
@@ -153,7 +225,7 @@ pub fn random_loads(
         .fold((0, 0.0f64), |a, (k, d)| if d > a.1 { (k, d) } else { a });
     Ok(LoadResponse {
         deformations: Deformations {
-            mean_deformation_mm: sum / loads.len().max(1) as f64,
+            mean_deformation_mm: sum / loads.count.max(1) as f64,
             max_deformation_mm: max,
             worst_case_deformation_mm: 10.0 / lambda_min,
         },
@@ -161,52 +233,20 @@ pub fn random_loads(
     })
 }
 
-/// `loads` drawn on frame `from`'s surface nodes moved onto frame `to`'s: each force to the
-/// nearest surface node of `to` (forces meeting at a node add up), so two frames of one part
-/// (the initial and the cleaned-up one) carry the same loads.
-pub fn transfer(loads: &[Vec<f64>], from: &FrameModel, to: &FrameModel) -> Vec<Vec<f64>> {
-    let targets: Vec<usize> = (0..to.nodes.len()).filter(|&i| to.on_surface[i]).collect();
-    let d2 = |a: [f64; 3], b: [f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>();
-    let map: Vec<(usize, usize)> = (0..from.nodes.len())
-        .filter(|&i| from.on_surface[i])
-        .map(|i| {
-            let j = targets
-                .iter()
-                .copied()
-                .min_by(|&a, &b| {
-                    d2(to.nodes[a], from.nodes[i]).total_cmp(&d2(to.nodes[b], from.nodes[i]))
-                })
-                .expect("a frame has surface nodes");
-            (i, j)
-        })
-        .collect();
-    loads
-        .iter()
-        .map(|l| {
-            let mut out = vec![0.0; 6 * to.nodes.len()];
-            for &(i, j) in &map {
-                for a in 0..3 {
-                    out[6 * j + a] += l[6 * i + a];
-                }
-            }
-            out
-        })
-        .collect()
-}
-
-/// Fig. 3–4: the frames `frames` side by side under one load each (the same load moved onto
-/// each, see [`transfer`]), beams coloured by the displacement of their nodes on one scale,
-/// with a colour bar; and that scale's top, mm.
+/// Fig. 3–4: frames side by side, each under one of `loads` (by index), beams coloured by
+/// the displacement of their nodes on one scale, with a colour bar; and that scale's top, mm.
 pub fn picture(
-    frames: &[(&FrameModel, &[f64])],
+    frames: &[(&FrameModel, usize)],
+    loads: &RandomLoads,
     material: BeamMaterial,
 ) -> Result<(geom::render::Image, f64), StiffnessError> {
     use geom::glam::Vec3;
     use geom::render::{Image, View, colour_bar, colour_segments};
     let mut fields = Vec::new();
-    for &(m, load) in frames {
+    for &(m, k) in frames {
         let s = Solver::new(m, material)?;
-        let d = s.displacement(&equilibrated(&s.basis, load.to_vec()));
+        let load = loads.on_frame(k, m, &loads.targets(m));
+        let d = s.displacement(&equilibrated(&s.basis, load));
         let node: Vec<f32> = (0..m.nodes.len())
             .map(|i| norm(&d[6 * i..6 * i + 3]) as f32)
             .collect();

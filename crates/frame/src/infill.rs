@@ -2,9 +2,7 @@
 //! Algorithm 1, the evaluation against the uniform frame), then its solid sliced as any
 //! [`geom::field::Field`]; `report.json` and `history.csv` beside the slices.
 
-use crate::evaluate::{
-    Deformations, draw_loads, picture, random_loads, transfer, uniform_of_volume,
-};
+use crate::evaluate::{Deformations, RandomLoads, picture, random_loads, uniform_of_volume};
 use crate::initial::{InitialError, InitialOptions, initial_frame};
 use crate::optimize::{OptimizeError, OptimizeOptions, optimize, volume};
 use crate::solid::FrameSolid;
@@ -180,25 +178,18 @@ impl FrameInfill {
         let uniform = uniform_of_volume(&m0, v);
         let (lu, _) = smallest_mode(&uniform, oo.material)?;
         // One set of loads on the initial frame's surface nodes, moved onto the optimised one.
-        let loads = draw_loads(&uniform, o.loads, 1);
-        let moved = transfer(&loads, &uniform, &r.model);
+        let loads = RandomLoads::new(&uniform, o.loads, 1);
         let on_uniform = random_loads(&uniform, oo.material, lu, &loads)?;
-        let on_optimised = random_loads(&r.model, oo.material, r.lambda_final, &moved)?;
+        let on_optimised = random_loads(&r.model, oo.material, r.lambda_final, &loads)?;
         let k = on_uniform.worst_load;
         let (frame_png, frame_scale) =
-            picture(&[(&uniform, &loads[k]), (&r.model, &moved[k])], oo.material)?;
+            picture(&[(&uniform, k), (&r.model, k)], &loads, oo.material)?;
         let evaluation_s = t.elapsed().as_secs_f64();
         progress("voxel FEM of the solid against a uniform hollowing");
         let t = Instant::now();
         let solid_field = FrameSolid::new(&r.model, &surface);
-        let (voxel_fem, solid_png) = crate::solid_fem::compare(
-            &surface,
-            &uniform,
-            &solid_field,
-            &loads,
-            oo.material,
-            &o.solid_fem,
-        )?;
+        let (voxel_fem, solid_png) =
+            crate::solid_fem::compare(&surface, &solid_field, &loads, oo.material, &o.solid_fem)?;
         let report = FrameReport {
             nodes: r.model.nodes.len(),
             beams: r.model.beams.len(),

@@ -11,16 +11,15 @@
 //! A solid keeps its largest face-connected piece (voxels that touch it only along an edge or
 //! a corner would be hinges, so a stiffness with mechanisms).
 //!
-//! Each frame surface node's force is spread over the solid's nodes around the nearest one
-//! (its 3×3×3 block of nodes: a patch load, not a point load, whose displacement would grow
-//! without bound as the voxels shrink); the loads are equilibrated there again and scaled to
+//! Each frame surface node's force is spread over the solid's nodes within 2 mm of the
+//! nearest one (a patch load, not a point load, whose displacement would grow without bound
+//! as the voxels shrink); the loads are equilibrated there again and scaled to
 //! 10 N, held statically determinately (3-2-1: no reactions under an equilibrated load) and
 //! the rigid motion projected out, as the frame evaluation does. One sparse Cholesky factor
 //! per solid serves every load, solved in blocks. The deformation of a load is the largest
 //! nodal displacement of the solid.
 
-use crate::evaluate::{equilibrated, norm, project, rigid_basis};
-use crate::initial::FrameModel;
+use crate::evaluate::{RandomLoads, equilibrated, norm, project, rigid_basis};
 use fem::beam::BeamMaterial;
 use fem::sparse::{FactorError, SparseCholesky};
 use geom::bvh::MeshBvh;
@@ -34,7 +33,8 @@ use serde::Serialize;
 /// How the solids are simulated.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SolidFemOptions {
-    /// Voxels along the part's longest side. Default value: 64.
+    /// Voxels along the part's longest side. Default value: 48 (the solids are not converged
+    /// at any size a direct solve affords: see BENCHMARKS.md).
     pub voxels: usize,
     /// How many of the frame's random loads (the first ones, in order) the solids get.
     /// Default value: 200 (each is a solve of the whole solid; the frame gets all of them).
@@ -44,7 +44,7 @@ pub struct SolidFemOptions {
 impl Default for SolidFemOptions {
     fn default() -> Self {
         SolidFemOptions {
-            voxels: 64,
+            voxels: 48,
             loads: 200,
         }
     }
@@ -366,25 +366,27 @@ impl VoxelSolid {
             .collect()
     }
 
-    /// Each point's patch: the used node nearest to it and the used nodes of the 3×3×3 block
-    /// of grid nodes around that one.
+    /// Each point's patch: the used nodes within [`PATCH_MM`] of the used node nearest to it
+    /// (that one at least).
     fn patches(&self, points: &[[f64; 3]]) -> Vec<Vec<usize>> {
         let grid = self.model.nodes();
+        let reach = (PATCH_MM / self.model.h).floor() as i64;
         self.nearest_nodes(points)
             .into_iter()
             .map(|u| {
                 let c = self.model.node_ijk(self.used[u]);
                 let mut patch = Vec::new();
-                for dk in -1i64..=1 {
-                    for dj in -1i64..=1 {
-                        for di in -1i64..=1 {
+                for dk in -reach..=reach {
+                    for dj in -reach..=reach {
+                        for di in -reach..=reach {
                             let q = [c[0] as i64 + di, c[1] as i64 + dj, c[2] as i64 + dk];
                             if (0..3).any(|a| q[a] < 0 || q[a] >= grid[a] as i64) {
                                 continue;
                             }
                             let w = self.local
                                 [self.model.node(q[0] as usize, q[1] as usize, q[2] as usize)];
-                            if w != usize::MAX {
+                            let r2 = (di * di + dj * dj + dk * dk) as f64 * self.model.h.powi(2);
+                            if w != usize::MAX && r2 <= PATCH_MM * PATCH_MM {
                                 patch.push(w);
                             }
                         }
@@ -456,6 +458,10 @@ impl VoxelSolid {
 fn largest(d: &[f64]) -> f64 {
     d.chunks(3).map(norm).fold(0.0, f64::max)
 }
+
+/// The radius of the patch a frame node's force is spread over, mm: a fingertip's contact,
+/// and a load whose displacement converges as the voxels shrink (a point load's does not).
+const PATCH_MM: f64 = 2.0;
 
 /// Sub-samples per voxel: 3 per edge.
 const FULL: u8 = 27;
@@ -530,13 +536,11 @@ fn solids(surface: &MeshBvh, solid: &impl Field, voxels: usize) -> Solids {
 }
 
 /// Table 2 and the Fig. 5 picture: the frame's `solid` and the uniformly hollowed part of the
-/// same volume, under the first `o.loads` of `loads` (as [`crate::evaluate::draw_loads`] gives
-/// for frame `m`, whose surface nodes carry them).
+/// same volume, under the first `o.loads` of `loads`.
 pub fn compare(
     surface: &MeshBvh,
-    m: &FrameModel,
     solid: &impl Field,
-    loads: &[Vec<f64>],
+    loads: &RandomLoads,
     material: BeamMaterial,
     o: &SolidFemOptions,
 ) -> Result<(SolidComparison, Image), SolidFemError> {
@@ -544,20 +548,12 @@ pub fn compare(
     let sample = (v.frame.spacing as f64 / 3.0).powi(3);
     let hollow = VoxelSolid::new("uniformly hollowed", &v.hollow, material)?;
     let framed = VoxelSolid::new("frame", &v.frame, material)?;
-    let loaded: Vec<usize> = (0..m.nodes.len()).filter(|&i| m.on_surface[i]).collect();
-    let points: Vec<[f64; 3]> = loaded.iter().map(|&i| m.nodes[i]).collect();
-    let forces: Vec<Vec<[f64; 3]>> = loads
-        .iter()
-        .take(o.loads)
-        .map(|l| {
-            loaded
-                .iter()
-                .map(|&i| [l[6 * i], l[6 * i + 1], l[6 * i + 2]])
-                .collect()
-        })
+    let points = &loads.points;
+    let forces: Vec<Vec<[f64; 3]>> = (0..o.loads.min(loads.count))
+        .map(|k| loads.forces(k))
         .collect();
     let run = |s: &VoxelSolid| {
-        let at = s.patches(&points);
+        let at = s.patches(points);
         let d: Vec<f64> = s.displacements(&at, &forces).map(|d| largest(&d)).collect();
         let (k, max) = d
             .iter()

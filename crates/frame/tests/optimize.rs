@@ -153,6 +153,11 @@ fn the_optimised_frame_deforms_less_than_the_uniform_one_on_two_models() {
                 sites,
                 ..InitialOptions::default()
             },
+            // Table 2 is checked end to end in the slicer's tests; small here.
+            solid_fem: frame::solid_fem::SolidFemOptions {
+                voxels: 16,
+                loads: 4,
+            },
             ..FrameOptions::default()
         };
         let f = FrameInfill::new(bvh, &o, None, &|_| {}).unwrap();

@@ -45,7 +45,7 @@ pub struct Args {
     /// printed solid with a uniformly hollowed part of the same volume (report.json's
     /// `voxel_fem`, the paper's Table 2). Walls thinner than a voxel count by their share of
     /// it. At least 8.
-    #[arg(long, default_value_t = 64, value_name = "N")]
+    #[arg(long, default_value_t = 48, value_name = "N")]
     pub frame_fem_voxels: usize,
 
     /// Frame: how many of the random loads (the first ones) the voxel FEM applies to both
