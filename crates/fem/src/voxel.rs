@@ -539,27 +539,40 @@ impl Solution {
         std::array::from_fn(|r| (0..6).map(|c| d[r][c] * eps[c]).sum())
     }
 
-    /// Twice the strain energy of element e, u_eᵀ K_e u_e (N·mm), its stiffness scale
-    /// included; zero in void. Over all elements these sum to the compliance fᵀu when no
-    /// displacement is prescribed.
-    pub fn element_energy(&self, model: &VoxelModel, e: usize) -> f64 {
-        let m = model.material[e];
-        if m == 0 {
-            return 0.0;
-        }
-        let mat = &model.materials[m as usize - 1];
-        let s = model.stiffness_scale.get(e).copied().unwrap_or(1.0);
-        let (l, mu) = lame(s * mat.e, mat.nu);
-        let k = crate::hex8::stiffness(model.h, l, mu);
+    /// Per element, twice its strain energy u_eᵀ K_e u_e (N·mm), its stiffness scale
+    /// included; zero in void. They sum to the compliance fᵀu when no displacement is
+    /// prescribed. One element matrix per material, in parallel.
+    pub fn element_energies(&self, model: &VoxelModel) -> Vec<f64> {
+        use rayon::prelude::*;
+        let ks: Vec<_> = model
+            .materials
+            .iter()
+            .map(|mat| {
+                let (l, mu) = lame(mat.e, mat.nu);
+                crate::hex8::stiffness(model.h, l, mu)
+            })
+            .collect();
         let [ex, ey] = [model.dims[0], model.dims[1]];
-        let (i, j, kk) = (e % ex, e / ex % ey, e / (ex * ey));
-        let ue: [f64; 24] = std::array::from_fn(|a| {
-            let c = a / 3;
-            self.u[3 * model.node(i + (c & 1), j + ((c >> 1) & 1), kk + ((c >> 2) & 1)) + a % 3]
-        });
-        (0..24)
-            .map(|a| ue[a] * (0..24).map(|b| k[a * 24 + b] * ue[b]).sum::<f64>())
-            .sum()
+        (0..model.material.len())
+            .into_par_iter()
+            .map(|e| {
+                let m = model.material[e];
+                if m == 0 {
+                    return 0.0;
+                }
+                let k = &ks[m as usize - 1];
+                let s = model.stiffness_scale.get(e).copied().unwrap_or(1.0);
+                let (i, j, kk) = (e % ex, e / ex % ey, e / (ex * ey));
+                let ue: [f64; 24] = std::array::from_fn(|a| {
+                    let c = a / 3;
+                    self.u[3 * model.node(i + (c & 1), j + ((c >> 1) & 1), kk + ((c >> 2) & 1))
+                        + a % 3]
+                });
+                s * (0..24)
+                    .map(|a| ue[a] * (0..24).map(|b| k[a * 24 + b] * ue[b]).sum::<f64>())
+                    .sum::<f64>()
+            })
+            .collect()
     }
 
     /// Von Mises stress (MPa) at the centre of element e; zero in void.

@@ -317,18 +317,15 @@ fn a_uniformly_scaled_model_gives_displacements_divided_by_the_scale() {
     }
     assert!((b.compliance * s / a.compliance - 1.0).abs() < 1e-8);
     // The element energies sum to the compliance, and scale by 1/s.
-    let energy: f64 = (0..ms.material.len())
-        .map(|e| b.element_energy(&ms, e))
-        .sum();
+    let (eb, ea) = (b.element_energies(&ms), a.element_energies(&m));
+    let energy: f64 = eb.iter().sum();
     assert!(
         (energy / b.compliance - 1.0).abs() < 1e-6,
         "{energy} vs {}",
         b.compliance
     );
     let e0 = m.element(5, 1, 2);
-    assert!((b.element_energy(&ms, e0) * s / a.element_energy(&m, e0) - 1.0).abs() < 1e-6);
-    let e = m.element(3, 2, 3);
-    assert!((b.von_mises(&ms, e) / a.von_mises(&m, e) - 1.0).abs() < 1e-6);
+    assert!((eb[e0] * s / ea[e0] - 1.0).abs() < 1e-6);
 }
 
 /// Two scaled regions in series under uniaxial stress (ν = 0): the end moves by

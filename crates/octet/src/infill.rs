@@ -417,7 +417,14 @@ impl OctetInfill {
         let preprocess_s = t.elapsed().as_secs_f64();
         progress("thickness optimisation (BESO on super elements)");
         let t = Instant::now();
-        let opt = optimize(&mut sm0, &thinnest, &o.beso, &mut |_, _, _| true)?;
+        let t_it = std::cell::Cell::new(Instant::now());
+        let opt = optimize(&mut sm0, &thinnest, &o.beso, &mut |k, c, v, pcg| {
+            progress(&format!(
+                "  iteration {k}: compliance {c:.5e} N·mm, volume fraction {v:.4}, {pcg} PCG iterations, {:.2} s",
+                t_it.replace(Instant::now()).elapsed().as_secs_f64()
+            ));
+            true
+        })?;
         let optimisation_s = t.elapsed().as_secs_f64();
         progress("topology merge, comparison, volume");
         let t = Instant::now();

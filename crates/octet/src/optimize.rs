@@ -105,13 +105,13 @@ pub struct Optimized {
 }
 
 /// Runs BESO on the super-element model. `thinnest[j]` is the thinnest level cell j may
-/// take (a bound of eq. 4, or levels − 1). `progress(iteration, compliance, fraction)` is told
-/// each iteration and stops the run when it returns false.
+/// take (a bound of eq. 4, or levels − 1). `progress(iteration, compliance, fraction, PCG
+/// iterations)` is told each iteration and stops the run when it returns false.
 pub fn optimize(
     sm: &mut SuperModel,
     thinnest: &[usize],
     o: &BesoOptions,
-    progress: &mut dyn FnMut(usize, f64, f64) -> bool,
+    progress: &mut dyn FnMut(usize, f64, f64, usize) -> bool,
 ) -> Result<Optimized, crate::OctetError> {
     let xs = crate::cavity::levels(o.levels, o.x_lo);
     let n = sm.cell_volume.len();
@@ -154,7 +154,7 @@ pub fn optimize(
             p_dec,
             pcg_iterations: sol.solution.stats.iterations,
         });
-        if !progress(it, sol.compliance, now) {
+        if !progress(it, sol.compliance, now, sol.solution.stats.iterations) {
             break;
         }
         let w = o.window.max(1);
@@ -251,7 +251,7 @@ pub fn merge_thin(
             let total: f64 = ch.iter().map(|&c| vol(c)).sum();
             let mean = ch.iter().map(|&c| xn[c as usize] * vol(c)).sum::<f64>() / total;
             let child_min = x_min(&lattice.nodes[ch[0] as usize].key);
-            if mean < child_min {
+            if mean < child_min - 1e-9 {
                 let key = lattice.nodes[p as usize].key;
                 xn[p as usize] = mean.max(x_min(&key)).min(1.0);
                 lattice.merge(p);
@@ -295,5 +295,52 @@ mod tests {
         let (c, a, d) = table1(1.0, t, 0.005);
         assert_eq!(c, 5);
         assert!((d - 0.55).abs() < 1e-12 && (a - 0.275).abs() < 1e-12);
+    }
+
+    /// Thin cells (x = 0) in the lower half of a cube merge into their parents, no cell of
+    /// the cube wholly above it (all solid) merges: the merged parents hold their children's mean (raised to their X_min),
+    /// every point of the part still finds the one leaf containing it, and no leaf is left
+    /// below its X_min.
+    #[test]
+    fn thin_cells_merge_into_their_parents() {
+        use crate::cavity::{axial_length, x_min_wall};
+        use crate::lattice::{Lattice, LatticeOptions};
+        let bvh = geom::bvh::MeshBvh::new(geom::Mesh::cube(16.0));
+        let mut lat = Lattice::new(&bvh, &LatticeOptions::default());
+        let frame = lat.frame;
+        let x: Vec<f64> = lat
+            .cells()
+            .map(|k| {
+                if frame.to_mm(k.centre()).z < 8.0 {
+                    0.0
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        let n0 = x.len();
+        let fixed = vec![false; n0];
+        let x_min = |k: &CellKey| x_min_wall(axial_length(&frame, k), 0.4);
+        let (xm, _, rep) = merge_thin(&mut lat, &x, &fixed, &x_min);
+        assert!(rep.merged > 0, "{rep:?}");
+        assert_eq!(xm.len(), lat.leaves.len());
+        assert!(lat.leaves.len() < n0);
+        for (k, &v) in lat.cells().zip(&xm) {
+            assert!(v >= x_min(k) - 1e-12, "{k:?} at {v}");
+            let c = frame.to_mm(k.centre());
+            let in_cube = c.min_element() > 0.0 && c.max_element() < 16.0;
+            if k.level > 0 && in_cube && c.z - frame.circumradius(k) > 8.0 {
+                panic!("a solid cell merged: {k:?}");
+            }
+        }
+        let keys: Vec<CellKey> = lat.cells().copied().collect();
+        for i in 0..2000u64 {
+            let h =
+                |s: u64| ((i.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> s) & 0xffff) as f64 / 65536.0;
+            let p = geom::glam::DVec3::new(h(3), h(19), h(35)) * 16.0;
+            let q = frame.to_q(p);
+            let l = lat.leaf_at(q).expect("every point of the part has a cell");
+            assert!(keys[l].contains(q), "{p}");
+        }
     }
 }

@@ -3,13 +3,13 @@
 //! per-voxel stiffness scale ρ_i = a_i Σ_j b_ij x_j.
 //!
 //! ## a_i and b_ij for this alignment
-//! The super elements are cubes of edge e (default w/2), their grid anchored on the lattice's
-//! q = 0, so that with e = w/2 and h = 2w each lattice box (w/2 × w/2 × h/2) is exactly two
-//! super elements stacked in z. a_i is the share of super element i inside the part and b_ij
+//! The super elements are cubes of edge e (default w), their grid anchored on the lattice's
+//! q = 0, so that at h = 2w each super element is exactly 2 × 2 × 1 lattice boxes
+//! (w/2 × w/2 × h/2), and with e = w/2 each box is exactly two super elements stacked in z. a_i is the share of super element i inside the part and b_ij
 //! the share of its inside volume that cell j holds: both from n³ midpoint samples per super
 //! element (the part's inside from its signed-distance grid, the cell from the lattice
-//! table), a_i·b_ij = (samples inside and in j) / n³. For the aligned default the exact
-//! shares of a lower or upper half-box are: its tetrahedron 1/3, the two octahedra whose
+//! table), a_i·b_ij = (samples inside and in j) / n³. At e = w/2 the exact shares of a lower
+//! or upper half-box are: its tetrahedron 1/3, the two octahedra whose
 //! centres lie in its face 7/24 each, the two others 1/24 each (∫ of the cross-sections
 //! 2z(1 − z), (1 − z)²/2 and z²/2 over half the box: the paper's 1/3 for a tetrahedron, and
 //! octahedra in place of its 1/6 since its super element is cut differently); the
@@ -35,8 +35,9 @@ pub const RHO_MIN: f64 = 1e-3;
 /// How the super elements are laid out.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SuperOptions {
-    /// Edge e of a super element as a share of w: e = w·`edge_per_w`. Default value: 0.5 (one
-    /// lattice box is two super elements at h = 2w).
+    /// Edge e of a super element as a share of w: e = w·`edge_per_w`. Default value: 1 (a
+    /// super element is 2 × 2 × 1 lattice boxes at h = 2w; 0.5 makes each box two super
+    /// elements, 8× the unknowns).
     pub edge_per_w: f64,
     /// Midpoint samples per axis of each super element for a_i and b_ij. Default value: 4.
     pub samples: usize,
@@ -45,7 +46,7 @@ pub struct SuperOptions {
 impl Default for SuperOptions {
     fn default() -> Self {
         SuperOptions {
-            edge_per_w: 0.5,
+            edge_per_w: 1.0,
             samples: 4,
         }
     }
@@ -189,16 +190,11 @@ impl SuperModel {
             .map(|(&r, &m)| if m == 0 { 1.0 } else { r.max(RHO_MIN) })
             .collect();
         let sol = fem::solve(&self.model, o)?;
-        let model = &self.model;
-        let unit_energy: Vec<f64> = (0..rho.len())
-            .into_par_iter()
-            .map(|i| {
-                if model.material[i] == 0 {
-                    0.0
-                } else {
-                    sol.element_energy(model, i) / model.stiffness_scale[i]
-                }
-            })
+        let unit_energy: Vec<f64> = sol
+            .element_energies(&self.model)
+            .iter()
+            .zip(&self.model.stiffness_scale)
+            .map(|(e, s)| e / s)
             .collect();
         Ok(SuperSolution {
             compliance: sol.compliance,
@@ -237,7 +233,7 @@ mod tests {
         .unwrap()
     }
 
-    fn cube(s: f32, samples: usize) -> (Lattice, SuperModel) {
+    fn cube(s: f32, samples: usize, edge_per_w: f64) -> (Lattice, SuperModel) {
         let bvh = MeshBvh::new(geom::Mesh::cube(s));
         let lat = Lattice::new(&bvh, &LatticeOptions::default());
         let sdf = distance_grid(&bvh, 0.5, 1.0, 2.0);
@@ -248,7 +244,7 @@ mod tests {
             Material::new("m", 1000.0, 0.3),
             &SuperOptions {
                 samples,
-                ..Default::default()
+                edge_per_w,
             },
         )
         .unwrap();
@@ -257,7 +253,7 @@ mod tests {
 
     #[test]
     fn aligned_shares_are_a_third_seven_24ths_and_a_24th() {
-        let (_, m) = cube(8.0, 24);
+        let (_, m) = cube(8.0, 24, 0.5);
         // A super element in the middle of the cube: 1 × 1 × 1 mm at (3..4, 3..4, 3..4).
         let [ox, oy, oz] = m.model.origin;
         let i = m.model.element(
@@ -280,7 +276,7 @@ mod tests {
     /// material's voxel model; a uniform x scales it as eq. 14 (K = x·K₀, compliance / x).
     #[test]
     fn all_solid_is_the_solid_and_uniform_x_scales_as_eq_14() {
-        let (lat, mut m) = cube(8.0, 4);
+        let (lat, mut m) = cube(8.0, 4, 1.0);
         let n = lat.leaves.len();
         let solid = m.solve(&vec![1.0; n], &tight()).unwrap();
         let mut plain = m.model.clone();
