@@ -35,6 +35,8 @@ fn options() -> OctetOptions {
         ..Default::default()
     };
     o.beso.target = 0.45;
+    // Super elements of 2 mm (w/2), so that their grid's faces fall on the cube's.
+    o.super_elements.edge_per_w = 0.5;
     o
 }
 

@@ -54,7 +54,9 @@ pub struct Args {
     pub frame_fem_loads: usize,
 
     /// Octet: the load case (supports, loads, material; the JSON of `fem::loadcase`) the
-    /// cells' wall thicknesses are optimised for. Required with --infill octet.
+    /// cells' wall thicknesses are optimised for. Required with --infill octet. Its regions
+    /// select the faces of the super-element grid (cubes of w mm anchored on the lattice, not
+    /// on the part's surface): give them a margin of w.
     #[arg(long, value_name = "FILE")]
     pub loads: Option<PathBuf>,
 

@@ -6,13 +6,15 @@ mod common;
 use common::*;
 
 /// The 20 mm cube as a cantilever: the face x = −10 held, 40 N down on the far end's top.
+/// The load's box reaches 3 mm past the top: the super elements (4 mm cubes at
+/// --octet-cell 4,8, anchored on the lattice) end at z = 22 mm.
 fn cantilever(dir: &std::path::Path) -> std::path::PathBuf {
     let p = dir.join("cantilever.json");
     std::fs::write(
         &p,
         r#"{ "materials": [{ "name": "PLA", "E": 1200, "nu": 0.35 }],
              "supports": [{ "name": "wall", "region": { "halfspace": { "point": [-9.7, 0, 0], "normal": [-1, 0, 0] } }, "fix": ["x", "y", "z"] }],
-             "loads": [{ "name": "tip", "region": { "box": { "min": [6, -11, 19], "max": [11, 11, 21] } },
+             "loads": [{ "name": "tip", "region": { "box": { "min": [6, -11, 17], "max": [11, 11, 23] } },
                          "facing": { "direction": [0, 0, 1], "angle_deg": 10 }, "force_N": [0, 0, -40] }] }"#,
     )
     .unwrap();
