@@ -178,9 +178,10 @@ pub struct OctetInfill {
     sdf: geom::grid::Grid3<f32>,
 }
 
-/// The leaves cut by a surface facet that overhangs as a ceiling (eq. 1), found by points
-/// on every such facet spaced a quarter of the finest cell apart.
-fn shell_support(lattice: &Lattice, bvh: &MeshBvh, alpha: f64) -> Vec<bool> {
+/// The leaves that carry a surface facet overhanging as a ceiling (eq. 1): those cut by the
+/// facet and those cut by the shell's inner side under it (the facet moved in by the shell's
+/// thickness), found by points on every such facet spaced a quarter of the finest cell apart.
+fn shell_support(lattice: &Lattice, bvh: &MeshBvh, alpha: f64, shell: f64) -> Vec<bool> {
     let mut out = vec![false; lattice.leaves.len()];
     let mesh = bvh.mesh();
     let step = 0.25 * lattice.frame.b.x.min(lattice.frame.b.z);
@@ -196,8 +197,11 @@ fn shell_support(lattice: &Lattice, bvh: &MeshBvh, alpha: f64) -> Vec<bool> {
             for j in 0..=k - i {
                 let (u, v) = (i as f64 / k as f64, j as f64 / k as f64);
                 let p = a + (b - a) * u + (c - a) * v;
-                if let Some(l) = lattice.leaf_at(lattice.frame.to_q(p)) {
-                    out[l] = true;
+                let inward = geom::glam::DVec3::from_array(n) * shell;
+                for q in [p, p - inward] {
+                    if let Some(l) = lattice.leaf_at(lattice.frame.to_q(q)) {
+                        out[l] = true;
+                    }
                 }
             }
         }
@@ -401,7 +405,7 @@ impl OctetInfill {
             (o.shell_mm as f32 + 4.0 * spacing).max(2.0 * spacing),
         );
         let mut sm0 = SuperModel::new(&lattice, &sdf, load, material.clone(), &o.super_elements)?;
-        let support = shell_support(&lattice, &surface, alpha);
+        let support = shell_support(&lattice, &surface, alpha, o.shell_mm);
         let xs = cavity::levels(o.beso.levels, o.beso.x_lo);
         let thinnest: Vec<usize> = lattice
             .cells()
@@ -418,21 +422,28 @@ impl OctetInfill {
         progress("thickness optimisation (BESO on super elements)");
         let t = Instant::now();
         let t_it = std::cell::Cell::new(Instant::now());
-        let opt = optimize(&mut sm0, &thinnest, &o.beso, &mut |k, c, v, pcg| {
-            progress(&format!(
-                "  iteration {k}: compliance {c:.5e} N·mm, volume fraction {v:.4}, {pcg} PCG iterations, {:.2} s",
-                t_it.replace(Instant::now()).elapsed().as_secs_f64()
-            ));
-            true
-        })?;
+        let frame = lattice.frame;
+        let x_min = |k: &crate::lattice::CellKey| x_min_wall(axial_length(&frame, k), o.t_min_mm);
+        let printed: Vec<f64> = lattice.cells().map(x_min).collect();
+        let opt = optimize(
+            &mut sm0,
+            &thinnest,
+            &printed,
+            &o.beso,
+            &mut |k, c, v, pcg| {
+                progress(&format!(
+                    "  iteration {k}: compliance {c:.5e} N·mm, volume fraction {v:.4}, {pcg} PCG iterations, {:.2} s",
+                    t_it.replace(Instant::now()).elapsed().as_secs_f64()
+                ));
+                true
+            },
+        )?;
         let optimisation_s = t.elapsed().as_secs_f64();
         progress("topology merge, comparison, volume");
         let t = Instant::now();
         let cells_initial = lattice.leaves.len();
         let compliance_levels = opt.history.last().map_or(f64::NAN, |h| h.compliance);
         let v_all: f64 = sm0.cell_volume.iter().sum();
-        let frame = lattice.frame;
-        let x_min = |k: &crate::lattice::CellKey| x_min_wall(axial_length(&frame, k), o.t_min_mm);
         let lattice0 = lattice.clone();
         let (x, merge) = if o.merge {
             let (x, _, m) = merge_thin(&mut lattice, &opt.x, &support, &x_min);

@@ -63,7 +63,8 @@ impl Default for BesoOptions {
 pub struct Iteration {
     /// The super-element model's compliance fᵀu at this iteration's design, N·mm.
     pub compliance: f64,
-    /// The cells' volume fraction V_now/V_all of that design.
+    /// The cells' volume fraction V_now/V_all of that design, each cell counted at
+    /// max(x, X_min) (what it prints with).
     pub volume_fraction: f64,
     /// Table 1's case (1–5, top to bottom) for the next step.
     pub case: u8,
@@ -105,11 +106,14 @@ pub struct Optimized {
 }
 
 /// Runs BESO on the super-element model. `thinnest[j]` is the thinnest level cell j may
-/// take (a bound of eq. 4, or levels − 1). `progress(iteration, compliance, fraction, PCG
+/// take (a bound of eq. 4, or levels − 1); `printed[j]` the least volume fraction cell j
+/// prints with (eq. 18's X_min: below it a cell is merged or raised), so V_now counts each
+/// cell at max(x_j, printed_j) and the target holds for the printed lattice. `progress(iteration, compliance, fraction, PCG
 /// iterations)` is told each iteration and stops the run when it returns false.
 pub fn optimize(
     sm: &mut SuperModel,
     thinnest: &[usize],
+    printed: &[f64],
     o: &BesoOptions,
     progress: &mut dyn FnMut(usize, f64, f64, usize) -> bool,
 ) -> Result<Optimized, crate::OctetError> {
@@ -126,7 +130,7 @@ pub fn optimize(
         let sol = sm.solve(&x, &o.solve)?;
         let now = active
             .iter()
-            .map(|&j| x[j] * sm.cell_volume[j])
+            .map(|&j| x[j].max(printed[j]) * sm.cell_volume[j])
             .sum::<f64>()
             / v_all;
         let raw = sm.cell_sensitivity(&sol.unit_energy);

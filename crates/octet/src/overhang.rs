@@ -26,6 +26,8 @@ pub struct Overhang {
     pub regions: usize,
     /// Regions wider than ε_max.
     pub wide_regions: usize,
+    /// The widest region's width (mm) and the centre of its box (mm): where to look.
+    pub widest: Option<(f64, [f32; 3])>,
 }
 
 /// Measures `mesh`: facets count as interior when `interior(centroid)` holds.
@@ -72,12 +74,16 @@ pub fn measure(mesh: &Mesh, alpha: f64, eps_max: f64, interior: &dyn Fn(Vec3) ->
         }
     }
     // Per region: extents along x, y, x + y, x − y, and area.
-    let mut regions: std::collections::HashMap<u32, ([f32; 4], [f32; 4], f64)> = Default::default();
+    let mut regions: std::collections::HashMap<u32, ([f32; 4], [f32; 4], f64, [f32; 2])> =
+        Default::default();
     for t in (0..nt).filter(|&t| over[t]) {
         let root = find(&mut parent, mesh.triangles[t][0]);
-        let e = regions
-            .entry(root)
-            .or_insert(([f32::INFINITY; 4], [f32::NEG_INFINITY; 4], 0.0));
+        let e = regions.entry(root).or_insert((
+            [f32::INFINITY; 4],
+            [f32::NEG_INFINITY; 4],
+            0.0,
+            [f32::INFINITY, f32::NEG_INFINITY],
+        ));
         for p in mesh.corners(t) {
             let d = [
                 p.x,
@@ -89,12 +95,24 @@ pub fn measure(mesh: &Mesh, alpha: f64, eps_max: f64, interior: &dyn Fn(Vec3) ->
                 e.0[k] = e.0[k].min(d[k]);
                 e.1[k] = e.1[k].max(d[k]);
             }
+            e.3 = [e.3[0].min(p.z), e.3[1].max(p.z)];
         }
         e.2 += area[t];
     }
     out.regions = regions.len();
-    for (lo, hi, a) in regions.values() {
+    let mut keys: Vec<u32> = regions.keys().copied().collect();
+    keys.sort_unstable();
+    for key in keys {
+        let (lo, hi, a, z) = &regions[&key];
         let width = (0..4).map(|k| hi[k] - lo[k]).fold(f32::INFINITY, f32::min) as f64;
+        if out.widest.is_none_or(|w| width > w.0) {
+            let c = [
+                0.5 * (lo[0] + hi[0]),
+                0.5 * (lo[1] + hi[1]),
+                0.5 * (z[0] + z[1]),
+            ];
+            out.widest = Some((width, c));
+        }
         if width >= eps_max {
             out.wide_regions += 1;
             out.violating_mm2 += a;
