@@ -30,6 +30,14 @@ pub struct Overhang {
     pub widest: Option<(f64, [f32; 3])>,
 }
 
+/// An overhanging region's extents along x, y, (x ± y)/√2 and z, and its area.
+struct Region {
+    lo: [f32; 4],
+    hi: [f32; 4],
+    area: f64,
+    z: [f32; 2],
+}
+
 /// Measures `mesh`: facets count as interior when `interior(centroid)` holds.
 pub fn measure(mesh: &Mesh, alpha: f64, eps_max: f64, interior: &dyn Fn(Vec3) -> bool) -> Overhang {
     let nt = mesh.triangles.len();
@@ -74,16 +82,15 @@ pub fn measure(mesh: &Mesh, alpha: f64, eps_max: f64, interior: &dyn Fn(Vec3) ->
         }
     }
     // Per region: extents along x, y, x + y, x − y, and area.
-    let mut regions: std::collections::HashMap<u32, ([f32; 4], [f32; 4], f64, [f32; 2])> =
-        Default::default();
+    let mut regions: std::collections::HashMap<u32, Region> = Default::default();
     for t in (0..nt).filter(|&t| over[t]) {
         let root = find(&mut parent, mesh.triangles[t][0]);
-        let e = regions.entry(root).or_insert((
-            [f32::INFINITY; 4],
-            [f32::NEG_INFINITY; 4],
-            0.0,
-            [f32::INFINITY, f32::NEG_INFINITY],
-        ));
+        let e = regions.entry(root).or_insert(Region {
+            lo: [f32::INFINITY; 4],
+            hi: [f32::NEG_INFINITY; 4],
+            area: 0.0,
+            z: [f32::INFINITY, f32::NEG_INFINITY],
+        });
         for p in mesh.corners(t) {
             let d = [
                 p.x,
@@ -92,18 +99,18 @@ pub fn measure(mesh: &Mesh, alpha: f64, eps_max: f64, interior: &dyn Fn(Vec3) ->
                 (p.x - p.y) / 2f32.sqrt(),
             ];
             for k in 0..4 {
-                e.0[k] = e.0[k].min(d[k]);
-                e.1[k] = e.1[k].max(d[k]);
+                e.lo[k] = e.lo[k].min(d[k]);
+                e.hi[k] = e.hi[k].max(d[k]);
             }
-            e.3 = [e.3[0].min(p.z), e.3[1].max(p.z)];
+            e.z = [e.z[0].min(p.z), e.z[1].max(p.z)];
         }
-        e.2 += area[t];
+        e.area += area[t];
     }
     out.regions = regions.len();
     let mut keys: Vec<u32> = regions.keys().copied().collect();
     keys.sort_unstable();
     for key in keys {
-        let (lo, hi, a, z) = &regions[&key];
+        let Region { lo, hi, area: a, z } = &regions[&key];
         let width = (0..4).map(|k| hi[k] - lo[k]).fold(f32::INFINITY, f32::min) as f64;
         if out.widest.is_none_or(|w| width > w.0) {
             let c = [
