@@ -1,0 +1,547 @@
+//! The graded TPMS field (eq. 1 and 5): F(x) = cos(2πx/P(x)) + cos(2πy/P(x)) +
+//! γ(x)·cos(2πz/P(x)) for Schwarz P, with P, γ and the channel's half width sampled on a
+//! design grid and interpolated trilinearly; the gyroid and the diamond surface through the
+//! same machinery (γ scales the amplitude of the z wave: cos Z → γ cos Z, sin Z → γ sin Z,
+//! which for Schwarz P is eq. 5 exactly).
+//!
+//! The grid holds the frequency 1/P rather than P, so the phase is one multiply and a
+//! `floor` (reduced exactly before `cos`, as `shaders/schwarz_p.wgsl` does) on the CPU and on
+//! the device alike.
+//!
+//! Its forms ([`Form`]): the solid {F > t} and the sheet {|F| < t} on the raw function (the
+//! reference volume fractions are for these), and the injection channel of §4.3: the points
+//! whose first-order distance |F|/|∇F| to the zero set is below the local half width w/2
+//! (the envelope of spheres of diameter w about TP, to first order), deeper than the printed
+//! shell; its print is the shell within T of the part's surface united with walls T_wall
+//! thick around the channel. ∇F is taken at a locally constant period.
+//!
+//! [`Field::eval`] (f32) is the CPU twin of `shaders/tpms.wgsl`: the same operations in the
+//! same order; [`Field::eval_precise`] the same formula in f64 (the slicer decides samples
+//! within 1e-5 of zero with it).
+
+use geom::field::Field;
+use geom::glam::{DVec3, Vec3};
+use geom::gpu::{Gpu, GpuError};
+use geom::grid::Grid3;
+use geom::infill::GpuField;
+
+/// WGSL source of the TPMS field (`points`).
+pub const SHADER: &str = include_str!("../../../shaders/tpms.wgsl");
+
+/// tpms's WGSL files, by name.
+pub const SHADERS: &[(&str, &str)] = &[("tpms.wgsl", SHADER)];
+
+/// Which triply periodic surface.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Surface {
+    /// Schwarz P: cos X + cos Y + γ cos Z (the paper's choice, eq. 5).
+    #[default]
+    SchwarzP,
+    /// The gyroid: sin X cos Y + sin Y γ cos Z + γ sin Z cos X.
+    Gyroid,
+    /// The Schwarz diamond: sin X sin Y γ sin Z + sin X cos Y γ cos Z + cos X sin Y γ cos Z +
+    /// cos X cos Y γ sin Z.
+    Diamond,
+}
+
+impl Surface {
+    fn code(self) -> u32 {
+        match self {
+            Surface::SchwarzP => 0,
+            Surface::Gyroid => 1,
+            Surface::Diamond => 2,
+        }
+    }
+}
+
+/// What the field's negative side is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Form {
+    /// {F > t}: the value t − F.
+    Solid {
+        /// The level t.
+        level: f32,
+    },
+    /// {|F| < t}: the value |F| − t.
+    Sheet {
+        /// The level t.
+        level: f32,
+    },
+    /// The injected volume (§4.3): max(|F|/|∇F| − w/2, d + T), d the part's signed distance.
+    Channel {
+        /// The printed shell T between channel and outside, mm.
+        shell_mm: f32,
+    },
+    /// What is printed: min(the channel's walls, −d − T), the walls being the points between
+    /// w/2 and w/2 + T_wall from the zero set.
+    Print {
+        /// The printed shell T between channel and outside, mm.
+        shell_mm: f32,
+        /// The channel's wall thickness T_wall, mm.
+        wall_mm: f32,
+    },
+}
+
+/// The parameter block (`Params`) of `shaders/tpms.wgsl`; its layout is checked against the
+/// WGSL by `crates/tpms/tests/field_gpu.rs`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct TpmsParams {
+    /// The design grid's first node, mm.
+    pub design_lo: [f32; 3],
+    /// Its spacing, mm.
+    pub design_h: f32,
+    /// Its nodes along x, y, z (each ≥ 2).
+    pub design_dims: [u32; 3],
+    /// 0 Schwarz P, 1 gyroid, 2 diamond.
+    pub surface: u32,
+    /// The signed-distance grid's first node, mm.
+    pub sdf_lo: [f32; 3],
+    /// Its spacing, mm.
+    pub sdf_h: f32,
+    /// Its nodes along x, y, z (each ≥ 2).
+    pub sdf_dims: [u32; 3],
+    /// 0 solid, 1 sheet, 2 channel, 3 print.
+    pub form: u32,
+    /// The level t of the solid and sheet forms.
+    pub level: f32,
+    /// The shell T, mm.
+    pub shell: f32,
+    /// The wall T_wall, mm.
+    pub wall: f32,
+    /// Points to evaluate.
+    pub count: u32,
+}
+
+/// The design: per node of a grid, the period P (mm), γ and the channel's width w (mm).
+#[derive(Clone, Debug)]
+pub struct Design {
+    /// P(x), mm.
+    pub period: Grid3<f32>,
+    /// γ(x) (1: the plain surface).
+    pub gamma: Vec<f32>,
+    /// w(x), the channel's width (diameter), mm.
+    pub width: Vec<f32>,
+}
+
+impl Design {
+    /// A uniform design of period `period` mm, γ = 1 and width `width` mm on a 2 × 2 × 2 grid
+    /// covering `lo`..`hi`.
+    pub fn uniform(lo: Vec3, hi: Vec3, period: f32, width: f32) -> Design {
+        let h = (hi - lo).max_element().max(1e-3);
+        Design {
+            period: Grid3::filled(lo, h, [2, 2, 2], period),
+            gamma: vec![1.0; 8],
+            width: vec![width; 8],
+        }
+    }
+}
+
+/// The graded TPMS field of a [`Design`], in one [`Form`], inside a part whose signed
+/// distance a grid samples.
+#[derive(Clone, Debug)]
+pub struct TpmsField {
+    params: TpmsParams,
+    /// Per design node: 1/P, γ, w/2, 0.
+    design: Vec<f32>,
+    sdf: Vec<f32>,
+}
+
+/// Arithmetic of the twin: f32 like the kernel, or f64 for near-zero samples.
+trait Real:
+    Copy
+    + PartialOrd
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::Neg<Output = Self>
+{
+    fn of(x: f32) -> Self;
+    fn tau() -> Self;
+    fn abs(self) -> Self;
+    fn max(self, o: Self) -> Self;
+    fn min(self, o: Self) -> Self;
+    fn floor(self) -> Self;
+    fn cos(self) -> Self;
+    fn sin(self) -> Self;
+    fn sqrt(self) -> Self;
+    fn index(self) -> usize;
+}
+
+impl Real for f32 {
+    fn of(x: f32) -> f32 {
+        x
+    }
+    fn tau() -> f32 {
+        std::f32::consts::TAU
+    }
+    fn abs(self) -> f32 {
+        f32::abs(self)
+    }
+    fn max(self, o: f32) -> f32 {
+        f32::max(self, o)
+    }
+    fn min(self, o: f32) -> f32 {
+        f32::min(self, o)
+    }
+    fn floor(self) -> f32 {
+        f32::floor(self)
+    }
+    fn cos(self) -> f32 {
+        f32::cos(self)
+    }
+    fn sin(self) -> f32 {
+        f32::sin(self)
+    }
+    fn sqrt(self) -> f32 {
+        f32::sqrt(self)
+    }
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+impl Real for f64 {
+    fn of(x: f32) -> f64 {
+        x as f64
+    }
+    fn tau() -> f64 {
+        std::f64::consts::TAU
+    }
+    fn abs(self) -> f64 {
+        f64::abs(self)
+    }
+    fn max(self, o: f64) -> f64 {
+        f64::max(self, o)
+    }
+    fn min(self, o: f64) -> f64 {
+        f64::min(self, o)
+    }
+    fn floor(self) -> f64 {
+        f64::floor(self)
+    }
+    fn cos(self) -> f64 {
+        f64::cos(self)
+    }
+    fn sin(self) -> f64 {
+        f64::sin(self)
+    }
+    fn sqrt(self) -> f64 {
+        f64::sqrt(self)
+    }
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// The lower node (as T) and the upper node's weight along one axis (the kernel's `axis`).
+fn axis<T: Real>(x: T, lo: f32, h: f32, n: u32) -> (T, T) {
+    let c = (x - T::of(lo)) / T::of(h);
+    let hi = T::of((n - 1) as f32);
+    let c = if c < T::of(0.0) {
+        T::of(0.0)
+    } else if c > hi {
+        hi
+    } else {
+        c
+    };
+    let i = c.floor().min(T::of((n - 2) as f32));
+    (i, c - i)
+}
+
+/// Trilinear interpolation of channel `ch` of `data` (`stride` values per node).
+fn trilinear<T: Real>(
+    data: &[f32],
+    stride: usize,
+    ch: usize,
+    lo: [f32; 3],
+    h: f32,
+    n: [u32; 3],
+    p: [T; 3],
+) -> T {
+    let (ax, ay, az) = (
+        axis(p[0], lo[0], h, n[0]),
+        axis(p[1], lo[1], h, n[1]),
+        axis(p[2], lo[2], h, n[2]),
+    );
+    let (i, j, k) = (ax.0.index(), ay.0.index(), az.0.index());
+    let (nx, ny) = (n[0] as usize, n[1] as usize);
+    let d = |b: usize| T::of(data[b]);
+    let row = |jj: usize, kk: usize| {
+        let b = ((kk * ny + jj) * nx + i) * stride + ch;
+        d(b) + (d(b + stride) - d(b)) * ax.1
+    };
+    let (x00, x10, x01, x11) = (row(j, k), row(j + 1, k), row(j, k + 1), row(j + 1, k + 1));
+    let y0 = x00 + (x10 - x00) * ay.1;
+    let y1 = x01 + (x11 - x01) * ay.1;
+    y0 + (y1 - y0) * az.1
+}
+
+/// 2π·fract(x f).
+fn phase<T: Real>(x: T, f: T) -> T {
+    let t = x * f;
+    T::tau() * (t - t.floor())
+}
+
+/// F and |∇F|/(2πf) at a locally constant frequency `f` and amplitude `g`.
+fn tpms<T: Real>(surface: u32, p: [T; 3], f: T, g: T) -> (T, T) {
+    let (a, b, c) = (phase(p[0], f), phase(p[1], f), phase(p[2], f));
+    let (ca, sa, cb, sb) = (a.cos(), a.sin(), b.cos(), b.sin());
+    let (cc, sc) = (g * c.cos(), g * c.sin());
+    let (v, dx, dy, dz) = match surface {
+        0 => (ca + cb + cc, -sa, -sb, -sc),
+        1 => (
+            sa * cb + sb * cc + sc * ca,
+            ca * cb - sc * sa,
+            cb * cc - sa * sb,
+            ca * cc - sb * sc,
+        ),
+        _ => (
+            sa * sb * sc + sa * cb * cc + ca * sb * cc + ca * cb * sc,
+            ca * sb * sc + ca * cb * cc - sa * sb * cc - sa * cb * sc,
+            sa * cb * sc - sa * sb * cc + ca * cb * cc - ca * sb * sc,
+            sa * sb * cc - sa * cb * sc - ca * sb * sc + ca * cb * cc,
+        ),
+    };
+    (v, (dx * dx + dy * dy + dz * dz).sqrt())
+}
+
+impl TpmsField {
+    /// The field of `design` for `surface` in `form`, inside the part whose signed distance
+    /// (negative inside) `sdf` samples (used by the channel and print forms only; each grid
+    /// needs ≥ 2 nodes an axis).
+    pub fn new(surface: Surface, design: &Design, form: Form, sdf: &Grid3<f32>) -> TpmsField {
+        let g = &design.period;
+        assert!(
+            g.dims.iter().all(|&n| n >= 2) && sdf.dims.iter().all(|&n| n >= 2),
+            "the design and distance grids need 2 nodes an axis"
+        );
+        assert_eq!(design.gamma.len(), g.data.len());
+        assert_eq!(design.width.len(), g.data.len());
+        let mut data = Vec::with_capacity(4 * g.data.len());
+        for ((&p, &gm), &w) in g.data.iter().zip(&design.gamma).zip(&design.width) {
+            data.extend([1.0 / p, gm, 0.5 * w, 0.0]);
+        }
+        let (code, level, shell, wall) = match form {
+            Form::Solid { level } => (0, level, 0.0, 0.0),
+            Form::Sheet { level } => (1, level, 0.0, 0.0),
+            Form::Channel { shell_mm } => (2, 0.0, shell_mm, 0.0),
+            Form::Print { shell_mm, wall_mm } => (3, 0.0, shell_mm, wall_mm),
+        };
+        TpmsField {
+            params: TpmsParams {
+                design_lo: g.origin.to_array(),
+                design_h: g.spacing,
+                design_dims: g.dims.map(|x| x as u32),
+                surface: surface.code(),
+                sdf_lo: sdf.origin.to_array(),
+                sdf_h: sdf.spacing,
+                sdf_dims: sdf.dims.map(|x| x as u32),
+                form: code,
+                level,
+                shell,
+                wall,
+                count: 0,
+            },
+            design: data,
+            sdf: sdf.data.clone(),
+        }
+    }
+
+    /// The kernel's parameters.
+    pub fn params(&self) -> TpmsParams {
+        self.params
+    }
+
+    /// The same surface and design in another form.
+    pub fn with_form(&self, form: Form) -> TpmsField {
+        let mut f = self.clone();
+        let (code, level, shell, wall) = match form {
+            Form::Solid { level } => (0, level, 0.0, 0.0),
+            Form::Sheet { level } => (1, level, 0.0, 0.0),
+            Form::Channel { shell_mm } => (2, 0.0, shell_mm, 0.0),
+            Form::Print { shell_mm, wall_mm } => (3, 0.0, shell_mm, wall_mm),
+        };
+        f.params.form = code;
+        f.params.level = level;
+        f.params.shell = shell;
+        f.params.wall = wall;
+        f
+    }
+
+    /// The raw F(x) (eq. 5) in f64.
+    pub fn tpms_value(&self, p: DVec3) -> f64 {
+        let q = p.to_array();
+        let s = &self.params;
+        let d = |ch| {
+            trilinear(
+                &self.design,
+                4,
+                ch,
+                s.design_lo,
+                s.design_h,
+                s.design_dims,
+                q,
+            )
+        };
+        tpms(s.surface, q, d(0), d(1)).0
+    }
+
+    /// The first-order distance |F|/|∇F| to the zero set, mm, and the local half width (f64).
+    pub fn distance_and_half_width(&self, p: DVec3) -> (f64, f64) {
+        let q = p.to_array();
+        let s = &self.params;
+        let d = |ch| {
+            trilinear(
+                &self.design,
+                4,
+                ch,
+                s.design_lo,
+                s.design_h,
+                s.design_dims,
+                q,
+            )
+        };
+        let f: f64 = d(0);
+        let (v, g) = tpms(s.surface, q, f, d(1));
+        (v.abs() / (std::f64::consts::TAU * f * g).max(1e-6), d(2))
+    }
+
+    fn value<T: Real>(&self, p: [T; 3]) -> T {
+        let s = &self.params;
+        let d = |ch| {
+            trilinear(
+                &self.design,
+                4,
+                ch,
+                s.design_lo,
+                s.design_h,
+                s.design_dims,
+                p,
+            )
+        };
+        let f = d(0);
+        let (v, g) = tpms(s.surface, p, f, d(1));
+        match s.form {
+            0 => return T::of(s.level) - v,
+            1 => return v.abs() - T::of(s.level),
+            _ => {}
+        }
+        let dist = v.abs() / (T::tau() * f * g).max(T::of(1e-6));
+        let half = d(2);
+        let sd = trilinear(&self.sdf, 1, 0, s.sdf_lo, s.sdf_h, s.sdf_dims, p);
+        let channel = (dist - half).max(sd + T::of(s.shell));
+        if s.form == 2 {
+            return channel;
+        }
+        let walls = (dist - half - T::of(s.wall)).max(half - dist);
+        walls.min(-sd - T::of(s.shell))
+    }
+}
+
+impl Field for TpmsField {
+    fn eval(&self, p: Vec3) -> f32 {
+        self.value(p.to_array())
+    }
+
+    fn eval_precise(&self, p: DVec3) -> f64 {
+        self.value(p.to_array())
+    }
+}
+
+impl GpuField for TpmsField {
+    fn eval_points_gpu(&self, gpu: &Gpu, points: &[Vec3]) -> Result<Vec<f32>, GpuError> {
+        let k = gpu.kernel_with_inputs("tpms.field.points", SHADER, "points", 3);
+        let flat: Vec<f32> = points.iter().flat_map(|p| p.to_array()).collect();
+        let params = TpmsParams {
+            count: points.len() as u32,
+            ..self.params
+        };
+        k.run_with(
+            gpu,
+            &params,
+            &[
+                bytemuck::cast_slice(&flat),
+                bytemuck::cast_slice(&self.design),
+                bytemuck::cast_slice(&self.sdf),
+            ],
+            points.len(),
+            geom::gpu::dispatch_1d(points.len(), 64),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit(surface: Surface, form: Form) -> TpmsField {
+        let d = Design::uniform(Vec3::ZERO, Vec3::ONE, 1.0, 0.1);
+        let sdf = Grid3::filled(Vec3::ZERO, 1.0, [2, 2, 2], -1.0f32);
+        TpmsField::new(surface, &d, form, &sdf)
+    }
+
+    /// At a uniform period the field is the textbook formula, in f32 and f64.
+    #[test]
+    fn a_uniform_design_gives_the_textbook_surfaces() {
+        let tau = std::f64::consts::TAU;
+        for &(x, y, z) in &[(0.1, 0.2, 0.3), (0.77, 0.41, 0.05), (0.5, 0.9, 0.66)] {
+            let (a, b, c) = (tau * x, tau * y, tau * z);
+            let want = [
+                a.cos() + b.cos() + c.cos(),
+                a.sin() * b.cos() + b.sin() * c.cos() + c.sin() * a.cos(),
+                a.sin() * b.sin() * c.sin()
+                    + a.sin() * b.cos() * c.cos()
+                    + a.cos() * b.sin() * c.cos()
+                    + a.cos() * b.cos() * c.sin(),
+            ];
+            for (s, w) in [Surface::SchwarzP, Surface::Gyroid, Surface::Diamond]
+                .into_iter()
+                .zip(want)
+            {
+                let f = unit(s, Form::Solid { level: 0.0 });
+                let p = DVec3::new(x, y, z);
+                assert!((f.eval_precise(p) + w).abs() < 1e-12, "{s:?}");
+                assert!((f.eval(p.as_vec3()) as f64 + w).abs() < 1e-5, "{s:?}");
+            }
+        }
+    }
+
+    /// 0.02 periods off the zero set along its normal, the first-order distance is 0.02
+    /// within 5 %, for each surface.
+    #[test]
+    fn the_channel_distance_is_the_distance_to_the_zero_set_near_it() {
+        for s in [Surface::SchwarzP, Surface::Gyroid, Surface::Diamond] {
+            let f = unit(s, Form::Sheet { level: 0.0 });
+            let at = |x: f64| f.tpms_value(DVec3::new(x, 0.2, 0.3));
+            // A sign change along x, then bisection.
+            let k = (0..100)
+                .find(|&k| (at(k as f64 / 100.0) > 0.0) != (at((k + 1) as f64 / 100.0) > 0.0))
+                .expect("the surface crosses the line");
+            let (mut a, mut b) = (k as f64 / 100.0, (k + 1) as f64 / 100.0);
+            for _ in 0..60 {
+                let m = 0.5 * (a + b);
+                if (at(m) > 0.0) == (at(a) > 0.0) {
+                    a = m;
+                } else {
+                    b = m;
+                }
+            }
+            let z = DVec3::new(a, 0.2, 0.3);
+            let e = 1e-6;
+            let grad = DVec3::new(
+                f.tpms_value(z + DVec3::X * e) - f.tpms_value(z - DVec3::X * e),
+                f.tpms_value(z + DVec3::Y * e) - f.tpms_value(z - DVec3::Y * e),
+                f.tpms_value(z + DVec3::Z * e) - f.tpms_value(z - DVec3::Z * e),
+            )
+            .normalize();
+            for side in [1.0, -1.0] {
+                let (dist, half) = f.distance_and_half_width(z + grad * (0.02 * side));
+                assert!((dist - 0.02).abs() < 0.001, "{s:?}: {dist}");
+                assert!((half - 0.05).abs() < 1e-7);
+            }
+        }
+    }
+}
