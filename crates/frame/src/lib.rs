@@ -1,13 +1,22 @@
 //! # frame — global-stiffness frames under unknown loads (Wang et al., JCGT 2016)
 //!
-//! Planned: a beam frame inside the shape whose node positions and radii maximise the smallest
-//! positive eigenvalue of its stiffness matrix, turned into a printable shell + struts solid.
+//! A beam frame inside the shape whose node positions and radii maximise the smallest positive
+//! eigenvalue λ*_min of its stiffness, turned into a printable shell + struts solid. The data
+//! flow, one module per stage:
 //!
-//! Built so far: the initial frame (§4.1, [`initial`]): sites relaxed by constrained CVT, their
-//! [`delaunay`] tetrahedralisation (exact predicates, near-linear time) cut to the shape, its
-//! edges as beams at their lower radius bound; and the frame's stiffness and smallest positive
-//! eigenpair ([`stiffness`], through `fem`). The saddle-point optimisation, the topology
-//! clean-up and the printed solid are not built yet.
+//! - [`initial`] (§4.1): sites relaxed by constrained CVT, their [`delaunay`]
+//!   tetrahedralisation (exact predicates, near-linear time) cut to the shape, its edges as
+//!   beams at their lower radius bound;
+//! - [`stiffness`] (§3.2–3.3): K(V, r) through `fem::beam` and its smallest positive eigenpair;
+//! - [`optimize`] (§4.2, Algorithm 1): the saddle-point iteration with MMA inner steps, the
+//!   volume budget (eq. 6), radius bounds and the shape barrier; [`cleanup`]: short struts
+//!   merged, idle thin struts dropped;
+//! - [`solid`] (§4.3): H = H_S ∪ H_I as a `geom::Field` with its WGSL kernel;
+//! - [`evaluate`] (§5, Table 1): random equilibrated loads on the frame, against the uniform
+//!   frame of the same volume; [`solid_fem`] (Table 2, Fig. 5): the printed solid against a
+//!   uniformly hollowed part of the same volume in voxel FEM;
+//! - [`infill`]: all of it as the slicer's `--infill frame`, with `report.json`,
+//!   `history.csv` and the deformation pictures.
 
 pub mod cleanup;
 pub mod delaunay;

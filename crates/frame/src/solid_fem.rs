@@ -397,56 +397,61 @@ impl VoxelSolid {
             .collect()
     }
 
-    /// The displacements (3 per used node, rigid motion removed) under `loads`, each a force
-    /// per patch of `at` (shared equally by the patch's nodes), equilibrated at those nodes
-    /// and scaled to 10 N.
-    fn displacements<'a>(
-        &'a self,
-        at: &'a [Vec<usize>],
-        loads: &'a [Vec<[f64; 3]>],
-    ) -> impl Iterator<Item = Vec<f64>> + 'a {
+    /// `reduce` of the displacements (3 per used node, rigid motion removed) under each of
+    /// `loads`, each a force per patch of `at` (shared equally by the patch's nodes),
+    /// equilibrated at those nodes and scaled to 10 N. Blocks of loads are solved at once, in
+    /// parallel; the results come in the loads' order.
+    fn displacements<R: Send>(
+        &self,
+        at: &[Vec<usize>],
+        loads: &[Vec<[f64; 3]>],
+        reduce: impl Fn(Vec<f64>) -> R + Sync,
+    ) -> Vec<R> {
         let nodes: Vec<usize> = at.iter().flatten().copied().collect();
         let positions: Vec<[f64; 3]> = nodes.iter().map(|&u| self.positions[u]).collect();
         let basis = rigid_basis(&positions, false);
         let rows = self.chol_rows();
-        loads.chunks(32).flat_map(move |block| {
-            let rhs: Vec<Vec<f64>> = block
-                .iter()
-                .map(|forces| {
-                    let flat: Vec<f64> = forces
-                        .iter()
-                        .zip(at)
-                        .flat_map(|(f, patch)| {
-                            let share = 1.0 / patch.len() as f64;
-                            patch.iter().flat_map(move |_| f.map(|x| x * share))
-                        })
-                        .collect();
-                    let f = equilibrated(&basis, flat);
-                    let mut b = vec![0.0; rows];
-                    for (i, &u) in nodes.iter().enumerate() {
-                        for a in 0..3 {
-                            let row = self.free[3 * u + a];
-                            if row != usize::MAX {
-                                b[row] += f[3 * i + a];
+        loads
+            .par_chunks(16)
+            .flat_map_iter(|block| {
+                let rhs: Vec<Vec<f64>> = block
+                    .iter()
+                    .map(|forces| {
+                        let flat: Vec<f64> = forces
+                            .iter()
+                            .zip(at)
+                            .flat_map(|(f, patch)| {
+                                let share = 1.0 / patch.len() as f64;
+                                patch.iter().flat_map(move |_| f.map(|x| x * share))
+                            })
+                            .collect();
+                        let f = equilibrated(&basis, flat);
+                        let mut b = vec![0.0; rows];
+                        for (i, &u) in nodes.iter().enumerate() {
+                            for a in 0..3 {
+                                let row = self.free[3 * u + a];
+                                if row != usize::MAX {
+                                    b[row] += f[3 * i + a];
+                                }
                             }
                         }
-                    }
-                    b
-                })
-                .collect();
-            let x = self.chol.solve_columns(&rhs);
-            x.into_iter()
-                .map(|x| {
-                    let mut d: Vec<f64> = self
-                        .free
-                        .iter()
-                        .map(|&r| if r == usize::MAX { 0.0 } else { x[r] })
-                        .collect();
-                    project(&self.rigid, &mut d);
-                    d
-                })
-                .collect::<Vec<_>>()
-        })
+                        b
+                    })
+                    .collect();
+                let x = self.chol.solve_columns(&rhs);
+                x.into_iter()
+                    .map(|x| {
+                        let mut d: Vec<f64> = self
+                            .free
+                            .iter()
+                            .map(|&r| if r == usize::MAX { 0.0 } else { x[r] })
+                            .collect();
+                        project(&self.rigid, &mut d);
+                        reduce(d)
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect()
     }
 
     fn chol_rows(&self) -> usize {
@@ -554,7 +559,7 @@ pub fn compare(
         .collect();
     let run = |s: &VoxelSolid| {
         let at = s.patches(points);
-        let d: Vec<f64> = s.displacements(&at, &forces).map(|d| largest(&d)).collect();
+        let d: Vec<f64> = s.displacements(&at, &forces, |d| largest(&d));
         let (k, max) = d
             .iter()
             .copied()
@@ -574,7 +579,7 @@ pub fn compare(
     // Fig. 5: both solids' surfaces under the load that deforms the hollowing most.
     let one = &forces[worst..worst + 1];
     let field = |s: &VoxelSolid, at: &[Vec<usize>]| -> Vec<f32> {
-        let d = s.displacements(at, one).next().expect("one load");
+        let d = s.displacements(at, one, |d| d).pop().expect("one load");
         let v: Vec<[f64; 3]> = surface
             .mesh()
             .positions
@@ -650,7 +655,7 @@ mod tests {
                 right.iter().map(|p| p.0).collect::<Vec<_>>(),
             ];
             let loads = vec![vec![[-f, 0.0, 0.0], [f, 0.0, 0.0]]];
-            let d = s.displacements(&at, &loads).next().unwrap();
+            let d = s.displacements(&at, &loads, |d| d).pop().unwrap();
             // The load is rescaled to ‖F‖ = 10 N over its node shares.
             let shares = 16.0f64;
             let scale = 10.0 / (2.0 * shares * (f / shares).powi(2)).sqrt();
