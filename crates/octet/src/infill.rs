@@ -143,9 +143,11 @@ pub struct OctetReport {
     pub lattice_volume_fraction: f64,
     /// The target of eq. 9 asked for.
     pub target_volume_fraction: f64,
-    /// The super-element model's compliance fᵀu (N·mm) with every cell at the output's mean
-    /// volume fraction (the uniform infill of the same cell volume).
+    /// The super-element model's compliance fᵀu (N·mm) of the uniform infill of the same
+    /// printed volume (every initial cell at `uniform_x`, the shell the same).
     pub compliance_uniform: f64,
+    /// The uniform infill's cell volume fraction.
+    pub uniform_x: f64,
     /// The super-element compliance of the output (after the merge).
     pub compliance_optimised: f64,
     /// The super-element compliance at the end of the thickness optimisation.
@@ -466,25 +468,39 @@ impl OctetInfill {
             (x, Merged { merged: 0, raised })
         };
         let mut sm1 = SuperModel::new(&lattice, &sdf, load, material.clone(), &o.super_elements)?;
-        let final_sol = sm1.solve(&x, &o.beso.solve)?;
+        let final_sol = sm1.solve(&x, &SolveOptions::default())?;
         let lattice_fraction = x
             .iter()
             .zip(&sm1.cell_volume)
             .map(|(x, v)| x * v)
             .sum::<f64>()
             / v_all;
-        let xu = lattice_fraction.min(1.0);
-        let uniform_sol = sm0.solve(&vec![xu; cells_initial], &o.beso.solve)?;
         let sigma: Vec<f64> = x.iter().map(|&v| cavity::sigma_of(v)).collect();
         let optimised = OctetSolid::new(&lattice, &sigma, &sdf, o.shell_mm);
-        let uniform = OctetSolid::new(
-            &lattice0,
-            &vec![cavity::sigma_of(xu); cells_initial],
-            &sdf,
-            o.shell_mm,
-        );
         let part = surface.mesh().signed_volume();
         let volume_mm3 = solid_volume(&surface, &optimised, 200_000);
+        // The uniform infill of the same printed volume: every initial cell at one x, found by
+        // bisection on the same seeded volume estimate (monotone in x).
+        let uniform_of = |xu: f64| {
+            OctetSolid::new(
+                &lattice0,
+                &vec![cavity::sigma_of(xu); cells_initial],
+                &sdf,
+                o.shell_mm,
+            )
+        };
+        let (mut lo, mut hi) = (0.0f64, 1.0f64);
+        for _ in 0..14 {
+            let mid = 0.5 * (lo + hi);
+            if solid_volume(&surface, &uniform_of(mid), 200_000) < volume_mm3 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let xu = 0.5 * (lo + hi);
+        let uniform = uniform_of(xu);
+        let uniform_sol = sm0.solve(&vec![xu; cells_initial], &SolveOptions::default())?;
         let thinnest_wall = lattice
             .cells()
             .zip(&x)
@@ -513,6 +529,7 @@ impl OctetInfill {
             lattice_volume_fraction: lattice_fraction,
             target_volume_fraction: o.beso.target,
             compliance_uniform: uniform_sol.compliance,
+            uniform_x: xu,
             compliance_optimised: final_sol.compliance,
             compliance_levels,
             converged: opt.converged,
@@ -564,7 +581,7 @@ impl OctetInfill {
         &self.optimised
     }
 
-    /// The uniform infill of the same cell volume: every initial cell at the output's mean x.
+    /// The uniform infill of the same printed volume: every initial cell at one x.
     pub fn uniform_solid(&self) -> &OctetSolid {
         &self.uniform
     }

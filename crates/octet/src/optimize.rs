@@ -39,7 +39,8 @@ pub struct BesoOptions {
     pub tol: f64,
     /// Convergence window. Default value: 5.
     pub window: usize,
-    /// The super-element solves. Default value: tolerance 1e-6, multigrid.
+    /// The super-element solves of the iterations. Default value: relative residual 1e-4,
+    /// multigrid (the ranking and the compliance, quadratic in the error, need no more).
     pub solve: SolveOptions,
 }
 
@@ -53,7 +54,10 @@ impl Default for BesoOptions {
             max_iterations: 60,
             tol: 1e-3,
             window: 5,
-            solve: SolveOptions::default(),
+            solve: SolveOptions {
+                tol: 1e-4,
+                ..SolveOptions::default()
+            },
         }
     }
 }
