@@ -27,7 +27,7 @@ pub struct Args {
     /// controlled stiffness), `solid`, `schwarz-p` (the Schwarz P solid {F < 0} of
     /// --schwarz-period, half of the volume), or `frame` (a shell and struts optimised for
     /// the stiffness under unknown loads, of --material-fraction; report.json and
-    /// history.csv beside the slices). tpms and octet infills join as their methods land.
+    /// history.csv beside the slices), `octet` or `tpms` (both designed for --loads).
     #[arg(long, value_enum, default_value_t = Infill::Foam)]
     pub infill: Infill,
 
@@ -53,8 +53,10 @@ pub struct Args {
     #[arg(long, default_value_t = 200, value_name = "N")]
     pub frame_fem_loads: usize,
 
-    /// Octet: the load case (supports, loads, material; the JSON of `fem::loadcase`) the
-    /// cells' wall thicknesses are optimised for. Required with --infill octet. Its regions
+    /// Octet and TPMS: the load case (supports, loads, materials; the JSON of
+    /// `fem::loadcase`) the octet cells' wall thicknesses or the TPMS channel are designed
+    /// for. Required with --infill octet and --infill tpms (TPMS: materials[0] the print,
+    /// materials[1] the injected resin; PLA and epoxy when absent). Octet: its regions
     /// select the faces of the super-element grid (cubes of w mm anchored on the lattice, not
     /// on the part's surface): give them a margin of w.
     #[arg(long, value_name = "FILE")]
@@ -73,6 +75,24 @@ pub struct Args {
     /// Octet: discrete wall-thickness levels from solid to empty (Fig. 4), at least 2.
     #[arg(long, default_value_t = 6, value_name = "N")]
     pub octet_levels: usize,
+
+    /// TPMS: the triply periodic surface the injection channel follows.
+    #[arg(long, value_enum, default_value_t = TpmsSurface::SchwarzP)]
+    pub tpms_surface: TpmsSurface,
+
+    /// TPMS: α, the smallest period in mm (eq. 2: P = α/ρ^(1/3) from the solid part's
+    /// normalised von Mises stress ρ under --loads).
+    #[arg(long, default_value_t = 8.0, value_name = "MM")]
+    pub tpms_alpha: f32,
+
+    /// TPMS: the channel's width W₀ in mm (the paper's smallest width resin flows through).
+    #[arg(long, default_value_t = 2.0, value_name = "MM")]
+    pub tpms_width: f32,
+
+    /// TPMS: voxels along the part's longest side in the FEM of the solid part and of the
+    /// injected part (the paper: 70). At least 4.
+    #[arg(long, default_value_t = 40, value_name = "N")]
+    pub tpms_fem_voxels: usize,
 
     /// Schwarz P infill: its period, mm.
     #[arg(long, default_value_t = 5.0, value_name = "MM")]
@@ -320,6 +340,20 @@ pub enum Infill {
     /// of --loads (Wang et al. 2023), at --volume-fraction: report.json, history.csv and
     /// history.png beside the slices.
     Octet,
+    /// A hollow print around a graded TPMS injection channel (Yan et al.): its period follows
+    /// the stress of --loads (eq. 2); report.json and history.csv beside the slices.
+    Tpms,
+}
+
+/// The surface of `--infill tpms` (`--tpms-surface`).
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TpmsSurface {
+    /// Schwarz P (the paper's).
+    SchwarzP,
+    /// The gyroid.
+    Gyroid,
+    /// The Schwarz diamond.
+    Diamond,
 }
 
 fn parse_pair(s: &str) -> Result<[f64; 2], String> {
@@ -483,6 +517,12 @@ impl Args {
                 "--material-fraction must lie strictly between 0 and 1, got {}",
                 self.material_fraction
             )));
+        }
+        if self.infill == Infill::Tpms && self.loads.is_none() {
+            return Err(SliceError::Option(
+                "--infill tpms needs --loads FILE (the load case the channel is designed for)"
+                    .into(),
+            ));
         }
         if self.infill == Infill::Octet {
             if self.loads.is_none() {

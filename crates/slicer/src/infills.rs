@@ -2,7 +2,7 @@
 //! Adding a method is one arm here; everything else goes through `geom::infill::Infill`.
 
 use crate::SliceError;
-use crate::cli::{Args, Infill, Skin};
+use crate::cli::{Args, Infill, Skin, TpmsSurface};
 use geom::bvh::MeshBvh;
 use geom::infill::{FieldInfill, GpuFieldInfill, Solid};
 use std::sync::Arc;
@@ -29,6 +29,47 @@ pub fn build(
         Infill::Foam => Box::new(foam(args, bvh, gpu)?),
         Infill::Frame => Box::new(frame(args, bvh, gpu)?),
         Infill::Octet => Box::new(octet(args, bvh, gpu)?),
+        Infill::Tpms => Box::new(tpms(args, bvh, gpu)?),
+    })
+}
+
+/// The TPMS injection channel of the flags, designed for --loads (the stages named on
+/// stderr).
+fn tpms(
+    args: &Args,
+    bvh: &Arc<MeshBvh>,
+    gpu: Option<&'static geom::gpu::Gpu>,
+) -> Result<tpms::TpmsInfill, SliceError> {
+    let path = args
+        .loads
+        .as_ref()
+        .ok_or_else(|| SliceError::Option("--infill tpms needs --loads FILE".into()))?;
+    let load = fem::loadcase::LoadCase::load(path)
+        .map_err(|e| SliceError::Option(format!("--loads: {e}")))?;
+    let o = tpms::TpmsOptions {
+        surface: match args.tpms_surface {
+            TpmsSurface::SchwarzP => tpms::Surface::SchwarzP,
+            TpmsSurface::Gyroid => tpms::Surface::Gyroid,
+            TpmsSurface::Diamond => tpms::Surface::Diamond,
+        },
+        alpha_mm: args.tpms_alpha,
+        width_mm: args.tpms_width,
+        fem_voxels: args.tpms_fem_voxels,
+        ..Default::default()
+    };
+    let quiet = args.quiet;
+    let say = move |stage: &str| {
+        if !quiet {
+            eprintln!("tpms: {stage}");
+        }
+    };
+    tpms::TpmsInfill::new(bvh.clone(), &load, &o, gpu, &say).map_err(|e| {
+        let flag = match e {
+            tpms::TpmsError::Option { .. } => "--infill tpms",
+            tpms::TpmsError::Empty => "the model",
+            _ => "--loads",
+        };
+        SliceError::Option(format!("{flag}: {e}"))
     })
 }
 

@@ -2,15 +2,61 @@
 //!
 //! A channel inside a part along a graded triply periodic surface, to be printed hollow and
 //! injected with resin (Yan et al., "Strong 3D Printing by TPMS Injection", the paper in
-//! `../shared/papers/tpms-injection.txt`; numbers below are its own).
+//! `../shared/papers/tpms-injection.txt`; equation and section numbers are its own).
 //!
-//! Built: the graded field of eq. 1 and 5 (Schwarz P, gyroid, diamond; period, γ and width
-//! on a design grid) with its WGSL kernel and CPU twin ([`field`]).
+//! Built:
+//! - [`field`]: the graded field of eq. 1 and 5 (Schwarz P, gyroid, diamond; period, γ and
+//!   width on a design grid) in its solid, sheet, channel and print forms, with its WGSL
+//!   kernel (`shaders/tpms.wgsl`) and CPU twin.
+//! - [`design`]: the initial period of eq. 2 from the solid part's von Mises stress (`fem`),
+//!   the uniform initial width W₀ and the two-material (PLA print, epoxy channel) voxel FEM.
+//! - [`connect`]: the channel's components (the labelling of §4.1.3; not the repair).
+//! - [`infill`]: all of it as the slicer's `--infill tpms`, with `report.json` and
+//!   `history.csv`.
+//!
+//! Not built: the smoothing masks (eq. 3) and what uses them — the connectivity repair
+//! (eq. 4), the self-support correction (eq. 6), the width and period optimisation of
+//! Algorithm 1 (§4.2) — the medial-axis width bound (eq. 8–9), the entry hole and the vents
+//! (§4.3). The report says so.
 //!
 //! The uniform Schwarz P field of the slicer's `--infill schwarz-p` lives in
 //! [`geom::field::SchwarzP`] and is re-exported here.
 
+pub mod connect;
+pub mod design;
 pub mod field;
+pub mod infill;
 
 pub use field::{Design, Form, Surface, TpmsField};
 pub use geom::field::SchwarzP;
+pub use infill::{TpmsInfill, TpmsOptions, TpmsReport};
+
+/// Why a TPMS channel could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum TpmsError {
+    /// The load case holds nothing.
+    #[error("the load case has no supports: the part would float freely")]
+    NoSupports,
+    /// The load case pushes on nothing.
+    #[error("the load case has no loads (and no gravity)")]
+    NoLoads,
+    /// The part has no volume at the FEM's resolution.
+    #[error("the part has no volume at the FEM's resolution (no voxel centre inside it)")]
+    Empty,
+    /// The load case does not fit the part (a region that selects nothing, a bad component).
+    #[error("{0}")]
+    Loads(#[from] fem::loadcase::LoadCaseError),
+    /// The FEM refused or failed (e.g. the supports leave the part free to move).
+    #[error("the FEM: {0}")]
+    Fem(#[from] fem::FemError),
+    /// An option is out of range.
+    #[error("{what} must be {why}, got {value}")]
+    Option {
+        /// Which option.
+        what: &'static str,
+        /// What it must be.
+        why: &'static str,
+        /// What it was.
+        value: f64,
+    },
+}

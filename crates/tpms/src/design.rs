@@ -1,0 +1,341 @@
+//! The initial design (§4.1.1): the von Mises stress of the solid part under the load case by
+//! `fem`'s voxel FEM, smoothed and normalised to ρ ∈ (0, 1], then P(x) = α/ρ^(1/3) (eq. 2),
+//! γ = 1 and the uniform initial width W₀; and the two-material voxel FEM of a channel design
+//! (printed PLA and injected epoxy, §5) that the report and the optimisation use.
+
+use crate::TpmsError;
+use crate::field::{Design, Form, TpmsField};
+use fem::loadcase::LoadCase;
+use fem::{Material, SolveOptions, VoxelModel};
+use geom::bvh::MeshBvh;
+use geom::field::Field;
+use geom::glam::Vec3;
+use geom::grid::Grid3;
+use rayon::prelude::*;
+
+/// The voxel grid of the FEM: element centres covering the part.
+#[derive(Clone, Debug)]
+pub struct FemGrid {
+    /// The first element's centre, mm.
+    pub origin: Vec3,
+    /// The voxel's edge, mm.
+    pub h: f32,
+    /// Elements along x, y, z.
+    pub dims: [usize; 3],
+    /// Element centres inside the part.
+    pub inside: Grid3<bool>,
+}
+
+impl FemGrid {
+    /// `voxels` elements along the part's longest side, one spare element beyond each face.
+    pub fn new(surface: &MeshBvh, voxels: usize) -> FemGrid {
+        let b = surface.mesh().bounds();
+        let (origin, h, dims) = geom::grid::cell_centres(b, voxels.max(2), 1);
+        let inside = geom::grid::voxelize(surface, origin, h, dims);
+        FemGrid {
+            origin,
+            h,
+            dims,
+            inside,
+        }
+    }
+}
+
+/// Per element, the largest von Mises stress of the solid part (MPa) and the model solved.
+pub struct StressField {
+    /// Von Mises stress per element (0 on void), MPa.
+    pub von_mises: Grid3<f32>,
+    /// The largest of them, MPa.
+    pub max_mpa: f64,
+    /// PCG iterations of the solve.
+    pub pcg_iterations: usize,
+}
+
+/// Checks the load case before any solve: it has supports and loads.
+pub fn check_load_case(load: &LoadCase) -> Result<(), TpmsError> {
+    if load.supports.is_empty() {
+        return Err(TpmsError::NoSupports);
+    }
+    if load.loads.is_empty() && load.gravity_m_s2.is_none() {
+        return Err(TpmsError::NoLoads);
+    }
+    Ok(())
+}
+
+/// The von Mises stress of the solid part (one material) under `load`.
+pub fn solid_stress(
+    grid: &FemGrid,
+    load: &LoadCase,
+    material: &Material,
+) -> Result<StressField, TpmsError> {
+    if !grid.inside.data.iter().any(|&b| b) {
+        return Err(TpmsError::Empty);
+    }
+    let mut m = VoxelModel::from_mask(&grid.inside, material.clone());
+    load.apply(&mut m)?;
+    let sol = fem::solve(&m, &SolveOptions::default())?;
+    let vm: Vec<f32> = (0..m.material.len())
+        .into_par_iter()
+        .map(|e| {
+            if m.material[e] == 0 {
+                0.0
+            } else {
+                sol.von_mises(&m, e) as f32
+            }
+        })
+        .collect();
+    let max_mpa = vm.iter().fold(0.0f32, |a, &b| a.max(b)) as f64;
+    Ok(StressField {
+        von_mises: Grid3 {
+            origin: grid.origin,
+            spacing: grid.h,
+            dims: grid.dims,
+            data: vm,
+        },
+        max_mpa,
+        pcg_iterations: sol.stats.iterations,
+    })
+}
+
+/// A separable Gaussian of standard deviation `sigma` mm over the values where `mask` holds,
+/// normalised by the mask's weight (so void voxels take their solid neighbours' mean and the
+/// field extends beyond the part).
+pub fn smooth_masked(values: &Grid3<f32>, mask: &[bool], sigma: f32) -> Grid3<f32> {
+    let [nx, ny, nz] = values.dims;
+    let r = ((3.0 * sigma / values.spacing).ceil() as isize).max(1);
+    let w: Vec<f32> = (-r..=r)
+        .map(|i| {
+            let x = i as f32 * values.spacing / sigma.max(1e-6);
+            (-0.5 * x * x).exp()
+        })
+        .collect();
+    let mut v: Vec<f32> = values
+        .data
+        .iter()
+        .zip(mask)
+        .map(|(&x, &m)| if m { x } else { 0.0 })
+        .collect();
+    let mut m: Vec<f32> = mask.iter().map(|&b| b as u8 as f32).collect();
+    let strides = [1, nx, nx * ny];
+    let lens = [nx, ny, nz];
+    for axis in 0..3 {
+        let (s, n) = (strides[axis], lens[axis]);
+        let blur = |src: &[f32]| -> Vec<f32> {
+            (0..src.len())
+                .into_par_iter()
+                .map(|e| {
+                    let c = (e / s % n) as isize;
+                    let mut acc = 0.0;
+                    for (k, &wk) in w.iter().enumerate() {
+                        let q = c + k as isize - r;
+                        if q >= 0 && q < n as isize {
+                            acc += wk * src[(e as isize + (q - c) * s as isize) as usize];
+                        }
+                    }
+                    acc
+                })
+                .collect()
+        };
+        v = blur(&v);
+        m = blur(&m);
+    }
+    Grid3 {
+        origin: values.origin,
+        spacing: values.spacing,
+        dims: values.dims,
+        data: v
+            .iter()
+            .zip(&m)
+            .map(|(&a, &b)| if b > 1e-12 { a / b } else { 0.0 })
+            .collect(),
+    }
+}
+
+/// Eq. 2: P = α/ρ^(1/3) from a smoothed stress field, ρ = σ/σ_max clamped to
+/// [(α/P_max)³, 1] (so no period exceeds `max_period_mm`).
+pub fn initial_period(smoothed: &Grid3<f32>, alpha_mm: f32, max_period_mm: f32) -> Grid3<f32> {
+    let top = smoothed.data.iter().fold(0.0f32, |a, &b| a.max(b));
+    let rho_min = (alpha_mm / max_period_mm).powi(3);
+    Grid3 {
+        origin: smoothed.origin,
+        spacing: smoothed.spacing,
+        dims: smoothed.dims,
+        data: smoothed
+            .data
+            .iter()
+            .map(|&s| {
+                let rho = if top > 0.0 { s / top } else { 1.0 };
+                alpha_mm / rho.clamp(rho_min, 1.0).cbrt()
+            })
+            .collect(),
+    }
+}
+
+/// A design of period `period`, γ = 1 and the uniform width `width_mm`.
+pub fn uniform_width(period: Grid3<f32>, width_mm: f32) -> Design {
+    let n = period.data.len();
+    Design {
+        period,
+        gamma: vec![1.0; n],
+        width: vec![width_mm; n],
+    }
+}
+
+/// The two-material voxel FEM of a channel design.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Injected {
+    /// The largest element von Mises stress, MPa (of the voxel's mixture: see
+    /// [`injected_stress`]).
+    pub max_von_mises_mpa: f64,
+    /// The mean of the largest 1 % of element stresses, MPa (the paper's Fig. 6 measure).
+    pub top1_mean_von_mises_mpa: f64,
+    /// Voxels holding material.
+    pub voxels: usize,
+    /// PCG iterations.
+    pub pcg_iterations: usize,
+    /// fᵀu, N·mm.
+    pub compliance: f64,
+    /// Von Mises stress per element, MPa (0 on void).
+    #[serde(skip)]
+    pub von_mises: Vec<f32>,
+}
+
+/// The injected part in a voxel FEM: each voxel's shares of print and channel from
+/// `samples`³ sub-samples; a voxel holding any is solid, with the modulus of the mixture
+/// (Voigt: s_print·E_print + s_channel·E_channel) as `fem`'s per-voxel stiffness scale of the
+/// printed material (both materials have ν = 0.35 in the paper). Pieces no support holds are
+/// dropped. The stress reported is the voxel's (a mixture's), not resolved inside walls thinner
+/// than a voxel.
+pub fn injected_stress(
+    grid: &FemGrid,
+    surface: &MeshBvh,
+    print: &TpmsField,
+    channel: &TpmsField,
+    load: &LoadCase,
+    materials: [&Material; 2],
+    samples: usize,
+) -> Result<Injected, TpmsError> {
+    let [nx, ny, _] = grid.dims;
+    let n = samples.max(1);
+    let h = grid.h;
+    let shares: Vec<(f32, f32)> = (0..grid.inside.data.len())
+        .into_par_iter()
+        .map(|e| {
+            let (i, j, k) = (e % nx, e / nx % ny, e / (nx * ny));
+            let c = grid.origin + Vec3::new(i as f32, j as f32, k as f32) * h;
+            let (mut sp, mut sc) = (0usize, 0usize);
+            for s in 0..n * n * n {
+                let d = Vec3::new((s % n) as f32, (s / n % n) as f32, (s / (n * n)) as f32);
+                let p = c + ((d + 0.5) / n as f32 - 0.5) * h;
+                if !surface.inside(p) {
+                    continue;
+                }
+                if channel.eval(p) < 0.0 {
+                    sc += 1;
+                } else if print.eval(p) < 0.0 {
+                    sp += 1;
+                }
+            }
+            let t = (n * n * n) as f32;
+            (sp as f32 / t, sc as f32 / t)
+        })
+        .collect();
+    let mut mask = grid.inside.clone();
+    mask.data = shares.iter().map(|&(a, b)| a + b > 0.0).collect();
+    if !mask.data.iter().any(|&b| b) {
+        return Err(TpmsError::Empty);
+    }
+    let base = materials[0].clone();
+    let m0 = {
+        let mut m = VoxelModel::from_mask(&mask, base.clone());
+        load.apply(&mut m)?;
+        m
+    };
+    keep_held(&mut mask, &m0);
+    let mut m = VoxelModel::from_mask(&mask, base.clone());
+    let ratio = materials[1].e / base.e;
+    m.stiffness_scale = shares
+        .iter()
+        .map(|&(sp, sc)| {
+            let s = sp as f64 + sc as f64 * ratio;
+            if s > 0.0 { s } else { 1.0 }
+        })
+        .collect();
+    load.apply(&mut m)?;
+    let sol = fem::solve(&m, &SolveOptions::default())?;
+    let vm: Vec<f32> = (0..m.material.len())
+        .into_par_iter()
+        .map(|e| {
+            if m.material[e] == 0 {
+                0.0
+            } else {
+                sol.von_mises(&m, e) as f32
+            }
+        })
+        .collect();
+    let mut sorted: Vec<f32> = vm.iter().copied().filter(|&v| v > 0.0).collect();
+    sorted.sort_by(|a, b| b.total_cmp(a));
+    let top = (sorted.len() / 100).max(1).min(sorted.len());
+    Ok(Injected {
+        max_von_mises_mpa: sorted.first().copied().unwrap_or(0.0) as f64,
+        top1_mean_von_mises_mpa: if top > 0 {
+            sorted[..top].iter().map(|&v| v as f64).sum::<f64>() / top as f64
+        } else {
+            0.0
+        },
+        voxels: m.material.iter().filter(|&&x| x != 0).count(),
+        pcg_iterations: sol.stats.iterations,
+        compliance: sol.compliance,
+        von_mises: vm,
+    })
+}
+
+/// Clears the voxels of `mask` whose face-connected piece touches no held node of `m` (the
+/// model of that mask with its supports).
+fn keep_held(mask: &mut Grid3<bool>, m: &VoxelModel) {
+    let [ex, ey, ez] = m.dims;
+    let n = mask.data.len();
+    let mut seen = vec![false; n];
+    for start in 0..n {
+        if seen[start] || !mask.data[start] {
+            continue;
+        }
+        let (mut stack, mut piece, mut held) = (vec![start], Vec::new(), false);
+        seen[start] = true;
+        while let Some(e) = stack.pop() {
+            piece.push(e);
+            let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
+            held |= (0..8).any(|c| {
+                let nd = m.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
+                m.fixed[3 * nd..3 * nd + 3].iter().any(|&f| f)
+            });
+            for q in crate::connect::face_neighbours(e, [ex, ey, ez])
+                .into_iter()
+                .flatten()
+            {
+                if !seen[q] && mask.data[q] {
+                    seen[q] = true;
+                    stack.push(q);
+                }
+            }
+        }
+        if !held {
+            for e in piece {
+                mask.data[e] = false;
+            }
+        }
+    }
+}
+
+/// The channel and print fields of a design.
+pub fn fields(
+    surface: crate::Surface,
+    design: &Design,
+    sdf: &Grid3<f32>,
+    shell_mm: f32,
+    wall_mm: f32,
+) -> (TpmsField, TpmsField) {
+    let channel = TpmsField::new(surface, design, Form::Channel { shell_mm }, sdf);
+    let print = channel.with_form(Form::Print { shell_mm, wall_mm });
+    (channel, print)
+}

@@ -1,0 +1,500 @@
+//! The TPMS injection channel as a [`geom::infill::Infill`]: designed once for the part (the
+//! solid part's stress, the initial period of eq. 2, the uniform initial width, the
+//! two-material FEM of the result and of a uniform channel of the same injected volume, the
+//! channel's components), then its print (the shell and the channel walls) sliced as any
+//! [`geom::field::Field`]; `report.json` and `history.csv` beside the slices.
+
+use crate::TpmsError;
+use crate::connect::{Components, components};
+use crate::design::{self, FemGrid, Injected};
+use crate::field::{Design, Surface, TpmsField};
+use fem::Material;
+use fem::loadcase::LoadCase;
+use geom::bvh::MeshBvh;
+use geom::field::Field;
+use geom::glam::Vec3;
+use geom::grid::Grid3;
+use geom::infill::{FieldInfill, GpuFieldInfill, Infill, InfillError, LayerCoverage, LayerQuery};
+use serde::Serialize;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// What the user asks of the channel; defaults are the paper's (§4–§5) where it gives them.
+#[derive(Clone, Debug)]
+pub struct TpmsOptions {
+    /// The surface. Default value: Schwarz P (§4.1).
+    pub surface: Surface,
+    /// α, the smallest period, mm (eq. 2). Default value: 8.
+    pub alpha_mm: f32,
+    /// The largest period, mm: ρ is clamped to (α/P_max)³ so that unstressed regions keep a
+    /// finite period. Default value: 64 (the top of the paper's Fig. 6 sampling, 65 mm).
+    pub max_period_mm: f32,
+    /// W₀, the initial channel width, mm (§4.1.1). Default value: 2.
+    pub width_mm: f32,
+    /// The printed shell between the channel and the outside, mm (§5). Default value: 0.8.
+    pub shell_mm: f32,
+    /// The printed wall around the channel, mm (§5: "the thickness of the TPMS shell").
+    /// Default value: 0.8.
+    pub wall_mm: f32,
+    /// The standard deviation of the Gaussian that smooths the stress, mm (the paper smooths
+    /// without saying how). Default value: α/2 = 4.
+    pub smoothing_mm: f32,
+    /// FEM elements along the part's longest side. Default value: 40 (the paper: 70).
+    pub fem_voxels: usize,
+    /// Sub-samples per FEM voxel edge for the print and channel shares. Default value: 2.
+    pub fem_samples: usize,
+    /// The channel-labelling voxel, mm. Default value: 0.5.
+    pub label_voxel_mm: f32,
+    /// Seeded points for the volumes. Default value: 200 000.
+    pub volume_samples: usize,
+    /// The distance grid's spacing, mm. Default value: 0.4 (half the shell).
+    pub sdf_spacing_mm: f32,
+    /// The printed material when the load case names none. Default value: PLA (E = 1200 MPa,
+    /// ν = 0.35, χ = 20 MPa, §5).
+    pub print: Material,
+    /// The injected material when the load case names no second one. Default value: epoxy
+    /// (E = 2400 MPa, ν = 0.35, §5).
+    pub channel: Material,
+}
+
+impl Default for TpmsOptions {
+    fn default() -> Self {
+        TpmsOptions {
+            surface: Surface::SchwarzP,
+            alpha_mm: 8.0,
+            max_period_mm: 64.0,
+            width_mm: 2.0,
+            shell_mm: 0.8,
+            wall_mm: 0.8,
+            smoothing_mm: 4.0,
+            fem_voxels: 40,
+            fem_samples: 2,
+            label_voxel_mm: 0.5,
+            volume_samples: 200_000,
+            sdf_spacing_mm: 0.4,
+            print: Material {
+                yield_mpa: Some(20.0),
+                ..Material::new("PLA", 1200.0, 0.35)
+            },
+            channel: Material::new("epoxy", 2400.0, 0.35),
+        }
+    }
+}
+
+impl TpmsOptions {
+    /// Refuses values out of range, naming them.
+    pub fn check(&self) -> Result<(), TpmsError> {
+        let bad = |what, why, value: f32| {
+            Err(TpmsError::Option {
+                what,
+                why,
+                value: value as f64,
+            })
+        };
+        for (what, v) in [
+            ("the smallest period α (mm)", self.alpha_mm),
+            ("the channel width W₀ (mm)", self.width_mm),
+            ("the smoothing σ (mm)", self.smoothing_mm),
+            ("the labelling voxel (mm)", self.label_voxel_mm),
+            ("the distance grid's spacing (mm)", self.sdf_spacing_mm),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return bad(what, "positive", v);
+            }
+        }
+        if !(self.max_period_mm >= self.alpha_mm && self.max_period_mm.is_finite()) {
+            return bad("the largest period (mm)", "at least α", self.max_period_mm);
+        }
+        for (what, v) in [
+            ("the shell (mm)", self.shell_mm),
+            ("the channel wall (mm)", self.wall_mm),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return bad(what, "zero or positive", v);
+            }
+        }
+        if self.fem_voxels < 4 {
+            return bad("the FEM voxels", "at least 4", self.fem_voxels as f32);
+        }
+        Ok(())
+    }
+}
+
+/// `report.json`: the paper's Table 2 columns, the stresses, the channel's components and each
+/// stage's seconds. What is not built is null and listed in `not_built`.
+#[derive(Clone, Debug, Serialize)]
+pub struct TpmsReport {
+    /// The surface.
+    pub surface: Surface,
+    /// The part's volume, mm³ (Table 2's SolidV).
+    pub solid_volume_mm3: f64,
+    /// The printed volume (shell and channel walls) inside the part, mm³ (PrintV; Monte
+    /// Carlo on `volume_samples` seeded points of the part's box).
+    pub print_volume_mm3: f64,
+    /// The channel's (injected) volume, mm³ (FluidV; the same points).
+    pub fluid_volume_mm3: f64,
+    /// 100·(1 − (PrintV + FluidV)/SolidV) (SavedV; the relation Table 2's rows hold).
+    pub saved_percent: f64,
+    /// The largest von Mises stress of the injected part, MPa (two-material voxel FEM; a
+    /// voxel's mixture stress, see [`design::injected_stress`]).
+    #[serde(rename = "max_von_mises_MPa")]
+    pub max_von_mises_mpa: f64,
+    /// The same for the uniform-period, uniform-width channel of the same injected volume.
+    #[serde(rename = "max_von_mises_uniform_MPa")]
+    pub max_von_mises_uniform_mpa: f64,
+    /// The mean of the top 1 % of element stresses, injected part, MPa.
+    #[serde(rename = "top1_von_mises_MPa")]
+    pub top1_von_mises_mpa: f64,
+    /// The same for the uniform channel, MPa.
+    #[serde(rename = "top1_von_mises_uniform_MPa")]
+    pub top1_von_mises_uniform_mpa: f64,
+    /// The largest von Mises stress of the solid part (print material only), MPa.
+    #[serde(rename = "max_von_mises_solid_MPa")]
+    pub max_von_mises_solid_mpa: f64,
+    /// χ, the printed material's yield stress, MPa.
+    #[serde(rename = "yield_MPa")]
+    pub yield_mpa: f64,
+    /// Whether the injected part's max stress is below χ.
+    pub below_yield: bool,
+    /// The uniform channel's period, mm (found by bisection on the injected volume).
+    pub uniform_period_mm: f64,
+    /// Its injected volume, mm³.
+    pub uniform_fluid_volume_mm3: f64,
+    /// The graded period's range over the part, mm.
+    pub period_range_mm: [f64; 2],
+    /// The channel width (uniform: W₀), mm.
+    pub width_mm: f64,
+    /// Optimisation rounds of Algorithm 1 (0: the loop is not built; the output is the
+    /// initial design of eq. 2).
+    pub iterations: usize,
+    /// Why the optimisation stopped: "not built".
+    pub stopped: &'static str,
+    /// The channel's components inside the part.
+    pub channel_components: usize,
+    /// Their voxel counts, largest first.
+    pub channel_component_voxels: Vec<usize>,
+    /// The labelling voxel, mm.
+    pub label_voxel_mm: f64,
+    /// The entry hole's diameter, mm (null: not built).
+    pub entry_mm: Option<f64>,
+    /// The air vents' diameter, mm (null: not built).
+    pub vents_mm: Option<f64>,
+    /// FEM elements of the solid part.
+    pub fem_voxels: usize,
+    /// The FEM voxel, mm.
+    pub fem_voxel_mm: f64,
+    /// Seconds: the solid part's FEM.
+    pub stress_s: f64,
+    /// Seconds: smoothing, eq. 2, the distance grid and the fields.
+    pub design_s: f64,
+    /// Seconds: volumes and the injected part's FEM.
+    pub evaluate_s: f64,
+    /// Seconds: the uniform channel's bisection and FEM.
+    pub uniform_s: f64,
+    /// Seconds: labelling the channel.
+    pub connectivity_s: f64,
+    /// What the paper does that this report does not.
+    pub not_built: Vec<&'static str>,
+}
+
+/// One row of `history.csv`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Round {
+    /// 0 the initial design, then the rounds of Algorithm 1 (not built).
+    pub iteration: usize,
+    /// Which design.
+    pub stage: &'static str,
+    /// The injected volume, mm³.
+    pub fluid_volume_mm3: f64,
+    /// The printed volume, mm³.
+    pub print_volume_mm3: f64,
+    /// The largest von Mises stress, MPa.
+    pub max_von_mises_mpa: f64,
+}
+
+/// The TPMS injection channel of a part.
+pub struct TpmsInfill {
+    field: Box<dyn Infill>,
+    report: TpmsReport,
+    history: Vec<Round>,
+    channel: TpmsField,
+    print: TpmsField,
+    design: Design,
+}
+
+/// Seeded uniform points of the part's box.
+fn box_points(surface: &MeshBvh, n: usize) -> (Vec<Vec3>, f64) {
+    let b = surface.mesh().bounds();
+    let (lo, size) = (b.min, b.size());
+    let mut seed = 0x2545_F491_4F6C_DD1Du64;
+    let mut u = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let pts = (0..n)
+        .map(|_| lo + size * Vec3::new(u(), u(), u()))
+        .filter(|&p| surface.inside(p))
+        .collect();
+    (pts, (size.x * size.y * size.z) as f64 / n as f64)
+}
+
+/// The volume of the points of the part (`inside`, each `dv` mm³) where `f` is negative.
+fn volume(inside: &[Vec3], dv: f64, f: &dyn Field) -> f64 {
+    use rayon::prelude::*;
+    inside.par_iter().filter(|&&p| f.eval(p) < 0.0).count() as f64 * dv
+}
+
+impl TpmsInfill {
+    /// Designs the channel of the part of `surface` under `load` and makes its print,
+    /// evaluated through its WGSL kernel on `gpu` when one is given; `progress` is told each
+    /// stage's name as it starts.
+    pub fn new(
+        surface: Arc<MeshBvh>,
+        load: &LoadCase,
+        o: &TpmsOptions,
+        gpu: Option<&'static geom::gpu::Gpu>,
+        progress: &dyn Fn(&str),
+    ) -> Result<TpmsInfill, TpmsError> {
+        o.check()?;
+        design::check_load_case(load)?;
+        let spec = |i: usize, dflt: &Material| {
+            load.materials.get(i).map_or(dflt.clone(), |m| Material {
+                name: m.name.clone(),
+                e: m.e,
+                nu: m.nu,
+                density: m.density,
+                yield_mpa: m.r#yield.or(dflt.yield_mpa),
+            })
+        };
+        let (print_m, channel_m) = (spec(0, &o.print), spec(1, &o.channel));
+        let solid_volume = surface.mesh().signed_volume();
+        if !(solid_volume > 0.0) {
+            return Err(TpmsError::Empty);
+        }
+        progress("the solid part's stress (FEM)");
+        let t = Instant::now();
+        let grid = FemGrid::new(&surface, o.fem_voxels);
+        let stress = design::solid_stress(&grid, load, &print_m)?;
+        let stress_s = t.elapsed().as_secs_f64();
+        progress("the initial period (eq. 2) and the channel");
+        let t = Instant::now();
+        let smoothed = design::smooth_masked(&stress.von_mises, &grid.inside.data, o.smoothing_mm);
+        let period = design::initial_period(&smoothed, o.alpha_mm, o.max_period_mm);
+        let inside_periods: Vec<f32> = period
+            .data
+            .iter()
+            .zip(&grid.inside.data)
+            .filter(|&(_, &i)| i)
+            .map(|(&p, _)| p)
+            .collect();
+        let period_range = [
+            inside_periods.iter().fold(f32::INFINITY, |a, &b| a.min(b)) as f64,
+            inside_periods.iter().fold(0.0f32, |a, &b| a.max(b)) as f64,
+        ];
+        let dsn = design::uniform_width(period, o.width_mm);
+        let sdf = distance_grid(
+            &surface,
+            o.sdf_spacing_mm,
+            o.shell_mm + o.width_mm + o.wall_mm,
+        );
+        let (channel, print) = design::fields(o.surface, &dsn, &sdf, o.shell_mm, o.wall_mm);
+        let design_s = t.elapsed().as_secs_f64();
+        progress("volumes and the injected part's FEM");
+        let t = Instant::now();
+        let (pts, dv) = box_points(&surface, o.volume_samples);
+        let fluid = volume(&pts, dv, &channel);
+        let printed = volume(&pts, dv, &print);
+        let mats = [&print_m, &channel_m];
+        let injected =
+            design::injected_stress(&grid, &surface, &print, &channel, load, mats, o.fem_samples)?;
+        let evaluate_s = t.elapsed().as_secs_f64();
+        progress("the uniform channel of the same injected volume");
+        let t = Instant::now();
+        let (uniform_period, uniform, uniform_fluid) =
+            uniform_of_volume(&surface, &sdf, o, &pts, dv, fluid, &grid, load, mats)?;
+        let uniform_s = t.elapsed().as_secs_f64();
+        progress("the channel's components");
+        let t = Instant::now();
+        let comps: Components = components(&surface, &channel, o.label_voxel_mm);
+        let connectivity_s = t.elapsed().as_secs_f64();
+        let yield_mpa = print_m.yield_mpa.unwrap_or(20.0);
+        let report = TpmsReport {
+            surface: o.surface,
+            solid_volume_mm3: solid_volume,
+            print_volume_mm3: printed,
+            fluid_volume_mm3: fluid,
+            saved_percent: 100.0 * (1.0 - (printed + fluid) / solid_volume),
+            max_von_mises_mpa: injected.max_von_mises_mpa,
+            max_von_mises_uniform_mpa: uniform.max_von_mises_mpa,
+            top1_von_mises_mpa: injected.top1_mean_von_mises_mpa,
+            top1_von_mises_uniform_mpa: uniform.top1_mean_von_mises_mpa,
+            max_von_mises_solid_mpa: stress.max_mpa,
+            yield_mpa,
+            below_yield: injected.max_von_mises_mpa < yield_mpa,
+            uniform_period_mm: uniform_period as f64,
+            uniform_fluid_volume_mm3: uniform_fluid,
+            period_range_mm: period_range,
+            width_mm: o.width_mm as f64,
+            iterations: 0,
+            stopped: "not built",
+            channel_components: comps.voxels.len(),
+            channel_component_voxels: comps.voxels.clone(),
+            label_voxel_mm: comps.voxel_mm,
+            entry_mm: None,
+            vents_mm: None,
+            fem_voxels: grid.inside.data.iter().filter(|&&b| b).count(),
+            fem_voxel_mm: grid.h as f64,
+            stress_s,
+            design_s,
+            evaluate_s,
+            uniform_s,
+            connectivity_s,
+            not_built: vec![
+                "smoothing masks (eq. 3)",
+                "connectivity repair (eq. 4; components are only counted)",
+                "self-support correction (eq. 6)",
+                "width and period optimisation (Algorithm 1, §4.2)",
+                "medial-axis width bound (eq. 8-9)",
+                "entry hole and air vents (§4.3)",
+            ],
+        };
+        let history = vec![Round {
+            iteration: 0,
+            stage: "initial (eq. 2, W0)",
+            fluid_volume_mm3: fluid,
+            print_volume_mm3: printed,
+            max_von_mises_mpa: injected.max_von_mises_mpa,
+        }];
+        let params = serde_json::json!({
+            "surface": o.surface,
+            "alpha_mm": o.alpha_mm,
+            "max_period_mm": o.max_period_mm,
+            "width_mm": o.width_mm,
+            "shell_mm": o.shell_mm,
+            "wall_mm": o.wall_mm,
+            "fem_voxels": o.fem_voxels,
+        });
+        let field = FieldInfill::new(print.clone(), "tpms", params);
+        let field: Box<dyn Infill> = match gpu {
+            Some(g) => Box::new(GpuFieldInfill(FieldInfill {
+                gpu: Some(g),
+                ..field
+            })),
+            None => Box::new(field),
+        };
+        Ok(TpmsInfill {
+            field,
+            report,
+            history,
+            channel,
+            print,
+            design: dsn,
+        })
+    }
+
+    /// What `report.json` says.
+    pub fn report(&self) -> &TpmsReport {
+        &self.report
+    }
+
+    /// The injected volume (negative inside; intersect with the part).
+    pub fn channel(&self) -> &TpmsField {
+        &self.channel
+    }
+
+    /// The print: shell and channel walls (negative inside; intersect with the part).
+    pub fn print(&self) -> &TpmsField {
+        &self.print
+    }
+
+    /// The design: period, γ and width per design node.
+    pub fn design(&self) -> &Design {
+        &self.design
+    }
+}
+
+/// The part's signed distance (negative inside) on a grid of `spacing` mm covering its box
+/// and 2 spacings beyond, exact within `band` mm of the surface and ±`band` beyond.
+pub fn distance_grid(surface: &MeshBvh, spacing: f32, band: f32) -> Grid3<f32> {
+    let b = surface.mesh().bounds();
+    let margin = 2.0 * spacing;
+    let lo = b.min - Vec3::splat(margin);
+    let size = b.size() + Vec3::splat(2.0 * margin);
+    let dims = size
+        .to_array()
+        .map(|s| ((s / spacing).ceil() as usize + 1).max(2));
+    geom::grid::sdf(surface, lo, spacing, dims, band.max(2.0 * spacing))
+}
+
+/// The uniform-period channel of width W₀ whose injected volume is `fluid` (bisection on the
+/// period over [α/2, 4·P_max] on the same points), and its two-material FEM.
+#[allow(clippy::too_many_arguments)]
+fn uniform_of_volume(
+    surface: &MeshBvh,
+    sdf: &Grid3<f32>,
+    o: &TpmsOptions,
+    pts: &[Vec3],
+    dv: f64,
+    fluid: f64,
+    grid: &FemGrid,
+    load: &LoadCase,
+    mats: [&Material; 2],
+) -> Result<(f32, Injected, f64), TpmsError> {
+    let b = surface.mesh().bounds();
+    let make = |p: f32| {
+        let d = Design::uniform(b.min - Vec3::ONE, b.max + Vec3::ONE, p, o.width_mm);
+        design::fields(o.surface, &d, sdf, o.shell_mm, o.wall_mm)
+    };
+    // A longer period: fewer sheets, less channel. Bisect in log P.
+    let (mut lo, mut hi) = ((0.5 * o.alpha_mm).ln(), (4.0 * o.max_period_mm).ln());
+    for _ in 0..14 {
+        let mid = 0.5 * (lo + hi);
+        let v = volume(pts, dv, &make(mid.exp()).0);
+        if v > fluid {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let p = (0.5 * (lo + hi)).exp();
+    let (channel, print) = make(p);
+    let v = volume(pts, dv, &channel);
+    let inj = design::injected_stress(grid, surface, &print, &channel, load, mats, o.fem_samples)?;
+    Ok((p, inj, v))
+}
+
+impl Infill for TpmsInfill {
+    fn name(&self) -> &str {
+        "tpms"
+    }
+
+    fn prepare(&mut self, lo: Vec3, hi: Vec3) {
+        self.field.prepare(lo, hi);
+    }
+
+    fn layer(&self, q: &LayerQuery) -> Result<LayerCoverage, InfillError> {
+        self.field.layer(q)
+    }
+
+    fn params(&self) -> serde_json::Value {
+        self.field.params()
+    }
+
+    fn files(&self) -> Vec<(String, Vec<u8>)> {
+        let report = serde_json::to_string_pretty(&self.report).expect("plain numbers") + "\n";
+        let mut csv =
+            String::from("iteration,stage,fluid_volume_mm3,print_volume_mm3,max_von_mises_mpa\n");
+        for r in &self.history {
+            csv += &format!(
+                "{},{},{},{},{}\n",
+                r.iteration, r.stage, r.fluid_volume_mm3, r.print_volume_mm3, r.max_von_mises_mpa
+            );
+        }
+        vec![
+            ("report.json".into(), report.into_bytes()),
+            ("history.csv".into(), csv.into_bytes()),
+        ]
+    }
+}
