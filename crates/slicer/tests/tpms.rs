@@ -1,0 +1,215 @@
+//! `--infill tpms`: the graded TPMS injection channel designed for a load case, sliced, with
+//! its report and history; bad load cases refused with nothing written; the kernel's slices
+//! the CPU's bytes.
+
+mod common;
+use common::*;
+
+/// The 20 mm cube as a cantilever: the face x = −10 held, 400 N down on the far end's top.
+fn cantilever(dir: &std::path::Path) -> std::path::PathBuf {
+    let p = dir.join("cantilever.json");
+    std::fs::write(
+        &p,
+        r#"{ "supports": [{ "name": "wall", "region": { "halfspace": { "point": [-9.5, 0, 0], "normal": [-1, 0, 0] } }, "fix": ["x", "y", "z"] }],
+             "loads": [{ "name": "tip", "region": { "box": { "min": [6, -11, 9], "max": [11, 11, 11] } },
+                         "facing": { "direction": [0, 0, 1], "angle_deg": 10 }, "force_N": [0, 0, -400] }] }"#,
+    )
+    .unwrap();
+    p
+}
+
+const SMALL: [&str; 10] = [
+    "--tpms-fem-voxels",
+    "20",
+    "--pixel-size",
+    "0.4",
+    "--layer-height",
+    "0.8",
+    "--supports",
+    "none",
+    "--tpms-alpha",
+    "8",
+];
+
+#[test]
+fn a_tpms_channel_is_designed_reported_and_sliced() {
+    let dir = tmp("tpms-cube");
+    let aux = tmp("tpms-cube-aux");
+    let loads = cantilever(&aux);
+    let mut args = vec!["--infill", "tpms", "--loads", loads.to_str().unwrap()];
+    args.extend(SMALL);
+    let s = run(&assets().join("cube20.stl"), &dir, &args);
+    assert!(s.manifest.slices >= 20);
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap();
+    let num = |k: &str| {
+        report[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{k} in {report}"))
+    };
+    // Table 2's columns: the model's volume, and the relation its rows hold.
+    assert!(
+        (num("solid_volume_mm3") - s.manifest.model_volume_mm3).abs() < 1e-6,
+        "{report}"
+    );
+    let (print, fluid) = (num("print_volume_mm3"), num("fluid_volume_mm3"));
+    assert!(
+        print > 0.0 && fluid > 0.0 && print + fluid < num("solid_volume_mm3"),
+        "{report}"
+    );
+    let saved = 100.0 * (1.0 - (print + fluid) / num("solid_volume_mm3"));
+    assert!((num("saved_percent") - saved).abs() < 1e-9);
+    // The shell alone (0.8 mm of a 20 mm cube) is 8000 − 18.4³ ≈ 1770 mm³: the print holds it.
+    assert!(print > 1700.0, "{report}");
+    // The uniform channel of the comparison holds the same injected volume (bisection, 1 %).
+    assert!(
+        (num("uniform_fluid_volume_mm3") - fluid).abs() < 0.01 * fluid,
+        "{report}"
+    );
+    // Eq. 2: the smallest period is α where the smoothed stress peaks.
+    let range = report["period_range_mm"].as_array().unwrap();
+    let pmin = range[0].as_f64().unwrap();
+    assert!((8.0..8.5).contains(&pmin), "{report}");
+    assert!(range[1].as_f64().unwrap() > pmin, "{report}");
+    for k in [
+        "max_von_mises_MPa",
+        "max_von_mises_uniform_MPa",
+        "max_von_mises_solid_MPa",
+        "stress_s",
+        "evaluate_s",
+    ] {
+        assert!(num(k).is_finite() && num(k) >= 0.0, "{k}: {report}");
+    }
+    assert!(num("channel_components") >= 1.0);
+    // Not built, and said so.
+    assert_eq!(num("iterations"), 0.0);
+    assert!(report["entry_mm"].is_null() && report["vents_mm"].is_null());
+    assert!(report["not_built"].as_array().unwrap().len() >= 4);
+    let csv = std::fs::read_to_string(dir.join("history.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 2, "{csv}");
+    // The slices hold the print: its share of the part's area, layer by layer, near the
+    // reported share of the volume.
+    let (mut on, mut all) = (0u64, 0u64);
+    for i in 0..s.manifest.slices {
+        let img = image::open(dir.join(format!("slice_{i:05}.png")))
+            .unwrap()
+            .to_luma8();
+        for p in img.pixels() {
+            all += 1;
+            on += (p.0[0] as u64 * 100) / 255;
+        }
+    }
+    let area = on as f64 / 100.0 * 0.4 * 0.4 * 0.8;
+    assert!(
+        (area - print).abs() < 0.1 * print,
+        "slices {area} mm³ vs reported {print} ({all} px)"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&aux);
+}
+
+#[test]
+fn bad_tpms_load_cases_are_refused_with_nothing_written() {
+    let cube = assets().join("cube20.stl");
+    let aux = tmp("tpms-bad-aux");
+    let write = |name: &str, text: &str| {
+        let p = aux.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let unheld = write(
+        "unheld.json",
+        r#"{ "loads": [{ "name": "tip", "region": { "box": { "min": [6, -11, 9], "max": [11, 11, 11] } }, "force_N": [0, 0, -1] }] }"#,
+    );
+    let air = write(
+        "air.json",
+        r#"{ "supports": [{ "name": "wall", "region": { "halfspace": { "point": [-9.5, 0, 0], "normal": [-1, 0, 0] } }, "fix": ["x", "y", "z"] }],
+             "loads": [{ "name": "air", "region": { "box": { "min": [50, 50, 50], "max": [60, 60, 60] } }, "force_N": [0, 0, -1] }] }"#,
+    );
+    let free = write(
+        "free.json",
+        r#"{ "supports": [{ "name": "wall", "region": { "halfspace": { "point": [-9.5, 0, 0], "normal": [-1, 0, 0] } }, "fix": ["x"] }],
+             "loads": [{ "name": "tip", "region": { "box": { "min": [6, -11, 9], "max": [11, 11, 11] } }, "force_N": [0, 0, -1] }] }"#,
+    );
+    let broken = write("broken.json", "{ \"supports\": [");
+    let good = cantilever(&aux);
+    let good = good.to_str().unwrap();
+    // A flat square: no volume.
+    let flat = aux.join("flat.obj");
+    std::fs::write(
+        &flat,
+        "v 0 0 0\nv 10 0 0\nv 10 10 0\nv 0 10 0\nf 1 2 3\nf 1 3 4\nf 1 3 2\nf 1 4 3\n",
+    )
+    .unwrap();
+    let flat = flat.to_str().unwrap().to_string();
+    let cube = cube.to_str().unwrap().to_string();
+    for (model, args, says) in [
+        (&cube, vec![], "--infill tpms needs --loads FILE"),
+        (&cube, vec!["--loads", unheld.as_str()], "no supports"),
+        (
+            &cube,
+            vec!["--loads", air.as_str()],
+            "\"air\": its region selects nothing",
+        ),
+        (&cube, vec!["--loads", free.as_str()], "the FEM"),
+        (
+            &cube,
+            vec!["--loads", broken.as_str()],
+            "not a valid load case",
+        ),
+        (
+            &cube,
+            vec!["--loads", good, "--tpms-width", "0"],
+            "the channel width W₀ (mm) must be positive",
+        ),
+        (&flat, vec!["--loads", good], ""),
+    ] {
+        let dir = tmp("tpms-bad");
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut a = vec![
+            model.as_str(),
+            "--infill",
+            "tpms",
+            "--tpms-fem-voxels",
+            "12",
+            "-o",
+            dir.to_str().unwrap(),
+        ];
+        a.extend(&args);
+        let out = slicer(&a);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(says),
+            "{args:?}: {err}"
+        );
+        assert!(!dir.exists(), "{args:?} wrote {}", dir.display());
+    }
+    let _ = std::fs::remove_dir_all(&aux);
+}
+
+/// The print through its WGSL kernel (`--gpu`, lavapipe in CI) gives the slices' bytes of the
+/// CPU twin.
+#[test]
+fn the_tpms_print_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
+    let required = std::env::var_os("REQUIRE_GPU").is_some_and(|v| v != "0");
+    if let Err(e) = geom::gpu::Gpu::get() {
+        assert!(!required, "REQUIRE_GPU is set: {e}");
+        eprintln!("no GPU here ({e}): the GPU path is not compared");
+        return;
+    }
+    let dir = tmp("tpms-gpu");
+    let aux = tmp("tpms-gpu-aux");
+    let loads = cantilever(&aux);
+    let mut args = vec![
+        "--infill",
+        "tpms",
+        "--tpms-surface",
+        "gyroid",
+        "--loads",
+        loads.to_str().unwrap(),
+    ];
+    args.extend(SMALL);
+    assert_gpu_gives_cpu_bytes(&assets().join("cube20.stl"), &dir, &args);
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&aux);
+}
