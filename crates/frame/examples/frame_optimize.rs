@@ -3,9 +3,9 @@
 //! against the uniform frame of the same volume (4000 random 10 N loads); prints
 //! `report.json` and the λ*_min history.
 //!
-//! `cargo run --release -p frame --example frame_optimize -- assets/spot.obj 150 0.35 [64 200]`
+//! `cargo run --release -p frame --example frame_optimize -- assets/spot.obj 150 0.35 [48 200 [1]]`
 //! (model, sites, material fraction of the solid volume; the voxel FEM's voxels along the
-//! longest side and its loads)
+//! longest side and its loads; a scale for the model)
 
 use frame::infill::{FrameInfill, FrameOptions};
 use frame::initial::InitialOptions;
@@ -24,11 +24,13 @@ fn main() {
     if let Some(l) = args.next() {
         solid_fem.loads = l.parse().expect("voxel FEM loads");
     }
-    let mesh = geom::io::load(
+    let scale: f64 = args.next().map_or(1.0, |a| a.parse().expect("a scale"));
+    let mut mesh = geom::io::load(
         std::path::Path::new(&model),
         &geom::io::LoadOptions::default(),
     )
     .expect("a closed mesh");
+    mesh.scale(scale);
     let bvh = std::sync::Arc::new(geom::bvh::MeshBvh::new(mesh));
     let o = FrameOptions {
         material_fraction: fraction,

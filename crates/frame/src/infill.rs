@@ -219,14 +219,11 @@ impl FrameInfill {
             "beams": report.beams,
             "lambda_min_final": report.lambda_min_final,
         });
-        let field = FieldInfill::new(solid_field, "frame", params);
-        let field: Box<dyn Infill> = match gpu {
-            Some(g) => Box::new(GpuFieldInfill(FieldInfill {
-                gpu: Some(g),
-                ..field
-            })),
-            None => Box::new(field),
-        };
+        // Through its kernel on the GPU when one is given, its CPU twin otherwise.
+        let field: Box<dyn Infill> = Box::new(GpuFieldInfill(FieldInfill {
+            gpu,
+            ..FieldInfill::new(solid_field, "frame", params)
+        }));
         Ok(FrameInfill {
             field,
             report,

@@ -121,6 +121,7 @@ fn a_frame_infill_is_optimised_reported_and_sliced() {
     let _ = std::fs::remove_dir_all(stl.parent().unwrap());
 }
 
+/// Bad values, and an open mesh, are refused with a clear error and no output.
 #[test]
 fn bad_frame_values_are_refused_with_nothing_written() {
     let cube = assets().join("cube20.stl");
@@ -152,6 +153,22 @@ fn bad_frame_values_are_refused_with_nothing_written() {
         );
         assert!(!dir.exists(), "{args:?} wrote {}", dir.display());
     }
+    // An open mesh (a box without its top) has no inside to build a frame in.
+    let open = tmp("frame-open").join("open_box.obj");
+    std::fs::write(&open, "v 0 0 0\nv 9 0 0\nv 9 9 0\nv 0 9 0\nv 0 0 9\nv 9 0 9\nv 9 9 9\nv 0 9 9\nf 1 3 2\nf 1 4 3\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n").unwrap();
+    let dir = tmp("frame-open-out");
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = slicer(&[
+        open.to_str().unwrap(),
+        "--infill",
+        "frame",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("open"), "{err}");
+    assert!(!dir.exists());
+    let _ = std::fs::remove_dir_all(open.parent().unwrap());
 }
 
 /// The frame's solid through its WGSL kernel (`--gpu`, lavapipe in CI) gives the slices'
