@@ -7,6 +7,7 @@ fn every_shader_parses_and_validates() {
         ("geom", geom::gpu::SHADERS),
         ("foam", foam::gpu::SHADERS),
         ("frame", frame::solid::SHADERS),
+        ("octet", octet::solid::SHADERS),
     ];
     let mut n = 0;
     for e in std::fs::read_dir(&dir).unwrap() {
