@@ -424,22 +424,23 @@ impl OctetInfill {
         progress("thickness optimisation (BESO on super elements)");
         let t = Instant::now();
         let t_it = std::cell::Cell::new(Instant::now());
+        let count = std::cell::Cell::new(0usize);
         let frame = lattice.frame;
         let x_min = |k: &crate::lattice::CellKey| x_min_wall(axial_length(&frame, k), o.t_min_mm);
         let printed: Vec<f64> = lattice.cells().map(x_min).collect();
-        let opt = optimize(
-            &mut sm0,
-            &thinnest,
-            &printed,
-            &o.beso,
-            &mut |k, c, v, pcg| {
-                progress(&format!(
-                    "  iteration {k}: compliance {c:.5e} N·mm, volume fraction {v:.4}, {pcg} PCG iterations, {:.2} s",
-                    t_it.replace(Instant::now()).elapsed().as_secs_f64()
-                ));
-                true
-            },
-        )?;
+        let opt = optimize(&mut sm0, &thinnest, &printed, &o.beso, &mut |it| {
+            let k = count.replace(count.get() + 1);
+            progress(&format!(
+                "  iteration {k}: compliance {:.5e} N·mm, volume fraction {:.4}, {} PCG iterations (set-up {:.2} s, PCG {:.2} s), {:.2} s",
+                it.compliance,
+                it.volume_fraction,
+                it.pcg_iterations,
+                it.setup_s,
+                it.pcg_s,
+                t_it.replace(Instant::now()).elapsed().as_secs_f64()
+            ));
+            true
+        })?;
         let optimisation_s = t.elapsed().as_secs_f64();
         progress("topology merge, comparison, volume");
         let t = Instant::now();

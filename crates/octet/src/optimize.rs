@@ -78,6 +78,10 @@ pub struct Iteration {
     pub p_dec: f64,
     /// PCG iterations of the solve.
     pub pcg_iterations: usize,
+    /// Seconds of the solve's set-up (checks, operator, multigrid hierarchy).
+    pub setup_s: f64,
+    /// Seconds of its PCG iterations.
+    pub pcg_s: f64,
 }
 
 /// Table 1: (case, p_add, p_dec) for the current and target volume fractions (of V_all).
@@ -112,14 +116,14 @@ pub struct Optimized {
 /// Runs BESO on the super-element model. `thinnest[j]` is the thinnest level cell j may
 /// take (a bound of eq. 4, or levels − 1); `printed[j]` the least volume fraction cell j
 /// prints with (eq. 18's X_min: below it a cell is merged or raised), so V_now counts each
-/// cell at max(x_j, printed_j) and the target holds for the printed lattice. `progress(iteration, compliance, fraction, PCG
-/// iterations)` is told each iteration and stops the run when it returns false.
+/// cell at max(x_j, printed_j) and the target holds for the printed lattice. `progress` is
+/// told each iteration and stops the run when it returns false.
 pub fn optimize(
     sm: &mut SuperModel,
     thinnest: &[usize],
     printed: &[f64],
     o: &BesoOptions,
-    progress: &mut dyn FnMut(usize, f64, f64, usize) -> bool,
+    progress: &mut dyn FnMut(&Iteration) -> bool,
 ) -> Result<Optimized, crate::OctetError> {
     let xs = crate::cavity::levels(o.levels, o.x_lo);
     let n = sm.cell_volume.len();
@@ -161,8 +165,10 @@ pub fn optimize(
             p_add,
             p_dec,
             pcg_iterations: sol.solution.stats.iterations,
+            setup_s: sol.solution.stats.setup_s,
+            pcg_s: sol.solution.stats.solve_s,
         });
-        if !progress(it, sol.compliance, now, sol.solution.stats.iterations) {
+        if !progress(history.last().expect("pushed above")) {
             break;
         }
         let w = o.window.max(1);
