@@ -94,6 +94,12 @@ pub struct Args {
     #[arg(long, default_value_t = 40, value_name = "N")]
     pub tpms_fem_voxels: usize,
 
+    /// TPMS: most width rounds of Algorithm 1 after the initial design (each one two-material
+    /// FEM; widths rise by 2 mm where the stress exceeds the yield, up to P/2 − 0.8 mm). 0
+    /// keeps the initial design.
+    #[arg(long, default_value_t = 6, value_name = "N")]
+    pub tpms_width_rounds: usize,
+
     /// Schwarz P infill: its period, mm.
     #[arg(long, default_value_t = 5.0, value_name = "MM")]
     pub schwarz_period: f32,

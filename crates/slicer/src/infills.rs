@@ -55,6 +55,10 @@ fn tpms(
         alpha_mm: args.tpms_alpha,
         width_mm: args.tpms_width,
         fem_voxels: args.tpms_fem_voxels,
+        width: tpms::optimize::WidthOptions {
+            max_rounds: args.tpms_width_rounds,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let quiet = args.quiet;

@@ -18,7 +18,9 @@ fn cantilever(dir: &std::path::Path) -> std::path::PathBuf {
     p
 }
 
-const SMALL: [&str; 10] = [
+const SMALL: [&str; 12] = [
+    "--tpms-width-rounds",
+    "2",
     "--tpms-fem-voxels",
     "20",
     "--pixel-size",
@@ -81,12 +83,32 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
         assert!(num(k).is_finite() && num(k) >= 0.0, "{k}: {report}");
     }
     assert!(num("channel_components") >= 1.0);
+    // The width rounds: at most 2, each a row of history.csv after the initial design's; the
+    // output is the round below χ or the least stressed one, and why the loop stopped.
+    let rounds = num("iterations") as usize;
+    assert!(rounds <= 2, "{report}");
+    let csv = std::fs::read_to_string(dir.join("history.csv")).unwrap();
+    assert_eq!(csv.lines().count(), rounds + 2, "{csv}");
+    let stresses: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+        .collect();
+    let out = num("output_round") as usize;
+    assert_eq!(stresses[out], num("max_von_mises_MPa"), "{csv}");
+    let stopped = report["stopped"].as_str().unwrap();
+    if stopped != "below yield" {
+        assert!(stresses.iter().all(|&m| m >= stresses[out]), "{csv}");
+    }
+    assert!(
+        ["below yield", "widths at their bound", "round limit"].contains(&stopped),
+        "{report}"
+    );
+    let png = image::open(dir.join("history.png")).unwrap();
+    assert_eq!((png.width(), png.height()), (640, 400));
     // Not built, and said so.
-    assert_eq!(num("iterations"), 0.0);
     assert!(report["entry_mm"].is_null() && report["vents_mm"].is_null());
     assert!(report["not_built"].as_array().unwrap().len() >= 4);
-    let csv = std::fs::read_to_string(dir.join("history.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 2, "{csv}");
     // The slices hold the print: its share of the part's area, layer by layer, near the
     // reported share of the volume.
     let (mut on, mut all) = (0u64, 0u64);

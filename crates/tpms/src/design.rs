@@ -189,6 +189,12 @@ pub struct Injected {
     pub max_von_mises_mpa: f64,
     /// The mean of the largest 1 % of element stresses, MPa (the paper's Fig. 6 measure).
     pub top1_mean_von_mises_mpa: f64,
+    /// The largest von Mises stress of the elements that have no held or loaded node, MPa
+    /// (the supports' and loads' edges are singular in a voxel FEM).
+    pub max_off_bc_von_mises_mpa: f64,
+    /// Per element: whether it has a held or loaded node.
+    #[serde(skip)]
+    pub at_bc: Vec<bool>,
     /// Voxels holding material.
     pub voxels: usize,
     /// PCG iterations.
@@ -273,6 +279,24 @@ pub fn injected_stress(
             }
         })
         .collect();
+    // Elements with a held or loaded node: the supports' and loads' edges, where the voxel
+    // stress is singular (it grows without bound as the voxels shrink).
+    let [ex, ey, _] = m.dims;
+    let at_bc: Vec<bool> = (0..m.material.len())
+        .into_par_iter()
+        .map(|e| {
+            let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
+            (0..8).any(|c| {
+                let nd = m.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
+                (0..3).any(|a| m.fixed[3 * nd + a] || m.force[3 * nd + a] != 0.0)
+            })
+        })
+        .collect();
+    let max_off_bc = vm
+        .iter()
+        .zip(&at_bc)
+        .filter(|&(_, &b)| !b)
+        .fold(0.0f32, |a, (&v, _)| a.max(v)) as f64;
     let mut sorted: Vec<f32> = vm.iter().copied().filter(|&v| v > 0.0).collect();
     sorted.sort_by(|a, b| b.total_cmp(a));
     let top = (sorted.len() / 100).max(1).min(sorted.len());
@@ -283,6 +307,8 @@ pub fn injected_stress(
         } else {
             0.0
         },
+        max_off_bc_von_mises_mpa: max_off_bc,
+        at_bc,
         voxels: m.material.iter().filter(|&&x| x != 0).count(),
         pcg_iterations: sol.stats.iterations,
         compliance: sol.compliance,
@@ -338,4 +364,42 @@ pub fn fields(
     let channel = TpmsField::new(surface, design, Form::Channel { shell_mm }, sdf);
     let print = channel.with_form(Form::Print { shell_mm, wall_mm });
     (channel, print)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Eq. 2: the peak of the stress gets α, a stress 1/8 of it 2α, none beyond P_max.
+    #[test]
+    fn the_initial_period_is_alpha_over_the_cube_root_of_rho() {
+        let g = Grid3 {
+            origin: Vec3::ZERO,
+            spacing: 1.0,
+            dims: [4, 1, 1],
+            data: vec![8.0f32, 1.0, 0.0, 4.0],
+        };
+        let p = initial_period(&g, 8.0, 64.0);
+        assert!((p.data[0] - 8.0).abs() < 1e-5);
+        assert!((p.data[1] - 16.0).abs() < 1e-4);
+        assert!((p.data[2] - 64.0).abs() < 1e-3);
+        assert!((p.data[3] - 8.0 / 0.5f32.cbrt()).abs() < 1e-4);
+    }
+
+    /// The masked smoothing keeps a constant field constant, void voxels included (they take
+    /// their masked neighbours' mean).
+    #[test]
+    fn the_masked_smoothing_keeps_constants_and_extends_beyond_the_mask() {
+        let dims = [9, 7, 5];
+        let n = dims.iter().product();
+        let mask: Vec<bool> = (0..n).map(|e| e % 9 < 6).collect();
+        let g = Grid3 {
+            origin: Vec3::ZERO,
+            spacing: 1.0,
+            dims,
+            data: vec![3.0f32; n],
+        };
+        let s = smooth_masked(&g, &mask, 1.5);
+        assert!(s.data.iter().all(|&v| (v - 3.0).abs() < 1e-4));
+    }
 }

@@ -49,6 +49,8 @@ pub struct TpmsOptions {
     pub volume_samples: usize,
     /// The distance grid's spacing, mm. Default value: 0.4 (half the shell).
     pub sdf_spacing_mm: f32,
+    /// The width optimisation.
+    pub width: crate::optimize::WidthOptions,
     /// The printed material when the load case names none. Default value: PLA (E = 1200 MPa,
     /// ν = 0.35, χ = 20 MPa, §5).
     pub print: Material,
@@ -71,6 +73,7 @@ impl Default for TpmsOptions {
             fem_samples: 2,
             label_voxel_mm: 0.5,
             volume_samples: 200_000,
+            width: crate::optimize::WidthOptions::default(),
             sdf_spacing_mm: 0.4,
             print: Material {
                 yield_mpa: Some(20.0),
@@ -162,13 +165,19 @@ pub struct TpmsReport {
     pub uniform_fluid_volume_mm3: f64,
     /// The graded period's range over the part, mm.
     pub period_range_mm: [f64; 2],
-    /// The channel width (uniform: W₀), mm.
-    pub width_mm: f64,
-    /// Optimisation rounds of Algorithm 1 (0: the loop is not built; the output is the
-    /// initial design of eq. 2).
+    /// The channel width's range over the part after the width optimisation, mm.
+    pub width_range_mm: [f64; 2],
+    /// Width rounds of Algorithm 1 done after the initial design (each one FEM).
     pub iterations: usize,
-    /// Why the optimisation stopped: "not built".
+    /// Why the width optimisation stopped: "below yield", "widths at their bound" or
+    /// "round limit".
     pub stopped: &'static str,
+    /// The round whose design is the output: the one below χ, else the least stressed.
+    pub output_round: usize,
+    /// The largest von Mises stress of the output off the supports' and loads' elements,
+    /// MPa.
+    #[serde(rename = "max_von_mises_off_supports_and_loads_MPa")]
+    pub max_von_mises_off_bc_mpa: f64,
     /// The channel's components inside the part.
     pub channel_components: usize,
     /// Their voxel counts, largest first.
@@ -200,7 +209,7 @@ pub struct TpmsReport {
 /// One row of `history.csv`.
 #[derive(Clone, Debug, Serialize)]
 pub struct Round {
-    /// 0 the initial design, then the rounds of Algorithm 1 (not built).
+    /// 0 the initial design, then the width rounds of Algorithm 1.
     pub iteration: usize,
     /// Which design.
     pub stage: &'static str,
@@ -219,6 +228,17 @@ pub struct TpmsInfill {
     history: Vec<Round>,
     channel: TpmsField,
     print: TpmsField,
+    design: Design,
+}
+
+/// A round's design and what it gave.
+struct Best {
+    round: usize,
+    channel: TpmsField,
+    print: TpmsField,
+    fluid: f64,
+    printed: f64,
+    injected: Injected,
     design: Design,
 }
 
@@ -270,7 +290,7 @@ impl TpmsInfill {
         };
         let (print_m, channel_m) = (spec(0, &o.print), spec(1, &o.channel));
         let solid_volume = surface.mesh().signed_volume();
-        if !(solid_volume > 0.0) {
+        if solid_volume.is_nan() || solid_volume <= 0.0 {
             return Err(TpmsError::Empty);
         }
         progress("the solid part's stress (FEM)");
@@ -293,22 +313,115 @@ impl TpmsInfill {
             inside_periods.iter().fold(f32::INFINITY, |a, &b| a.min(b)) as f64,
             inside_periods.iter().fold(0.0f32, |a, &b| a.max(b)) as f64,
         ];
-        let dsn = design::uniform_width(period, o.width_mm);
+        let mut dsn = design::uniform_width(period, o.width_mm);
         let sdf = distance_grid(
             &surface,
             o.sdf_spacing_mm,
-            o.shell_mm + o.width_mm + o.wall_mm,
+            o.shell_mm + 4.0 * o.sdf_spacing_mm,
         );
-        let (channel, print) = design::fields(o.surface, &dsn, &sdf, o.shell_mm, o.wall_mm);
         let design_s = t.elapsed().as_secs_f64();
-        progress("volumes and the injected part's FEM");
+        progress("width optimisation (Algorithm 1, W.Opt.: two-material FEM each round)");
         let t = Instant::now();
         let (pts, dv) = box_points(&surface, o.volume_samples);
-        let fluid = volume(&pts, dv, &channel);
-        let printed = volume(&pts, dv, &print);
         let mats = [&print_m, &channel_m];
-        let injected =
-            design::injected_stress(&grid, &surface, &print, &channel, load, mats, o.fem_samples)?;
+        let yield_mpa = print_m.yield_mpa.unwrap_or(20.0);
+        let mut history = Vec::new();
+        let mut stopped = "round limit";
+        // The output: the round with the lowest max stress (the first one below χ ends the
+        // loop; when none gets there, the least stressed design seen).
+        let mut best: Option<Best> = None;
+        loop {
+            let round = history.len();
+            let (channel, print) = design::fields(o.surface, &dsn, &sdf, o.shell_mm, o.wall_mm);
+            let fluid = volume(&pts, dv, &channel);
+            let printed = volume(&pts, dv, &print);
+            let injected = design::injected_stress(
+                &grid,
+                &surface,
+                &print,
+                &channel,
+                load,
+                mats,
+                o.fem_samples,
+            )?;
+            progress(&format!(
+                "  round {round}: injected {fluid:.1} mm³, printed {printed:.1} mm³, von Mises max {:.3} MPa, off the supports and loads {:.3} MPa, top 1 % {:.3} MPa",
+                injected.max_von_mises_mpa,
+                injected.max_off_bc_von_mises_mpa,
+                injected.top1_mean_von_mises_mpa
+            ));
+            history.push(Round {
+                iteration: round,
+                stage: if round == 0 {
+                    "initial (eq. 2, W0)"
+                } else {
+                    "width"
+                },
+                fluid_volume_mm3: fluid,
+                print_volume_mm3: printed,
+                max_von_mises_mpa: injected.max_von_mises_mpa,
+            });
+            let below = injected.max_von_mises_mpa <= yield_mpa;
+            let last = round >= o.width.max_rounds;
+            if !(below || last) {
+                let mut next = dsn.clone();
+                let n = crate::optimize::raise_widths(
+                    &mut next,
+                    &injected.von_mises,
+                    yield_mpa as f32,
+                    o.width.delta_mm,
+                    o.wall_mm,
+                );
+                if best
+                    .as_ref()
+                    .is_none_or(|b| injected.max_von_mises_mpa < b.injected.max_von_mises_mpa)
+                {
+                    best = Some(Best {
+                        round,
+                        channel,
+                        print,
+                        fluid,
+                        printed,
+                        injected,
+                        design: std::mem::replace(&mut dsn, next),
+                    });
+                } else {
+                    dsn = next;
+                }
+                if n > 0 {
+                    continue;
+                }
+                stopped = "widths at their bound";
+                break;
+            }
+            if below {
+                stopped = "below yield";
+            }
+            if best
+                .as_ref()
+                .is_none_or(|b| below || injected.max_von_mises_mpa < b.injected.max_von_mises_mpa)
+            {
+                best = Some(Best {
+                    round,
+                    channel,
+                    print,
+                    fluid,
+                    printed,
+                    injected,
+                    design: dsn.clone(),
+                });
+            }
+            break;
+        }
+        let Best {
+            round: output_round,
+            channel,
+            print,
+            fluid,
+            printed,
+            injected,
+            design: dsn,
+        } = best.expect("one round at least");
         let evaluate_s = t.elapsed().as_secs_f64();
         progress("the uniform channel of the same injected volume");
         let t = Instant::now();
@@ -319,7 +432,13 @@ impl TpmsInfill {
         let t = Instant::now();
         let comps: Components = components(&surface, &channel, o.label_voxel_mm);
         let connectivity_s = t.elapsed().as_secs_f64();
-        let yield_mpa = print_m.yield_mpa.unwrap_or(20.0);
+        let widths: Vec<f32> = dsn
+            .width
+            .iter()
+            .zip(&grid.inside.data)
+            .filter(|&(_, &i)| i)
+            .map(|(&w, _)| w)
+            .collect();
         let report = TpmsReport {
             surface: o.surface,
             solid_volume_mm3: solid_volume,
@@ -336,9 +455,14 @@ impl TpmsInfill {
             uniform_period_mm: uniform_period as f64,
             uniform_fluid_volume_mm3: uniform_fluid,
             period_range_mm: period_range,
-            width_mm: o.width_mm as f64,
-            iterations: 0,
-            stopped: "not built",
+            width_range_mm: [
+                widths.iter().fold(f32::INFINITY, |a, &b| a.min(b)) as f64,
+                widths.iter().fold(0.0f32, |a, &b| a.max(b)) as f64,
+            ],
+            iterations: history.len() - 1,
+            stopped,
+            output_round,
+            max_von_mises_off_bc_mpa: injected.max_off_bc_von_mises_mpa,
             channel_components: comps.voxels.len(),
             channel_component_voxels: comps.voxels.clone(),
             label_voxel_mm: comps.voxel_mm,
@@ -355,18 +479,11 @@ impl TpmsInfill {
                 "smoothing masks (eq. 3)",
                 "connectivity repair (eq. 4; components are only counted)",
                 "self-support correction (eq. 6)",
-                "width and period optimisation (Algorithm 1, §4.2)",
-                "medial-axis width bound (eq. 8-9)",
+                "period optimisation (eq. 10, P.Opt.; only the width rounds of Algorithm 1 run)",
+                "medial-axis width bound (eq. 8-9; the bound is P/2 - T_wall)",
                 "entry hole and air vents (§4.3)",
             ],
         };
-        let history = vec![Round {
-            iteration: 0,
-            stage: "initial (eq. 2, W0)",
-            fluid_volume_mm3: fluid,
-            print_volume_mm3: printed,
-            max_von_mises_mpa: injected.max_von_mises_mpa,
-        }];
         let params = serde_json::json!({
             "surface": o.surface,
             "alpha_mm": o.alpha_mm,
@@ -492,9 +609,15 @@ impl Infill for TpmsInfill {
                 r.iteration, r.stage, r.fluid_volume_mm3, r.print_volume_mm3, r.max_von_mises_mpa
             );
         }
+        let v: Vec<f64> = self.history.iter().map(|r| r.fluid_volume_mm3).collect();
+        let m: Vec<f64> = self.history.iter().map(|r| r.max_von_mises_mpa).collect();
         vec![
             ("report.json".into(), report.into_bytes()),
             ("history.csv".into(), csv.into_bytes()),
+            (
+                "history.png".into(),
+                crate::plot::history_png(&v, &m, self.report.yield_mpa),
+            ),
         ]
     }
 }

@@ -11,13 +11,15 @@
 //! - [`design`]: the initial period of eq. 2 from the solid part's von Mises stress (`fem`),
 //!   the uniform initial width W₀ and the two-material (PLA print, epoxy channel) voxel FEM.
 //! - [`connect`]: the channel's components (the labelling of §4.1.3; not the repair).
-//! - [`infill`]: all of it as the slicer's `--infill tpms`, with `report.json` and
-//!   `history.csv`.
+//! - [`optimize`]: the width rounds of Algorithm 1 (§4.2.1: +δ where the neighbourhood
+//!   exceeds χ, up to a bound P/2 − T_wall).
+//! - [`infill`]: all of it as the slicer's `--infill tpms`, with `report.json`,
+//!   `history.csv` and `history.png` ([`plot`]).
 //!
 //! Not built: the smoothing masks (eq. 3) and what uses them — the connectivity repair
-//! (eq. 4), the self-support correction (eq. 6), the width and period optimisation of
-//! Algorithm 1 (§4.2) — the medial-axis width bound (eq. 8–9), the entry hole and the vents
-//! (§4.3). The report says so.
+//! (eq. 4), the self-support correction (eq. 6), the period optimisation (eq. 10) — the
+//! medial-axis width bound (eq. 8–9), the entry hole and the vents (§4.3). The report says
+//! so.
 //!
 //! The uniform Schwarz P field of the slicer's `--infill schwarz-p` lives in
 //! [`geom::field::SchwarzP`] and is re-exported here.
@@ -26,6 +28,8 @@ pub mod connect;
 pub mod design;
 pub mod field;
 pub mod infill;
+pub mod optimize;
+pub mod plot;
 
 pub use field::{Design, Form, Surface, TpmsField};
 pub use geom::field::SchwarzP;

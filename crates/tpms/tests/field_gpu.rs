@@ -25,7 +25,11 @@ fn unit_field(surface: Surface, form: Form) -> TpmsField {
 /// an irrational offset (so the grid does not align with the surface's symmetry planes).
 fn fraction(f: &TpmsField, n: usize) -> f64 {
     use rayon::prelude::*;
-    let off = [0.3183099, 0.7071068, 0.1415927];
+    let off = [
+        std::f32::consts::FRAC_1_PI,
+        std::f32::consts::FRAC_1_SQRT_2,
+        std::f32::consts::PI - 3.0,
+    ];
     let inside: usize = (0..n * n)
         .into_par_iter()
         .map(|r| {
