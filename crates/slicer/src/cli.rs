@@ -76,6 +76,20 @@ pub struct Args {
     #[arg(long, default_value_t = 6, value_name = "N")]
     pub octet_levels: usize,
 
+    /// Octet: the minimum printable wall T_min in mm (eq. 17–18: each cell keeps t ≥ T_min/2
+    /// of its axial length; cells thinner merge into their parent or are raised).
+    #[arg(long, default_value_t = 0.4, value_name = "MM")]
+    pub octet_min_wall: f64,
+
+    /// Octet: the longest bridge ε_max in mm the printer spans (eq. 3–4: cavities under an
+    /// overhanging part of the surface stay below it).
+    #[arg(long, default_value_t = 5.0, value_name = "MM")]
+    pub octet_bridge: f64,
+
+    /// Octet: the shell's thickness under the surface, mm (0: none).
+    #[arg(long, default_value_t = 0.8, value_name = "MM")]
+    pub octet_shell: f64,
+
     /// TPMS: the triply periodic surface the injection channel follows.
     #[arg(long, value_enum, default_value_t = TpmsSurface::SchwarzP)]
     pub tpms_surface: TpmsSurface,

@@ -98,6 +98,9 @@ fn octet(
     };
     o.beso.target = args.volume_fraction;
     o.beso.levels = args.octet_levels;
+    o.t_min_mm = args.octet_min_wall;
+    o.eps_max_mm = args.octet_bridge;
+    o.shell_mm = args.octet_shell;
     let quiet = args.quiet;
     let say = move |stage: &str| {
         if !quiet {
@@ -109,6 +112,15 @@ fn octet(
             octet::OctetError::Target { .. } => "--volume-fraction",
             octet::OctetError::Aspect { .. } => "--octet-cell",
             octet::OctetError::Loads(_) => "--loads",
+            octet::OctetError::Option { what, .. } if what.starts_with("the minimum wall") => {
+                "--octet-min-wall"
+            }
+            octet::OctetError::Option { what, .. } if what.starts_with("the longest bridge") => {
+                "--octet-bridge"
+            }
+            octet::OctetError::Option { what, .. } if what.starts_with("the shell") => {
+                "--octet-shell"
+            }
             _ => "--infill octet",
         };
         SliceError::Option(format!("{flag}: {e}"))

@@ -162,6 +162,14 @@ fn bad_octet_values_are_refused_with_nothing_written() {
             vec!["--loads", l, "--octet-levels", "1"],
             "--octet-levels 1",
         ),
+        (
+            vec!["--loads", l, "--octet-min-wall=-0.1"],
+            "--octet-min-wall: the minimum wall",
+        ),
+        (
+            vec!["--loads", l, "--octet-bridge", "0"],
+            "--octet-bridge: the longest bridge",
+        ),
     ] {
         let dir = tmp("octet-bad");
         let _ = std::fs::remove_dir_all(&dir);
