@@ -8,6 +8,7 @@ fn every_shader_parses_and_validates() {
         ("foam", foam::gpu::SHADERS),
         ("frame", frame::solid::SHADERS),
         ("octet", octet::solid::SHADERS),
+        ("tpms", tpms::field::SHADERS),
     ];
     let mut n = 0;
     for e in std::fs::read_dir(&dir).unwrap() {
