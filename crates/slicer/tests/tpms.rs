@@ -71,7 +71,7 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
     // Eq. 2: the smallest period is α where the smoothed stress peaks.
     let range = report["period_range_mm"].as_array().unwrap();
     let pmin = range[0].as_f64().unwrap();
-    assert!((8.0..8.5).contains(&pmin), "{report}");
+    assert!((pmin - 8.0).abs() < 1e-4, "{report}");
     assert!(range[1].as_f64().unwrap() > pmin, "{report}");
     for k in [
         "max_von_mises_MPa",

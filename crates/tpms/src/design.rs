@@ -151,10 +151,21 @@ pub fn smooth_masked(values: &Grid3<f32>, mask: &[bool], sigma: f32) -> Grid3<f3
     }
 }
 
-/// Eq. 2: P = α/ρ^(1/3) from a smoothed stress field, ρ = σ/σ_max clamped to
-/// [(α/P_max)³, 1] (so no period exceeds `max_period_mm`).
-pub fn initial_period(smoothed: &Grid3<f32>, alpha_mm: f32, max_period_mm: f32) -> Grid3<f32> {
-    let top = smoothed.data.iter().fold(0.0f32, |a, &b| a.max(b));
+/// Eq. 2: P = α/ρ^(1/3) from a smoothed stress field, ρ = σ/σ_max (σ_max over the nodes where
+/// `inside` holds, so the part's most stressed node gets α) clamped to [(α/P_max)³, 1] (so no
+/// period exceeds `max_period_mm`).
+pub fn initial_period(
+    smoothed: &Grid3<f32>,
+    inside: &[bool],
+    alpha_mm: f32,
+    max_period_mm: f32,
+) -> Grid3<f32> {
+    let top = smoothed
+        .data
+        .iter()
+        .zip(inside)
+        .filter(|&(_, &i)| i)
+        .fold(0.0f32, |a, (&b, _)| a.max(b));
     let rho_min = (alpha_mm / max_period_mm).powi(3);
     Grid3 {
         origin: smoothed.origin,
@@ -370,20 +381,21 @@ pub fn fields(
 mod tests {
     use super::*;
 
-    /// Eq. 2: the peak of the stress gets α, a stress 1/8 of it 2α, none beyond P_max.
+    /// Eq. 2: the part's peak stress gets α, a stress 1/8 of it 2α, none beyond P_max.
     #[test]
     fn the_initial_period_is_alpha_over_the_cube_root_of_rho() {
         let g = Grid3 {
             origin: Vec3::ZERO,
             spacing: 1.0,
             dims: [4, 1, 1],
-            data: vec![8.0f32, 1.0, 0.0, 4.0],
+            data: vec![8.0f32, 1.0, 0.0, 16.0],
         };
-        let p = initial_period(&g, 8.0, 64.0);
+        let p = initial_period(&g, &[true, true, true, false], 8.0, 64.0);
         assert!((p.data[0] - 8.0).abs() < 1e-5);
         assert!((p.data[1] - 16.0).abs() < 1e-4);
         assert!((p.data[2] - 64.0).abs() < 1e-3);
-        assert!((p.data[3] - 8.0 / 0.5f32.cbrt()).abs() < 1e-4);
+        // Outside the part, above the inside's peak: clamped to α.
+        assert!((p.data[3] - 8.0).abs() < 1e-5);
     }
 
     /// The masked smoothing keeps a constant field constant, void voxels included (they take

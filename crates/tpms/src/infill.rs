@@ -301,7 +301,8 @@ impl TpmsInfill {
         progress("the initial period (eq. 2) and the channel");
         let t = Instant::now();
         let smoothed = design::smooth_masked(&stress.von_mises, &grid.inside.data, o.smoothing_mm);
-        let period = design::initial_period(&smoothed, o.alpha_mm, o.max_period_mm);
+        let period =
+            design::initial_period(&smoothed, &grid.inside.data, o.alpha_mm, o.max_period_mm);
         let inside_periods: Vec<f32> = period
             .data
             .iter()
