@@ -309,6 +309,97 @@ pub fn colour_bar(width: usize, height: usize) -> Image {
     img
 }
 
+/// One curve of a [`chart`]: a value per iteration, drawn at height `value × scale` (0 at the
+/// bottom axis, 1 at the top; clamped).
+#[derive(Clone, Copy, Debug)]
+pub struct Series<'a> {
+    /// The values, one per iteration.
+    pub values: &'a [f64],
+    /// What maps a value onto [0, 1].
+    pub scale: f64,
+    /// The curve's colour.
+    pub rgb: [u8; 3],
+}
+
+impl Image {
+    /// A two-pixel line from (x0, y0) to (x1, y1) (Bresenham), clipped to the image.
+    fn line(&mut self, (x0, y0): (i64, i64), (x1, y1): (i64, i64), rgb: [u8; 3]) {
+        let (dx, dy) = ((x1 - x0).abs(), -(y1 - y0).abs());
+        let (sx, sy) = (if x0 < x1 { 1 } else { -1 }, if y0 < y1 { 1 } else { -1 });
+        let (mut x, mut y, mut err) = (x0, y0, dx + dy);
+        loop {
+            for (ox, oy) in [(0, 0), (1, 0), (0, 1)] {
+                let (px, py) = (x + ox, y + oy);
+                if px >= 0 && py >= 0 && (px as usize) < self.width && (py as usize) < self.height {
+                    self.set(px as usize, py as usize, [rgb[0], rgb[1], rgb[2], 255]);
+                }
+            }
+            if x == x1 && y == y1 {
+                break;
+            }
+            let e2 = 2 * err;
+            if e2 >= dy {
+                err += dy;
+                x += sx;
+            }
+            if e2 <= dx {
+                err += dx;
+                y += sy;
+            }
+        }
+    }
+}
+
+/// An optimisation's `history.png` (the papers' convergence plots): 640 × 400 pixels, a
+/// light grid of tenths, axes, horizontal reference `lines` (height in [0, 1], colour) and
+/// the `series` over their iterations (a single value as a flat line). No text: the numbers
+/// are in `history.csv` beside it.
+pub fn chart(series: &[Series], lines: &[(f64, [u8; 3])]) -> Image {
+    const M: i64 = 30;
+    let mut img = Image::filled(640, 400, [255; 4]);
+    let (x0, x1, y0, y1) = (M, img.width as i64 - M, img.height as i64 - M, M);
+    for k in 0..=10 {
+        let y = y0 + (y1 - y0) * k / 10;
+        img.line((x0, y), (x1, y), [228; 3]);
+    }
+    let n = series
+        .iter()
+        .map(|s| s.values.len())
+        .max()
+        .unwrap_or(0)
+        .max(2)
+        - 1;
+    let at = |i: usize, v: f64| {
+        (
+            x0 + ((x1 - x0) as f64 * i as f64 / n as f64).round() as i64,
+            y0 + ((y1 - y0) as f64 * v.clamp(0.0, 1.0)).round() as i64,
+        )
+    };
+    for &(h, rgb) in lines {
+        let y = at(0, h).1;
+        img.line((x0, y), (x1, y), rgb);
+    }
+    img.line((x0, y0), (x1, y0), [0; 3]);
+    img.line((x0, y0), (x0, y1), [0; 3]);
+    for s in series {
+        let v = s.values;
+        if v.len() == 1 {
+            let y = at(0, v[0] * s.scale).1;
+            img.line((x0, y), (x1, y), s.rgb);
+        }
+        for i in 1..v.len() {
+            img.line(at(i - 1, v[i - 1] * s.scale), at(i, v[i] * s.scale), s.rgb);
+        }
+    }
+    img
+}
+
+/// The scale that maps the largest of `values` (and of `at_least`) to 1; 0 when all are 0.
+pub fn fit_scale(values: &[f64], at_least: f64) -> f64 {
+    let m = values.iter().copied().fold(at_least, f64::max);
+    if m > 0.0 { 1.0 / m } else { 0.0 }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -361,5 +452,36 @@ mod tests {
         );
         assert_eq!(img.pixel(50, 10), [255; 4]);
         assert_eq!(img.pixel(50, 90), [255; 4]);
+    }
+
+    /// A chart draws each curve and reference line in its colour, a flat line for one value.
+    #[test]
+    fn a_chart_draws_its_curves_and_lines() {
+        let (a, b, red) = ([30, 80, 200], [110, 110, 110], [210, 40, 40]);
+        let img = chart(
+            &[
+                Series {
+                    values: &[10.0, 8.0, 7.0],
+                    scale: fit_scale(&[10.0, 8.0, 7.0], 0.0),
+                    rgb: a,
+                },
+                Series {
+                    values: &[0.5],
+                    scale: 1.0,
+                    rgb: b,
+                },
+            ],
+            &[(0.25, red)],
+        );
+        assert_eq!((img.width, img.height), (640, 400));
+        let count = |c: [u8; 3]| {
+            (0..img.height)
+                .flat_map(|y| (0..img.width).map(move |x| (x, y)))
+                .filter(|&(x, y)| img.pixel(x, y)[..3] == c)
+                .count()
+        };
+        for c in [a, b, red] {
+            assert!(count(c) > 500, "{c:?}: {}", count(c));
+        }
     }
 }
