@@ -248,6 +248,52 @@ impl VoxelModel {
         }
     }
 
+    /// Empties the solid elements whose face-connected piece touches no held DOF (a piece
+    /// the supports do not reach would make the stiffness singular: [`FemError::Disconnected`]);
+    /// how many were emptied. Pieces that touch only along an edge or a corner are apart.
+    pub fn drop_unheld(&mut self) -> usize {
+        let [ex, ey, ez] = self.dims;
+        let n = self.material.len();
+        let mut seen = vec![false; n];
+        let mut dropped = 0;
+        for start in 0..n {
+            if seen[start] || self.material[start] == 0 {
+                continue;
+            }
+            let (mut stack, mut piece, mut held) = (vec![start], Vec::new(), false);
+            seen[start] = true;
+            while let Some(e) = stack.pop() {
+                piece.push(e);
+                let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
+                held |= (0..8).any(|c| {
+                    let nd = self.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
+                    self.fixed[3 * nd..3 * nd + 3].iter().any(|&f| f)
+                });
+                let next = [
+                    (i > 0).then(|| e - 1),
+                    (i + 1 < ex).then(|| e + 1),
+                    (j > 0).then(|| e - ex),
+                    (j + 1 < ey).then(|| e + ex),
+                    (k > 0).then(|| e - ex * ey),
+                    (k + 1 < ez).then(|| e + ex * ey),
+                ];
+                for q in next.into_iter().flatten() {
+                    if !seen[q] && self.material[q] != 0 {
+                        seen[q] = true;
+                        stack.push(q);
+                    }
+                }
+            }
+            if !held {
+                dropped += piece.len();
+                for e in piece {
+                    self.material[e] = 0;
+                }
+            }
+        }
+        dropped
+    }
+
     /// Self-weight under acceleration `g` (m/s²; (0, 0, −9.81) on Earth), lumped to nodes.
     pub fn add_gravity(&mut self, g: [f64; 3]) {
         let v = self.h.powi(3);

@@ -386,3 +386,38 @@ fn graded_scales_solve_and_bad_scales_are_refused() {
     m.stiffness_scale.pop();
     assert!(matches!(solve(&m, &tight()), Err(FemError::Shape(_))));
 }
+
+/// A held block keeps its voxels; a block beside it that touches it only along an edge, and
+/// a floating voxel, are emptied; the model then solves.
+#[test]
+fn pieces_the_supports_do_not_reach_are_dropped() {
+    let mut m = VoxelModel::solid([6, 3, 3], 1.0, Material::pla());
+    m.material.iter_mut().for_each(|x| *x = 0);
+    // Block A: x 0..2, y 0..2, z 0..2; block B: x 2..4, y 2..3 (meets A along an edge);
+    // a lone voxel at (5, 0, 2).
+    for k in 0..2 {
+        for j in 0..2 {
+            for i in 0..2 {
+                let e = m.element(i, j, k);
+                m.material[e] = 1;
+            }
+        }
+        for i in 2..4 {
+            let e = m.element(i, 2, k);
+            m.material[e] = 1;
+        }
+    }
+    let lone = m.element(5, 0, 2);
+    m.material[lone] = 1;
+    for j in 0..=2 {
+        for k in 0..=2 {
+            let n = m.node(0, j, k);
+            m.fix(n, [true; 3], [0.0; 3]);
+        }
+    }
+    assert_eq!(m.drop_unheld(), 4 + 1);
+    assert_eq!(m.material.iter().filter(|&&x| x != 0).count(), 8);
+    let n = m.node(2, 1, 1);
+    m.add_force(n, [0.0, 0.0, -1.0]);
+    assert!(solve(&m, &SolveOptions::default()).is_ok());
+}

@@ -300,7 +300,9 @@ pub fn full_resolution(
     mask.data = share.iter().map(|&s| s > 0.0).collect();
     let mut m = VoxelModel::from_mask(&mask, material.clone());
     load.apply(&mut m)?;
-    keep_held(&mut mask, &m);
+    // Pieces the supports do not reach carry nothing and would make K singular.
+    m.drop_unheld();
+    mask.data = m.material.iter().map(|&x| x != 0).collect();
     let mut m = VoxelModel::from_mask(&mask, material);
     m.stiffness_scale = share
         .iter()
@@ -325,48 +327,6 @@ pub fn full_resolution(
             .map(|e| share[e] * v)
             .sum(),
     })
-}
-
-/// Clears the voxels of `mask` whose face-connected piece touches no held node of `m` (the
-/// model of that mask with its supports).
-fn keep_held(mask: &mut geom::grid::Grid3<bool>, m: &VoxelModel) {
-    let [ex, ey, ez] = m.dims;
-    let n = mask.data.len();
-    let mut seen = vec![false; n];
-    for start in 0..n {
-        if seen[start] || !mask.data[start] {
-            continue;
-        }
-        let (mut stack, mut piece, mut held) = (vec![start], Vec::new(), false);
-        seen[start] = true;
-        while let Some(e) = stack.pop() {
-            piece.push(e);
-            let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
-            held |= (0..8).any(|c| {
-                let nd = m.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
-                m.fixed[3 * nd..3 * nd + 3].iter().any(|&f| f)
-            });
-            let nb = [
-                (i > 0).then(|| e - 1),
-                (i + 1 < ex).then(|| e + 1),
-                (j > 0).then(|| e - ex),
-                (j + 1 < ey).then(|| e + ex),
-                (k > 0).then(|| e - ex * ey),
-                (k + 1 < ez).then(|| e + ex * ey),
-            ];
-            for q in nb.into_iter().flatten() {
-                if !seen[q] && mask.data[q] {
-                    seen[q] = true;
-                    stack.push(q);
-                }
-            }
-        }
-        if !held {
-            for e in piece {
-                mask.data[e] = false;
-            }
-        }
-    }
 }
 
 impl OctetInfill {

@@ -263,12 +263,11 @@ pub fn injected_stress(
         return Err(TpmsError::Empty);
     }
     let base = materials[0].clone();
-    let m0 = {
-        let mut m = VoxelModel::from_mask(&mask, base.clone());
-        load.apply(&mut m)?;
-        m
-    };
-    keep_held(&mut mask, &m0);
+    // Pieces the supports do not reach carry nothing and would make K singular.
+    let mut m0 = VoxelModel::from_mask(&mask, base.clone());
+    load.apply(&mut m0)?;
+    m0.drop_unheld();
+    mask.data = m0.material.iter().map(|&x| x != 0).collect();
     let mut m = VoxelModel::from_mask(&mask, base.clone());
     let ratio = materials[1].e / base.e;
     m.stiffness_scale = shares
@@ -325,43 +324,6 @@ pub fn injected_stress(
         compliance: sol.compliance,
         von_mises: vm,
     })
-}
-
-/// Clears the voxels of `mask` whose face-connected piece touches no held node of `m` (the
-/// model of that mask with its supports).
-fn keep_held(mask: &mut Grid3<bool>, m: &VoxelModel) {
-    let [ex, ey, ez] = m.dims;
-    let n = mask.data.len();
-    let mut seen = vec![false; n];
-    for start in 0..n {
-        if seen[start] || !mask.data[start] {
-            continue;
-        }
-        let (mut stack, mut piece, mut held) = (vec![start], Vec::new(), false);
-        seen[start] = true;
-        while let Some(e) = stack.pop() {
-            piece.push(e);
-            let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
-            held |= (0..8).any(|c| {
-                let nd = m.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
-                m.fixed[3 * nd..3 * nd + 3].iter().any(|&f| f)
-            });
-            for q in crate::connect::face_neighbours(e, [ex, ey, ez])
-                .into_iter()
-                .flatten()
-            {
-                if !seen[q] && mask.data[q] {
-                    seen[q] = true;
-                    stack.push(q);
-                }
-            }
-        }
-        if !held {
-            for e in piece {
-                mask.data[e] = false;
-            }
-        }
-    }
 }
 
 /// The channel and print fields of a design.
