@@ -9,7 +9,6 @@
 
 use frame::infill::{FrameInfill, FrameOptions};
 use frame::initial::InitialOptions;
-use geom::infill::Infill;
 use std::time::Instant;
 
 fn main() {

@@ -10,7 +10,7 @@ use crate::solid_fem::{SolidComparison, SolidFemError, SolidFemOptions};
 use crate::stiffness::{StiffnessError, smallest_mode};
 use geom::bvh::MeshBvh;
 use geom::glam::Vec3;
-use geom::infill::{FieldInfill, GpuFieldInfill, Infill, InfillError, LayerCoverage, LayerQuery};
+use geom::infill::{DesignedInfill, FieldInfill, GpuFieldInfill, Infill};
 use serde::Serialize;
 use std::sync::Arc;
 use std::time::Instant;
@@ -258,28 +258,9 @@ fn solid_volume(surface: &MeshBvh, solid: &FrameSolid, n: usize) -> f64 {
     hits as f64 / n as f64 * (size.x * size.y * size.z) as f64
 }
 
-impl Infill for FrameInfill {
-    fn name(&self) -> &str {
-        "frame"
-    }
-
-    fn prepare(&mut self, lo: Vec3, hi: Vec3) {
-        self.field.prepare(lo, hi);
-    }
-
-    fn layer(&self, q: &LayerQuery) -> Result<LayerCoverage, InfillError> {
-        self.field.layer(q)
-    }
-
-    fn pillar_radius(&self) -> f64 {
-        self.r_min
-    }
-
-    fn params(&self) -> serde_json::Value {
-        self.field.params()
-    }
-
-    fn files(&self) -> Vec<(String, Vec<u8>)> {
+impl FrameInfill {
+    /// The files it writes beside the slices, by name.
+    pub fn files(&self) -> Vec<(String, Vec<u8>)> {
         let report = serde_json::to_string_pretty(&self.report).expect("plain numbers") + "\n";
         let mut csv = String::from("iteration,lambda_min_n_per_mm,volume_mm3,accepted\n");
         for (k, it) in self.history.iter().enumerate() {
@@ -291,5 +272,16 @@ impl Infill for FrameInfill {
             ("deformation_frame.png".into(), self.pictures[0].clone()),
             ("deformation_solid.png".into(), self.pictures[1].clone()),
         ]
+    }
+
+    /// The design as the slicer's infill: its solid, sliced through its field (on the GPU
+    /// when one was given), with [`Self::files`] beside the slices.
+    pub fn into_infill(self) -> DesignedInfill {
+        DesignedInfill {
+            files: self.files(),
+            pillar_radius: self.r_min,
+            name: "frame".into(),
+            solid: self.field,
+        }
     }
 }

@@ -96,6 +96,47 @@ impl Infill for Solid {
     }
 }
 
+/// A method's designed solid as an infill: the infill that slices its solid (a
+/// [`GpuFieldInfill`] of the method's field) with the files its design wrote beside the slices
+/// (`report.json`, `history.csv`, pictures). What an optimising method hands the slicer, so
+/// none of them writes the delegation again.
+pub struct DesignedInfill {
+    /// The solid's infill.
+    pub solid: Box<dyn Infill>,
+    /// Its name in the manifest.
+    pub name: String,
+    /// The files beside the slices, by name.
+    pub files: Vec<(String, Vec<u8>)>,
+    /// Radius of the pillars that hold its islands, mm.
+    pub pillar_radius: f64,
+}
+
+impl Infill for DesignedInfill {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn prepare(&mut self, lo: Vec3, hi: Vec3) {
+        self.solid.prepare(lo, hi);
+    }
+
+    fn layer(&self, q: &LayerQuery) -> Result<LayerCoverage, InfillError> {
+        self.solid.layer(q)
+    }
+
+    fn pillar_radius(&self) -> f64 {
+        self.pillar_radius
+    }
+
+    fn params(&self) -> serde_json::Value {
+        self.solid.params()
+    }
+
+    fn files(&self) -> Vec<(String, Vec<u8>)> {
+        self.files.clone()
+    }
+}
+
 /// A field solid of its own WGSL kernel, for [`FieldInfill`]: the field at many points at
 /// once on the GPU.
 pub trait GpuField: Field + Send {

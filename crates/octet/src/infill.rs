@@ -14,7 +14,7 @@ use fem::{Material, SolveOptions, VoxelModel};
 use geom::bvh::MeshBvh;
 use geom::field::Field;
 use geom::glam::Vec3;
-use geom::infill::{FieldInfill, GpuFieldInfill, Infill, InfillError, LayerCoverage, LayerQuery};
+use geom::infill::{DesignedInfill, FieldInfill, GpuFieldInfill, Infill};
 use serde::Serialize;
 use std::sync::Arc;
 use std::time::Instant;
@@ -553,24 +553,9 @@ impl OctetInfill {
     }
 }
 
-impl Infill for OctetInfill {
-    fn name(&self) -> &str {
-        "octet"
-    }
-
-    fn prepare(&mut self, lo: Vec3, hi: Vec3) {
-        self.field.prepare(lo, hi);
-    }
-
-    fn layer(&self, q: &LayerQuery) -> Result<LayerCoverage, InfillError> {
-        self.field.layer(q)
-    }
-
-    fn params(&self) -> serde_json::Value {
-        self.field.params()
-    }
-
-    fn files(&self) -> Vec<(String, Vec<u8>)> {
+impl OctetInfill {
+    /// The files it writes beside the slices, by name.
+    pub fn files(&self) -> Vec<(String, Vec<u8>)> {
         let report = serde_json::to_string_pretty(&self.report).expect("plain numbers") + "\n";
         let mut csv = String::from("iteration,compliance_n_mm,volume_fraction,case,p_add,p_dec\n");
         for (k, it) in self.history.iter().enumerate() {
@@ -586,5 +571,16 @@ impl Infill for OctetInfill {
             ("history.csv".into(), csv.into_bytes()),
             ("history.png".into(), crate::plot::history_png(&c, &v)),
         ]
+    }
+
+    /// The design as the slicer's infill: its solid, sliced through its field (on the GPU
+    /// when one was given), with [`Self::files`] beside the slices.
+    pub fn into_infill(self) -> DesignedInfill {
+        DesignedInfill {
+            files: self.files(),
+            pillar_radius: self.field.pillar_radius(),
+            name: "octet".into(),
+            solid: self.field,
+        }
     }
 }

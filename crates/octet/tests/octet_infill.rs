@@ -5,7 +5,6 @@
 use fem::loadcase::LoadCase;
 use geom::bvh::MeshBvh;
 use geom::field::Field;
-use geom::infill::Infill;
 use octet::OctetError;
 use octet::infill::{OctetInfill, OctetOptions, full_resolution};
 use octet::lattice::LatticeOptions;

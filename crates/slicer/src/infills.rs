@@ -27,9 +27,9 @@ pub fn build(
             }))
         }
         Infill::Foam => Box::new(foam(args, bvh, gpu)?),
-        Infill::Frame => Box::new(frame(args, bvh, gpu)?),
-        Infill::Octet => Box::new(octet(args, bvh, gpu)?),
-        Infill::Tpms => Box::new(tpms(args, bvh, gpu)?),
+        Infill::Frame => Box::new(frame(args, bvh, gpu)?.into_infill()),
+        Infill::Octet => Box::new(octet(args, bvh, gpu)?.into_infill()),
+        Infill::Tpms => Box::new(tpms(args, bvh, gpu)?.into_infill()),
     })
 }
 

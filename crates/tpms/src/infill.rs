@@ -14,7 +14,7 @@ use geom::bvh::MeshBvh;
 use geom::field::Field;
 use geom::glam::Vec3;
 use geom::grid::Grid3;
-use geom::infill::{FieldInfill, GpuFieldInfill, Infill, InfillError, LayerCoverage, LayerQuery};
+use geom::infill::{DesignedInfill, FieldInfill, GpuFieldInfill, Infill};
 use serde::Serialize;
 use std::sync::Arc;
 use std::time::Instant;
@@ -583,24 +583,9 @@ fn uniform_of_volume(
     Ok((p, inj, v))
 }
 
-impl Infill for TpmsInfill {
-    fn name(&self) -> &str {
-        "tpms"
-    }
-
-    fn prepare(&mut self, lo: Vec3, hi: Vec3) {
-        self.field.prepare(lo, hi);
-    }
-
-    fn layer(&self, q: &LayerQuery) -> Result<LayerCoverage, InfillError> {
-        self.field.layer(q)
-    }
-
-    fn params(&self) -> serde_json::Value {
-        self.field.params()
-    }
-
-    fn files(&self) -> Vec<(String, Vec<u8>)> {
+impl TpmsInfill {
+    /// The files it writes beside the slices, by name.
+    pub fn files(&self) -> Vec<(String, Vec<u8>)> {
         let report = serde_json::to_string_pretty(&self.report).expect("plain numbers") + "\n";
         let mut csv =
             String::from("iteration,stage,fluid_volume_mm3,print_volume_mm3,max_von_mises_mpa\n");
@@ -620,5 +605,16 @@ impl Infill for TpmsInfill {
                 crate::plot::history_png(&v, &m, self.report.yield_mpa),
             ),
         ]
+    }
+
+    /// The design as the slicer's infill: its solid, sliced through its field (on the GPU
+    /// when one was given), with [`Self::files`] beside the slices.
+    pub fn into_infill(self) -> DesignedInfill {
+        DesignedInfill {
+            files: self.files(),
+            pillar_radius: self.field.pillar_radius(),
+            name: "tpms".into(),
+            solid: self.field,
+        }
     }
 }
