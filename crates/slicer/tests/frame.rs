@@ -135,23 +135,7 @@ fn bad_frame_values_are_refused_with_nothing_written() {
         // A budget below the frame at its thinnest printable beams.
         (vec!["--material-fraction", "0.01"], "below the"),
     ] {
-        let dir = tmp("frame-bad");
-        let _ = std::fs::remove_dir_all(&dir);
-        let mut a = vec![
-            cube.to_str().unwrap(),
-            "--infill",
-            "frame",
-            "-o",
-            dir.to_str().unwrap(),
-        ];
-        a.extend(&args);
-        let out = slicer(&a);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            !out.status.success() && err.contains(says),
-            "{args:?}: {err}"
-        );
-        assert!(!dir.exists(), "{args:?} wrote {}", dir.display());
+        assert_refused(cube.to_str().unwrap(), "frame", &args, says);
     }
     // An open mesh (a box without its top) has no inside to build a frame in.
     let open = tmp("frame-open").join("open_box.obj");
@@ -175,10 +159,7 @@ fn bad_frame_values_are_refused_with_nothing_written() {
 /// bytes of the CPU twin.
 #[test]
 fn the_frame_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
-    let required = std::env::var_os("REQUIRE_GPU").is_some_and(|v| v != "0");
-    if let Err(e) = geom::gpu::Gpu::get() {
-        assert!(!required, "REQUIRE_GPU is set: {e}");
-        eprintln!("no GPU here ({e}): the GPU path is not compared");
+    if !gpu_here() {
         return;
     }
     let dir = tmp("frame-gpu");

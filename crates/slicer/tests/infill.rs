@@ -150,10 +150,7 @@ fn a_field_infill_holds_its_exact_intersection_with_the_part() {
 
 #[test]
 fn a_field_infill_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
-    let required = std::env::var_os("REQUIRE_GPU").is_some_and(|v| v != "0");
-    if let Err(e) = geom::gpu::Gpu::get() {
-        assert!(!required, "REQUIRE_GPU is set: {e}");
-        eprintln!("no GPU here ({e}): the GPU path is not compared");
+    if !gpu_here() {
         return;
     }
     let dir = tmp("infill-gpu");

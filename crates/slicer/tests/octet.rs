@@ -171,23 +171,7 @@ fn bad_octet_values_are_refused_with_nothing_written() {
             "--octet-bridge: the longest bridge",
         ),
     ] {
-        let dir = tmp("octet-bad");
-        let _ = std::fs::remove_dir_all(&dir);
-        let mut a = vec![
-            cube.to_str().unwrap(),
-            "--infill",
-            "octet",
-            "-o",
-            dir.to_str().unwrap(),
-        ];
-        a.extend(&args);
-        let out = slicer(&a);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            !out.status.success() && err.contains(says),
-            "{args:?}: {err}"
-        );
-        assert!(!dir.exists(), "{args:?} wrote {}", dir.display());
+        assert_refused(cube.to_str().unwrap(), "octet", &args, says);
     }
     let _ = std::fs::remove_dir_all(&aux);
 }
@@ -196,10 +180,7 @@ fn bad_octet_values_are_refused_with_nothing_written() {
 /// of the CPU twin.
 #[test]
 fn the_octet_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
-    let required = std::env::var_os("REQUIRE_GPU").is_some_and(|v| v != "0");
-    if let Err(e) = geom::gpu::Gpu::get() {
-        assert!(!required, "REQUIRE_GPU is set: {e}");
-        eprintln!("no GPU here ({e}): the GPU path is not compared");
+    if !gpu_here() {
         return;
     }
     let dir = tmp("octet-gpu");

@@ -186,25 +186,8 @@ fn bad_tpms_load_cases_are_refused_with_nothing_written() {
         ),
         (&flat, vec!["--loads", good], ""),
     ] {
-        let dir = tmp("tpms-bad");
-        let _ = std::fs::remove_dir_all(&dir);
-        let mut a = vec![
-            model.as_str(),
-            "--infill",
-            "tpms",
-            "--tpms-fem-voxels",
-            "12",
-            "-o",
-            dir.to_str().unwrap(),
-        ];
-        a.extend(&args);
-        let out = slicer(&a);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            !out.status.success() && err.contains(says),
-            "{args:?}: {err}"
-        );
-        assert!(!dir.exists(), "{args:?} wrote {}", dir.display());
+        let args = [&["--tpms-fem-voxels", "12"][..], &args].concat();
+        assert_refused(model.as_str(), "tpms", &args, says);
     }
     let _ = std::fs::remove_dir_all(&aux);
 }
@@ -213,10 +196,7 @@ fn bad_tpms_load_cases_are_refused_with_nothing_written() {
 /// CPU twin.
 #[test]
 fn the_tpms_print_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
-    let required = std::env::var_os("REQUIRE_GPU").is_some_and(|v| v != "0");
-    if let Err(e) = geom::gpu::Gpu::get() {
-        assert!(!required, "REQUIRE_GPU is set: {e}");
-        eprintln!("no GPU here ({e}): the GPU path is not compared");
+    if !gpu_here() {
         return;
     }
     let dir = tmp("tpms-gpu");

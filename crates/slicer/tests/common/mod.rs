@@ -54,6 +54,36 @@ pub fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     v
 }
 
+/// `slicer MODEL --infill INFILL ARGS -o DIR` fails with `says` in its error and leaves no
+/// `DIR` behind.
+pub fn assert_refused(model: &str, infill: &str, args: &[&str], says: &str) {
+    let dir = tmp(&format!("{infill}-bad"));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut a = vec![model, "--infill", infill, "-o", dir.to_str().unwrap()];
+    a.extend(args);
+    let out = slicer(&a);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains(says),
+        "{args:?}: {err}"
+    );
+    assert!(!dir.exists(), "{args:?} wrote {}", dir.display());
+}
+
+/// Whether a GPU adapter (hardware or lavapipe) is here to compare against; with
+/// `REQUIRE_GPU` set, its absence fails the test instead.
+pub fn gpu_here() -> bool {
+    let required = std::env::var_os("REQUIRE_GPU").is_some_and(|v| v != "0");
+    match geom::gpu::Gpu::get() {
+        Ok(_) => true,
+        Err(e) => {
+            assert!(!required, "REQUIRE_GPU is set: {e}");
+            eprintln!("no GPU here ({e}): the GPU path is not compared");
+            false
+        }
+    }
+}
+
 /// Slices `model` with `args` on the CPU and with `--gpu` (into `dir/cpu`, `dir/gpu`), checks
 /// that the GPU path ran, and asserts the two stacks' PNGs are the same bytes.
 pub fn assert_gpu_gives_cpu_bytes(model: &Path, dir: &Path, args: &[&str]) {
