@@ -18,11 +18,10 @@
 
 use crate::initial::FrameModel;
 use geom::bvh::MeshBvh;
-use geom::field::Field;
+use geom::field::{Field, Real};
 use geom::glam::{DVec3, Vec3};
 use geom::gpu::{Gpu, GpuError};
 use geom::infill::GpuField;
-use std::ops::{Add, Div, Mul, Sub};
 
 /// WGSL source of the frame's solid (`points`).
 pub const SHADER: &str = include_str!("../../../shaders/frame_solid.wgsl");
@@ -62,37 +61,6 @@ pub struct FrameSolid {
     struts: Vec<f32>,
     /// Per triangle of S: a.xyz, ζ_a, b.xyz, ζ_b, c.xyz, ζ_c.
     tris: Vec<f32>,
-}
-
-/// The arithmetic the CPU evaluates in, f32 like the kernel or f64 for near-zero samples.
-trait Real:
-    Copy
-    + PartialOrd
-    + Add<Output = Self>
-    + Sub<Output = Self>
-    + Mul<Output = Self>
-    + Div<Output = Self>
-{
-    fn of(x: f32) -> Self;
-    fn sqrt(self) -> Self;
-}
-
-impl Real for f32 {
-    fn of(x: f32) -> f32 {
-        x
-    }
-    fn sqrt(self) -> f32 {
-        f32::sqrt(self)
-    }
-}
-
-impl Real for f64 {
-    fn of(x: f32) -> f64 {
-        x as f64
-    }
-    fn sqrt(self) -> f64 {
-        f64::sqrt(self)
-    }
 }
 
 type V<T> = [T; 3];

@@ -5,6 +5,87 @@ use crate::grid::Grid3;
 use glam::Vec3;
 use rayon::prelude::*;
 
+/// The arithmetic a field's CPU twin is written in: `f32` to match its WGSL kernel bit for
+/// bit, or `f64` where a sample lies so near zero that the kernel's rounding decides its side
+/// (the twins then take the point's own f64 weights, see [`Real::PRECISE`]).
+pub trait Real:
+    Copy
+    + PartialOrd
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::Neg<Output = Self>
+{
+    /// `f64`: weights from the point itself, not the kernel's `f32` ones.
+    const PRECISE: bool;
+    /// From the kernel's `f32`.
+    fn of(x: f32) -> Self;
+    /// From an `f64` (rounded for `f32`).
+    fn of64(x: f64) -> Self;
+    /// 2π.
+    fn tau() -> Self;
+    /// |x|.
+    fn abs(self) -> Self;
+    /// The larger of the two.
+    fn max(self, o: Self) -> Self;
+    /// The smaller of the two.
+    fn min(self, o: Self) -> Self;
+    /// ⌊x⌋.
+    fn floor(self) -> Self;
+    /// cos x.
+    fn cos(self) -> Self;
+    /// sin x.
+    fn sin(self) -> Self;
+    /// √x.
+    fn sqrt(self) -> Self;
+    /// x truncated to an index, as WGSL's `u32(x)` for x ≥ 0.
+    fn index(self) -> usize;
+}
+
+macro_rules! real {
+    ($t:ident, $precise:expr, $tau:expr) => {
+        impl Real for $t {
+            const PRECISE: bool = $precise;
+            fn of(x: f32) -> $t {
+                x as $t
+            }
+            fn of64(x: f64) -> $t {
+                x as $t
+            }
+            fn tau() -> $t {
+                $tau
+            }
+            fn abs(self) -> $t {
+                $t::abs(self)
+            }
+            fn max(self, o: $t) -> $t {
+                $t::max(self, o)
+            }
+            fn min(self, o: $t) -> $t {
+                $t::min(self, o)
+            }
+            fn floor(self) -> $t {
+                $t::floor(self)
+            }
+            fn cos(self) -> $t {
+                $t::cos(self)
+            }
+            fn sin(self) -> $t {
+                $t::sin(self)
+            }
+            fn sqrt(self) -> $t {
+                $t::sqrt(self)
+            }
+            fn index(self) -> usize {
+                self as usize
+            }
+        }
+    };
+}
+real!(f32, false, std::f32::consts::TAU);
+real!(f64, true, std::f64::consts::TAU);
+
 /// A scalar field over space, negative inside the solid it describes.
 pub trait Field: Sync {
     /// The field's value at `p` (mm): negative inside, positive outside (in mm for distance

@@ -15,7 +15,7 @@
 //! in f32, as the kernel finds it) in f64.
 
 use crate::lattice::{Lattice, NONE};
-use geom::field::Field;
+use geom::field::{Field, Real};
 use geom::glam::{DVec3, Vec3};
 use geom::gpu::{Gpu, GpuError};
 use geom::grid::Grid3;
@@ -65,56 +65,6 @@ pub struct OctetSolid {
     /// Per leaf: centre.xyz (q), k, shape code, 0, 0, 0.
     cells: Vec<f32>,
     sdf: Vec<f32>,
-}
-
-/// Arithmetic of the twin: f32 like the kernel, or f64 for near-zero samples.
-trait Real:
-    Copy
-    + PartialOrd
-    + std::ops::Add<Output = Self>
-    + std::ops::Sub<Output = Self>
-    + std::ops::Mul<Output = Self>
-    + std::ops::Div<Output = Self>
-    + std::ops::Neg<Output = Self>
-{
-    /// f64: weights from the point itself, not the kernel's f32 ones.
-    const PRECISE: bool;
-    fn of(x: f32) -> Self;
-    fn of64(x: f64) -> Self;
-    fn abs(self) -> Self;
-    fn max(self, o: Self) -> Self;
-}
-
-impl Real for f32 {
-    const PRECISE: bool = false;
-    fn of(x: f32) -> f32 {
-        x
-    }
-    fn of64(x: f64) -> f32 {
-        x as f32
-    }
-    fn abs(self) -> f32 {
-        f32::abs(self)
-    }
-    fn max(self, o: f32) -> f32 {
-        f32::max(self, o)
-    }
-}
-
-impl Real for f64 {
-    const PRECISE: bool = true;
-    fn of(x: f32) -> f64 {
-        x as f64
-    }
-    fn of64(x: f64) -> f64 {
-        x
-    }
-    fn abs(self) -> f64 {
-        f64::abs(self)
-    }
-    fn max(self, o: f64) -> f64 {
-        f64::max(self, o)
-    }
 }
 
 /// The part's signed distance (negative inside) on a grid of `spacing` mm covering its box

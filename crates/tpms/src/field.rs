@@ -19,7 +19,7 @@
 //! same order; [`Field::eval_precise`] the same formula in f64 (the slicer decides samples
 //! within 1e-5 of zero with it).
 
-use geom::field::Field;
+use geom::field::{Field, Real};
 use geom::glam::{DVec3, Vec3};
 use geom::gpu::{Gpu, GpuError};
 use geom::grid::Grid3;
@@ -146,94 +146,6 @@ pub struct TpmsField {
     /// Per design node: 1/P, γ, w/2, 0.
     design: Vec<f32>,
     sdf: Vec<f32>,
-}
-
-/// Arithmetic of the twin: f32 like the kernel, or f64 for near-zero samples.
-trait Real:
-    Copy
-    + PartialOrd
-    + std::ops::Add<Output = Self>
-    + std::ops::Sub<Output = Self>
-    + std::ops::Mul<Output = Self>
-    + std::ops::Div<Output = Self>
-    + std::ops::Neg<Output = Self>
-{
-    fn of(x: f32) -> Self;
-    fn tau() -> Self;
-    fn abs(self) -> Self;
-    fn max(self, o: Self) -> Self;
-    fn min(self, o: Self) -> Self;
-    fn floor(self) -> Self;
-    fn cos(self) -> Self;
-    fn sin(self) -> Self;
-    fn sqrt(self) -> Self;
-    fn index(self) -> usize;
-}
-
-impl Real for f32 {
-    fn of(x: f32) -> f32 {
-        x
-    }
-    fn tau() -> f32 {
-        std::f32::consts::TAU
-    }
-    fn abs(self) -> f32 {
-        f32::abs(self)
-    }
-    fn max(self, o: f32) -> f32 {
-        f32::max(self, o)
-    }
-    fn min(self, o: f32) -> f32 {
-        f32::min(self, o)
-    }
-    fn floor(self) -> f32 {
-        f32::floor(self)
-    }
-    fn cos(self) -> f32 {
-        f32::cos(self)
-    }
-    fn sin(self) -> f32 {
-        f32::sin(self)
-    }
-    fn sqrt(self) -> f32 {
-        f32::sqrt(self)
-    }
-    fn index(self) -> usize {
-        self as usize
-    }
-}
-
-impl Real for f64 {
-    fn of(x: f32) -> f64 {
-        x as f64
-    }
-    fn tau() -> f64 {
-        std::f64::consts::TAU
-    }
-    fn abs(self) -> f64 {
-        f64::abs(self)
-    }
-    fn max(self, o: f64) -> f64 {
-        f64::max(self, o)
-    }
-    fn min(self, o: f64) -> f64 {
-        f64::min(self, o)
-    }
-    fn floor(self) -> f64 {
-        f64::floor(self)
-    }
-    fn cos(self) -> f64 {
-        f64::cos(self)
-    }
-    fn sin(self) -> f64 {
-        f64::sin(self)
-    }
-    fn sqrt(self) -> f64 {
-        f64::sqrt(self)
-    }
-    fn index(self) -> usize {
-        self as usize
-    }
 }
 
 /// The lower node (as T) and the upper node's weight along one axis (the kernel's `axis`).
