@@ -43,6 +43,7 @@ pub mod infill;
 pub mod io;
 pub mod isosurface;
 pub mod mesh;
+pub mod overhang;
 pub mod process;
 pub mod raster;
 pub mod render;

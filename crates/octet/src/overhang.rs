@@ -30,99 +30,25 @@ pub struct Overhang {
     pub widest: Option<(f64, [f32; 3])>,
 }
 
-/// An overhanging region's extents along x, y, (x ± y)/√2 and z, and its area.
-struct Region {
-    lo: [f32; 4],
-    hi: [f32; 4],
-    area: f64,
-    z: [f32; 2],
-}
-
-/// Measures `mesh`: facets count as interior when `interior(centroid)` holds.
+/// Measures `mesh`: facets count as interior when `interior(centroid)` holds. The facets and
+/// their regions are [`geom::overhang::overhangs`] at the subtended angle 90° + α; this adds
+/// the bridge rule.
 pub fn measure(mesh: &Mesh, alpha: f64, eps_max: f64, interior: &dyn Fn(Vec3) -> bool) -> Overhang {
-    let nt = mesh.triangles.len();
-    let limit = -(alpha.sin());
-    let mut over = vec![false; nt];
-    let mut out = Overhang::default();
-    let mut area = vec![0.0f64; nt];
-    for t in 0..nt {
-        let [a, b, c] = mesh.corners(t);
-        let cr = (b - a).cross(c - a);
-        let len = cr.length();
-        if len == 0.0 || !interior((a + b + c) / 3.0) {
-            continue;
-        }
-        let nz = (cr.z / len) as f64;
-        area[t] = 0.5 * len as f64;
-        if nz < 0.0 {
-            out.downward_mm2 += area[t];
-        }
-        if nz < limit - 1e-9 {
-            over[t] = true;
-            out.overhanging_mm2 += area[t];
-        }
-    }
-    // Regions: union-find over vertices of overhanging facets.
-    let nv = mesh.positions.len();
-    let mut parent: Vec<u32> = (0..nv as u32).collect();
-    fn find(p: &mut [u32], mut x: u32) -> u32 {
-        while p[x as usize] != x {
-            p[x as usize] = p[p[x as usize] as usize];
-            x = p[x as usize];
-        }
-        x
-    }
-    for t in (0..nt).filter(|&t| over[t]) {
-        let [a, b, c] = mesh.triangles[t];
-        for (u, v) in [(a, b), (b, c)] {
-            let (ru, rv) = (find(&mut parent, u), find(&mut parent, v));
-            if ru != rv {
-                parent[ru as usize] = rv;
-            }
-        }
-    }
-    // Per region: extents along x, y, x + y, x − y, and area.
-    let mut regions: std::collections::HashMap<u32, Region> = Default::default();
-    for t in (0..nt).filter(|&t| over[t]) {
-        let root = find(&mut parent, mesh.triangles[t][0]);
-        let e = regions.entry(root).or_insert(Region {
-            lo: [f32::INFINITY; 4],
-            hi: [f32::NEG_INFINITY; 4],
-            area: 0.0,
-            z: [f32::INFINITY, f32::NEG_INFINITY],
-        });
-        for p in mesh.corners(t) {
-            let d = [
-                p.x,
-                p.y,
-                (p.x + p.y) / 2f32.sqrt(),
-                (p.x - p.y) / 2f32.sqrt(),
-            ];
-            for k in 0..4 {
-                e.lo[k] = e.lo[k].min(d[k]);
-                e.hi[k] = e.hi[k].max(d[k]);
-            }
-            e.z = [e.z[0].min(p.z), e.z[1].max(p.z)];
-        }
-        e.area += area[t];
-    }
-    out.regions = regions.len();
-    let mut keys: Vec<u32> = regions.keys().copied().collect();
-    keys.sort_unstable();
-    for key in keys {
-        let Region { lo, hi, area: a, z } = &regions[&key];
-        let width = (0..4).map(|k| hi[k] - lo[k]).fold(f32::INFINITY, f32::min) as f64;
+    let o = geom::overhang::overhangs(mesh, std::f64::consts::FRAC_PI_2 + alpha, interior);
+    let mut out = Overhang {
+        downward_mm2: o.downward_mm2,
+        overhanging_mm2: o.overhanging_mm2,
+        regions: o.regions.len(),
+        ..Default::default()
+    };
+    for r in &o.regions {
+        let width = r.width_mm();
         if out.widest.is_none_or(|w| width > w.0) {
-            let c = [
-                0.5 * (lo[0] + hi[0]),
-                0.5 * (lo[1] + hi[1]),
-                0.5 * (z[0] + z[1]),
-            ];
-            out.widest = Some((width, c));
+            out.widest = Some((width, r.centre()));
         }
         if width >= eps_max {
             out.wide_regions += 1;
-            out.violating_mm2 += a;
+            out.violating_mm2 += r.area_mm2;
         }
     }
     out.violation_percent = if out.downward_mm2 > 0.0 {

@@ -29,6 +29,7 @@ pub mod design;
 pub mod field;
 pub mod infill;
 pub mod optimize;
+pub mod overhang;
 pub mod plot;
 
 pub use field::{Design, Form, Surface, TpmsField};
