@@ -9,6 +9,7 @@ fn every_shader_parses_and_validates() {
         ("frame", frame::solid::SHADERS),
         ("octet", octet::solid::SHADERS),
         ("tpms", tpms::field::SHADERS),
+        ("viewer", viewer::render::SHADERS),
     ];
     let mut n = 0;
     for e in std::fs::read_dir(&dir).unwrap() {

@@ -305,10 +305,45 @@ pub fn cancelled() -> bool {
     CANCEL.load(std::sync::atomic::Ordering::SeqCst)
 }
 
+/// What a caller watching a run sees and controls: how many of its slices are made and a
+/// cancel flag of its own (the viewer's progress bar and Cancel button; the command line
+/// uses [`cancel`], which stops every run of the process).
+#[derive(Clone, Debug, Default)]
+pub struct Control {
+    /// Slices made so far (raw layers, before the top-down finishing of their window).
+    pub done: Arc<std::sync::atomic::AtomicUsize>,
+    /// Slices of the run, set once it is planned (0 before).
+    pub total: Arc<std::sync::atomic::AtomicUsize>,
+    /// Set it to stop this run at its next window: it returns [`SliceError::Interrupted`],
+    /// and its staged outputs are removed.
+    pub cancel: Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl Control {
+    /// Has this run, or every run ([`cancel`]), been asked to stop?
+    pub fn cancelled(&self) -> bool {
+        cancelled() || self.cancel.load(std::sync::atomic::Ordering::SeqCst)
+    }
+}
+
+/// The infill the job `args` describe builds, with the part it fills (the model loaded,
+/// validated and oriented as [`run`] does it): what the viewer's close-up samples in a box
+/// to show the structure in 3D before printing.
+pub fn infill_of(args: &Args) -> Result<(Box<dyn geom::infill::Infill>, Arc<MeshBvh>), SliceError> {
+    let Planned { infill, bvh, .. } = plan_run(args)?;
+    Ok((infill, bvh))
+}
+
 /// Loads, validates and slices the model as `args` say. Slices are written one window after
 /// another, so memory does not grow with their number; the output directory appears only when
 /// every file is complete.
 pub fn run(args: &Args) -> Result<Summary, SliceError> {
+    run_with(args, &Control::default())
+}
+
+/// [`run`], reporting its progress into `control` and stopping when it is cancelled: the
+/// same job, stages and bytes.
+pub fn run_with(args: &Args, control: &Control) -> Result<Summary, SliceError> {
     if args.slices.is_some() || args.shard.is_some() {
         return Err(SliceError::Option(
             "--slices and --shard write a shard of the run: slicer::run_shard (the command line does this itself)".into(),
@@ -334,8 +369,14 @@ pub fn run(args: &Args) -> Result<Summary, SliceError> {
         args.quiet,
     )?;
     let t_slice = Instant::now();
+    let ordering = std::sync::atomic::Ordering::SeqCst;
+    control.total.store(plan.count, ordering);
     fin.feed(&spec.order(), window(), |chunk| {
+        if control.cancelled() {
+            return Err(SliceError::Interrupted);
+        }
         let raw = stream(&grid, &plan, &bvh, &mut *infill, chunk)?;
+        control.done.fetch_add(chunk.len(), ordering);
         Ok(raw.into_par_iter().map(|r| spec.ready(r)).collect())
     })?;
     let slice_s = t_slice.elapsed().as_secs_f64();
