@@ -28,6 +28,7 @@ pub mod connect;
 pub mod design;
 pub mod field;
 pub mod infill;
+pub mod medial;
 pub mod optimize;
 pub mod overhang;
 pub mod plot;
