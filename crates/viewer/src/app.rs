@@ -81,6 +81,9 @@ pub struct Model {
     cutter: Option<Cutter>,
 }
 
+/// The cap of the last cut: its plane (axis, offset) and vertices.
+type CachedCap = ((Axis, f32), Arc<Vec<crate::render::Vertex>>);
+
 /// Which view the central panel shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum View {
@@ -123,7 +126,7 @@ pub struct ViewerApp {
     colours: ColourMap,
     clip: Option<(Axis, f32)>,
     clip_flip: bool,
-    cap: Option<((Axis, f32), Arc<Vec<crate::render::Vertex>>)>,
+    cap: Option<CachedCap>,
     show_model: bool,
     panels: Vec<Box<dyn MethodPanel>>,
     active: usize,
@@ -154,6 +157,7 @@ pub struct ViewerApp {
     /// Set by the script's `quit` (or a failure): the process's exit code.
     pub exit_code: Arc<AtomicI32>,
     quit_after_screenshot: bool,
+    scripted: bool,
 }
 
 const CAP_COLOUR: [u8; 3] = [70, 110, 160];
@@ -164,6 +168,7 @@ impl ViewerApp {
     /// draw).
     pub fn new(opts: StartOptions, gpu: bool) -> ViewerApp {
         let work = std::env::temp_dir().join(format!("trabecula-viewer-{}", std::process::id()));
+        let scripted = !opts.script.is_empty() || opts.screenshot.is_some();
         let mut script: VecDeque<Action> = opts.script.into_iter().collect();
         let quit_after = opts.screenshot.is_some();
         if let Some(m) = &opts.model {
@@ -232,6 +237,7 @@ impl ViewerApp {
             waiting: Waiting::Nothing,
             exit_code: Arc::new(AtomicI32::new(0)),
             quit_after_screenshot: quit_after,
+            scripted,
         }
     }
 
@@ -635,7 +641,7 @@ impl ViewerApp {
                 egui::Align2::CENTER_CENTER,
                 "Open a model (OBJ, STL, glTF, 3MF): type its path on the left and press Open,\n\
                  or drop the file on this window.\n\n\
-                 Then paint E/Eₛ with the left button (Ctrl-drag or middle-drag orbits,\n\
+                 Then paint E/E_s with the left button (Ctrl-drag or middle-drag orbits,\n\
                  Shift-drag or right-drag pans, the wheel zooms), run the foam, and look\n\
                  at its slices and at a close-up of the structure.",
                 egui::FontId::proportional(15.0),
@@ -663,8 +669,13 @@ impl ViewerApp {
             rect,
             SceneCallback { uniforms, layers },
         ));
-        // The brush's outline under the cursor.
-        if painting && let Some(p) = resp.hover_pos() {
+        // The brush's outline under the cursor (not in scripted runs: the cursor is not the
+        // script's).
+        if painting
+            && self.show_model
+            && !self.scripted
+            && let Some(p) = resp.hover_pos()
+        {
             let mm_per_px = 2.0 * self.camera.distance * (0.5 * self.camera.fov_y).tan()
                 / rect.height().max(1.0);
             painter.circle_stroke(
@@ -714,9 +725,10 @@ impl ViewerApp {
             let man = &f.summary.manifest;
             let z = man.origin_mm[2] + (*i as f64 + 0.5) * man.layer_height_mm;
             let stroke = egui::Stroke::new(1.0, egui::Color32::from_rgb(255, 120, 40));
-            // The outline of the model as loaded here; the slicer's frame is the same unless
-            // the flags rotate the part (then the outline is not drawn).
-            if !f.argv.iter().any(|a| a == "--rotate") && man.supports.lift_mm == 0.0 {
+            // The outline of the model as loaded here, in the slices' frame: the model's own
+            // (a support lift extends the stack below it) unless the flags turn the part or
+            // place it on a printer's display (then no outline is drawn).
+            if !f.argv.iter().any(|a| a == "--rotate" || a == "--sl1") {
                 for s in crate::preview::outline(
                     &m.bvh,
                     z,
@@ -864,7 +876,7 @@ impl ViewerApp {
                     ui.add(
                         egui::Slider::new(&mut b.value, lo..=hi)
                             .logarithmic(true)
-                            .text("E/Eₛ"),
+                            .text("E/E_s"),
                     );
                 }
                 ui.add(egui::Slider::new(&mut b.strength, 0.0..=1.0).text("strength"));
@@ -885,7 +897,7 @@ impl ViewerApp {
                         self.show_mpa,
                         egui::DragValue::new(&mut self.e_solid_mpa)
                             .range(1.0..=1e6)
-                            .prefix("Eₛ ")
+                            .prefix("E_s ")
                             .suffix(" MPa"),
                     )
                     .on_hover_text("Young's modulus of the printed (solid) material");
@@ -963,7 +975,7 @@ impl ViewerApp {
             let printed = m.sliced_volume_mm3 - m.supports.volume_mm3 - m.islands.pillar_volume_mm3;
             ui.small(format!(
                 "volume fraction {:.2} %, filtered {:.3} %, islands {} ({} pillars, {:.3} % dropped)\n\
-                 E/Eₛ {:.4}–{:.4}{}",
+                 E/E_s {:.4}–{:.4}{}",
                 100.0 * printed / m.model_volume_mm3.max(1e-9),
                 m.filtered_percent,
                 m.islands.islands,

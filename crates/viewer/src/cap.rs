@@ -42,7 +42,7 @@ impl Axis {
     }
 
     /// Back from the permuted frame: (u, v) on the plane at `offset`.
-    fn from_frame(self, u: f64, v: f64, offset: f64) -> Vec3 {
+    fn back_from_frame(self, u: f64, v: f64, offset: f64) -> Vec3 {
         let (u, v, w) = (u as f32, v as f32, offset as f32);
         match self {
             Axis::Z => Vec3::new(u, v, w),
@@ -82,7 +82,7 @@ impl Cutter {
         let section = self.bvh.section(offset);
         triangulate(&section.segments)
             .into_iter()
-            .map(|t| t.map(|p| self.axis.from_frame(p.x, p.y, offset)))
+            .map(|t| t.map(|p| self.axis.back_from_frame(p.x, p.y, offset)))
             .collect()
     }
 }

@@ -71,7 +71,7 @@ fn modulus_widget(ui: &mut egui::Ui, label: &str, v: &mut f64, ctx: &PanelContex
                     .range(ctx.printable.0..=ctx.printable.1)
                     .speed(speed)
                     .max_decimals(5)
-                    .prefix("E/Eₛ "),
+                    .prefix("E/E_s "),
             );
         }
     });

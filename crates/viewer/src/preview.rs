@@ -36,7 +36,7 @@ pub fn load(dir: &Path, index: usize) -> Result<SliceImage, String> {
 /// The layer whose height is nearest `z` (mm), for a stack starting at `z_min` (the first
 /// layer's centre at z_min + ½·layer) with `count` layers.
 pub fn layer_at(z: f64, z_min: f64, layer: f64, count: usize) -> usize {
-    if count == 0 || !(layer > 0.0) {
+    if count == 0 || layer.is_nan() || layer <= 0.0 {
         return 0;
     }
     (((z - z_min) / layer - 0.5).round().max(0.0) as usize).min(count - 1)

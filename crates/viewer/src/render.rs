@@ -303,7 +303,7 @@ mod tests {
         assert_eq!(layouter[h].size as usize, std::mem::size_of::<Uniforms>());
         assert_eq!(std::mem::size_of::<Vertex>(), 44);
         let m = geom::Mesh::cube(1.0);
-        let v = mesh_vertices(&m, &vec![[255, 0, 0]; 8], true);
+        let v = mesh_vertices(&m, &[[255, 0, 0]; 8], true);
         assert_eq!(v.len(), 36);
         assert!(
             v.iter()

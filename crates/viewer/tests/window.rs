@@ -196,18 +196,28 @@ fn the_real_app_paints_runs_the_foam_and_shows_slices_and_structure() {
 
     // The slice preview: the slicer's grey pixels (white beams on black) and the outline.
     let slice = shot(&dir.join("slice.png"));
-    let (mut white, mut orange) = (0, 0);
-    for p in slice.img.pixels() {
-        let [r, g, b, _] = p.0;
-        if r > 200 && g > 200 && b > 200 && r == g && g == b {
-            white += 1;
-        }
-        if r > 200 && (100..=140).contains(&g) && b < 80 {
-            orange += 1;
+    let sv = slice.view.expect("view");
+    let (mut white, mut outline) = (0, 0);
+    for y in sv[1]..sv[3] {
+        for x in sv[0]..sv[2] {
+            let [r, g, b, _] = slice.img.get_pixel(x, y).0;
+            if r > 200 && r == g && g == b {
+                white += 1;
+            }
+            if r > 220 && (90..=150).contains(&g) && b < 90 {
+                outline += 1;
+            }
         }
     }
-    eprintln!("slice: {white} white px, {orange} outline px");
-    assert!(white > 500 && orange > 50, "the slice preview is not shown");
+    eprintln!("slice: {white} white px, {outline} outline px");
+    assert!(
+        white > 500,
+        "the slice preview is not shown: {white} white px"
+    );
+    assert!(
+        outline > 50,
+        "the model's outline is not drawn: {outline} px"
+    );
 
     // The cut: the cap's colour in the view.
     let cut = shot(&dir.join("cut.png"));
