@@ -4,7 +4,9 @@
 // diamond with the same machinery (γ scales the z wave). Forms: 0 the solid {F > t} (t − F),
 // 1 the sheet {|F| < t} (|F| − t), 2 the channel (the injected volume: |F|/|∇F| < w/2, deeper
 // than the shell), 3 the print (the shell within T of the part's surface and the walls
-// T_wall thick around the channel). Negative inside. The CPU twin is
+// T_wall thick around the channel). Negative inside. Bores (the entry hole and the vents,
+// capsules) are injected volume in the channel form and carved from the print, which prints a
+// sleeve T_wall thick around them wherever they are not channel. The CPU twin is
 // `tpms::field::TpmsField::eval`: the same f32 operations in the same order.
 
 struct Params {
@@ -20,6 +22,7 @@ struct Params {
     shell: f32,
     wall: f32,
     count: u32,
+    holes: u32,
 };
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -29,7 +32,9 @@ struct Params {
 @group(0) @binding(2) var<storage, read> design: array<f32>;
 // The part's signed distance (negative inside) on its grid, x fastest.
 @group(0) @binding(3) var<storage, read> sdf: array<f32>;
-@group(0) @binding(4) var<storage, read_write> out: array<f32>;
+// Per bore: one end (xyz), its radius, the other end (xyz), 0.
+@group(0) @binding(4) var<storage, read> holes: array<f32>;
+@group(0) @binding(5) var<storage, read_write> out: array<f32>;
 
 const TAU: f32 = 6.2831855;
 
@@ -122,6 +127,27 @@ fn tpms(p: vec3<f32>, f: f32, g: f32) -> vec2<f32> {
     return vec2<f32>(v, sqrt(dx * dx + dy * dy + dz * dz));
 }
 
+// The distance to the nearest bore, negative inside one; 1e30 when there is none.
+fn bores(p: vec3<f32>) -> f32 {
+    var best = 1e30;
+    for (var h = 0u; h < params.holes; h = h + 1u) {
+        let o = 8u * h;
+        let dx = p.x - holes[o];
+        let dy = p.y - holes[o + 1u];
+        let dz = p.z - holes[o + 2u];
+        let ex = holes[o + 4u] - holes[o];
+        let ey = holes[o + 5u] - holes[o + 1u];
+        let ez = holes[o + 6u] - holes[o + 2u];
+        let ee = max(ex * ex + ey * ey + ez * ez, 1e-12);
+        let t = min(max((dx * ex + dy * ey + dz * ez) / ee, 0.0), 1.0);
+        let qx = dx - t * ex;
+        let qy = dy - t * ey;
+        let qz = dz - t * ez;
+        best = min(best, sqrt(qx * qx + qy * qy + qz * qz) - holes[o + 3u]);
+    }
+    return best;
+}
+
 fn value(p: vec3<f32>) -> f32 {
     let f = design_at(p, 0u);
     let g = design_at(p, 1u);
@@ -137,11 +163,14 @@ fn value(p: vec3<f32>) -> f32 {
     let half = design_at(p, 2u);
     let d = sdf_at(p);
     let channel = max(dist - half, d + params.shell);
+    let bore = bores(p);
     if (params.form == 2u) {
-        return channel;
+        return min(channel, max(bore, d));
     }
     let walls = max(dist - half - params.wall, half - dist);
-    return min(walls, -d - params.shell);
+    let print = min(walls, -d - params.shell);
+    let sleeve = max(max(bore - params.wall, -bore), half - dist);
+    return min(max(print, -bore), sleeve);
 }
 
 @compute @workgroup_size(64, 1, 1)

@@ -328,6 +328,23 @@ impl MeshBvh {
         self.ray_winding(p.as_dvec3()) != 0
     }
 
+    /// The first hit of the ray from `origin` along the unit `dir` within (`t_min`, `t_max`)
+    /// mm: its distance and triangle. What visibility needs (is a surface point seen from a
+    /// direction?): obvhs's closest-hit traversal with its Möller–Trumbore test.
+    pub fn ray_hit(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<(f32, u32)> {
+        if self.bvh.nodes.is_empty() {
+            return None;
+        }
+        let ray = obvhs::ray::Ray::new(origin.into(), dir.into(), t_min, t_max);
+        let mut hit = obvhs::ray::RayHit::none();
+        self.bvh
+            .ray_traverse(ray, &mut hit, |r, i| {
+                let t = self.bvh.primitive_indices[i] as usize;
+                self.tris[t].intersect(r)
+            })
+            .then(|| (hit.t, self.bvh.primitive_indices[hit.primitive_id as usize]))
+    }
+
     /// Signed distance from `p` to the surface, mm: the exact closest-point distance, negative
     /// where [`Self::inside`] holds (+∞ for a mesh without triangles).
     pub fn signed_distance(&self, p: Vec3) -> f32 {
@@ -468,5 +485,29 @@ mod tests {
         assert!(bvh.closest(Vec3::new(1.0, 1.0, 5.0), 2.9).is_none());
         assert!(bvh.inside(Vec3::splat(1.0)) && !bvh.inside(Vec3::splat(2.5)));
         assert_eq!(bvh.signed_distance(Vec3::new(1.0, 1.0, 0.5)), -0.5);
+    }
+
+    /// Rays onto the 2 mm cube [0, 2]³: down onto the top face at 3 mm, out through a side
+    /// from inside at 0.5 mm, away from it nothing, and nothing beyond `t_max`.
+    #[test]
+    fn rays_hit_the_first_face_in_their_way() {
+        let bvh = MeshBvh::new(cube(2.0));
+        let (t, tri) = bvh
+            .ray_hit(Vec3::new(1.1, 0.7, 5.0), -Vec3::Z, 0.0, f32::INFINITY)
+            .unwrap();
+        assert!((t - 3.0).abs() < 1e-6, "{t}");
+        assert!(bvh.mesh().triangle_normal(tri as usize).z > 0.99);
+        let (t, _) = bvh
+            .ray_hit(Vec3::new(1.5, 1.2, 0.9), Vec3::X, 0.0, f32::INFINITY)
+            .unwrap();
+        assert!((t - 0.5).abs() < 1e-6, "{t}");
+        assert!(
+            bvh.ray_hit(Vec3::new(1.0, 1.0, 5.0), Vec3::Z, 0.0, f32::INFINITY)
+                .is_none()
+        );
+        assert!(
+            bvh.ray_hit(Vec3::new(1.1, 0.7, 5.0), -Vec3::Z, 0.0, 2.5)
+                .is_none()
+        );
     }
 }

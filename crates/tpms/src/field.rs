@@ -15,6 +15,10 @@
 //! shell; its print is the shell within T of the part's surface united with walls T_wall
 //! thick around the channel. ∇F is taken at a locally constant period.
 //!
+//! [`Hole`]s (the entry hole and the air vents of §4.3) bore through the print into the
+//! channel: injected volume in the channel form, carved from the print, which prints a sleeve
+//! T_wall thick around each bore wherever it is not channel.
+//!
 //! [`Field::eval`] (f32) is the CPU twin of `shaders/tpms.wgsl`: the same operations in the
 //! same order; [`Field::eval_precise`] the same formula in f64 (the slicer decides samples
 //! within 1e-5 of zero with it).
@@ -112,6 +116,47 @@ pub struct TpmsParams {
     pub wall: f32,
     /// Points to evaluate.
     pub count: u32,
+    /// Bores through the print (the entry hole and the vents, §4.3), 8 floats each in the
+    /// holes buffer.
+    pub holes: u32,
+    /// Padding to the WGSL struct's 16-byte size.
+    pub pad: [u32; 3],
+}
+
+/// A bore through the print into the channel (an entry hole or an air vent, §4.3): the
+/// points within `radius` of the segment `a`–`b` (a capsule). In the channel form it is
+/// injected volume (inside the part); in the print form it is carved out, and a sleeve of the
+/// wall thickness T_wall around it is printed wherever it is not channel, so that a bore that
+/// crosses a cavity between channel walls does not open that cavity.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Hole {
+    /// One end, mm.
+    pub a: Vec3,
+    /// The other end, mm.
+    pub b: Vec3,
+    /// The radius, mm.
+    pub radius: f32,
+}
+
+/// The distance (mm) from `p` to the nearest of the bores in `holes` (8 floats each: a,
+/// radius, b, 0), negative inside one; 1e30 when there is none.
+fn bores<T: Real>(holes: &[f32], p: [T; 3]) -> T {
+    let mut best = T::of(1e30);
+    for h in holes.chunks_exact(8) {
+        let (dx, dy, dz) = (p[0] - T::of(h[0]), p[1] - T::of(h[1]), p[2] - T::of(h[2]));
+        let (ex, ey, ez) = (
+            T::of(h[4]) - T::of(h[0]),
+            T::of(h[5]) - T::of(h[1]),
+            T::of(h[6]) - T::of(h[2]),
+        );
+        let ee = (ex * ex + ey * ey + ez * ez).max(T::of(1e-12));
+        let t = ((dx * ex + dy * ey + dz * ez) / ee)
+            .max(T::of(0.0))
+            .min(T::of(1.0));
+        let (qx, qy, qz) = (dx - t * ex, dy - t * ey, dz - t * ez);
+        best = best.min((qx * qx + qy * qy + qz * qz).sqrt() - T::of(h[3]));
+    }
+    best
 }
 
 /// The design: per node of a grid, the period P (mm), γ and the channel's width w (mm).
@@ -146,6 +191,8 @@ pub struct TpmsField {
     /// Per design node: 1/P, γ, w/2, 0.
     design: Vec<f32>,
     sdf: Vec<f32>,
+    /// The bores, 8 floats each (a, radius, b, 0).
+    holes: Vec<f32>,
 }
 
 /// The lower node (as T) and the upper node's weight along one axis (the kernel's `axis`).
@@ -256,10 +303,31 @@ impl TpmsField {
                 shell,
                 wall,
                 count: 0,
+                holes: 0,
+                pad: [0; 3],
             },
             design: data,
             sdf: sdf.data.clone(),
+            holes: Vec::new(),
         }
+    }
+
+    /// The same field with `holes` bored through its print into its channel (replacing any
+    /// it had).
+    pub fn with_holes(&self, holes: &[Hole]) -> TpmsField {
+        let mut f = self.clone();
+        f.holes = holes
+            .iter()
+            .flat_map(|h| [h.a.x, h.a.y, h.a.z, h.radius, h.b.x, h.b.y, h.b.z, 0.0])
+            .collect();
+        f.params.holes = holes.len() as u32;
+        f
+    }
+
+    /// The part's signed distance (negative inside) as the field samples it, mm.
+    pub fn part_distance(&self, p: Vec3) -> f32 {
+        let s = &self.params;
+        trilinear(&self.sdf, 1, 0, s.sdf_lo, s.sdf_h, s.sdf_dims, p.to_array())
     }
 
     /// The kernel's parameters.
@@ -345,11 +413,14 @@ impl TpmsField {
         let half = d(2);
         let sd = trilinear(&self.sdf, 1, 0, s.sdf_lo, s.sdf_h, s.sdf_dims, p);
         let channel = (dist - half).max(sd + T::of(s.shell));
+        let bore = bores(&self.holes, p);
         if s.form == 2 {
-            return channel;
+            return channel.min(bore.max(sd));
         }
         let walls = (dist - half - T::of(s.wall)).max(half - dist);
-        walls.min(-sd - T::of(s.shell))
+        let print = walls.min(-sd - T::of(s.shell));
+        let sleeve = (bore - T::of(s.wall)).max(-bore).max(half - dist);
+        print.max(-bore).min(sleeve)
     }
 }
 
@@ -365,7 +436,13 @@ impl Field for TpmsField {
 
 impl GpuField for TpmsField {
     fn eval_points_gpu(&self, gpu: &Gpu, points: &[Vec3]) -> Result<Vec<f32>, GpuError> {
-        let k = gpu.kernel_with_inputs("tpms.field.points", SHADER, "points", 3);
+        let k = gpu.kernel_with_inputs("tpms.field.points", SHADER, "points", 4);
+        // A buffer may not be empty: no bores is one 8-float record the count skips.
+        let holes = if self.holes.is_empty() {
+            vec![0.0f32; 8]
+        } else {
+            self.holes.clone()
+        };
         let flat: Vec<f32> = points.iter().flat_map(|p| p.to_array()).collect();
         let params = TpmsParams {
             count: points.len() as u32,
@@ -378,6 +455,7 @@ impl GpuField for TpmsField {
                 bytemuck::cast_slice(&flat),
                 bytemuck::cast_slice(&self.design),
                 bytemuck::cast_slice(&self.sdf),
+                bytemuck::cast_slice(&holes),
             ],
             points.len(),
             geom::gpu::dispatch_1d(points.len(), 64),
@@ -419,6 +497,52 @@ mod tests {
                 assert!((f.eval(p.as_vec3()) as f64 + w).abs() < 1e-5, "{s:?}");
             }
         }
+    }
+
+    /// A bore through a 20 mm box's top shell: injected inside the part and not beyond it,
+    /// carved from the print, and sleeved by T_wall where it crosses what is neither channel
+    /// nor print; the field is unchanged far from it.
+    #[test]
+    fn a_bore_is_channel_inside_the_part_carved_from_the_print_and_sleeved() {
+        // A thin channel (w = 0.2 mm at P = 8 mm) so that most of the box is cavity.
+        let d = Design::uniform(Vec3::ZERO, Vec3::splat(20.0), 8.0, 0.2);
+        let sdf = Grid3::from_fn(Vec3::splat(-1.0), 0.5, [45, 45, 45], |p: Vec3| {
+            let q = (p - Vec3::splat(10.0)).abs() - Vec3::splat(10.0);
+            q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+        });
+        let channel = TpmsField::new(Surface::SchwarzP, &d, Form::Channel { shell_mm: 0.8 }, &sdf);
+        let print = channel.with_form(Form::Print {
+            shell_mm: 0.8,
+            wall_mm: 0.8,
+        });
+        let hole = Hole {
+            a: Vec3::new(10.0, 10.0, 21.0),
+            b: Vec3::new(10.0, 10.0, 15.0),
+            radius: 2.5,
+        };
+        let (c, p) = (channel.with_holes(&[hole]), print.with_holes(&[hole]));
+        let top = Vec3::new(10.0, 10.0, 19.6); // in the shell, on the bore's axis
+        assert!(channel.eval(top) > 0.0 && print.eval(top) < 0.0);
+        assert!(c.eval(top) < 0.0 && p.eval(top) > 0.0);
+        assert!(
+            c.eval(Vec3::new(10.0, 10.0, 20.5))
+                .max(sdf.eval(Vec3::new(10.0, 10.0, 20.5)))
+                > 0.0
+        );
+        // Beside the bore, 3 mm off its axis at 17 mm: inside the sleeve (2.5 + 0.8 mm) where
+        // the raw field is cavity (neither channel nor print).
+        let side = (0..64)
+            .map(|k| {
+                let a = k as f32 * std::f32::consts::TAU / 64.0;
+                Vec3::new(10.0 + 3.0 * a.cos(), 10.0 + 3.0 * a.sin(), 17.0)
+            })
+            .find(|&q| channel.eval(q) > 0.0 && print.eval(q) > 0.0)
+            .expect("a cavity point beside the bore");
+        assert!(p.eval(side) < 0.0 && c.eval(side) > 0.0, "{side}");
+        // Far away the bore changes nothing.
+        let far = Vec3::new(3.3, 4.1, 5.7);
+        assert_eq!(c.eval(far), channel.eval(far));
+        assert_eq!(p.eval(far), print.eval(far));
     }
 
     /// 0.02 periods off the zero set along its normal, the first-order distance is 0.02

@@ -7,7 +7,7 @@ use geom::field::Field;
 use geom::glam::Vec3;
 use geom::grid::Grid3;
 use geom::infill::GpuField;
-use tpms::field::{Design, Form, SHADER, Surface, TpmsField, TpmsParams};
+use tpms::field::{Design, Form, Hole, SHADER, Surface, TpmsField, TpmsParams};
 
 /// The reference (copied from `../shared/reference/tpms_numeric.json`; see tests/data/README.md).
 fn reference() -> serde_json::Value {
@@ -111,7 +111,8 @@ fn tpms_params_match_the_wgsl() {
             level,
             shell,
             wall,
-            count
+            count,
+            holes
         }
     );
 }
@@ -139,12 +140,24 @@ fn graded(surface: Surface, form: Form) -> TpmsField {
         let q = (p - Vec3::splat(10.0)).abs() - Vec3::splat(10.0);
         q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
     });
-    TpmsField::new(surface, &design, form, &sdf)
+    // Two bores: one through the box's top face (an entry hole), one slanted (a vent).
+    TpmsField::new(surface, &design, form, &sdf).with_holes(&[
+        Hole {
+            a: Vec3::new(10.0, 10.0, 21.0),
+            b: Vec3::new(10.0, 10.0, 16.0),
+            radius: 2.5,
+        },
+        Hole {
+            a: Vec3::new(4.0, 15.0, 12.0),
+            b: Vec3::new(-1.0, 17.0, 14.0),
+            radius: 0.5,
+        },
+    ])
 }
 
-/// On 30 000 points through a graded design, for each surface and form, the kernel gives the
-/// twin's values within float rounding, and the same sign wherever the value is not within
-/// 1e-5 of zero (the infill decides those in f64 on the CPU).
+/// On 30 000 points through a graded design with two bores, for each surface and form, the
+/// kernel gives the twin's values within float rounding, and the same sign wherever the value
+/// is not within 1e-5 of zero (the infill decides those in f64 on the CPU).
 #[test]
 fn the_kernel_gives_the_cpu_twins_values() {
     let gpu = match geom::gpu::Gpu::get() {
