@@ -108,9 +108,10 @@ pub struct Args {
     #[arg(long, default_value_t = 40, value_name = "N")]
     pub tpms_fem_voxels: usize,
 
-    /// TPMS: most width rounds of Algorithm 1 after the initial design (each one two-material
-    /// FEM; widths rise by 2 mm where the stress exceeds the yield, up to P/2 − 0.8 mm). 0
-    /// keeps the initial design.
+    /// TPMS: most rounds of Algorithm 1 after the initial design (each one two-material FEM;
+    /// widths rise by 2 mm where the stress exceeds the yield, up to P/2 − 0.8 mm, and the
+    /// periods of weak and strong regions lengthen, eq. 10). 0 keeps the initial design
+    /// (after the connectivity and self-support steps).
     #[arg(long, default_value_t = 6, value_name = "N")]
     pub tpms_width_rounds: usize,
 

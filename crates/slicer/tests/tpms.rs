@@ -83,8 +83,9 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
         assert!(num(k).is_finite() && num(k) >= 0.0, "{k}: {report}");
     }
     assert!(num("channel_components") >= 1.0);
-    // The width rounds: at most 2, each a row of history.csv after the initial design's; the
-    // output is the round below χ or the least stressed one, and why the loop stopped.
+    // The rounds of Algorithm 1: at most 2, each a row of history.csv after the initial
+    // design's; the output is a round below χ or the least stressed one, and why the loop
+    // stopped.
     let rounds = num("iterations") as usize;
     assert!(rounds <= 2, "{report}");
     let csv = std::fs::read_to_string(dir.join("history.csv")).unwrap();
@@ -101,14 +102,18 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
         assert!(stresses.iter().all(|&m| m >= stresses[out]), "{csv}");
     }
     assert!(
-        ["below yield", "widths at their bound", "round limit"].contains(&stopped),
+        ["below yield", "channel full", "round limit"].contains(&stopped),
         "{report}"
     );
     let png = image::open(dir.join("history.png")).unwrap();
     assert_eq!((png.width(), png.height()), (640, 400));
     // Not built, and said so.
     assert!(report["entry_mm"].is_null() && report["vents_mm"].is_null());
-    assert!(report["not_built"].as_array().unwrap().len() >= 4);
+    let not_built = report["not_built"].to_string();
+    assert!(
+        not_built.contains("entry hole") && not_built.contains("medial-axis"),
+        "{report}"
+    );
     // The slices hold the print: its share of the part's area, layer by layer, near the
     // reported share of the volume.
     let (mut on, mut all) = (0u64, 0u64);

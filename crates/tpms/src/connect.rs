@@ -1,8 +1,7 @@
-//! Connectivity of the channel (§4.1.3, labelling only): the channel's face-connected
-//! components inside the part on a voxel grid. The repair of eq. 4 (raising the frequency
-//! around the smallest component until it joins another) is not built.
+//! Connectivity of the channel (§4.1.3): the channel's face-connected components inside the
+//! part on a voxel grid, and the repair of eq. 4 (see [`repair`]).
 
-use crate::field::TpmsField;
+use crate::field::{Design, TpmsField};
 use geom::bvh::MeshBvh;
 use geom::field::Field;
 use geom::glam::Vec3;
@@ -31,47 +30,276 @@ pub struct Components {
     pub voxel_mm: f64,
 }
 
-/// Labels the voxels (centres at `voxel` mm over the part's box) inside the part and the
-/// channel by face connectivity.
-pub fn components(surface: &MeshBvh, channel: &TpmsField, voxel: f32) -> Components {
-    let b = surface.mesh().bounds();
-    let (origin, h, dims) = geom::grid::cell_centres(
-        b,
-        (b.size().max_element() / voxel).ceil().max(2.0) as usize,
-        0,
-    );
-    let inside = geom::grid::voxelize(surface, origin, h, dims);
-    let [nx, ny, _] = dims;
-    let wet: Vec<bool> = (0..inside.data.len())
+/// The labelling grid: voxel centres over the part's box and which of them are inside the
+/// part, computed once and reused by every labelling of the repair and the period rounds.
+#[derive(Clone, Debug)]
+pub struct LabelGrid {
+    /// The first voxel's centre, mm.
+    pub origin: Vec3,
+    /// The voxel's edge, mm.
+    pub h: f32,
+    /// Voxels along x, y, z.
+    pub dims: [usize; 3],
+    /// Per voxel: its centre is inside the part.
+    pub inside: Vec<bool>,
+}
+
+impl LabelGrid {
+    /// Voxels of about `voxel` mm over the part's box.
+    pub fn new(surface: &MeshBvh, voxel: f32) -> LabelGrid {
+        let b = surface.mesh().bounds();
+        let (origin, h, dims) = geom::grid::cell_centres(
+            b,
+            (b.size().max_element() / voxel).ceil().max(2.0) as usize,
+            0,
+        );
+        let inside = geom::grid::voxelize(surface, origin, h, dims).data;
+        LabelGrid {
+            origin,
+            h,
+            dims,
+            inside,
+        }
+    }
+
+    /// The centre of voxel `e`, mm.
+    pub fn centre(&self, e: usize) -> Vec3 {
+        let [nx, ny, _] = self.dims;
+        self.origin
+            + Vec3::new(
+                (e % nx) as f32,
+                (e / nx % ny) as f32,
+                (e / (nx * ny)) as f32,
+            ) * self.h
+    }
+}
+
+/// The channel's components on a [`LabelGrid`].
+#[derive(Clone, Debug)]
+pub struct Labels {
+    /// Per voxel: 0 where dry, else 1 + the index of its component in `voxels`.
+    pub label: Vec<u32>,
+    /// Voxels per component, largest first (ties in the order of their first voxel).
+    pub voxels: Vec<usize>,
+}
+
+/// Labels the voxels of `grid` inside the part and the channel by face connectivity.
+pub fn label(grid: &LabelGrid, channel: &TpmsField) -> Labels {
+    let wet: Vec<bool> = (0..grid.inside.len())
         .into_par_iter()
-        .map(|e| {
-            let (i, j, k) = (e % nx, e / nx % ny, e / (nx * ny));
-            inside.data[e]
-                && channel.eval(origin + Vec3::new(i as f32, j as f32, k as f32) * h) < 0.0
-        })
+        .map(|e| grid.inside[e] && channel.eval(grid.centre(e)) < 0.0)
         .collect();
-    let mut seen = vec![false; wet.len()];
+    let mut raw = vec![0u32; wet.len()];
     let mut sizes = Vec::new();
     for s in 0..wet.len() {
-        if !wet[s] || seen[s] {
+        if !wet[s] || raw[s] != 0 {
             continue;
         }
-        seen[s] = true;
+        let id = sizes.len() as u32 + 1;
+        raw[s] = id;
         let (mut stack, mut count) = (vec![s], 0usize);
         while let Some(e) = stack.pop() {
             count += 1;
-            for q in face_neighbours(e, dims).into_iter().flatten() {
-                if wet[q] && !seen[q] {
-                    seen[q] = true;
+            for q in face_neighbours(e, grid.dims).into_iter().flatten() {
+                if wet[q] && raw[q] == 0 {
+                    raw[q] = id;
                     stack.push(q);
                 }
             }
         }
         sizes.push(count);
     }
-    sizes.sort_by(|a, b| b.cmp(a));
-    Components {
-        voxels: sizes,
-        voxel_mm: h as f64,
+    // Largest first; the sort is stable, so equal sizes keep the order of their first voxel.
+    let mut order: Vec<usize> = (0..sizes.len()).collect();
+    order.sort_by(|&a, &b| sizes[b].cmp(&sizes[a]));
+    let mut rank = vec![0u32; sizes.len()];
+    for (r, &c) in order.iter().enumerate() {
+        rank[c] = r as u32 + 1;
     }
+    Labels {
+        label: raw
+            .iter()
+            .map(|&l| if l == 0 { 0 } else { rank[l as usize - 1] })
+            .collect(),
+        voxels: order.iter().map(|&c| sizes[c]).collect(),
+    }
+}
+
+/// Labels the voxels (centres at `voxel` mm over the part's box) inside the part and the
+/// channel by face connectivity.
+pub fn components(surface: &MeshBvh, channel: &TpmsField, voxel: f32) -> Components {
+    let grid = LabelGrid::new(surface, voxel);
+    Components {
+        voxels: label(&grid, channel).voxels,
+        voxel_mm: grid.h as f64,
+    }
+}
+
+/// The repair's values (§4.1.3, eq. 4).
+#[derive(Clone, Copy, Debug)]
+pub struct RepairOptions {
+    /// k, the step of eq. 4. Default value: 0.05 (the paper's).
+    pub k: f32,
+    /// Steps of eq. 4 tried on one component before it is left on its own (a thin region
+    /// the channel cannot reach across). Default value: 12 (the period at the mask's heart
+    /// down to 0.95¹² = 54 %).
+    pub max_steps: usize,
+    /// Labellings in all, each one evaluation of the channel on the label grid: the repair's
+    /// cost bound. Default value: 40.
+    pub max_labellings: usize,
+    /// No step takes a period below this, mm (a period under 2·(W₀ + T_wall) has no room
+    /// for the channel and its walls between neighbouring sheets). Default value: 5.6
+    /// (W₀ = 2 mm, T_wall = 0.8 mm).
+    pub min_period_mm: f32,
+    /// Components of fewer voxels are specks — where the channel grazes the shell between
+    /// samples; they hold less than a ball of the channel's width — repaired after the
+    /// others, and not counted by the connectivity check of eq. 10. Default value: 1 (the
+    /// caller sets the ball of W₀ in labelling voxels).
+    pub min_voxels: usize,
+}
+
+impl Default for RepairOptions {
+    fn default() -> Self {
+        RepairOptions {
+            k: 0.05,
+            max_steps: 12,
+            max_labellings: 40,
+            min_period_mm: 5.6,
+            min_voxels: 1,
+        }
+    }
+}
+
+/// What the repair did.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct Repair {
+    /// Voxels per component before, largest first.
+    pub before: Vec<usize>,
+    /// Voxels per component after, largest first.
+    pub after: Vec<usize>,
+    /// Voxels of each component that could not join another within its steps (reported, and
+    /// left to be injected on its own, as the paper does with thin regions).
+    pub isolated: Vec<usize>,
+    /// Components after, of fewer than `min_voxels` voxels (specks).
+    pub specks: usize,
+    /// Steps of eq. 4 kept.
+    pub steps: usize,
+    /// Labellings done.
+    pub labellings: usize,
+}
+
+impl Labels {
+    /// The components of at least `min_voxels` voxels (the others are specks).
+    pub fn count_over(&self, min_voxels: usize) -> usize {
+        self.voxels.iter().filter(|&&n| n >= min_voxels).count()
+    }
+}
+
+/// Whether component `c` of `old` (1-based) now lies, mostly, in a component of `new` that
+/// also holds voxels of another component of `old`: it joined one.
+fn joined(old: &Labels, new: &Labels, c: u32) -> bool {
+    let mut count = std::collections::HashMap::<u32, usize>::new();
+    for (o, n) in old.label.iter().zip(&new.label) {
+        if *o == c && *n != 0 {
+            *count.entry(*n).or_default() += 1;
+        }
+    }
+    let Some((&into, _)) = count
+        .iter()
+        .max_by_key(|&(l, n)| (*n, std::cmp::Reverse(*l)))
+    else {
+        return false;
+    };
+    old.label
+        .iter()
+        .zip(&new.label)
+        .any(|(o, n)| *n == into && *o != 0 && *o != c)
+}
+
+/// Eq. 4 (§4.1.3): while the channel has several components (specks aside), the smallest
+/// one not yet given up has its frequency raised around it, P := P(1 − kM) with M the mask (eq. 3) of the
+/// design nodes nearest its voxels, a step at a time, until it joins another component;
+/// a component that has not joined after `max_steps` gets its design back and is left on
+/// its own. `channel` makes the channel field of a design.
+pub fn repair(
+    design: &mut Design,
+    grid: &LabelGrid,
+    channel: &dyn Fn(&Design) -> TpmsField,
+    o: &RepairOptions,
+) -> Repair {
+    let mut labels = label(grid, &channel(design));
+    let mut out = Repair {
+        before: labels.voxels.clone(),
+        labellings: 1,
+        ..Default::default()
+    };
+    let mut given_up = vec![false; grid.inside.len()];
+    while labels.voxels.len() > 1 && out.labellings < o.max_labellings {
+        // Per component, how many of its voxels belong to one given up.
+        let mut lost = vec![0usize; labels.voxels.len()];
+        for (l, g) in labels.label.iter().zip(&given_up) {
+            if *l != 0 && *g {
+                lost[*l as usize - 1] += 1;
+            }
+        }
+        // The smallest component not given up, the ones of at least `min_voxels` first, then
+        // the specks; the largest is what the others join, never a candidate itself.
+        let open = |c: &usize| 2 * lost[*c] < labels.voxels[*c];
+        let Some(c) = (1..labels.voxels.len())
+            .rev()
+            .filter(open)
+            .find(|&c| labels.voxels[c] >= o.min_voxels)
+            .or_else(|| (1..labels.voxels.len()).rev().find(open))
+            .map(|c| c as u32 + 1)
+        else {
+            break;
+        };
+        let cells: Vec<usize> = (0..labels.label.len())
+            .filter(|&v| labels.label[v] == c)
+            .collect();
+        let mut controls: Vec<usize> = cells
+            .iter()
+            .map(|&v| crate::masks::nearest_node(&design.period, grid.centre(v)))
+            .collect();
+        controls.sort_unstable();
+        controls.dedup();
+        let m = crate::masks::mask(&design.period, &controls);
+        let start = design.clone();
+        let old = labels.clone();
+        let (mut done, mut taken) = (false, 0);
+        for _ in 0..o.max_steps {
+            if out.labellings >= o.max_labellings {
+                break;
+            }
+            let mut moved = false;
+            for (p, &mk) in design.period.data.iter_mut().zip(&m) {
+                let q = (*p * (1.0 - o.k * mk)).max(o.min_period_mm.min(*p));
+                moved |= q < *p;
+                *p = q;
+            }
+            if !moved {
+                break;
+            }
+            taken += 1;
+            labels = label(grid, &channel(design));
+            out.labellings += 1;
+            if labels.voxels.len() < old.voxels.len() && joined(&old, &labels, c) {
+                done = true;
+                break;
+            }
+        }
+        if done {
+            out.steps += taken;
+            continue;
+        }
+        *design = start;
+        labels = old;
+        for v in cells {
+            given_up[v] = true;
+        }
+        out.isolated.push(labels.voxels[c as usize - 1]);
+    }
+    out.after = labels.voxels.clone();
+    out.specks = labels.voxels.len() - labels.count_over(o.min_voxels);
+    out
 }

@@ -101,14 +101,6 @@ pub fn solid_stress(
 /// normalised by the mask's weight (so void voxels take their solid neighbours' mean and the
 /// field extends beyond the part).
 pub fn smooth_masked(values: &Grid3<f32>, mask: &[bool], sigma: f32) -> Grid3<f32> {
-    let [nx, ny, nz] = values.dims;
-    let r = ((3.0 * sigma / values.spacing).ceil() as isize).max(1);
-    let w: Vec<f32> = (-r..=r)
-        .map(|i| {
-            let x = i as f32 * values.spacing / sigma.max(1e-6);
-            (-0.5 * x * x).exp()
-        })
-        .collect();
     let mut v: Vec<f32> = values
         .data
         .iter()
@@ -116,29 +108,8 @@ pub fn smooth_masked(values: &Grid3<f32>, mask: &[bool], sigma: f32) -> Grid3<f3
         .map(|(&x, &m)| if m { x } else { 0.0 })
         .collect();
     let mut m: Vec<f32> = mask.iter().map(|&b| b as u8 as f32).collect();
-    let strides = [1, nx, nx * ny];
-    let lens = [nx, ny, nz];
-    for axis in 0..3 {
-        let (s, n) = (strides[axis], lens[axis]);
-        let blur = |src: &[f32]| -> Vec<f32> {
-            (0..src.len())
-                .into_par_iter()
-                .map(|e| {
-                    let c = (e / s % n) as isize;
-                    let mut acc = 0.0;
-                    for (k, &wk) in w.iter().enumerate() {
-                        let q = c + k as isize - r;
-                        if q >= 0 && q < n as isize {
-                            acc += wk * src[(e as isize + (q - c) * s as isize) as usize];
-                        }
-                    }
-                    acc
-                })
-                .collect()
-        };
-        v = blur(&v);
-        m = blur(&m);
-    }
+    crate::masks::gaussian_blur(&mut v, values.dims, values.spacing, sigma);
+    crate::masks::gaussian_blur(&mut m, values.dims, values.spacing, sigma);
     Grid3 {
         origin: values.origin,
         spacing: values.spacing,

@@ -5,9 +5,10 @@
 //! [`geom::field::Field`]; `report.json` and `history.csv` beside the slices.
 
 use crate::TpmsError;
-use crate::connect::{Components, components};
+use crate::connect::{self, LabelGrid, RepairOptions};
 use crate::design::{self, FemGrid, Injected};
 use crate::field::{Design, Surface, TpmsField};
+use crate::support::{self, SupportFix};
 use fem::Material;
 use fem::loadcase::LoadCase;
 use geom::bvh::MeshBvh;
@@ -43,14 +44,23 @@ pub struct TpmsOptions {
     pub fem_voxels: usize,
     /// Sub-samples per FEM voxel edge for the print and channel shares. Default value: 2.
     pub fem_samples: usize,
-    /// The channel-labelling voxel, mm. Default value: 0.5.
+    /// The channel-labelling voxel, mm, at least (the labelling, the repair of eq. 4 and the
+    /// overhang check of eq. 6 sample the channel on it; it is coarsened to the longest side
+    /// over 200, the paper's 200³ channel grid of §4.3, on parts over 100 mm). Default value:
+    /// 0.5.
     pub label_voxel_mm: f32,
     /// Seeded points for the volumes. Default value: 200 000.
     pub volume_samples: usize,
     /// The distance grid's spacing, mm. Default value: 0.4 (half the shell).
     pub sdf_spacing_mm: f32,
-    /// The width optimisation.
+    /// The width optimisation; its `max_rounds` bounds all rounds of Algorithm 1.
     pub width: crate::optimize::WidthOptions,
+    /// The period optimisation (eq. 10).
+    pub period: crate::optimize::PeriodOptions,
+    /// The connectivity repair (eq. 4).
+    pub repair: RepairOptions,
+    /// The self-support correction (eq. 6).
+    pub support: crate::support::SupportOptions,
     /// The printed material when the load case names none. Default value: PLA (E = 1200 MPa,
     /// ν = 0.35, χ = 20 MPa, §5).
     pub print: Material,
@@ -74,6 +84,9 @@ impl Default for TpmsOptions {
             label_voxel_mm: 0.5,
             volume_samples: 200_000,
             width: crate::optimize::WidthOptions::default(),
+            period: crate::optimize::PeriodOptions::default(),
+            repair: RepairOptions::default(),
+            support: crate::support::SupportOptions::default(),
             sdf_spacing_mm: 0.4,
             print: Material {
                 yield_mpa: Some(20.0),
@@ -167,21 +180,42 @@ pub struct TpmsReport {
     pub period_range_mm: [f64; 2],
     /// The channel width's range over the part after the width optimisation, mm.
     pub width_range_mm: [f64; 2],
-    /// Width rounds of Algorithm 1 done after the initial design (each one FEM).
+    /// Rounds of Algorithm 1 done after the initial design (each one FEM: the widths and the
+    /// periods of eq. 10 stepped from the previous round's stress, self-support re-checked).
     pub iterations: usize,
-    /// Why the width optimisation stopped: "below yield", "widths at their bound" or
-    /// "round limit".
+    /// Why the loop stopped: "below yield" (a round is below χ and the period steps of the
+    /// strong regions saved no more volume, or went above χ), "channel full" (no width can
+    /// rise, no period step keeps the channel connected, nothing overhangs), or "round limit".
     pub stopped: &'static str,
-    /// The round whose design is the output: the one below χ, else the least stressed.
+    /// The round whose design is the output: the least injected volume below χ, else the
+    /// least stressed.
     pub output_round: usize,
     /// The largest von Mises stress of the output off the supports' and loads' elements,
     /// MPa.
     #[serde(rename = "max_von_mises_off_supports_and_loads_MPa")]
     pub max_von_mises_off_bc_mpa: f64,
-    /// The channel's components inside the part.
+    /// The channel's components inside the part (of the output design).
     pub channel_components: usize,
     /// Their voxel counts, largest first.
     pub channel_component_voxels: Vec<usize>,
+    /// How many of them are specks: pieces holding less than a ball of W₀ where the channel
+    /// grazes the shell between labelling samples (not repaired, not counted by the checks of
+    /// eq. 4 and 10).
+    pub channel_specks: usize,
+    /// The components of the initial design, before the repair of eq. 4.
+    pub channel_components_initial: usize,
+    /// Voxels of each component the repair could not join to another (left to be injected
+    /// on its own, §4.1.3).
+    pub isolated_component_voxels: Vec<usize>,
+    /// Steps of eq. 4 kept.
+    pub repair_steps: usize,
+    /// Steps of eq. 6 (γ lowered), initial and after every round.
+    pub support_steps: usize,
+    /// The channel walls' overhangs of the initial design before eq. 6 (detected on the
+    /// channel's boundary at the labelling voxel, see [`crate::support`]).
+    pub wall_overhang_initial: crate::overhang::Overhang,
+    /// The same for the output design.
+    pub wall_overhang: crate::overhang::Overhang,
     /// The labelling voxel, mm.
     pub label_voxel_mm: f64,
     /// The entry hole's diameter, mm (null: not built).
@@ -200,7 +234,8 @@ pub struct TpmsReport {
     pub evaluate_s: f64,
     /// Seconds: the uniform channel's bisection and FEM.
     pub uniform_s: f64,
-    /// Seconds: labelling the channel.
+    /// Seconds: the repair of eq. 4, the first self-support correction and the output's
+    /// labelling and overhang check.
     pub connectivity_s: f64,
     /// What the paper does that this report does not.
     pub not_built: Vec<&'static str>,
@@ -217,6 +252,10 @@ pub struct Round {
     pub fluid_volume_mm3: f64,
     /// The printed volume, mm³.
     pub print_volume_mm3: f64,
+    /// The channel's components, specks aside.
+    pub channel_components: usize,
+    /// k of eq. 10 at this round.
+    pub period_k: f64,
     /// The largest von Mises stress, MPa.
     pub max_von_mises_mpa: f64,
 }
@@ -321,16 +360,57 @@ impl TpmsInfill {
             o.shell_mm + 4.0 * o.sdf_spacing_mm,
         );
         let design_s = t.elapsed().as_secs_f64();
-        progress("width optimisation (Algorithm 1, W.Opt.: two-material FEM each round)");
+        progress("connectivity (§4.1.3, eq. 4) and self-support (§4.1.4, eq. 6)");
+        let t = Instant::now();
+        let longest = surface.mesh().bounds().size().max_element();
+        let labels = LabelGrid::new(&surface, o.label_voxel_mm.max(longest / 200.0));
+        // A speck holds less than a ball of the channel's width W₀.
+        let min_voxels =
+            (std::f32::consts::PI / 6.0 * o.width_mm.powi(3) / labels.h.powi(3)).ceil() as usize;
+        let make = |d: &Design| design::fields(o.surface, d, &sdf, o.shell_mm, o.wall_mm).0;
+        let repair = connect::repair(
+            &mut dsn,
+            &labels,
+            &make,
+            &RepairOptions {
+                min_period_mm: o.repair.min_period_mm.min(o.alpha_mm),
+                min_voxels,
+                ..o.repair
+            },
+        );
+        progress(&format!(
+            "  components {} → {} ({} under a ball of W₀, {} left on their own), {} steps of eq. 4",
+            repair.before.len(),
+            repair.after.len(),
+            repair.specks,
+            repair.isolated.len(),
+            repair.steps
+        ));
+        let first_support = support::correct(
+            &mut dsn, o.surface, &labels, &sdf, o.shell_mm, &make, &o.support,
+        );
+        progress(&format!(
+            "  wall overhangs over {} mm²: {} → {} regions, {} steps of eq. 6",
+            o.support.rule.tolerance_mm2,
+            first_support.before.violating_regions,
+            first_support.after.violating_regions,
+            first_support.steps
+        ));
+        let connectivity_s = t.elapsed().as_secs_f64();
+        progress(
+            "Algorithm 1: widths (§4.2.1) and periods (eq. 10), a two-material FEM each round",
+        );
         let t = Instant::now();
         let (pts, dv) = box_points(&surface, o.volume_samples);
         let mats = [&print_m, &channel_m];
         let yield_mpa = print_m.yield_mpa.unwrap_or(20.0);
         let mut history = Vec::new();
-        let mut stopped = "round limit";
-        // The output: the round with the lowest max stress (the first one below χ ends the
-        // loop; when none gets there, the least stressed design seen).
+        let stopped;
         let mut best: Option<Best> = None;
+        let mut stage = "initial (eq. 2; W0; eq. 4; eq. 6)";
+        let mut k = o.period.k;
+        let mut components_now = repair.after.len() - repair.specks;
+        let mut support_steps = first_support.steps;
         loop {
             let round = history.len();
             let (channel, print) = design::fields(o.surface, &dsn, &sdf, o.shell_mm, o.wall_mm);
@@ -345,63 +425,88 @@ impl TpmsInfill {
                 mats,
                 o.fem_samples,
             )?;
+            let max = injected.max_von_mises_mpa;
             progress(&format!(
-                "  round {round}: injected {fluid:.1} mm³, printed {printed:.1} mm³, von Mises max {:.3} MPa, off the supports and loads {:.3} MPa, top 1 % {:.3} MPa",
-                injected.max_von_mises_mpa,
-                injected.max_off_bc_von_mises_mpa,
-                injected.top1_mean_von_mises_mpa
+                "  round {round} ({stage}): injected {fluid:.1} mm³, printed {printed:.1} mm³, von Mises max {max:.3} MPa, off the supports and loads {:.3} MPa, top 1 % {:.3} MPa, {components_now} components",
+                injected.max_off_bc_von_mises_mpa, injected.top1_mean_von_mises_mpa
             ));
             history.push(Round {
                 iteration: round,
-                stage: if round == 0 {
-                    "initial (eq. 2, W0)"
-                } else {
-                    "width"
-                },
+                stage,
                 fluid_volume_mm3: fluid,
                 print_volume_mm3: printed,
-                max_von_mises_mpa: injected.max_von_mises_mpa,
+                channel_components: components_now,
+                period_k: k as f64,
+                max_von_mises_mpa: max,
             });
-            let below = injected.max_von_mises_mpa <= yield_mpa;
-            let last = round >= o.width.max_rounds;
-            if !(below || last) {
-                let mut next = dsn.clone();
-                let n = crate::optimize::raise_widths(
+            let below = max <= yield_mpa;
+            let best_below = best
+                .as_ref()
+                .is_some_and(|b| b.injected.max_von_mises_mpa <= yield_mpa);
+            // Once a round is below χ the rounds only lengthen strong regions' periods to save
+            // volume; the first that goes above χ, or saves nothing, ends the loop.
+            if best_below && !(below && best.as_ref().is_some_and(|b| fluid < b.fluid)) {
+                stopped = "below yield";
+                break;
+            }
+            // The output: the least injected volume below χ; while none is, the least stressed.
+            let better = best.as_ref().is_none_or(|b| {
+                if below {
+                    !best_below || fluid < b.fluid
+                } else {
+                    max < b.injected.max_von_mises_mpa
+                }
+            });
+            let mut next = dsn.clone();
+            let raised = if below {
+                0
+            } else {
+                crate::optimize::raise_widths(
                     &mut next,
                     &injected.von_mises,
                     yield_mpa as f32,
                     o.width.delta_mm,
                     o.wall_mm,
-                );
-                if best
-                    .as_ref()
-                    .is_none_or(|b| injected.max_von_mises_mpa < b.injected.max_von_mises_mpa)
-                {
-                    best = Some(Best {
-                        round,
-                        channel,
-                        print,
-                        fluid,
-                        printed,
-                        injected,
-                        design: std::mem::replace(&mut dsn, next),
-                    });
-                } else {
-                    dsn = next;
+                )
+            };
+            // Eq. 10 on the weak and the strong regions (only the strong ones once below χ),
+            // k halved while a step would split the channel.
+            let on = crate::masks::on_zero_set(o.surface, &next);
+            let controls = crate::optimize::period_controls(
+                &next,
+                &on,
+                &grid.inside.data,
+                &injected.von_mises,
+                yield_mpa as f32,
+                o.period.strong_mpa,
+                !below,
+            );
+            let mut lengthened = false;
+            if !controls.is_empty() && round < o.width.max_rounds {
+                let m = crate::masks::mask(&next.period, &controls);
+                while k >= o.period.k_min {
+                    let mut trial = next.clone();
+                    crate::optimize::lengthen_periods(&mut trial, &m, k, o.max_period_mm);
+                    let n = connect::label(&labels, &make(&trial)).count_over(min_voxels);
+                    if n <= components_now {
+                        next = trial;
+                        components_now = n;
+                        lengthened = true;
+                        break;
+                    }
+                    k *= 0.5;
                 }
-                if n > 0 {
-                    continue;
-                }
-                stopped = "widths at their bound";
-                break;
             }
-            if below {
-                stopped = "below yield";
-            }
-            if best
-                .as_ref()
-                .is_none_or(|b| below || injected.max_von_mises_mpa < b.injected.max_von_mises_mpa)
-            {
+            // Self-support, re-checked after every round.
+            let fix = if round < o.width.max_rounds {
+                support::correct(
+                    &mut next, o.surface, &labels, &sdf, o.shell_mm, &make, &o.support,
+                )
+            } else {
+                SupportFix::default()
+            };
+            support_steps += fix.steps;
+            if better {
                 best = Some(Best {
                     round,
                     channel,
@@ -412,7 +517,20 @@ impl TpmsInfill {
                     design: dsn.clone(),
                 });
             }
-            break;
+            if round >= o.width.max_rounds {
+                stopped = if below { "below yield" } else { "round limit" };
+                break;
+            }
+            if raised == 0 && !lengthened && fix.steps == 0 {
+                stopped = if below { "below yield" } else { "channel full" };
+                break;
+            }
+            stage = if below {
+                "period (eq. 10, strong regions)"
+            } else {
+                "width and period (§4.2.1; eq. 10)"
+            };
+            dsn = next;
         }
         let Best {
             round: output_round,
@@ -429,10 +547,14 @@ impl TpmsInfill {
         let (uniform_period, uniform, uniform_fluid) =
             uniform_of_volume(&surface, &sdf, o, &pts, dv, fluid, &grid, load, mats)?;
         let uniform_s = t.elapsed().as_secs_f64();
-        progress("the channel's components");
+        progress("the channel's components and wall overhangs");
         let t = Instant::now();
-        let comps: Components = components(&surface, &channel, o.label_voxel_mm);
-        let connectivity_s = t.elapsed().as_secs_f64();
+        let comps = connect::label(&labels, &channel);
+        let specks = comps.voxels.len() - comps.count_over(min_voxels);
+        let comps = comps.voxels;
+        let (wall_overhang, _) =
+            support::wall_overhangs(&labels, &channel, &sdf, o.shell_mm, &o.support.rule);
+        let connectivity_s = connectivity_s + t.elapsed().as_secs_f64();
         let widths: Vec<f32> = dsn
             .width
             .iter()
@@ -464,9 +586,16 @@ impl TpmsInfill {
             stopped,
             output_round,
             max_von_mises_off_bc_mpa: injected.max_off_bc_von_mises_mpa,
-            channel_components: comps.voxels.len(),
-            channel_component_voxels: comps.voxels.clone(),
-            label_voxel_mm: comps.voxel_mm,
+            channel_components: comps.len(),
+            channel_component_voxels: comps,
+            channel_specks: specks,
+            channel_components_initial: repair.before.len(),
+            isolated_component_voxels: repair.isolated.clone(),
+            repair_steps: repair.steps,
+            support_steps,
+            wall_overhang_initial: first_support.before,
+            wall_overhang,
+            label_voxel_mm: labels.h as f64,
             entry_mm: None,
             vents_mm: None,
             fem_voxels: grid.inside.data.iter().filter(|&&b| b).count(),
@@ -477,10 +606,6 @@ impl TpmsInfill {
             uniform_s,
             connectivity_s,
             not_built: vec![
-                "smoothing masks (eq. 3)",
-                "connectivity repair (eq. 4; components are only counted)",
-                "self-support correction (eq. 6)",
-                "period optimisation (eq. 10, P.Opt.; only the width rounds of Algorithm 1 run)",
                 "medial-axis width bound (eq. 8-9; the bound is P/2 - T_wall)",
                 "entry hole and air vents (§4.3)",
             ],
@@ -587,12 +712,19 @@ impl TpmsInfill {
     /// The files it writes beside the slices, by name.
     pub fn files(&self) -> Vec<(String, Vec<u8>)> {
         let report = serde_json::to_string_pretty(&self.report).expect("plain numbers") + "\n";
-        let mut csv =
-            String::from("iteration,stage,fluid_volume_mm3,print_volume_mm3,max_von_mises_mpa\n");
+        let mut csv = String::from(
+            "iteration,stage,fluid_volume_mm3,print_volume_mm3,channel_components,period_k,max_von_mises_mpa\n",
+        );
         for r in &self.history {
             csv += &format!(
-                "{},{},{},{},{}\n",
-                r.iteration, r.stage, r.fluid_volume_mm3, r.print_volume_mm3, r.max_von_mises_mpa
+                "{},{},{},{},{},{},{}\n",
+                r.iteration,
+                r.stage,
+                r.fluid_volume_mm3,
+                r.print_volume_mm3,
+                r.channel_components,
+                r.period_k,
+                r.max_von_mises_mpa
             );
         }
         let v: Vec<f64> = self.history.iter().map(|r| r.fluid_volume_mm3).collect();

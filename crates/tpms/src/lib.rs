@@ -10,16 +10,16 @@
 //!   kernel (`shaders/tpms.wgsl`) and CPU twin.
 //! - [`design`]: the initial period of eq. 2 from the solid part's von Mises stress (`fem`),
 //!   the uniform initial width W₀ and the two-material (PLA print, epoxy channel) voxel FEM.
-//! - [`connect`]: the channel's components (the labelling of §4.1.3; not the repair).
-//! - [`optimize`]: the width rounds of Algorithm 1 (§4.2.1: +δ where the neighbourhood
-//!   exceeds χ, up to a bound P/2 − T_wall).
-//! - [`infill`]: all of it as the slicer's `--infill tpms`, with `report.json`,
-//!   `history.csv` and `history.png` ([`plot`]).
+//! - [`masks`]: the smoothing masks of eq. 3 (Gaussians of σ = 0.25·P about zero-set nodes).
+//! - [`connect`]: the channel's components and their repair (§4.1.3, eq. 4).
+//! - [`support`]: the walls' overhangs and the self-support correction (§4.1.4, eq. 6).
+//! - [`optimize`]: the steps of Algorithm 1 — widths (§4.2.1: +δ where the neighbourhood
+//!   exceeds χ, up to a bound P/2 − T_wall) and periods (eq. 10).
+//! - [`infill`]: all of it as the slicer's `--infill tpms` (the loop of Algorithm 1), with
+//!   `report.json`, `history.csv` and `history.png` ([`plot`]).
 //!
-//! Not built: the smoothing masks (eq. 3) and what uses them — the connectivity repair
-//! (eq. 4), the self-support correction (eq. 6), the period optimisation (eq. 10) — the
-//! medial-axis width bound (eq. 8–9), the entry hole and the vents (§4.3). The report says
-//! so.
+//! Not built: the medial-axis width bound (eq. 8–9), the entry hole and the vents (§4.3).
+//! The report says so.
 //!
 //! The uniform Schwarz P field of the slicer's `--infill schwarz-p` lives in
 //! [`geom::field::SchwarzP`] and is re-exported here.
@@ -28,10 +28,12 @@ pub mod connect;
 pub mod design;
 pub mod field;
 pub mod infill;
+pub mod masks;
 pub mod medial;
 pub mod optimize;
 pub mod overhang;
 pub mod plot;
+pub mod support;
 
 pub use field::{Design, Form, Surface, TpmsField};
 pub use geom::field::SchwarzP;

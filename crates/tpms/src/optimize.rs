@@ -6,10 +6,15 @@
 //!
 //! The bound here is w̄ = P/2 − T_wall: the spacing of neighbouring sheets of a uniform
 //! Schwarz P along an axis (P/2) less one wall between two channels — not the medial-axis
-//! bound of eq. 8–9, which
-//! is not built. The period optimisation (eq. 10, P.Opt.) is not built either.
+//! bound of eq. 8–9, which is not built.
+//!
+//! The period optimisation of §4.2.2 (eq. 10, P.Opt.): the zero-set nodes whose
+//! neighbourhood is weak (above χ) or strong (below 1.5 MPa) are the control points of a
+//! mask M, and P := P(1 + kM); the loop in [`crate::infill`] checks each step against the
+//! channel's connectivity and halves k when it would split the channel.
 
 use crate::field::Design;
+use geom::grid::Grid3;
 
 /// Options of the width optimisation.
 #[derive(Clone, Copy, Debug)]
@@ -35,6 +40,40 @@ pub fn width_bound(period_mm: f32, wall_mm: f32) -> f32 {
     0.5 * period_mm - wall_mm
 }
 
+/// The largest of `von_mises` (per node of the grid `g`) within `r` mm of node `(i, j, k)`.
+fn neighbourhood_max(g: &Grid3<f32>, von_mises: &[f32], [i, j, k]: [usize; 3], r: f32) -> f32 {
+    let [nx, ny, nz] = g.dims;
+    let h = g.spacing;
+    let q = (r / h).floor() as isize;
+    let mut top = 0.0f32;
+    for dk in -q..=q {
+        for dj in -q..=q {
+            for di in -q..=q {
+                let d2 = (di * di + dj * dj + dk * dk) as f32 * h * h;
+                let (a, b, c) = (i as isize + di, j as isize + dj, k as isize + dk);
+                if d2 > r * r
+                    || a < 0
+                    || b < 0
+                    || c < 0
+                    || a >= nx as isize
+                    || b >= ny as isize
+                    || c >= nz as isize
+                {
+                    continue;
+                }
+                top = top.max(von_mises[(c as usize * ny + b as usize) * nx + a as usize]);
+            }
+        }
+    }
+    top
+}
+
+/// The neighbourhood of a design node (§4.2.1): the sphere of radius w/2, at least one grid
+/// spacing (a node between voxels would see none otherwise).
+fn radius(width: f32, h: f32) -> f32 {
+    (0.5 * width).max(h)
+}
+
 /// Raises by `delta` (clamped to the bound, never lowered) the width of every design node whose
 /// neighbourhood in `von_mises` (per element, on the design's own grid) exceeds `chi`.
 /// Returns how many widths rose.
@@ -46,59 +85,85 @@ pub fn raise_widths(
     wall_mm: f32,
 ) -> usize {
     let g = &design.period;
-    let [nx, ny, nz] = g.dims;
-    assert_eq!(von_mises.len(), nx * ny * nz);
-    let h = g.spacing;
+    let [nx, ny, _] = g.dims;
+    assert_eq!(von_mises.len(), g.data.len());
     let old = design.width.clone();
     let mut raised = 0;
-    for k in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                let e = (k * ny + j) * nx + i;
-                let bound = width_bound(g.data[e], wall_mm);
-                if old[e] >= bound {
-                    continue;
-                }
-                let r = (0.5 * old[e]).max(h);
-                let q = (r / h).floor() as isize;
-                let mut weak = false;
-                'search: for dk in -q..=q {
-                    for dj in -q..=q {
-                        for di in -q..=q {
-                            let d2 = (di * di + dj * dj + dk * dk) as f32 * h * h;
-                            let (a, b, c) = (i as isize + di, j as isize + dj, k as isize + dk);
-                            if d2 > r * r
-                                || a < 0
-                                || b < 0
-                                || c < 0
-                                || a >= nx as isize
-                                || b >= ny as isize
-                                || c >= nz as isize
-                            {
-                                continue;
-                            }
-                            if von_mises[(c as usize * ny + b as usize) * nx + a as usize] > chi {
-                                weak = true;
-                                break 'search;
-                            }
-                        }
-                    }
-                }
-                if weak {
-                    design.width[e] = (old[e] + delta).min(bound);
-                    raised += 1;
-                }
-            }
+    for e in 0..g.data.len() {
+        let bound = width_bound(g.data[e], wall_mm);
+        if old[e] >= bound {
+            continue;
+        }
+        let ijk = [e % nx, e / nx % ny, e / (nx * ny)];
+        if neighbourhood_max(g, von_mises, ijk, radius(old[e], g.spacing)) > chi {
+            design.width[e] = (old[e] + delta).min(bound);
+            raised += 1;
         }
     }
     raised
+}
+
+/// Options of the period optimisation (§4.2.2, eq. 10).
+#[derive(Clone, Copy, Debug)]
+pub struct PeriodOptions {
+    /// The first step k of eq. 10. Default value: 0.05 (the paper's).
+    pub k: f32,
+    /// k is halved each time a step would split the channel; below this the period
+    /// optimisation stops ("k gradually diminishing to zero"). Default value: 0.05/16.
+    pub k_min: f32,
+    /// Strong regions: a neighbourhood whose largest stress is below this, MPa (§4.2.2).
+    /// Default value: 1.5.
+    pub strong_mpa: f32,
+}
+
+impl Default for PeriodOptions {
+    fn default() -> Self {
+        PeriodOptions {
+            k: 0.05,
+            k_min: 0.05 / 16.0,
+            strong_mpa: 1.5,
+        }
+    }
+}
+
+/// The control points of eq. 10: the nodes on the zero set (`on_tp`) inside the part
+/// (`inside`) whose neighbourhood is weak (its largest stress above `chi`, when `weak` is
+/// asked for) or strong (below `strong`).
+pub fn period_controls(
+    design: &Design,
+    on_tp: &[bool],
+    inside: &[bool],
+    von_mises: &[f32],
+    chi: f32,
+    strong: f32,
+    weak: bool,
+) -> Vec<usize> {
+    let g = &design.period;
+    let [nx, ny, _] = g.dims;
+    assert_eq!(von_mises.len(), g.data.len());
+    (0..g.data.len())
+        .filter(|&e| {
+            if !(on_tp[e] && inside[e]) {
+                return false;
+            }
+            let ijk = [e % nx, e / nx % ny, e / (nx * ny)];
+            let top = neighbourhood_max(g, von_mises, ijk, radius(design.width[e], g.spacing));
+            (weak && top > chi) || top < strong
+        })
+        .collect()
+}
+
+/// Eq. 10: P := P(1 + kM), no period beyond `max_period_mm`.
+pub fn lengthen_periods(design: &mut Design, mask: &[f32], k: f32, max_period_mm: f32) {
+    for (p, &m) in design.period.data.iter_mut().zip(mask) {
+        *p = (*p * (1.0 + k * m)).min(max_period_mm.max(*p));
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use geom::glam::Vec3;
-    use geom::grid::Grid3;
 
     /// Nodes within max(w/2, h) of an element above χ rise by δ, clamped to P/2 − T_wall;
     /// the others keep their width.

@@ -2,11 +2,17 @@
 //! rounds) carries the load with a lower max von Mises stress than a uniform-period,
 //! uniform-width channel of the same injected volume, in the same two-material voxel FEM.
 //!
-//! It does not hold on both: on the torus (ignored test, run with `--ignored`) the graded
-//! channel's max is 5.917 MPa against 5.900 MPa for the uniform one (the part is below χ from
-//! the start, so no width round runs). On spot it holds at the default 40 FEM voxels; it is
+//! With the period rounds of eq. 10 it holds on both at 40 FEM voxels and 2 rounds: on the
+//! torus (below χ from the start) the strong regions' periods lengthen and the output saves
+//! 10 % of the injected volume (5.91 against 6.12 MPa for the uniform channel of that volume;
+//! with width rounds alone it was 5.917 against 5.900); on spot 41.5 against 47.6 MPa. It is
 //! sensitive to the resolution (at 30 voxels, with an earlier normalisation of ρ, spot gave
 //! 51.8 vs 46.4 MPa).
+//!
+//! Also here, on the same models and the cube: the connectivity repair of eq. 4 (fewer
+//! components on the genus-9 featuretype, one on the cube), raising the widths in the weak
+//! region lowering its stress (spot), and the output's print mesh free of wall overhangs
+//! over the tolerance.
 
 use geom::bvh::MeshBvh;
 use std::sync::Arc;
@@ -34,25 +40,48 @@ fn load_case(bvh: &MeshBvh, force: f64) -> fem::loadcase::LoadCase {
     fem::loadcase::LoadCase::from_json(&text, "test").unwrap()
 }
 
-/// The graded and the uniform channel's max von Mises stress on `model` under `force` N.
-fn graded_against_uniform(model: &str, force: f64) -> (f64, f64) {
+/// An embedded model.
+fn model(name: &str) -> Arc<MeshBvh> {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../assets")
-        .join(model);
+        .join(name);
     let mesh = geom::io::load(&path, &geom::io::LoadOptions::default()).unwrap();
-    let bvh = Arc::new(MeshBvh::new(mesh));
+    Arc::new(MeshBvh::new(mesh))
+}
+
+/// The channel of `name` under `force` N at 40 FEM voxels and at most `rounds` rounds.
+fn designed(name: &str, force: f64, rounds: usize) -> (Arc<MeshBvh>, TpmsInfill) {
+    let bvh = model(name);
     let load = load_case(&bvh, force);
     let o = TpmsOptions {
         fem_voxels: 40,
         volume_samples: 100_000,
         width: tpms::optimize::WidthOptions {
-            max_rounds: 2,
+            max_rounds: rounds,
             ..Default::default()
         },
         ..TpmsOptions::default()
     };
-    let t = TpmsInfill::new(bvh, &load, &o, None, &|_| {}).unwrap();
+    let t = TpmsInfill::new(bvh.clone(), &load, &o, None, &|_| {}).unwrap();
+    (bvh, t)
+}
+
+/// The graded and the uniform channel's max von Mises stress on `model` under `force` N; the
+/// loop ends below χ or says why not; the output's print, as a mesh, has no wall overhang
+/// over the tolerance.
+fn graded_against_uniform(model: &str, force: f64) -> (f64, f64) {
+    let (bvh, t) = designed(model, force, 2);
     let r = t.report();
+    match r.stopped {
+        "below yield" => assert!(r.below_yield, "{r:?}"),
+        "channel full" | "round limit" => assert!(!r.below_yield, "{r:?}"),
+        other => panic!("{other}"),
+    }
+    let sdf = tpms::infill::distance_grid(&bvh, 0.4, 0.8 + 1.6);
+    let mesh = tpms::overhang::print_mesh(t.print(), &sdf, 0.4);
+    let walls = tpms::support::walls_only(&sdf, 0.8, 0.4);
+    let o = tpms::overhang::measure(&mesh, &Default::default(), &walls);
+    assert_eq!(o.violating_regions, 0, "{model}: {o:?}");
     eprintln!(
         "{model}: graded {:.3} MPa (round {}), uniform {:.3} MPa, injected {:.1} / {:.1} mm³",
         r.max_von_mises_mpa,
@@ -75,8 +104,68 @@ fn on_spot_the_graded_channel_is_less_stressed_than_a_uniform_one_of_the_same_vo
 }
 
 #[test]
-#[ignore = "fails: on the torus the graded channel's max von Mises is 5.917 MPa against the uniform channel's 5.900 (0.3 % above)"]
 fn on_the_torus_the_graded_channel_is_less_stressed_than_a_uniform_one_of_the_same_volume() {
     let (graded, uniform) = graded_against_uniform("torus.obj", 200.0);
     assert!(graded < uniform, "{graded} vs {uniform}");
+}
+
+/// Eq. 4 on the genus-9 featuretype: the repair leaves fewer components than the initial
+/// design had (12 → 5 at 0.5 mm labelling; what cannot join is reported).
+#[test]
+fn on_featuretype_the_repair_leaves_fewer_channel_components_than_it_found() {
+    let (_, t) = designed("featuretype.stl", 200.0, 0);
+    let r = t.report();
+    eprintln!(
+        "featuretype: {} → {} components ({} specks, isolated {:?})",
+        r.channel_components_initial,
+        r.channel_components,
+        r.channel_specks,
+        r.isolated_component_voxels
+    );
+    assert!(r.channel_components < r.channel_components_initial, "{r:?}");
+}
+
+/// Eq. 4 on a sphere-like part (the cube, genus 0): one component in the end (3 at first).
+#[test]
+fn on_the_cube_the_repair_leaves_one_channel_component() {
+    let (_, t) = designed("cube20.stl", 400.0, 0);
+    let r = t.report();
+    assert!(r.channel_components_initial > 1, "{r:?}");
+    assert_eq!(r.channel_components, 1, "{r:?}");
+}
+
+/// §4.2.1 on spot: raising the widths where the injected part exceeds χ (one step of δ,
+/// periods unchanged) lowers the largest stress of those elements in the next FEM.
+#[test]
+fn raising_the_widths_in_the_weak_region_of_spot_lowers_its_stress() {
+    use tpms::design;
+    let bvh = model("spot.obj");
+    let load = load_case(&bvh, 500.0);
+    let o = TpmsOptions::default();
+    let grid = design::FemGrid::new(&bvh, 40);
+    let stress = design::solid_stress(&grid, &load, &o.print).unwrap();
+    let smoothed = design::smooth_masked(&stress.von_mises, &grid.inside.data, o.smoothing_mm);
+    let period = design::initial_period(&smoothed, &grid.inside.data, o.alpha_mm, o.max_period_mm);
+    let mut d = design::uniform_width(period, o.width_mm);
+    let sdf = tpms::infill::distance_grid(&bvh, o.sdf_spacing_mm, o.shell_mm + 1.6);
+    let solve = |d: &tpms::Design| {
+        let (c, p) = design::fields(o.surface, d, &sdf, o.shell_mm, o.wall_mm);
+        design::injected_stress(&grid, &bvh, &p, &c, &load, [&o.print, &o.channel], 2).unwrap()
+    };
+    let before = solve(&d);
+    let weak: Vec<usize> = (0..before.von_mises.len())
+        .filter(|&e| before.von_mises[e] > 20.0)
+        .collect();
+    assert!(!weak.is_empty());
+    let n = tpms::optimize::raise_widths(&mut d, &before.von_mises, 20.0, 2.0, o.wall_mm);
+    assert!(n > 0);
+    let after = solve(&d);
+    let top = |s: &design::Injected| weak.iter().fold(0.0f32, |a, &e| a.max(s.von_mises[e]));
+    eprintln!(
+        "spot: {} weak elements, {n} widths raised: their max {} → {} MPa",
+        weak.len(),
+        top(&before),
+        top(&after)
+    );
+    assert!(top(&after) < top(&before));
 }
