@@ -1037,38 +1037,11 @@ impl ViewerApp {
             });
         });
         ui.collapsing("Export", |ui| {
-            let mut dir = self.export.dir.display().to_string();
-            ui.horizontal(|ui| {
-                ui.label("slices to");
-                if ui.text_edit_singleline(&mut dir).changed() {
-                    self.export.dir = PathBuf::from(dir.trim());
-                }
-            });
-            let mut sl1 = self
-                .export
-                .sl1
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_default();
-            ui.horizontal(|ui| {
-                ui.label("SL1 archive");
-                if ui.text_edit_singleline(&mut sl1).changed() {
-                    self.export.sl1 = (!sl1.trim().is_empty()).then(|| PathBuf::from(sl1.trim()));
-                }
-            });
-            let mut mesh = self
-                .export
-                .mesh
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_default();
-            ui.horizontal(|ui| {
-                ui.label("mesh (.stl/.3mf/.obj)");
-                if ui.text_edit_singleline(&mut mesh).changed() {
-                    self.export.mesh =
-                        (!mesh.trim().is_empty()).then(|| PathBuf::from(mesh.trim()));
-                }
-            });
+            let mut dir = Some(self.export.dir.clone());
+            path_row(ui, "slices to", &mut dir);
+            self.export.dir = dir.unwrap_or_else(|| PathBuf::from("viewer-slices"));
+            path_row(ui, "SL1 archive", &mut self.export.sl1);
+            path_row(ui, "mesh (.stl/.3mf/.obj)", &mut self.export.mesh);
             if ui
                 .add_enabled(
                     self.job.is_none() && self.model.is_some(),
@@ -1341,6 +1314,20 @@ impl ViewerApp {
     pub fn errors(&self) -> &[String] {
         &self.errors
     }
+}
+
+/// A labelled path box; empty is None.
+fn path_row(ui: &mut egui::Ui, label: &str, path: &mut Option<PathBuf>) {
+    let mut text = path
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_default();
+    ui.horizontal(|ui| {
+        ui.label(label);
+        if ui.text_edit_singleline(&mut text).changed() {
+            *path = (!text.trim().is_empty()).then(|| PathBuf::from(text.trim()));
+        }
+    });
 }
 
 impl Drop for ViewerApp {

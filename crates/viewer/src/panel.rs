@@ -77,6 +77,37 @@ fn modulus_widget(ui: &mut egui::Ui, label: &str, v: &mut f64, ctx: &PanelContex
     });
 }
 
+/// A grid row: a length in mm.
+fn mm_row<T: egui::emath::Numeric>(
+    ui: &mut egui::Ui,
+    label: &str,
+    v: &mut T,
+    range: std::ops::RangeInclusive<T>,
+    speed: f64,
+) {
+    ui.label(label);
+    ui.add(
+        egui::DragValue::new(v)
+            .range(range)
+            .speed(speed)
+            .suffix(" mm"),
+    );
+    ui.end_row();
+}
+
+/// A grid row: one of a few words (a flag's values).
+fn choice_row(ui: &mut egui::Ui, label: &str, v: &mut String, options: &[&str]) {
+    ui.label(label);
+    egui::ComboBox::from_id_salt(label)
+        .selected_text(v.clone())
+        .show_ui(ui, |ui| {
+            for k in options {
+                ui.selectable_value(v, k.to_string(), *k);
+            }
+        });
+    ui.end_row();
+}
+
 impl MethodPanel for FoamPanel {
     fn name(&self) -> &str {
         "foam"
@@ -117,54 +148,17 @@ impl MethodPanel for FoamPanel {
             }
         }
         egui::Grid::new("foam settings").show(ui, |ui| {
-            ui.label("cell");
-            ui.add(
-                egui::DragValue::new(&mut s.cell_mm)
-                    .range(2.0..=5.0)
-                    .speed(0.05)
-                    .suffix(" mm"),
-            );
-            ui.end_row();
+            mm_row(ui, "cell", &mut s.cell_mm, 2.0..=5.0, 0.05);
             ui.label("seed");
             ui.add(egui::DragValue::new(&mut s.seed));
             ui.end_row();
-            ui.label("skin");
-            egui::ComboBox::from_id_salt("skin")
-                .selected_text(s.skin.clone())
-                .show_ui(ui, |ui| {
-                    for k in ["foam", "solid", "none"] {
-                        ui.selectable_value(&mut s.skin, k.to_string(), k);
-                    }
-                });
-            ui.end_row();
-            ui.label("pixel");
-            ui.add(
-                egui::DragValue::new(&mut s.pixel_size)
-                    .range(0.01..=5.0)
-                    .speed(0.005)
-                    .suffix(" mm"),
-            );
-            ui.end_row();
-            ui.label("layer");
-            ui.add(
-                egui::DragValue::new(&mut s.layer_height)
-                    .range(0.01..=5.0)
-                    .speed(0.005)
-                    .suffix(" mm"),
-            );
-            ui.end_row();
+            choice_row(ui, "skin", &mut s.skin, &["foam", "solid", "none"]);
+            mm_row(ui, "pixel", &mut s.pixel_size, 0.01..=5.0, 0.005);
+            mm_row(ui, "layer", &mut s.layer_height, 0.01..=5.0, 0.005);
             ui.label("supersample");
             ui.add(egui::DragValue::new(&mut s.supersample).range(1..=8));
             ui.end_row();
-            ui.label("supports");
-            egui::ComboBox::from_id_salt("supports")
-                .selected_text(s.supports.clone())
-                .show_ui(ui, |ui| {
-                    for k in ["auto", "none"] {
-                        ui.selectable_value(&mut s.supports, k.to_string(), k);
-                    }
-                });
-            ui.end_row();
+            choice_row(ui, "supports", &mut s.supports, &["auto", "none"]);
             ui.label("more flags");
             ui.text_edit_singleline(&mut s.extra)
                 .on_hover_text("further slicer flags, e.g. --islands drop");

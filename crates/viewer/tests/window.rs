@@ -237,14 +237,16 @@ fn the_real_app_paints_runs_the_foam_and_shows_slices_and_structure() {
 }
 
 #[test]
-fn a_malformed_model_shows_an_error_and_leaves_the_app_usable() {
+fn a_malformed_model_or_an_unprintable_value_shows_an_error_and_leaves_the_app_usable() {
     let Some(xvfb) = xvfb() else { return };
     let dir = TempDir::new("broken");
     let script = format!(
         "load {open}\nexpect error the surface is open\nwait 3\nscreenshot {err}\n\
          load {junk}\nexpect error not a valid OBJ\nload /no/such/model.stl\nexpect error cannot read\n\
          dismiss\nexpect no-error\n\
-         load {spot}\nexpect model\nexpect no-error\nstroke 0.4 0.5 0.6 0.5 8\nwait 5\nscreenshot {ok}\nquit\n",
+         load {spot}\nexpect model\nexpect no-error\n\
+         grading constant\nset pixel_size 0.5\nset layer_height 2\nset extra --foam-crust 5\nfoam\nexpect error printable range\ndismiss\n\
+         stroke 0.4 0.5 0.6 0.5 8\nwait 5\nscreenshot {ok}\nquit\n",
         open = data("cube_no_bottom.obj").display(),
         junk = data("not_a_mesh.obj").display(),
         spot = repo("assets/spot.obj").display(),
