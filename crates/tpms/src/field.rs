@@ -324,6 +324,21 @@ impl TpmsField {
         f
     }
 
+    /// The distance from `p` to the bore `hole` (negative inside it), mm.
+    pub fn bore_distance(hole: &Hole, p: Vec3) -> f32 {
+        let h = [
+            hole.a.x,
+            hole.a.y,
+            hole.a.z,
+            hole.radius,
+            hole.b.x,
+            hole.b.y,
+            hole.b.z,
+            0.0,
+        ];
+        bores(&h, p.to_array())
+    }
+
     /// The part's signed distance (negative inside) as the field samples it, mm.
     pub fn part_distance(&self, p: Vec3) -> f32 {
         let s = &self.params;

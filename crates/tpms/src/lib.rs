@@ -28,6 +28,7 @@ pub mod connect;
 pub mod design;
 pub mod field;
 pub mod infill;
+pub mod injection;
 pub mod masks;
 pub mod medial;
 pub mod optimize;

@@ -1,0 +1,122 @@
+//! §4.3's entry hole and vents on a 20 mm cube's uniform Schwarz P channels (P = 8 mm and
+//! 16 mm, W = 2 mm): a flood fill from the entry hole reaches every voxel of its channel component,
+//! and every local maximum of the bored channel along gravity lies in a bore or within the
+//! 40° shaking cone of an opening of its component.
+
+use geom::bvh::MeshBvh;
+use geom::field::Field;
+use geom::glam::Vec3;
+use tpms::connect::{LabelGrid, label};
+use tpms::field::{Design, Surface};
+use tpms::injection::{InjectionOptions, Opening, covers, maxima, plan, voxel_of};
+
+#[test]
+fn the_entry_fills_its_component_and_every_maximum_is_vented() {
+    for period in [8.0, 16.0] {
+        check(period);
+    }
+}
+
+fn check(period: f32) {
+    let bvh = MeshBvh::new(geom::Mesh::cube(20.0));
+    let (shell, wall) = (0.8, 0.8);
+    let sdf = tpms::infill::distance_grid(&bvh, 0.4, shell + 1.6);
+    let d = Design::uniform(Vec3::splat(-1.0), Vec3::splat(21.0), period, 2.0);
+    let (channel, _) = tpms::design::fields(Surface::SchwarzP, &d, &sdf, shell, wall);
+    let grid = LabelGrid::new(&bvh, 0.5);
+    let labels = label(&grid, &channel);
+    let o = InjectionOptions::default();
+    let inj = plan(&bvh, &channel, &grid, &labels, shell, wall, &o);
+    assert!(!inj.entries.is_empty(), "{inj:?}");
+    assert!((inj.up.length() - 1.0).abs() < 1e-5);
+    assert!(inj.entries.iter().all(|e| e.hole.radius == 2.5));
+    assert!(inj.vents.iter().all(|e| e.hole.radius == 0.5));
+    assert!(!inj.maxima.is_empty());
+    let bored = channel.with_holes(&inj.holes());
+    let [nx, ny, _] = grid.dims;
+    let wet: Vec<bool> = (0..grid.inside.len())
+        .map(|e| grid.inside[e] && bored.eval(grid.centre(e)) < 0.0)
+        .collect();
+    for e in &inj.entries {
+        // The first wet voxel along the bore's axis from the surface inward.
+        let n = (e.hole.a - e.hole.b).normalize();
+        let outer = e.hole.a - n;
+        let start = (0..40)
+            .filter_map(|k| voxel_of(&grid, outer - n * (0.1 * k as f32)))
+            .find(|&v| wet[v])
+            .expect("the bore is wet inside the part");
+        // The flood fill.
+        let mut seen = vec![false; wet.len()];
+        seen[start] = true;
+        let mut stack = vec![start];
+        while let Some(v) = stack.pop() {
+            let (i, j, k) = (v % nx, v / nx % ny, v / (nx * ny));
+            let mut nb = Vec::new();
+            if i > 0 {
+                nb.push(v - 1);
+            }
+            if i + 1 < nx {
+                nb.push(v + 1);
+            }
+            if j > 0 {
+                nb.push(v - nx);
+            }
+            if j + 1 < ny {
+                nb.push(v + nx);
+            }
+            if k > 0 {
+                nb.push(v - nx * ny);
+            }
+            if k + 1 < grid.dims[2] {
+                nb.push(v + nx * ny);
+            }
+            for q in nb {
+                if wet[q] && !seen[q] {
+                    seen[q] = true;
+                    stack.push(q);
+                }
+            }
+        }
+        let want = e.component as u32 + 1;
+        let missed = (0..wet.len())
+            .filter(|&v| labels.label[v] == want && !seen[v])
+            .count();
+        assert_eq!(
+            missed, 0,
+            "component {} ({} voxels): the entry's flood misses {missed}",
+            e.component, labels.voxels[e.component]
+        );
+    }
+    // The maxima of the bored channel along gravity, each let out by an opening.
+    let bl = label(&grid, &bored);
+    let slack = grid.h * 3f32.sqrt();
+    let openings: Vec<Opening> = inj
+        .openings()
+        .map(|op| {
+            let v = voxel_of(&grid, op.inner).unwrap();
+            Opening {
+                component: bl.label[v] as usize - 1,
+                ..*op
+            }
+        })
+        .collect();
+    let found = maxima(&grid, &bl, inj.up, slack);
+    for &(v, c) in &found {
+        let m = grid.centre(v);
+        assert!(
+            openings
+                .iter()
+                .any(|op| covers(op, m, c, inj.up, o.shaking_deg, slack)),
+            "the maximum at {m} (component {c}) has no vent"
+        );
+    }
+    eprintln!(
+        "P = {period} mm: {} components, {} entries, up {}, {} maxima before the bores, {} vents, {} maxima after",
+        labels.voxels.len(),
+        inj.entries.len(),
+        inj.up,
+        inj.maxima.len(),
+        inj.vents.len(),
+        found.len()
+    );
+}
