@@ -303,3 +303,59 @@ pub fn repair(
     out.specks = labels.voxels.len() - labels.count_over(o.min_voxels);
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use geom::grid::Grid3;
+
+    /// Along a line through a Schwarz P of period 8 mm, {F > 2.5} is four runs of voxels (at
+    /// x = 0, 8, 16 and 24 mm, cos(2πx/P) > 0.5 within P/6): labelled largest first, equal
+    /// sizes in the order of their first voxel, dry voxels 0.
+    #[test]
+    fn components_are_labelled_largest_first() {
+        let grid = LabelGrid {
+            origin: Vec3::ZERO,
+            h: 0.5,
+            dims: [49, 1, 1],
+            inside: vec![true; 49],
+        };
+        let d = Design::uniform(Vec3::splat(-1.0), Vec3::splat(25.0), 8.0, 2.0);
+        let sdf = Grid3::filled(Vec3::ZERO, 1.0, [2, 2, 2], -1.0f32);
+        let f = TpmsField::new(
+            crate::Surface::SchwarzP,
+            &d,
+            crate::Form::Solid { level: 2.5 },
+            &sdf,
+        );
+        let l = label(&grid, &f);
+        assert_eq!(l.voxels, vec![5, 5, 3, 3]);
+        let at = |x: f32| l.label[(x / 0.5) as usize];
+        assert_eq!(
+            [at(8.0), at(16.0), at(0.0), at(24.0), at(4.0)],
+            [1, 2, 3, 4, 0]
+        );
+        assert_eq!(l.count_over(4), 2);
+    }
+
+    /// A component joined another when its voxels now lie mostly in a component that also
+    /// holds another's; growing on its own is not joining.
+    #[test]
+    fn joining_means_sharing_a_component_with_another() {
+        let old = Labels {
+            label: vec![1, 1, 0, 0, 2, 2],
+            voxels: vec![2, 2],
+        };
+        let merged = Labels {
+            label: vec![1, 1, 1, 1, 1, 1],
+            voxels: vec![6],
+        };
+        let grown = Labels {
+            label: vec![1, 1, 0, 2, 2, 2],
+            voxels: vec![3, 2],
+        };
+        assert!(joined(&old, &merged, 2));
+        assert!(!joined(&old, &grown, 2));
+        assert!(!joined(&old, &grown, 1));
+    }
+}
