@@ -379,6 +379,15 @@ impl ViewerApp {
 
     /// Starts the close-up in the current box.
     pub fn run_closeup(&mut self) {
+        let b = self.closeup_box;
+        if !(b.side.is_finite() && b.side > 0.0 && b.voxel.is_finite() && b.voxel > 0.0) {
+            let e = format!(
+                "close-up: the box's side ({} mm) and voxel ({} mm) must be positive",
+                b.side, b.voxel
+            );
+            self.error(e);
+            return;
+        }
         let Some(m) = self.model.as_ref() else {
             self.error("open a model first");
             return;
@@ -393,7 +402,6 @@ impl ViewerApp {
             ..Outputs::default()
         };
         let spec = panel.job(&m.path, painted, &self.work.join("closeup"), &out);
-        let b = self.closeup_box;
         self.closeup_task = Some(Task::spawn(move |cancel, progress| {
             if let Some(f) = spec.field {
                 let grid = crate::extend::extend(&f.input.bvh, &f.input.values, &f.options, cancel)

@@ -47,7 +47,8 @@ pub struct FoamSettings {
     pub seed: u32,
     /// `--skin`: foam, solid or none. Default value: "foam".
     pub skin: String,
-    /// `--pixel-size`, mm. Default value: 0.25.
+    /// `--pixel-size`, mm (not passed with an SL1 archive: the printer's display sets it).
+    /// Default value: 0.25.
     pub pixel_size: f64,
     /// `--layer-height`, mm. Default value: 0.5.
     pub layer_height: f64,
@@ -118,7 +119,10 @@ impl FoamSettings {
         flag(&mut a, "--foam-cell", self.cell_mm.to_string());
         flag(&mut a, "--seed", self.seed.to_string());
         flag(&mut a, "--skin", self.skin.clone());
-        flag(&mut a, "--pixel-size", self.pixel_size.to_string());
+        // With --sl1 the printer's display sets the pixel.
+        if out.sl1.is_none() {
+            flag(&mut a, "--pixel-size", self.pixel_size.to_string());
+        }
         flag(&mut a, "--layer-height", self.layer_height.to_string());
         flag(&mut a, "--supersample", self.supersample.to_string());
         flag(&mut a, "--supports", self.supports.clone());
@@ -129,6 +133,9 @@ impl FoamSettings {
         }
         if let Some(m) = &out.mesh {
             flag(&mut a, "--export-mesh", m.display().to_string());
+            // The slicer's default voxel (twice the pixel), from the panel's pixel also when
+            // the printer's display sets the slices' pixel.
+            flag(&mut a, "--mesh-voxel", (2.0 * self.pixel_size).to_string());
         }
         a.extend(self.extra.split_whitespace().map(OsString::from));
         a

@@ -84,3 +84,22 @@ fn an_unprintable_value_comes_back_as_the_slicers_message() {
     );
     assert!(!out.dir.exists());
 }
+
+#[test]
+fn the_export_writes_the_stack_the_sl1_archive_and_the_mesh() {
+    let dir = TempDir::new("job-export");
+    let out = Outputs {
+        dir: dir.join("stack"),
+        sl1: Some(dir.join("cube.sl1")),
+        mesh: Some(dir.join("cube.stl")),
+    };
+    let spec = panel(0.01).job(&repo("assets/cube20.stl"), None, &dir.0, &out);
+    let done = viewer::job::run_job(spec, &slicer::Control::default(), &|_| {}).expect("exports");
+    assert!(out.dir.join("manifest.json").is_file());
+    assert!(out.dir.join("slice_00000.png").is_file());
+    let sl1 = std::fs::metadata(dir.join("cube.sl1")).expect("the SL1 archive");
+    assert!(sl1.len() > 1000);
+    let mesh = done.summary.mesh.expect("the mesh report");
+    assert!(mesh.triangles > 100, "{mesh:?}");
+    geom::io::load(&dir.join("cube.stl"), &Default::default()).expect("the mesh reads back");
+}
