@@ -58,4 +58,4 @@ pub mod voxel;
 pub use hex8::lame;
 pub use homogenize::{Homogenized, homogenize};
 pub use solver::{Preconditioner, SolveOptions, SolveStats};
-pub use voxel::{FemError, Material, Solution, VoxelModel, solve};
+pub use voxel::{FemError, Material, Solution, VoxelModel, solve, solve_from};

@@ -261,15 +261,31 @@ pub(crate) fn pcg(
     u: &mut [f64],
     opts: &SolveOptions,
 ) -> SolveStats {
+    u.fill(0.0);
+    pcg_from(op, mg, b, u, opts)
+}
+
+/// Solves K u = b (masked operator of `op`) from the guess in `u` (its fixed DOFs are set to
+/// zero, as the masked system has them). The stopping rule is the same as from zero,
+/// ‖b − K u‖ ≤ tol·‖b‖, so a guess near the answer (the last design's displacement in an
+/// optimisation loop) saves iterations without loosening the result.
+pub(crate) fn pcg_from(
+    op: &Level,
+    mg: Option<&Multigrid>,
+    b: &[f64],
+    u: &mut [f64],
+    opts: &SolveOptions,
+) -> SolveStats {
     let t = std::time::Instant::now();
     let n = b.len();
-    u.fill(0.0);
+    u.iter_mut().zip(&op.free).for_each(|(u, f)| *u *= f);
     let bn = norm(b);
     let mut stats = SolveStats {
         levels: mg.map_or(1, |m| m.levels()),
         ..Default::default()
     };
     if bn == 0.0 {
+        u.fill(0.0);
         stats.converged = true;
         return stats;
     }
@@ -283,10 +299,20 @@ pub(crate) fn pcg(
         (Preconditioner::Identity, _) => z.copy_from_slice(r),
     };
     let mut r = b.to_vec();
+    let mut q = vec![0.0; n];
+    if u.iter().any(|&x| x != 0.0) {
+        op.apply(u, &mut q, true);
+        r.par_iter_mut().zip(&q).for_each(|(r, q)| *r -= q);
+        if norm(&r) <= opts.tol * bn {
+            stats.rel_residual = norm(&r) / bn;
+            stats.converged = true;
+            stats.solve_s = t.elapsed().as_secs_f64();
+            return stats;
+        }
+    }
     let mut z = vec![0.0; n];
     precond(&r, &mut z);
     let mut p = z.clone();
-    let mut q = vec![0.0; n];
     let mut rz = dot(&r, &z);
     for it in 1..=opts.max_iter {
         op.apply(&p, &mut q, true);

@@ -6,7 +6,7 @@
 
 use crate::hex8::{b_matrix, d_matrix, lame};
 use crate::operator::{Level, lam_mu_of};
-use crate::solver::{Multigrid, Preconditioner, SolveOptions, SolveStats, pcg};
+use crate::solver::{Multigrid, Preconditioner, SolveOptions, SolveStats, pcg_from};
 use std::io::Write;
 use std::path::Path;
 
@@ -500,6 +500,19 @@ pub struct Solution {
 
 /// Solves the model. Errors, not a diverging solve, for ill-posed input.
 pub fn solve(model: &VoxelModel, opts: &SolveOptions) -> Result<Solution, FemError> {
+    solve_from(model, opts, None)
+}
+
+/// [`solve`] with PCG started from `guess` (a displacement per DOF, e.g. the solution of the
+/// same grid with slightly different stiffness scales, as an optimisation loop has from its
+/// last iteration) instead of zero. The same stopping rule, ‖f − K u‖ ≤ tol·‖f‖, so the
+/// answer is as accurate; only the iterations differ. A guess of another length or with a
+/// non-finite value is not used (the solve starts from zero).
+pub fn solve_from(
+    model: &VoxelModel,
+    opts: &SolveOptions,
+    guess: Option<&[f64]>,
+) -> Result<Solution, FemError> {
     model.check()?;
     let t = std::time::Instant::now();
     let op = model.level();
@@ -530,8 +543,11 @@ pub fn solve(model: &VoxelModel, opts: &SolveOptions) -> Result<Solution, FemErr
         _ => None,
     };
     let setup_s = t.elapsed().as_secs_f64();
-    let mut u = vec![0.0; b.len()];
-    let mut stats = pcg(&op, mg.as_ref(), &b, &mut u, opts);
+    let mut u = match guess {
+        Some(g) if g.len() == b.len() && g.iter().all(|x| x.is_finite()) => g.to_vec(),
+        _ => vec![0.0; b.len()],
+    };
+    let mut stats = pcg_from(&op, mg.as_ref(), &b, &mut u, opts);
     stats.setup_s = setup_s;
     if !stats.converged || !stats.rel_residual.is_finite() {
         return Err(FemError::NotConverged {

@@ -421,3 +421,39 @@ fn pieces_the_supports_do_not_reach_are_dropped() {
     m.add_force(n, [0.0, 0.0, -1.0]);
     assert!(solve(&m, &SolveOptions::default()).is_ok());
 }
+
+/// A warm start (PCG from the solution of the same grid with other stiffness scales, as an
+/// optimisation loop has) stops by the same rule as a cold one: the same displacement to the
+/// tolerance, in fewer iterations; from the answer itself, none; a guess of the wrong length
+/// is not used.
+#[test]
+fn a_warm_started_solve_gives_the_cold_answer_in_fewer_iterations() {
+    let mut m = cantilever(24, 6, 6, Material::new("m", 1000.0, 0.3));
+    let s = |el: usize, t: f64| 0.3 + 0.7 * (((el * 7919) % 13) as f64 / 13.0 + t).fract();
+    m.stiffness_scale = (0..m.material.len()).map(|el| s(el, 0.0)).collect();
+    let o = SolveOptions {
+        tol: 1e-8,
+        ..Default::default()
+    };
+    let before = solve(&m, &o).unwrap();
+    // A nearby design: a tenth of the voxels change their scale.
+    for el in (0..m.material.len()).step_by(10) {
+        m.stiffness_scale[el] = s(el, 0.37);
+    }
+    let cold = solve(&m, &o).unwrap();
+    let warm = fem::solve_from(&m, &o, Some(&before.u)).unwrap();
+    let (tc, tw) = (tip(&m, &cold.u), tip(&m, &warm.u));
+    assert!((tw / tc - 1.0).abs() < 1e-6, "{tw} vs {tc}");
+    assert!(warm.stats.rel_residual <= o.tol, "{:?}", warm.stats);
+    assert!(
+        warm.stats.iterations < cold.stats.iterations,
+        "warm {} vs cold {}",
+        warm.stats.iterations,
+        cold.stats.iterations
+    );
+    let again = fem::solve_from(&m, &o, Some(&warm.u)).unwrap();
+    assert_eq!(again.stats.iterations, 0);
+    assert_eq!(again.u, warm.u);
+    let short = fem::solve_from(&m, &o, Some(&warm.u[1..])).unwrap();
+    assert_eq!(short.stats.iterations, cold.stats.iterations);
+}

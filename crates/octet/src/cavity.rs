@@ -4,17 +4,34 @@
 //! Thicknesses are discrete: `levels` volume fractions evenly spaced from 1 (solid) down to
 //! `x_lo` (Fig. 4: six levels, 0.2 apart, from solid to empty).
 //!
-//! Bounds on t:
-//! - the minimum printable wall T_min (eq. 17–18): a wall is two cells' halves, so each cell
-//!   keeps t ≥ T_min/2, X ≥ X_min = 1 − ((w − T_min/2)/w)³; cells that end below it are merged
-//!   into their parent (§4.4) or raised to it;
-//! - the longest bridge ε_max (eq. 3–4): under a shell facet that overhangs more than α the
-//!   cavity's bridge ε = √2·(2w − 2t) must stay below ε_max, so x ≥ 1 − (√2·ε_max/(4w))³.
+//! ## The wall, axial and normal
+//! Scaling by σ about the centre moves every face plane towards the centre by (1 − σ) of
+//! its distance: a face at the cell's inradius r_in (the distance in mm from the centre to
+//! each face plane; all faces of a cell are at the same distance, see [`inradius`]) keeps a
+//! wall of (1 − σ)·r_in measured along its normal, while along the horizontal axis (the
+//! vertex at w/2 from the centre) it keeps (1 − σ)·w/2, the paper's t/2. So the paper's
+//! axial t and the normal half-wall t_n of a cell are
 //!
-//! Note on the paper's t: with σ = (w − t)/w the wall measured normal to a face is
-//! (t/w)·r_in, r_in the cell's inradius (w/3 for an octahedron at h = 2w, half that for a
-//! tetrahedron), so eq. 17 with the paper's t is a bound on the axial wall, thinner normal to
-//! the faces. [`normal_half_wall`] gives the normal one for reports.
+//!   t_n = (1 − σ)·r_in = t·r_in/w,
+//!
+//! with r_in = R·s/|B⁻¹| (R = 1 for an octahedron, ½ for a tetrahedron, s = 2^ℓ, B the
+//! lattice box): at h = 2w, |B⁻¹| = 1.5·(2/w), so r_in = w/3 for an octahedron and w/6 for a
+//! tetrahedron of the finest level, and t_n = t/3 and t/6. The printed wall between two
+//! face-adjacent cavities is the two cells' normal half-walls added: the cavity faces are
+//! parallel to the shared face, one on each side.
+//!
+//! ## Bounds on t
+//! - The minimum printable wall T_min (eq. 17–18) is taken *normal to the faces*, what a
+//!   nozzle or a resin layer has to print: each cell keeps t_n ≥ T_min/2, i.e.
+//!   σ ≤ 1 − T_min/(2·r_in) and X ≥ X_min = 1 − (1 − T_min/(2·r_in))³ (eq. 18 with
+//!   t_min/w replaced by T_min/(2·r_in)); then every wall between two cavities is at least
+//!   T_min thick along its normal (`tests/octet_walls.rs` samples it). A cell too small for
+//!   any cavity (r_in ≤ T_min/2) stays solid. The paper's own reading, t ≥ T_min/2 of the
+//!   axial length, leaves a finest tetrahedron at h = 2w with a normal wall of T_min/6 on
+//!   each side (0.033 mm at T_min = 0.4 mm, w = 2 mm): not printable.
+//!   Cells that end below X_min are merged into their parent (§4.4) or raised to it.
+//! - The longest bridge ε_max (eq. 3–4): under a shell facet that overhangs more than α the
+//!   cavity's bridge ε = √2·(2w − 2t) must stay below ε_max, so x ≥ 1 − (√2·ε_max/(4w))³.
 
 use crate::lattice::{CellKey, Frame};
 
@@ -33,9 +50,11 @@ pub fn wall_of(x: f64, w: f64) -> f64 {
     w * (1.0 - sigma_of(x))
 }
 
-/// Eq. 18: the least volume fraction with walls t ≥ T_min/2 in a cell of axial length w.
-pub fn x_min_wall(w: f64, t_min: f64) -> f64 {
-    let r = ((w - 0.5 * t_min) / w).max(0.0);
+/// Eq. 18 normal to the faces: the least volume fraction of a cell of inradius `r_in` (mm)
+/// whose cavity leaves a wall of at least T_min/2 (`t_min` mm) along every face normal,
+/// 1 − (1 − T_min/(2·r_in))³; 1 (solid) when the cell is too small for such a cavity.
+pub fn x_min_wall(r_in: f64, t_min: f64) -> f64 {
+    let r = (1.0 - 0.5 * t_min / r_in).max(0.0);
     1.0 - r * r * r
 }
 
@@ -63,14 +82,19 @@ pub fn axial_length(frame: &Frame, k: &CellKey) -> f64 {
     2.0 * frame.b.x * k.scale()
 }
 
-/// The wall (mm) a cell at volume fraction x keeps normal to its faces: (1 − σ)·r_in.
-pub fn normal_half_wall(frame: &Frame, k: &CellKey, x: f64) -> f64 {
+/// A cell's inradius, mm: the distance from its centre to each of its face planes,
+/// R·s/|B⁻¹| (a face n·u = R·s in q-space has the normal (nₓ/Bₓ, nᵧ/Bᵧ, n_z/B_z) in mm).
+pub fn inradius(frame: &Frame, k: &CellKey) -> f64 {
     let inv = (1.0 / (frame.b.x * frame.b.x)
         + 1.0 / (frame.b.y * frame.b.y)
         + 1.0 / (frame.b.z * frame.b.z))
         .sqrt();
-    let r_in = k.shape.reach() * k.scale() / inv;
-    (1.0 - sigma_of(x)) * r_in
+    k.shape.reach() * k.scale() / inv
+}
+
+/// The wall (mm) a cell at volume fraction x keeps normal to its faces: (1 − σ)·r_in.
+pub fn normal_half_wall(frame: &Frame, k: &CellKey, x: f64) -> f64 {
+    (1.0 - sigma_of(x)) * inradius(frame, k)
 }
 
 /// Eq. 1: whether a facet of outward normal n is self-supporting as the *ceiling* it forms
@@ -116,8 +140,30 @@ mod tests {
 
     #[test]
     fn the_bounds_follow_eqs_3_4_17_18() {
-        // Eq. 18 at w = 2, T_min = 0.4: 1 − 0.9³.
-        assert!((x_min_wall(2.0, 0.4) - (1.0 - 0.729)).abs() < 1e-12);
+        // Eq. 18 normal to the faces at r_in = 2/3 mm (the finest octahedron at w = 2,
+        // h = 4), T_min = 0.4: σ = 1 − 0.2/(2/3) = 0.7, X_min = 1 − 0.7³; the wall it keeps
+        // is T_min/2 along the normal. A cell of r_in ≤ T_min/2 stays solid.
+        assert!((x_min_wall(2.0 / 3.0, 0.4) - (1.0 - 0.343)).abs() < 1e-12);
+        let f = Frame {
+            origin: Default::default(),
+            b: geom::glam::DVec3::new(1.0, 1.0, 2.0),
+        };
+        let octa = CellKey {
+            shape: crate::lattice::Shape::Octa,
+            level: 0,
+            centre2: [0, 0, 2],
+        };
+        let tet = CellKey {
+            shape: crate::lattice::Shape::TetEven,
+            ..octa
+        };
+        assert!((inradius(&f, &octa) - 2.0 / 3.0).abs() < 1e-12);
+        assert!((inradius(&f, &tet) - 1.0 / 3.0).abs() < 1e-12);
+        for k in [octa, tet] {
+            let x = x_min_wall(inradius(&f, &k), 0.4);
+            assert!((normal_half_wall(&f, &k, x) - 0.2).abs() < 1e-12, "{k:?}");
+        }
+        assert_eq!(x_min_wall(0.15, 0.4), 1.0);
         // At eq. 4's bound the bridge of eq. 3 is exactly ε_max.
         let x = x_min_bridge(2.0, 5.0);
         assert!(

@@ -4,9 +4,9 @@
 //! [`geom::field::Field`]; `report.json`, `history.csv` and `history.png` beside the slices.
 
 use crate::OctetError;
-use crate::cavity::{self, axial_length, x_min_bridge, x_min_wall};
+use crate::cavity::{self, axial_length, inradius, x_min_bridge, x_min_wall};
 use crate::lattice::{Lattice, LatticeOptions};
-use crate::optimize::{BesoOptions, Merged, merge_thin, optimize};
+use crate::optimize::{BesoOptions, Merged, merge_thin, optimize, plan_merge};
 use crate::solid::{OctetSolid, distance_grid};
 use crate::superfem::{SuperModel, SuperOptions};
 use fem::loadcase::LoadCase;
@@ -28,7 +28,9 @@ pub struct OctetOptions {
     pub alpha_deg: f64,
     /// The thickness optimisation (levels, target, Table 1's band).
     pub beso: BesoOptions,
-    /// The minimum printable wall T_min, mm (eq. 17–18). Default value: 0.4 (one nozzle).
+    /// The minimum printable wall T_min between two cavities, mm, measured normal to their
+    /// faces (eq. 17–18 taken normal to the faces, see [`cavity`]: each cell keeps T_min/2).
+    /// Default value: 0.4 (one 0.4 mm FDM nozzle line; resin prints it too).
     pub t_min_mm: f64,
     /// The longest unsupported bridge ε_max, mm (eq. 3–4). Default value: 5.
     pub eps_max_mm: f64,
@@ -143,8 +145,12 @@ pub struct OctetReport {
     pub lattice_volume_fraction: f64,
     /// The target of eq. 9 asked for.
     pub target_volume_fraction: f64,
+    /// The least cell volume fraction the lattice prints with (every cell at its thinnest,
+    /// merged, no wall below T_min): targets below it are refused.
+    pub least_volume_fraction: f64,
     /// The super-element model's compliance fᵀu (N·mm) of the uniform infill of the same
-    /// printed volume (every initial cell at `uniform_x`, the shell the same).
+    /// printed volume (every initial cell at `uniform_x`, not held to T_min; the shell the
+    /// same).
     pub compliance_uniform: f64,
     /// The uniform infill's cell volume fraction.
     pub uniform_x: f64,
@@ -160,7 +166,8 @@ pub struct OctetReport {
     pub shell_support_cells: usize,
     /// Super elements of the model.
     pub super_elements: usize,
-    /// The thinnest wall a cell keeps normal to its faces, mm (see [`cavity`]).
+    /// The thinnest wall a cell keeps normal to its faces, mm (see [`cavity`]): at least
+    /// T_min/2, so walls between two cavities are at least T_min.
     pub thinnest_normal_half_wall_mm: f64,
     /// The overhang check of the solid's mesh extracted at `overhang_voxel_mm`.
     pub overhang: crate::overhang::Overhang,
@@ -386,8 +393,26 @@ impl OctetInfill {
         let t_it = std::cell::Cell::new(Instant::now());
         let count = std::cell::Cell::new(0usize);
         let frame = lattice.frame;
-        let x_min = |k: &crate::lattice::CellKey| x_min_wall(axial_length(&frame, k), o.t_min_mm);
-        let printed: Vec<f64> = lattice.cells().map(x_min).collect();
+        let x_min = |k: &crate::lattice::CellKey| x_min_wall(inradius(&frame, k), o.t_min_mm);
+        let no_merge = vec![true; lattice.leaves.len()];
+        let fixed = if o.merge { &support } else { &no_merge };
+        let volume0 = sm0.cell_volume.clone();
+        let plan = |x: &[f64]| plan_merge(&lattice, x, fixed, &volume0, &x_min);
+        let printed = |x: &[f64]| plan(x).printed;
+        // The least volume fraction the lattice prints with: every cell at its thinnest,
+        // merged. A target below it cannot be met: refused before the optimisation.
+        let v_all: f64 = volume0.iter().sum();
+        let fraction =
+            |xp: &[f64]| xp.iter().zip(&volume0).map(|(x, v)| x * v).sum::<f64>() / v_all;
+        let thinnest_x: Vec<f64> = thinnest.iter().map(|&l| xs[l]).collect();
+        let least = fraction(&printed(&thinnest_x));
+        if o.beso.target < least - o.beso.band {
+            return Err(OctetError::Unreachable {
+                target: o.beso.target,
+                least,
+                t_min: o.t_min_mm,
+            });
+        }
         let opt = optimize(&mut sm0, &thinnest, &printed, &o.beso, &mut |it| {
             let k = count.replace(count.get() + 1);
             progress(&format!(
@@ -406,30 +431,12 @@ impl OctetInfill {
         let t = Instant::now();
         let cells_initial = lattice.leaves.len();
         let compliance_levels = opt.history.last().map_or(f64::NAN, |h| h.compliance);
-        let v_all: f64 = sm0.cell_volume.iter().sum();
         let lattice0 = lattice.clone();
-        let (x, merge) = if o.merge {
-            let (x, _, m) = merge_thin(&mut lattice, &opt.x, &support, &x_min);
-            (x, m)
-        } else {
-            let mut raised = 0;
-            let x = lattice
-                .cells()
-                .zip(&opt.x)
-                .map(|(k, &v)| {
-                    let lo = x_min(k);
-                    if v < lo {
-                        raised += 1;
-                        lo
-                    } else {
-                        v
-                    }
-                })
-                .collect();
-            (x, Merged { merged: 0, raised })
-        };
+        let plan = plan(&opt.x);
+        let merge = plan.report;
+        let (x, _) = merge_thin(&mut lattice, &plan, fixed);
         let mut sm1 = SuperModel::new(&lattice, &sdf, load, material.clone(), &o.super_elements)?;
-        let final_sol = sm1.solve(&x, &SolveOptions::default())?;
+        let final_sol = sm1.solve(&x, &SolveOptions::default(), None)?;
         let lattice_fraction = x
             .iter()
             .zip(&sm1.cell_volume)
@@ -441,14 +448,18 @@ impl OctetInfill {
         let part = surface.mesh().signed_volume();
         let volume_mm3 = solid_volume(&surface, &optimised, 200_000);
         // The uniform infill of the same printed volume: every initial cell at one x, found by
-        // bisection on the same seeded volume estimate (monotone in x).
+        // bisection on the same seeded volume estimate (monotone in x). It is not held to
+        // T_min (at the finest cells no uniform x both prints T_min walls and reaches the
+        // volume: the finest tetrahedra alone need x ≥ 0.94 at w = 2 mm, T_min = 0.4 mm), so
+        // the comparison credits the uniform infill with walls thinner than the optimised
+        // one may have.
+        let uniform_cells = |xu: f64| vec![xu; cells_initial];
         let uniform_of = |xu: f64| {
-            OctetSolid::new(
-                &lattice0,
-                &vec![cavity::sigma_of(xu); cells_initial],
-                &sdf,
-                o.shell_mm,
-            )
+            let sigma: Vec<f64> = uniform_cells(xu)
+                .into_iter()
+                .map(cavity::sigma_of)
+                .collect();
+            OctetSolid::new(&lattice0, &sigma, &sdf, o.shell_mm)
         };
         let (mut lo, mut hi) = (0.0f64, 1.0f64);
         for _ in 0..14 {
@@ -461,7 +472,7 @@ impl OctetInfill {
         }
         let xu = 0.5 * (lo + hi);
         let uniform = uniform_of(xu);
-        let uniform_sol = sm0.solve(&vec![xu; cells_initial], &SolveOptions::default())?;
+        let uniform_sol = sm0.solve(&uniform_cells(xu), &SolveOptions::default(), None)?;
         let thinnest_wall = lattice
             .cells()
             .zip(&x)
@@ -489,6 +500,7 @@ impl OctetInfill {
             volume_fraction: volume_mm3 / part,
             lattice_volume_fraction: lattice_fraction,
             target_volume_fraction: o.beso.target,
+            least_volume_fraction: least,
             compliance_uniform: uniform_sol.compliance,
             uniform_x: xu,
             compliance_optimised: final_sol.compliance,

@@ -496,15 +496,6 @@ impl Lattice {
         let v = t.slots[i];
         (v != NONE).then_some(v as usize)
     }
-
-    /// Merges the children of `node` into it: it becomes one leaf (its children's leaves must
-    /// all be leaves). Call [`Self::rebuild_table`] after a batch of merges.
-    pub fn merge(&mut self, node: u32) {
-        let ch = std::mem::take(&mut self.nodes[node as usize].children);
-        self.leaves.retain(|l| !ch.contains(l));
-        self.leaves.push(node);
-        self.leaves.sort_unstable();
-    }
 }
 
 #[cfg(test)]

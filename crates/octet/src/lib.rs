@@ -11,9 +11,9 @@
 //! for the slicer and writes `report.json`, `history.csv` and `history.png` ([`plot`]);
 //! [`overhang`] checks a printed mesh against eq. 1 and 3.
 //!
-//! Not built: the viewer panel (the viewer is a stub). Note that the wall bound T_min is the
-//! paper's (eq. 17–18, an axial thickness, see [`cavity`]): walls are thinner normal to
-//! their faces, and `report.json` says how thin.
+//! Not built: the viewer panel. The wall bound T_min (eq. 17–18) is taken normal to the
+//! cavity faces, not along the paper's axis (see [`cavity`]): every wall between two
+//! cavities is at least T_min thick.
 
 pub mod cavity;
 pub mod infill;
@@ -36,6 +36,19 @@ pub enum OctetError {
         target: f64,
         /// The thinnest level's volume fraction.
         x_lo: f64,
+    },
+    /// A target below the least volume fraction the lattice prints with (every cell at its
+    /// thinnest level, merged, none thinner than T_min).
+    #[error(
+        "the target volume fraction {target} is below {least:.3}, the least this lattice prints with at a minimum wall of {t_min} mm; raise the target, lower the minimum wall or enlarge the cells"
+    )]
+    Unreachable {
+        /// The target asked for.
+        target: f64,
+        /// The least volume fraction.
+        least: f64,
+        /// The minimum wall, mm.
+        t_min: f64,
     },
     /// Cells too flat to print without support (eq. 2).
     #[error(

@@ -11,10 +11,13 @@
 //!
 //! Topology (§4.4): the children of a parent whose cells are all leaves merge into the parent
 //! (the inverse of Fig. 2's subdivision) when their volume-weighted mean x lies below X_min
-//! of their level (eq. 18): the region wants less material than cells that small can print.
-//! The parent takes that mean, raised to its own X_min; repeated up the tree. Cells left
-//! below their X_min are then raised to it. Cells that carry an overhanging shell facet
-//! (eq. 3–4) neither thin past their bound nor merge.
+//! of their level (eq. 18, normal to the faces: see [`crate::cavity`]): the region wants
+//! less material than cells that small can print. The parent takes that mean, raised to its
+//! own X_min; repeated up the tree. Cells left below their X_min are then raised to it.
+//! Cells that carry an overhanging shell facet (eq. 3–4) neither thin past their bound nor
+//! merge. The merge is planned each iteration ([`plan_merge`]): the BESO solves and counts
+//! the volume of the lattice as it will be printed, so the target is met after the merge,
+//! not before it.
 
 use crate::lattice::{CellKey, Lattice};
 use crate::superfem::SuperModel;
@@ -67,8 +70,8 @@ impl Default for BesoOptions {
 pub struct Iteration {
     /// The super-element model's compliance fᵀu at this iteration's design, N·mm.
     pub compliance: f64,
-    /// The cells' volume fraction V_now/V_all of that design, each cell counted at
-    /// max(x, X_min) (what it prints with).
+    /// The cells' volume fraction V_now/V_all of that design as printed: merged (§4.4) and
+    /// raised to X_min (see [`MergePlan`]).
     pub volume_fraction: f64,
     /// Table 1's case (1–5, top to bottom) for the next step.
     pub case: u8,
@@ -114,14 +117,15 @@ pub struct Optimized {
 }
 
 /// Runs BESO on the super-element model. `thinnest[j]` is the thinnest level cell j may
-/// take (a bound of eq. 4, or levels − 1); `printed[j]` the least volume fraction cell j
-/// prints with (eq. 18's X_min: below it a cell is merged or raised), so V_now counts each
-/// cell at max(x_j, printed_j) and the target holds for the printed lattice. `progress` is
-/// told each iteration and stops the run when it returns false.
+/// take (a bound of eq. 4, or levels − 1); `printed(x)` maps the cells' level fractions to
+/// the fractions they print with (§4.4's merge and eq. 18's X_min, see [`MergePlan`]):
+/// each iteration's stiffness (eq. 15) and V_now are those of the printed lattice, so the
+/// target holds for it. `progress` is told each iteration and stops the run when it
+/// returns false.
 pub fn optimize(
     sm: &mut SuperModel,
     thinnest: &[usize],
-    printed: &[f64],
+    printed: &dyn Fn(&[f64]) -> Vec<f64>,
     o: &BesoOptions,
     progress: &mut dyn FnMut(&Iteration) -> bool,
 ) -> Result<Optimized, crate::OctetError> {
@@ -133,15 +137,20 @@ pub fn optimize(
     let mut history = Vec::new();
     let mut previous: Option<Vec<f64>> = None;
     let mut converged = false;
+    let mut last_u: Option<Vec<f64>> = None;
     for it in 0..o.max_iterations {
         let x: Vec<f64> = level.iter().map(|&k| xs[k]).collect();
-        let sol = sm.solve(&x, &o.solve)?;
+        let xp = printed(&x);
+        // Warm-started from the last iteration's displacement: same answer to the
+        // tolerance, fewer PCG iterations.
+        let sol = sm.solve(&xp, &o.solve, last_u.as_deref())?;
         let now = active
             .iter()
-            .map(|&j| x[j].max(printed[j]) * sm.cell_volume[j])
+            .map(|&j| xp[j] * sm.cell_volume[j])
             .sum::<f64>()
             / v_all;
         let raw = sm.cell_sensitivity(&sol.unit_energy);
+        last_u = Some(sol.solution.u.clone());
         let mut alpha: Vec<f64> = (0..n)
             .map(|j| {
                 if sm.cell_volume[j] > 0.0 {
@@ -234,63 +243,137 @@ pub struct Merged {
     pub raised: usize,
 }
 
-/// §4.4 on `lattice` with per-leaf volume fractions `x` and per-leaf `fixed` flags (cells that
-/// must not merge); `x_min(cell)` is eq. 18's bound. Returns the new per-leaf x and fixed
-/// flags (the lattice's leaves and table are updated).
-pub fn merge_thin(
-    lattice: &mut Lattice,
+/// The topology step (§4.4) decided for given volume fractions, without touching the
+/// lattice: which tree nodes end as cells and with what x, and per initial cell the x it is
+/// printed with. The thickness optimisation counts its volume and solves its stiffness with
+/// [`MergePlan::printed`], so the target it meets is the merged lattice's (merging lowers
+/// the volume: a merged parent holds its children's mean x, below the X_min they were
+/// counted at); [`merge_thin`] then applies the same plan.
+#[derive(Clone, Debug)]
+pub struct MergePlan {
+    /// Per tree node: the cell of the merged lattice that holds it (itself when it is one),
+    /// or `u32::MAX` above the cells.
+    owner: Vec<u32>,
+    /// Per tree node that is a cell of the merged lattice: its x (raised to its X_min).
+    x: Vec<f64>,
+    /// Per initial cell: the x of the merged cell that holds it.
+    pub printed: Vec<f64>,
+    /// What the step does.
+    pub report: Merged,
+}
+
+/// The plan of §4.4 on `lattice` with per-leaf volume fractions `x`, per-leaf `fixed` flags
+/// (cells that must not merge) and per-leaf `volume` (mm³ inside the part, the weights of
+/// the means); `x_min(cell)` is eq. 18's bound. Bottom-up (the tree lists parents before
+/// their children): a parent whose children are all cells, none fixed, merges when their
+/// volume-weighted mean x lies below their volume-weighted mean X_min (they cannot print
+/// as thin as they want), taking that mean; then every cell of the merged lattice left
+/// below its X_min is raised to it.
+pub fn plan_merge(
+    lattice: &Lattice,
     x: &[f64],
     fixed: &[bool],
+    volume: &[f64],
     x_min: &dyn Fn(&CellKey) -> f64,
-) -> (Vec<f64>, Vec<bool>, Merged) {
-    let nn = lattice.nodes.len();
-    let (mut xn, mut fixn) = (vec![0.0; nn], vec![false; nn]);
+) -> MergePlan {
+    let nodes = &lattice.nodes;
+    let nn = nodes.len();
+    let (mut xn, mut fixn, mut vol) = (vec![0.0; nn], vec![false; nn], vec![0.0; nn]);
+    // A node is a cell of the merged lattice (so far, bottom-up).
+    let mut cell = vec![false; nn];
     for (l, &node) in lattice.leaves.iter().enumerate() {
-        xn[node as usize] = x[l];
-        fixn[node as usize] = fixed[l];
+        let n = node as usize;
+        (xn[n], fixn[n], vol[n], cell[n]) = (x[l], fixed[l], volume[l], true);
     }
     let mut report = Merged::default();
-    let is_leaf = |nodes: &[crate::lattice::Node], n: u32| nodes[n as usize].children.is_empty();
-    loop {
-        let mut changed = false;
-        for p in 0..nn as u32 {
-            let ch = lattice.nodes[p as usize].children.clone();
-            if ch.is_empty() || !ch.iter().all(|&c| is_leaf(&lattice.nodes, c)) {
-                continue;
-            }
-            if ch.iter().any(|&c| fixn[c as usize]) {
-                continue;
-            }
-            let vol = |n: u32| lattice.frame.volume(&lattice.nodes[n as usize].key);
-            let total: f64 = ch.iter().map(|&c| vol(c)).sum();
-            let mean = ch.iter().map(|&c| xn[c as usize] * vol(c)).sum::<f64>() / total;
-            let child_min = x_min(&lattice.nodes[ch[0] as usize].key);
-            if mean < child_min - 1e-9 {
-                let key = lattice.nodes[p as usize].key;
-                xn[p as usize] = mean.max(x_min(&key)).min(1.0);
-                lattice.merge(p);
-                report.merged += 1;
-                changed = true;
-            }
+    for p in (0..nn).rev() {
+        let ch = &nodes[p].children;
+        if ch.is_empty() || !ch.iter().all(|&c| cell[c as usize]) {
+            continue;
         }
-        if !changed {
-            break;
+        vol[p] = ch.iter().map(|&c| vol[c as usize]).sum();
+        if ch.iter().any(|&c| fixn[c as usize]) {
+            continue;
+        }
+        // The children's mean x and the mean X_min they print at (weighted alike: an
+        // octahedron's children mix octahedra and tetrahedra of different X_min).
+        let mean_of = |f: &dyn Fn(usize) -> f64| {
+            if vol[p] > 0.0 {
+                ch.iter()
+                    .map(|&c| f(c as usize) * vol[c as usize])
+                    .sum::<f64>()
+                    / vol[p]
+            } else {
+                ch.iter().map(|&c| f(c as usize)).sum::<f64>() / ch.len() as f64
+            }
+        };
+        let mean = mean_of(&|c| xn[c]);
+        let child_min = mean_of(&|c| x_min(&nodes[c].key));
+        if mean < child_min - 1e-9 {
+            // The mean as wanted, not yet raised to the parent's X_min: raised, it could
+            // never lie below the next level's X_min, and no merge would go two levels up.
+            xn[p] = mean.min(1.0);
+            cell[p] = true;
+            ch.iter().for_each(|&c| cell[c as usize] = false);
+            report.merged += 1;
         }
     }
+    // Owners top-down: a merged cell holds its whole subtree.
+    let mut owner = vec![u32::MAX; nn];
+    for n in 0..nn {
+        let up = nodes[n].parent.map_or(u32::MAX, |p| owner[p as usize]);
+        owner[n] = if up != u32::MAX {
+            up
+        } else if cell[n] {
+            n as u32
+        } else {
+            u32::MAX
+        };
+    }
+    for n in 0..nn {
+        if owner[n] == n as u32 {
+            let lo = x_min(&nodes[n].key);
+            if xn[n] < lo {
+                xn[n] = lo;
+                report.raised += 1;
+            }
+        }
+    }
+    let printed = lattice
+        .leaves
+        .iter()
+        .map(|&l| xn[owner[l as usize] as usize])
+        .collect();
+    MergePlan {
+        owner,
+        x: xn,
+        printed,
+        report,
+    }
+}
+
+/// §4.4 applied: the plan's merges made on `lattice` (its leaves and table updated).
+/// Returns the new per-leaf x and fixed flags.
+pub fn merge_thin(
+    lattice: &mut Lattice,
+    plan: &MergePlan,
+    fixed: &[bool],
+) -> (Vec<f64>, Vec<bool>) {
+    let mut fixn = vec![false; lattice.nodes.len()];
+    for (l, &node) in lattice.leaves.iter().enumerate() {
+        fixn[node as usize] = fixed[l];
+    }
+    let cells: Vec<u32> = (0..lattice.nodes.len() as u32)
+        .filter(|&n| plan.owner[n as usize] == n)
+        .collect();
+    for &n in &cells {
+        lattice.nodes[n as usize].children.clear();
+    }
+    lattice.leaves = cells;
     lattice.rebuild_table();
-    let mut xo = Vec::with_capacity(lattice.leaves.len());
-    let mut fo = Vec::with_capacity(lattice.leaves.len());
-    for &n in &lattice.leaves {
-        let lo = x_min(&lattice.nodes[n as usize].key);
-        let mut v = xn[n as usize];
-        if v < lo {
-            v = lo;
-            report.raised += 1;
-        }
-        xo.push(v);
-        fo.push(fixn[n as usize]);
-    }
-    (xo, fo, report)
+    let xo = lattice.leaves.iter().map(|&n| plan.x[n as usize]).collect();
+    let fo = lattice.leaves.iter().map(|&n| fixn[n as usize]).collect();
+    (xo, fo)
 }
 
 #[cfg(test)]
@@ -317,7 +400,7 @@ mod tests {
     /// below its X_min.
     #[test]
     fn thin_cells_merge_into_their_parents() {
-        use crate::cavity::{axial_length, x_min_wall};
+        use crate::cavity::{inradius, x_min_wall};
         use crate::lattice::{Lattice, LatticeOptions};
         let bvh = geom::bvh::MeshBvh::new(geom::Mesh::cube(16.0));
         let mut lat = Lattice::new(&bvh, &LatticeOptions::default());
@@ -334,8 +417,20 @@ mod tests {
             .collect();
         let n0 = x.len();
         let fixed = vec![false; n0];
-        let x_min = |k: &CellKey| x_min_wall(axial_length(&frame, k), 0.4);
-        let (xm, _, rep) = merge_thin(&mut lat, &x, &fixed, &x_min);
+        let x_min = |k: &CellKey| x_min_wall(inradius(&frame, k), 0.4);
+        let volume: Vec<f64> = lat.cells().map(|k| frame.volume(k)).collect();
+        let plan = plan_merge(&lat, &x, &fixed, &volume, &x_min);
+        let rep = plan.report;
+        let initial: Vec<CellKey> = lat.cells().copied().collect();
+        let (xm, _) = merge_thin(&mut lat, &plan, &fixed);
+        // The plan's printed x of each initial cell is the x of the merged cell that holds
+        // its centre.
+        for (k, &p) in initial.iter().zip(&plan.printed) {
+            let l = lat
+                .leaf_at(k.centre())
+                .expect("the merged lattice covers it");
+            assert_eq!(xm[l], p, "{k:?}");
+        }
         assert!(rep.merged > 0, "{rep:?}");
         assert_eq!(xm.len(), lat.leaves.len());
         assert!(lat.leaves.len() < n0);

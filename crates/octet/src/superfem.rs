@@ -177,11 +177,14 @@ impl SuperModel {
             .collect()
     }
 
-    /// Solves eq. 15's model for cell volume fractions `x`.
+    /// Solves eq. 15's model for cell volume fractions `x`, PCG started from `guess` (a
+    /// displacement of this model, e.g. the last iteration's: the grid is the same, only
+    /// the scales move) or from zero; the stopping rule is the same either way.
     pub fn solve(
         &mut self,
         x: &[f64],
         o: &SolveOptions,
+        guess: Option<&[f64]>,
     ) -> Result<SuperSolution, crate::OctetError> {
         let rho = self.density(x);
         self.model.stiffness_scale = rho
@@ -189,7 +192,7 @@ impl SuperModel {
             .zip(&self.model.material)
             .map(|(&r, &m)| if m == 0 { 1.0 } else { r.max(RHO_MIN) })
             .collect();
-        let sol = fem::solve(&self.model, o)?;
+        let sol = fem::solve_from(&self.model, o, guess)?;
         let unit_energy: Vec<f64> = sol
             .element_energies(&self.model)
             .iter()
@@ -278,7 +281,7 @@ mod tests {
     fn all_solid_is_the_solid_and_uniform_x_scales_as_eq_14() {
         let (lat, mut m) = cube(8.0, 4, 1.0);
         let n = lat.leaves.len();
-        let solid = m.solve(&vec![1.0; n], &tight()).unwrap();
+        let solid = m.solve(&vec![1.0; n], &tight(), None).unwrap();
         let mut plain = m.model.clone();
         plain.stiffness_scale.clear();
         let reference = fem::solve(&plain, &tight()).unwrap();
@@ -296,7 +299,7 @@ mod tests {
                 .all(|(&s, &mm)| mm == 0 || s == 1.0)
         );
         let x = 0.35;
-        let half = m.solve(&vec![x; n], &tight()).unwrap();
+        let half = m.solve(&vec![x; n], &tight(), None).unwrap();
         assert!(
             (half.compliance * x / reference.compliance - 1.0).abs() < 1e-8,
             "{} vs {}",

@@ -52,7 +52,7 @@ fn the_optimised_infill_is_stiffer_than_the_uniform_one() {
     eprintln!("{}", String::from_utf8_lossy(&files[1].1));
     assert!(r.iterations >= 2);
     assert!(
-        (r.lattice_volume_fraction - 0.45).abs() < 0.05,
+        (r.lattice_volume_fraction - 0.45).abs() <= 0.01,
         "{}",
         r.lattice_volume_fraction
     );
@@ -68,11 +68,20 @@ fn the_optimised_infill_is_stiffer_than_the_uniform_one() {
 /// voxel's share of solid from 4³ samples scales its stiffness) and solved under the same
 /// load: the optimised one uses no more material (within 1 %) and has both the lower
 /// compliance and the lower largest von Mises stress.
+///
+/// At a target of 0.6, not 0.45: with 0.4 mm walls normal to the faces this 4 mm lattice
+/// prints no less than 0.418 of its volume (`least_volume_fraction`), so at 0.45 nearly
+/// every cell sits at its thinnest and merged, there is little left to optimise, and the
+/// uniform reference (one x in every cell, its finest tetrahedra's walls thinner than
+/// T_min) is the stiffer one: 1.043 vs 0.974 N·mm, 2.00 vs 1.57 MPa (measured at 0.4 mm).
+/// At 0.6: 0.709 vs 0.778 N·mm, 1.24 vs 1.31 MPa.
 #[test]
 fn a_full_resolution_fem_of_both_solids_confirms_it() {
     let bvh = cube();
     let load = cantilever();
-    let inf = OctetInfill::new(bvh.clone(), &load, &options(), None, &|_| {}).unwrap();
+    let mut o = options();
+    o.beso.target = 0.6;
+    let inf = OctetInfill::new(bvh.clone(), &load, &o, None, &|_| {}).unwrap();
     let voxel: f32 = std::env::var("OCTET_VOXEL_MM")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -108,6 +117,15 @@ fn bad_input_is_refused_with_a_clear_error() {
     let mut o = options();
     o.beso.target = 0.0;
     assert!(matches!(run(o, &load), Some(OctetError::Target { .. })));
+    // Below the least the lattice prints with at 0.4 mm walls (0.418 here).
+    let mut o = options();
+    o.beso.target = 0.3;
+    let e = run(o, &load).unwrap();
+    assert!(
+        matches!(e, OctetError::Unreachable { least, .. } if least > 0.3)
+            && e.to_string().contains("minimum wall of 0.4 mm"),
+        "{e}"
+    );
     let mut o = options();
     o.lattice.h = 3.0;
     let e = run(o, &load).unwrap();

@@ -76,8 +76,9 @@ pub struct Args {
     #[arg(long, default_value_t = 6, value_name = "N")]
     pub octet_levels: usize,
 
-    /// Octet: the minimum printable wall T_min in mm (eq. 17–18: each cell keeps t ≥ T_min/2
-    /// of its axial length; cells thinner merge into their parent or are raised).
+    /// Octet: the minimum printable wall T_min in mm between two cavities, measured normal
+    /// to their faces (eq. 17–18: each cell keeps T_min/2 along every face normal; cells
+    /// thinner merge into their parent or are raised).
     #[arg(long, default_value_t = 0.4, value_name = "MM")]
     pub octet_min_wall: f64,
 

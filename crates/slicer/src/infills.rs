@@ -109,7 +109,9 @@ fn octet(
     };
     octet::infill::OctetInfill::new(bvh.clone(), &load, &o, gpu, &say).map_err(|e| {
         let flag = match e {
-            octet::OctetError::Target { .. } => "--volume-fraction",
+            octet::OctetError::Target { .. } | octet::OctetError::Unreachable { .. } => {
+                "--volume-fraction"
+            }
             octet::OctetError::Aspect { .. } => "--octet-cell",
             octet::OctetError::Loads(_) => "--loads",
             octet::OctetError::Option { what, .. } if what.starts_with("the minimum wall") => {

@@ -77,7 +77,7 @@ fn an_octet_infill_is_optimised_reported_sliced_and_self_supporting() {
         "{report}"
     );
     assert!(
-        (num("lattice_volume_fraction") - 0.45).abs() < 0.05,
+        (num("lattice_volume_fraction") - 0.45).abs() <= 0.01,
         "{report}"
     );
     let history = std::fs::read_to_string(dir.join("history.csv")).unwrap();
@@ -147,6 +147,10 @@ fn bad_octet_values_are_refused_with_nothing_written() {
         (
             vec!["--loads", l, "--volume-fraction", "0"],
             "--volume-fraction must lie in (0, 1]",
+        ),
+        (
+            vec!["--loads", l, "--volume-fraction", "0.05"],
+            "--volume-fraction: the target volume fraction 0.05 is below",
         ),
         (vec!["--loads", l, "--octet-cell", "2,1"], "eq. 2"),
         (vec!["--loads", l, "--octet-cell", "2"], "W,H"),
