@@ -296,6 +296,12 @@ pub struct Args {
     #[arg(long, requires = "export_mesh")]
     pub no_slices: bool,
 
+    /// TPMS: also write the injected volume (the channel and the bores of its entry holes
+    /// and air vents, inside the part) as a watertight mesh, `.stl`, `.3mf` or `.obj`,
+    /// sampled as --export-mesh is (--mesh-voxel); written once the channel is designed.
+    #[arg(long, value_name = "FILE")]
+    pub export_injected: Option<PathBuf>,
+
     /// Write only slices A to B − 1 (0-based, B excluded) as a shard of a run spread over
     /// machines: their raw layers (`raw_%05d.png`, 16-bit: infill, skin, inside) and
     /// `shard.json` (the range, a hash of the model and of every option that changes the
@@ -539,6 +545,25 @@ impl Args {
                 "--material-fraction must lie strictly between 0 and 1, got {}",
                 self.material_fraction
             )));
+        }
+        if let Some(p) = &self.export_injected {
+            let ext = p.extension().map(|e| e.to_string_lossy().to_lowercase());
+            if self.infill != Infill::Tpms {
+                return Err(SliceError::Option(
+                    "--export-injected needs --infill tpms (it writes the TPMS channel's injected volume)".into(),
+                ));
+            }
+            if self.slices.is_some() || self.shard.is_some() {
+                return Err(SliceError::Option(
+                    "--export-injected writes the whole part's channel: not with --slices or --shard".into(),
+                ));
+            }
+            if !matches!(ext.as_deref(), Some("stl" | "3mf" | "obj")) {
+                return Err(SliceError::Option(format!(
+                    "--export-injected {}: unknown mesh extension; use .stl, .3mf or .obj",
+                    p.display()
+                )));
+            }
         }
         if self.infill == Infill::Tpms && self.loads.is_none() {
             return Err(SliceError::Option(

@@ -29,7 +29,23 @@ pub fn build(
         Infill::Foam => Box::new(foam(args, bvh, gpu)?),
         Infill::Frame => Box::new(frame(args, bvh, gpu)?.into_infill()),
         Infill::Octet => Box::new(octet(args, bvh, gpu)?.into_infill()),
-        Infill::Tpms => Box::new(tpms(args, bvh, gpu)?.into_infill()),
+        Infill::Tpms => {
+            // An unwritable --export-injected is refused before the design's work.
+            if let Some(path) = &args.export_injected {
+                crate::check_archive(
+                    "--export-injected",
+                    path,
+                    &args.output_dir(),
+                    Some(&args.model),
+                    args.force,
+                )?;
+            }
+            let t = tpms(args, bvh, gpu)?;
+            if let Some(path) = &args.export_injected {
+                export_injected(args, &t, bvh, path)?;
+            }
+            Box::new(t.into_infill())
+        }
     })
 }
 
@@ -75,6 +91,31 @@ fn tpms(
         };
         SliceError::Option(format!("{flag}: {e}"))
     })
+}
+
+/// Writes `--export-injected`: the channel of `t` (with its bores) inside the part, through the
+/// same voxel sweep and triangle limit as --export-mesh.
+fn export_injected(
+    args: &Args,
+    t: &tpms::TpmsInfill,
+    bvh: &Arc<MeshBvh>,
+    path: &std::path::Path,
+) -> Result<(), SliceError> {
+    let mut injected =
+        FieldInfill::new(t.channel().clone(), "tpms-injected", serde_json::json!({}));
+    let voxel = args.mesh_voxel.unwrap_or(2.0 * args.pixel_size);
+    let estimated = crate::export::check(&mut injected, bvh, voxel, args.max_triangles)?;
+    let r = crate::export::write(&mut injected, bvh, path, voxel, estimated)?;
+    if !args.quiet {
+        eprintln!(
+            "injected volume: {} triangles at {voxel} mm voxels, {:.1} mm³ (the report's fluid_volume_mm3 is {:.1}) → {}",
+            r.triangles,
+            r.volume_mm3,
+            t.report().fluid_volume_mm3,
+            r.path
+        );
+    }
+    Ok(())
 }
 
 /// The octet infill of the flags, optimised for --loads (the stages named on stderr).

@@ -38,7 +38,17 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
     let dir = tmp("tpms-cube");
     let aux = tmp("tpms-cube-aux");
     let loads = cantilever(&aux);
-    let mut args = vec!["--infill", "tpms", "--loads", loads.to_str().unwrap()];
+    let injected = aux.join("injected.stl");
+    let mut args = vec![
+        "--infill",
+        "tpms",
+        "--loads",
+        loads.to_str().unwrap(),
+        "--export-injected",
+        injected.to_str().unwrap(),
+        "--mesh-voxel",
+        "0.4",
+    ];
     args.extend(SMALL);
     let s = run(&assets().join("cube20.stl"), &dir, &args);
     assert!(s.manifest.slices >= 20);
@@ -63,10 +73,16 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
     assert!((num("saved_percent") - saved).abs() < 1e-9);
     // The shell alone (0.8 mm of a 20 mm cube) is 8000 − 18.4³ ≈ 1770 mm³: the print holds it.
     assert!(print > 1700.0, "{report}");
-    // The uniform channel of the comparison holds the same injected volume (bisection, 1 %).
+    // The uniform channel of the comparison holds the same channel volume (bisection, 1 %);
+    // neither counts the bores of the entries and vents, which the injected volume adds.
+    let channel = num("channel_volume_mm3");
     assert!(
-        (num("uniform_fluid_volume_mm3") - fluid).abs() < 0.01 * fluid,
+        (num("uniform_fluid_volume_mm3") - channel).abs() < 0.01 * channel,
         "{report}"
+    );
+    assert!(
+        fluid > channel,
+        "the bores add to the injected volume: {report}"
     );
     // Eq. 2: the smallest period is α where the smoothed stress peaks.
     let range = report["period_range_mm"].as_array().unwrap();
@@ -107,13 +123,27 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
     );
     let png = image::open(dir.join("history.png")).unwrap();
     assert_eq!((png.width(), png.height()), (640, 400));
-    // Not built, and said so.
-    assert!(report["entry_mm"].is_null() && report["vents_mm"].is_null());
-    let not_built = report["not_built"].to_string();
+    // §4.3: the entry holes (5 mm, at least the largest component's) and the vents (1 mm).
+    assert_eq!(num("entry_mm"), 5.0, "{report}");
+    let inj = &report["injection"];
+    assert!(!inj["entries"].as_array().unwrap().is_empty(), "{inj}");
+    assert!(report["vents_mm"].is_null() || num("vents_mm") == 1.0);
+    // The overhangs measured on the print's mesh.
+    let oh = &report["print_overhang"];
+    assert!(oh["downward_mm2"].as_f64().unwrap() > 0.0, "{oh}");
+    assert!(num("injection_s") >= 0.0 && num("overhang_s") >= 0.0);
+    // Everything the paper does is built.
     assert!(
-        not_built.contains("entry hole") && not_built.contains("medial-axis"),
+        report["not_built"].as_array().unwrap().is_empty(),
         "{report}"
     );
+    // --export-injected: the injected volume, closed and manifold, holding the report's
+    // fluid volume.
+    let (mesh, _) = geom::validate::load_valid(&injected, &Default::default(), &Default::default())
+        .expect("the injected mesh loads back closed and manifold");
+    let v = mesh.signed_volume();
+    eprintln!("injected mesh {v:.1} mm³ vs fluid_volume_mm3 {fluid:.1}");
+    assert!((v - fluid).abs() < 0.05 * fluid, "mesh {v} vs {fluid} mm³");
     // The slices hold the print: its share of the part's area, layer by layer, near the
     // reported share of the volume.
     let (mut on, mut all) = (0u64, 0u64);
@@ -190,10 +220,33 @@ fn bad_tpms_load_cases_are_refused_with_nothing_written() {
             "the channel width W₀ (mm) must be positive",
         ),
         (&flat, vec!["--loads", good], ""),
+        (
+            &cube,
+            vec![
+                "--loads",
+                good,
+                "--export-injected",
+                "/nonexistent-dir/injected.stl",
+            ],
+            "does not exist",
+        ),
+        (
+            &cube,
+            vec!["--loads", good, "--export-injected", "injected.ply"],
+            "unknown mesh extension",
+        ),
     ] {
         let args = [&["--tpms-fem-voxels", "12"][..], &args].concat();
         assert_refused(model.as_str(), "tpms", &args, says);
     }
+    let stl = aux.join("not-tpms.stl");
+    assert_refused(
+        cube.as_str(),
+        "solid",
+        &["--export-injected", stl.to_str().unwrap()],
+        "--export-injected needs --infill tpms",
+    );
+    assert!(!stl.exists());
     let _ = std::fs::remove_dir_all(&aux);
 }
 

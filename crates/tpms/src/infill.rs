@@ -61,6 +61,10 @@ pub struct TpmsOptions {
     pub repair: RepairOptions,
     /// The self-support correction (eq. 6).
     pub support: crate::support::SupportOptions,
+    /// The width bound of eq. 8–9 (less one wall T_wall).
+    pub medial: crate::medial::MedialOptions,
+    /// The entry holes and air vents (§4.3).
+    pub injection: crate::injection::InjectionOptions,
     /// The printed material when the load case names none. Default value: PLA (E = 1200 MPa,
     /// ν = 0.35, χ = 20 MPa, §5).
     pub print: Material,
@@ -87,6 +91,8 @@ impl Default for TpmsOptions {
             period: crate::optimize::PeriodOptions::default(),
             repair: RepairOptions::default(),
             support: crate::support::SupportOptions::default(),
+            medial: crate::medial::MedialOptions::default(),
+            injection: crate::injection::InjectionOptions::default(),
             sdf_spacing_mm: 0.4,
             print: Material {
                 yield_mpa: Some(20.0),
@@ -147,8 +153,12 @@ pub struct TpmsReport {
     /// The printed volume (shell and channel walls) inside the part, mm³ (PrintV; Monte
     /// Carlo on `volume_samples` seeded points of the part's box).
     pub print_volume_mm3: f64,
-    /// The channel's (injected) volume, mm³ (FluidV; the same points).
+    /// The injected volume, mm³: the channel and the bores of its entries and vents inside
+    /// the part (FluidV; the same points).
     pub fluid_volume_mm3: f64,
+    /// The channel's volume without the bores of the entries and vents, mm³ (what the
+    /// uniform channel of the comparison matches: it has no bores either).
+    pub channel_volume_mm3: f64,
     /// 100·(1 − (PrintV + FluidV)/SolidV) (SavedV; the relation Table 2's rows hold).
     pub saved_percent: f64,
     /// The largest von Mises stress of the injected part, MPa (two-material voxel FEM; a
@@ -218,10 +228,17 @@ pub struct TpmsReport {
     pub wall_overhang: crate::overhang::Overhang,
     /// The labelling voxel, mm.
     pub label_voxel_mm: f64,
-    /// The entry hole's diameter, mm (null: not built).
+    /// The entry holes' diameter, mm (§4.3; null when no surface point reaches the channel).
     pub entry_mm: Option<f64>,
-    /// The air vents' diameter, mm (null: not built).
+    /// The air vents' diameter, mm (null when the entries let out every maximum).
     pub vents_mm: Option<f64>,
+    /// The entries, the injection orientation, the channel's maxima along it and the vents
+    /// ([`crate::injection`]).
+    pub injection: crate::injection::Injection,
+    /// The overhangs measured on the print's mesh (marching cubes at the distance grid's
+    /// spacing): facets past 145° inside the part, regions of 16 × 16 mm² or more violate
+    /// ([`crate::overhang`]).
+    pub print_overhang: crate::overhang::Overhang,
     /// FEM elements of the solid part.
     pub fem_voxels: usize,
     /// The FEM voxel, mm.
@@ -237,6 +254,10 @@ pub struct TpmsReport {
     /// Seconds: the repair of eq. 4, the first self-support correction and the output's
     /// labelling and overhang check.
     pub connectivity_s: f64,
+    /// Seconds: the visibility map, the entries, the maxima and the vents.
+    pub injection_s: f64,
+    /// Seconds: the print's mesh and its overhangs.
+    pub overhang_s: f64,
     /// What the paper does that this report does not.
     pub not_built: Vec<&'static str>,
 }
@@ -276,7 +297,6 @@ struct Best {
     channel: TpmsField,
     print: TpmsField,
     fluid: f64,
-    printed: f64,
     injected: Injected,
     design: Design,
 }
@@ -461,12 +481,17 @@ impl TpmsInfill {
             let raised = if below {
                 0
             } else {
+                // Eq. 8–9's w̄ of this round's periods, less one wall between the sheets.
+                let bound: Vec<f32> = crate::medial::width_bound(&channel, &dsn, &o.medial)
+                    .into_iter()
+                    .map(|b| b - o.wall_mm)
+                    .collect();
                 crate::optimize::raise_widths(
                     &mut next,
                     &injected.von_mises,
                     yield_mpa as f32,
                     o.width.delta_mm,
-                    o.wall_mm,
+                    &bound,
                 )
             };
             // Eq. 10 on the weak and the strong regions (only the strong ones once below χ),
@@ -512,7 +537,6 @@ impl TpmsInfill {
                     channel,
                     print,
                     fluid,
-                    printed,
                     injected,
                     design: dsn.clone(),
                 });
@@ -536,16 +560,40 @@ impl TpmsInfill {
             round: output_round,
             channel,
             print,
-            fluid,
-            printed,
+            fluid: channel_fluid,
             injected,
             design: dsn,
         } = best.expect("one round at least");
         let evaluate_s = t.elapsed().as_secs_f64();
+        progress("the entry holes and air vents (§4.3)");
+        let t = Instant::now();
+        let injection = crate::injection::plan(
+            &surface,
+            &channel,
+            &labels,
+            &connect::label(&labels, &channel),
+            o.shell_mm,
+            o.wall_mm,
+            &o.injection,
+        );
+        // Bored: the volumes are the output's (the FEM above is the channel's without them).
+        let holes = injection.holes();
+        let (channel, print) = (channel.with_holes(&holes), print.with_holes(&holes));
+        let (fluid, printed) = (volume(&pts, dv, &channel), volume(&pts, dv, &print));
+        let injection_s = t.elapsed().as_secs_f64();
         progress("the uniform channel of the same injected volume");
         let t = Instant::now();
-        let (uniform_period, uniform, uniform_fluid) =
-            uniform_of_volume(&surface, &sdf, o, &pts, dv, fluid, &grid, load, mats)?;
+        let (uniform_period, uniform, uniform_fluid) = uniform_of_volume(
+            &surface,
+            &sdf,
+            o,
+            &pts,
+            dv,
+            channel_fluid,
+            &grid,
+            load,
+            mats,
+        )?;
         let uniform_s = t.elapsed().as_secs_f64();
         progress("the channel's components and wall overhangs");
         let t = Instant::now();
@@ -555,6 +603,14 @@ impl TpmsInfill {
         let (wall_overhang, _) =
             support::wall_overhangs(&labels, &channel, &sdf, o.shell_mm, &o.support.rule);
         let connectivity_s = connectivity_s + t.elapsed().as_secs_f64();
+        progress("the print's overhangs, on its mesh (§4.1.4)");
+        let t = Instant::now();
+        let print_overhang = crate::overhang::measure(
+            &crate::overhang::print_mesh(&print, &sdf, o.sdf_spacing_mm),
+            &crate::overhang::OverhangOptions::default(),
+            &crate::overhang::interior(&sdf, o.shell_mm),
+        );
+        let overhang_s = t.elapsed().as_secs_f64();
         let widths: Vec<f32> = dsn
             .width
             .iter()
@@ -567,6 +623,7 @@ impl TpmsInfill {
             solid_volume_mm3: solid_volume,
             print_volume_mm3: printed,
             fluid_volume_mm3: fluid,
+            channel_volume_mm3: channel_fluid,
             saved_percent: 100.0 * (1.0 - (printed + fluid) / solid_volume),
             max_von_mises_mpa: injected.max_von_mises_mpa,
             max_von_mises_uniform_mpa: uniform.max_von_mises_mpa,
@@ -596,8 +653,10 @@ impl TpmsInfill {
             wall_overhang_initial: first_support.before,
             wall_overhang,
             label_voxel_mm: labels.h as f64,
-            entry_mm: None,
-            vents_mm: None,
+            entry_mm: (!injection.entries.is_empty()).then_some(o.injection.entry_mm as f64),
+            vents_mm: (!injection.vents.is_empty()).then_some(o.injection.vent_mm as f64),
+            injection,
+            print_overhang,
             fem_voxels: grid.inside.data.iter().filter(|&&b| b).count(),
             fem_voxel_mm: grid.h as f64,
             stress_s,
@@ -605,10 +664,9 @@ impl TpmsInfill {
             evaluate_s,
             uniform_s,
             connectivity_s,
-            not_built: vec![
-                "medial-axis width bound (eq. 8-9; the bound is P/2 - T_wall)",
-                "entry hole and air vents (§4.3)",
-            ],
+            injection_s,
+            overhang_s,
+            not_built: vec![],
         };
         let params = serde_json::json!({
             "surface": o.surface,

@@ -4,9 +4,9 @@
 //! bound; stop when the stress is below χ, when no width can rise, or after the round limit,
 //! and say which.
 //!
-//! The bound here is w̄ = P/2 − T_wall: the spacing of neighbouring sheets of a uniform
-//! Schwarz P along an axis (P/2) less one wall between two channels — not the medial-axis
-//! bound of eq. 8–9, which is not built.
+//! The bound is the caller's, per node: [`crate::infill`] passes eq. 8–9's w̄
+//! ([`crate::medial::width_bound`]) less one wall T_wall, so that a printed wall stays between
+//! the channel's sheets where they meet at a medial axis.
 //!
 //! The period optimisation of §4.2.2 (eq. 10, P.Opt.): the zero-set nodes whose
 //! neighbourhood is weak (above χ) or strong (below 1.5 MPa) are the control points of a
@@ -32,12 +32,6 @@ impl Default for WidthOptions {
             max_rounds: 6,
         }
     }
-}
-
-/// The width bound of a node of period `period_mm` with walls `wall_mm` (see the module
-/// docs).
-pub fn width_bound(period_mm: f32, wall_mm: f32) -> f32 {
-    0.5 * period_mm - wall_mm
 }
 
 /// The largest of `von_mises` (per node of the grid `g`) within `r` mm of node `(i, j, k)`.
@@ -74,15 +68,16 @@ fn radius(width: f32, h: f32) -> f32 {
     (0.5 * width).max(h)
 }
 
-/// Raises by `delta` (clamped to the bound, never lowered) the width of every design node whose
-/// neighbourhood in `von_mises` (per element, on the design's own grid) exceeds `chi`.
+/// Raises by `delta` (clamped to the node's `bound`, mm, never lowered) the width of every
+/// design node whose neighbourhood in `von_mises` (per element, on the design's own grid)
+/// exceeds `chi`.
 /// Returns how many widths rose.
 pub fn raise_widths(
     design: &mut Design,
     von_mises: &[f32],
     chi: f32,
     delta: f32,
-    wall_mm: f32,
+    bound: &[f32],
 ) -> usize {
     let g = &design.period;
     let [nx, ny, _] = g.dims;
@@ -90,7 +85,7 @@ pub fn raise_widths(
     let old = design.width.clone();
     let mut raised = 0;
     for e in 0..g.data.len() {
-        let bound = width_bound(g.data[e], wall_mm);
+        let bound = bound[e];
         if old[e] >= bound {
             continue;
         }
@@ -165,7 +160,7 @@ mod tests {
     use super::*;
     use geom::glam::Vec3;
 
-    /// Nodes within max(w/2, h) of an element above χ rise by δ, clamped to P/2 − T_wall;
+    /// Nodes within max(w/2, h) of an element above χ rise by δ, clamped to their bound;
     /// the others keep their width.
     #[test]
     fn widths_rise_by_delta_near_weak_elements_up_to_their_bound() {
@@ -179,7 +174,7 @@ mod tests {
         let mut vm = vec![5.0f32; 10];
         vm[2] = 30.0;
         vm[9] = 30.0;
-        let n = raise_widths(&mut d, &vm, 20.0, 2.0, 0.8);
+        let n = raise_widths(&mut d, &vm, 20.0, 2.0, &[3.2; 10]);
         // Radius max(1, 1) = 1: nodes 1, 2, 3 and 8 (9 is at its bound 3.2 after one step).
         assert_eq!(n, 5, "{:?}", d.width);
         for (i, &w) in d.width.iter().enumerate() {

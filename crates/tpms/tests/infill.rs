@@ -134,8 +134,8 @@ fn on_the_cube_the_repair_leaves_one_channel_component() {
     assert_eq!(r.channel_components, 1, "{r:?}");
 }
 
-/// §4.2.1 on spot: raising the widths where the injected part exceeds χ (one step of δ,
-/// periods unchanged) lowers the largest stress of those elements in the next FEM.
+/// §4.2.1 on spot: raising the widths where the injected part exceeds χ (one step of δ up to
+/// the medial-axis bound, periods unchanged) lowers the largest stress of those elements in the next FEM.
 #[test]
 fn raising_the_widths_in_the_weak_region_of_spot_lowers_its_stress() {
     use tpms::design;
@@ -157,7 +157,13 @@ fn raising_the_widths_in_the_weak_region_of_spot_lowers_its_stress() {
         .filter(|&e| before.von_mises[e] > 20.0)
         .collect();
     assert!(!weak.is_empty());
-    let n = tpms::optimize::raise_widths(&mut d, &before.von_mises, 20.0, 2.0, o.wall_mm);
+    // Up to eq. 8–9's bound less one wall, as the rounds do.
+    let (c, _) = design::fields(o.surface, &d, &sdf, o.shell_mm, o.wall_mm);
+    let bound: Vec<f32> = tpms::medial::width_bound(&c, &d, &o.medial)
+        .into_iter()
+        .map(|b| b - o.wall_mm)
+        .collect();
+    let n = tpms::optimize::raise_widths(&mut d, &before.von_mises, 20.0, 2.0, &bound);
     assert!(n > 0);
     let after = solve(&d);
     let top = |s: &design::Injected| weak.iter().fold(0.0f32, |a, &e| a.max(s.von_mises[e]));
