@@ -167,7 +167,13 @@ impl ViewerApp {
     /// The app, before any window (`gpu`: whether egui runs on wgpu, so the viewport can
     /// draw).
     pub fn new(opts: StartOptions, gpu: bool) -> ViewerApp {
-        let work = std::env::temp_dir().join(format!("trabecula-viewer-{}", std::process::id()));
+        // One work directory per app (removed when it is dropped).
+        static APPS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let work = std::env::temp_dir().join(format!(
+            "trabecula-viewer-{}-{}",
+            std::process::id(),
+            APPS.fetch_add(1, Ordering::SeqCst)
+        ));
         let scripted = !opts.script.is_empty() || opts.screenshot.is_some();
         let mut script: VecDeque<Action> = opts.script.into_iter().collect();
         let quit_after = opts.screenshot.is_some();
@@ -1400,5 +1406,69 @@ impl eframe::App for ViewerApp {
         if self.busy() || !self.script.is_empty() || !matches!(self.waiting, Waiting::Nothing) {
             ctx.request_repaint_after(std::time::Duration::from_millis(30));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spot() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/spot.obj")
+    }
+
+    /// Polls the app's background work until nothing runs (no window: a bare egui context).
+    fn settle(app: &mut ViewerApp, ctx: &egui::Context) {
+        let t0 = std::time::Instant::now();
+        while app.busy() && t0.elapsed().as_secs() < 60 {
+            app.poll_tasks(ctx);
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    }
+
+    #[test]
+    fn the_app_opens_paints_under_the_cursor_and_undoes_without_a_window() {
+        let ctx = egui::Context::default();
+        let mut app = ViewerApp::new(StartOptions::default(), false);
+        app.open(spot());
+        settle(&mut app, &ctx);
+        assert!(app.errors().is_empty(), "{:?}", app.errors());
+        let before = app.model.as_ref().map(|m| m.painting.values.clone());
+        app.set_brush("value", "0.2").expect("a brush value");
+        app.set_brush("radius", "6").expect("a brush radius");
+        // The camera frames the model: the middle of the view is on its surface.
+        assert!(app.paint_at([0.0, 0.0], 1.5));
+        app.end_stroke();
+        let m = app.model.as_mut().expect("a model");
+        let painted = m.painting.values.iter().filter(|&&v| v == 0.2).count();
+        assert!(painted > 3, "{painted} vertices painted");
+        assert!(m.painting.undo());
+        assert_eq!(Some(m.painting.values.clone()), before);
+        // Far off the model the brush meets nothing.
+        app.camera.target += Vec3::new(1e4, 0.0, 0.0);
+        assert!(!app.paint_at([0.0, 0.0], 1.5));
+    }
+
+    #[test]
+    fn a_broken_model_is_an_error_in_the_window_and_the_last_model_stays() {
+        let ctx = egui::Context::default();
+        let mut app = ViewerApp::new(StartOptions::default(), false);
+        app.open(spot());
+        settle(&mut app, &ctx);
+        let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+        for (f, why) in [
+            ("cube_no_bottom.obj", "the surface is open"),
+            ("not_a_mesh.obj", "not a valid OBJ"),
+        ] {
+            app.open(data.join(f));
+            settle(&mut app, &ctx);
+            assert!(
+                app.errors().iter().any(|e| e.contains(why)),
+                "{f}: {:?}",
+                app.errors()
+            );
+            assert!(app.model.as_ref().is_some_and(|m| m.path == spot()));
+        }
+        assert!(app.set_brush("mode", "spray").is_err());
     }
 }
