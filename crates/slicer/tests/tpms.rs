@@ -11,7 +11,7 @@ fn cantilever(dir: &std::path::Path) -> std::path::PathBuf {
     std::fs::write(
         &p,
         r#"{ "supports": [{ "name": "wall", "region": { "halfspace": { "point": [-9.5, 0, 0], "normal": [-1, 0, 0] } }, "fix": ["x", "y", "z"] }],
-             "loads": [{ "name": "tip", "region": { "box": { "min": [6, -11, 9], "max": [11, 11, 11] } },
+             "loads": [{ "name": "tip", "region": { "box": { "min": [6, -11, 19], "max": [11, 11, 21] } },
                          "facing": { "direction": [0, 0, 1], "angle_deg": 10 }, "force_N": [0, 0, -400] }] }"#,
     )
     .unwrap();
