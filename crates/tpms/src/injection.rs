@@ -11,8 +11,8 @@
 //!   that hides the hole when the part stands as printed. Its bore runs from 1 mm outside the
 //!   surface to the middle of the channel.
 //! - **Injection orientation**: the largest component's entry facing up (gravity along its
-//!   inward normal): the resin is poured in from the top, as the moulds of the paper's [51]
-//!   are, and air must leave through the entry or a vent.
+//!   inward normal): the resin is poured in from the top, as the moulds of the paper's
+//!   reference 51 (FlexMolds) are, and air must leave through the entry or a vent.
 //! - **Maxima**: the channel's local maxima along `up` on the labelling voxels: voxels taken
 //!   highest first, a voxel with no higher wet face neighbour starts a pocket, and where two
 //!   pockets meet the lower-peaked one ends; a pocket deeper than one voxel diagonal (the

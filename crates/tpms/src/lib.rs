@@ -7,19 +7,21 @@
 //! Built:
 //! - [`field`]: the graded field of eq. 1 and 5 (Schwarz P, gyroid, diamond; period, γ and
 //!   width on a design grid) in its solid, sheet, channel and print forms, with its WGSL
-//!   kernel (`shaders/tpms.wgsl`) and CPU twin.
+//!   kernel (`shaders/tpms.wgsl`) and CPU twin; bores ([`field::Hole`]) through the print
+//!   into the channel.
 //! - [`design`]: the initial period of eq. 2 from the solid part's von Mises stress (`fem`),
 //!   the uniform initial width W₀ and the two-material (PLA print, epoxy channel) voxel FEM.
 //! - [`masks`]: the smoothing masks of eq. 3 (Gaussians of σ = 0.25·P about zero-set nodes).
 //! - [`connect`]: the channel's components and their repair (§4.1.3, eq. 4).
 //! - [`support`]: the walls' overhangs and the self-support correction (§4.1.4, eq. 6).
+//! - [`medial`]: the width bound of eq. 8–9, w̄ = 2·min(dis(p, MA⁺), dis(p, MA⁻)).
 //! - [`optimize`]: the steps of Algorithm 1 — widths (§4.2.1: +δ where the neighbourhood
-//!   exceeds χ, up to a bound P/2 − T_wall) and periods (eq. 10).
+//!   exceeds χ, up to w̄ − T_wall) and periods (eq. 10).
+//! - [`injection`]: the entry holes at the least visible surface, the injection orientation
+//!   and the air vents at the channel's maxima with the 40° shaking cone (§4.3).
+//! - [`overhang`]: the self-supporting check of §4.1.4 on an output mesh.
 //! - [`infill`]: all of it as the slicer's `--infill tpms` (the loop of Algorithm 1), with
 //!   `report.json`, `history.csv` and `history.png` ([`plot`]).
-//!
-//! Not built: the medial-axis width bound (eq. 8–9), the entry hole and the vents (§4.3).
-//! The report says so.
 //!
 //! The uniform Schwarz P field of the slicer's `--infill schwarz-p` lives in
 //! [`geom::field::SchwarzP`] and is re-exported here.
