@@ -359,6 +359,16 @@ impl ViewerApp {
         }
     }
 
+    /// The active method's job for model `m`, writing into `out` (its own files in `work`).
+    fn method_job(&self, m: &Model, work: &Path, out: &Outputs) -> crate::job::JobSpec {
+        let panel = &self.panels[self.active];
+        let painted = panel.uses_painting().then(|| PaintedInput {
+            bvh: m.bvh.clone(),
+            values: m.painting.values.clone(),
+        });
+        panel.job(&m.path, painted, work, out)
+    }
+
     /// Starts the active method's job (the preview run, or the export with its outputs).
     pub fn run_job(&mut self, export: bool) {
         if self.job.is_some() {
@@ -368,17 +378,12 @@ impl ViewerApp {
             self.error("open a model first");
             return;
         };
-        let panel = &self.panels[self.active];
-        let painted = panel.uses_painting().then(|| PaintedInput {
-            bvh: m.bvh.clone(),
-            values: m.painting.values.clone(),
-        });
         let out = if export {
             self.export.clone()
         } else {
             self.outputs.clone()
         };
-        let spec = panel.job(&m.path, painted, &self.work, &out);
+        let spec = self.method_job(m, &self.work, &out);
         self.job = Some(Job::start(spec, || {}));
         self.job_is_export = export;
     }
@@ -398,25 +403,14 @@ impl ViewerApp {
             self.error("open a model first");
             return;
         };
-        let panel = &self.panels[self.active];
-        let painted = panel.uses_painting().then(|| PaintedInput {
-            bvh: m.bvh.clone(),
-            values: m.painting.values.clone(),
-        });
         let out = Outputs {
             dir: self.work.join("closeup-unused"),
             ..Outputs::default()
         };
-        let spec = panel.job(&m.path, painted, &self.work.join("closeup"), &out);
+        let spec = self.method_job(m, &self.work.join("closeup"), &out);
         self.closeup_task = Some(Task::spawn(move |cancel, progress| {
             if let Some(f) = spec.field {
-                let grid = crate::extend::extend(&f.input.bvh, &f.input.values, &f.options, cancel)
-                    .map_err(|e| e.to_string())?;
-                if let Some(d) = f.header.parent() {
-                    std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
-                }
-                grid.save(&f.header)
-                    .map_err(|e| format!("{}: {e}", f.header.display()))?;
+                crate::job::write_field(f, cancel)?;
             }
             let args = crate::job::parse(&spec.argv)?;
             let (mut infill, bvh) = slicer::infill_of(&args).map_err(|e| e.to_string())?;
@@ -431,14 +425,16 @@ impl ViewerApp {
             self.error("open a model first");
             return;
         };
-        let (bvh, values) = (m.bvh.clone(), m.painting.values.clone());
-        let options = crate::extend::ExtendOptions::default();
+        let field = crate::job::FieldJob {
+            input: PaintedInput {
+                bvh: m.bvh.clone(),
+                values: m.painting.values.clone(),
+            },
+            options: crate::extend::ExtendOptions::default(),
+            header: path,
+        };
         self.save_task = Some(Task::spawn(move |cancel, _| {
-            let g = crate::extend::extend(&bvh, &values, &options, cancel)
-                .map_err(|e| e.to_string())?;
-            g.save(&path)
-                .map_err(|e| format!("{}: {e}", path.display()))?;
-            Ok(path)
+            crate::job::write_field(field, cancel)
         }));
     }
 

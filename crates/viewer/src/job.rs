@@ -265,18 +265,13 @@ pub fn run_job(
     control: &slicer::Control,
     say: &dyn Fn(&str),
 ) -> Result<Finished, String> {
-    let mut field = None;
-    if let Some(f) = spec.field {
-        say("extending the painted field into the volume");
-        let grid = extend(&f.input.bvh, &f.input.values, &f.options, &control.cancel)
-            .map_err(|e| e.to_string())?;
-        if let Some(dir) = f.header.parent() {
-            std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let field = match spec.field {
+        Some(f) => {
+            say("extending the painted field into the volume");
+            Some(write_field(f, &control.cancel)?)
         }
-        grid.save(&f.header)
-            .map_err(|e| format!("{}: {e}", f.header.display()))?;
-        field = Some(f.header);
-    }
+        None => None,
+    };
     let args = parse(&spec.argv)?;
     let e_range = match args.modulus_field().map_err(|e| e.to_string())? {
         Some(f) => f.range(),
@@ -290,6 +285,19 @@ pub fn run_job(
         e_range,
         argv: spec.argv,
     })
+}
+
+/// Extends the painted field into the volume and saves it where the job's flags read it;
+/// returns the header's path.
+pub fn write_field(f: FieldJob, cancel: &std::sync::atomic::AtomicBool) -> Result<PathBuf, String> {
+    let grid =
+        extend(&f.input.bvh, &f.input.values, &f.options, cancel).map_err(|e| e.to_string())?;
+    if let Some(dir) = f.header.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    grid.save(&f.header)
+        .map_err(|e| format!("{}: {e}", f.header.display()))?;
+    Ok(f.header)
 }
 
 /// The slicer's parser and checks on a flag list.
