@@ -558,6 +558,12 @@ impl Args {
                     "--export-injected writes the whole part's channel: not with --slices or --shard".into(),
                 ));
             }
+            if self.export_mesh.as_ref() == Some(p) {
+                return Err(SliceError::Option(format!(
+                    "--export-injected {} is also --export-mesh: the two meshes need two files",
+                    p.display()
+                )));
+            }
             if !matches!(ext.as_deref(), Some("stl" | "3mf" | "obj")) {
                 return Err(SliceError::Option(format!(
                     "--export-injected {}: unknown mesh extension; use .stl, .3mf or .obj",

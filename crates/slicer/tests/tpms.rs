@@ -235,6 +235,18 @@ fn bad_tpms_load_cases_are_refused_with_nothing_written() {
             vec!["--loads", good, "--export-injected", "injected.ply"],
             "unknown mesh extension",
         ),
+        (
+            &cube,
+            vec![
+                "--loads",
+                good,
+                "--export-injected",
+                "both.stl",
+                "--export-mesh",
+                "both.stl",
+            ],
+            "the two meshes need two files",
+        ),
     ] {
         let args = [&["--tpms-fem-voxels", "12"][..], &args].concat();
         assert_refused(model.as_str(), "tpms", &args, says);
