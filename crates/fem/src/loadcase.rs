@@ -29,10 +29,10 @@
 //! (voxel material m is the m-th entry, 1-based).
 
 use crate::voxel::{Material, VoxelModel};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// A load case as its JSON file holds it (see the module docs).
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LoadCase {
     /// When not empty, replaces the model's material table.
@@ -50,7 +50,7 @@ pub struct LoadCase {
 }
 
 /// A material of a load case's table.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSpec {
     /// Its name.
@@ -73,7 +73,7 @@ fn one() -> f64 {
 }
 
 /// A region of the model, mm.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(rename_all = "lowercase", deny_unknown_fields)]
 pub enum Region {
     /// An axis-aligned box, faces included.
@@ -119,7 +119,7 @@ impl Region {
 
 /// A load's filter on face orientation: only faces whose outward normal is within `angle_deg`
 /// of `direction`.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Facing {
     /// The wanted outward normal (any length but zero).
@@ -129,7 +129,7 @@ pub struct Facing {
 }
 
 /// A support: holds the listed components of every solid node in its region.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Support {
     /// Its name, in errors and in [`Applied`].
@@ -142,7 +142,7 @@ pub struct Support {
 
 /// A load on the boundary faces of the solid whose centres lie in its region: exactly one of
 /// `force_n` and `pressure_mpa`.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Load {
     /// Its name, in errors and in [`Applied`].

@@ -84,6 +84,9 @@ pub struct Model {
 /// The cap of the last cut: its plane (axis, offset) and vertices.
 type CachedCap = ((Axis, f32), Arc<Vec<crate::render::Vertex>>);
 
+/// The active panel's marks as drawn: (panel, its marks' version), layer version, vertices.
+type CachedMarks = ((usize, u64), u64, Arc<Vec<crate::render::Vertex>>);
+
 /// Which view the central panel shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum View {
@@ -135,6 +138,7 @@ pub struct ViewerApp {
     export: Outputs,
     job: Option<Job>,
     job_is_export: bool,
+    job_panel: usize,
     finished: Option<Finished>,
     view: View,
     slice_z: f64,
@@ -148,6 +152,8 @@ pub struct ViewerApp {
     save_task: Option<Task<PathBuf>>,
     field_path_box: String,
     model_vertices: Option<(u64, Arc<Vec<crate::render::Vertex>>)>,
+    /// The active panel's marks as drawn, for (active panel, its marks' version).
+    marks: Option<CachedMarks>,
     versions: u64,
     last_viewport: Option<egui::Rect>,
     last_ndc_dab: Option<Vec3>,
@@ -218,6 +224,7 @@ impl ViewerApp {
             work,
             job: None,
             job_is_export: false,
+            job_panel: 0,
             finished: None,
             view: View::Scene,
             slice_z: 0.0,
@@ -235,6 +242,7 @@ impl ViewerApp {
             save_task: None,
             field_path_box: "painted_field.json".into(),
             model_vertices: None,
+            marks: None,
             versions: 1,
             last_viewport: None,
             last_ndc_dab: None,
@@ -344,6 +352,20 @@ impl ViewerApp {
         true
     }
 
+    /// A click at the viewport point `ndc` for the active panel's picking (a load case's
+    /// region placed on the surface); returns whether it met the surface.
+    pub fn pick_at(&mut self, ndc: [f32; 2], aspect: f32) -> bool {
+        let Some(m) = self.model.as_ref() else {
+            return false;
+        };
+        let (o, d) = self.camera.ray(ndc[0], ndc[1], aspect);
+        let Some(hit) = crate::pick::pick(m.bvh.mesh(), o, d) else {
+            return false;
+        };
+        self.panels[self.active].pick(hit.point.to_array());
+        true
+    }
+
     fn end_stroke(&mut self) {
         if let Some(m) = self.model.as_mut() {
             m.painting.end_stroke();
@@ -386,6 +408,7 @@ impl ViewerApp {
         let spec = self.method_job(m, &self.work, &out);
         self.job = Some(Job::start(spec, || {}));
         self.job_is_export = export;
+        self.job_panel = self.active;
     }
 
     /// Starts the close-up in the current box.
@@ -409,6 +432,7 @@ impl ViewerApp {
         };
         let spec = self.method_job(m, &self.work.join("closeup"), &out);
         self.closeup_task = Some(Task::spawn(move |cancel, progress| {
+            spec.write_files()?;
             if let Some(f) = spec.field {
                 crate::job::write_field(f, cancel)?;
             }
@@ -469,6 +493,9 @@ impl ViewerApp {
                         100.0 * printed / m.model_volume_mm3.max(1e-9),
                         f.summary.output.display()
                     ));
+                    if let Some(p) = self.panels.get_mut(self.job_panel) {
+                        p.finished(&f.summary.output, ctx);
+                    }
                     self.finished = Some(f);
                     self.slice = None;
                     self.show_slice(ctx, self.slice_z);
@@ -593,6 +620,26 @@ impl ViewerApp {
                 vertices: c.clone(),
             });
         }
+        // The active panel's marks (its load case's boxes), solid boxes of their colours.
+        let key = (self.active, self.panels[self.active].marks_version());
+        if self.marks.as_ref().is_none_or(|(k, _, _)| *k != key) {
+            let verts: Vec<crate::render::Vertex> = self.panels[self.active]
+                .marks()
+                .iter()
+                .flat_map(|(lo, hi, colour)| cap_vertices(&box_triangles(*lo, *hi), *colour))
+                .collect();
+            self.versions += 1;
+            self.marks = Some((key, self.versions, Arc::new(verts)));
+        }
+        if let Some((_, v, verts)) = &self.marks
+            && !verts.is_empty()
+        {
+            out.push(Layer {
+                slot: 3,
+                version: *v,
+                vertices: verts.clone(),
+            });
+        }
         out
     }
 
@@ -614,7 +661,20 @@ impl ViewerApp {
         let aspect = rect.width() / rect.height().max(1.0);
         let shift = ui.input(|i| i.modifiers.shift);
         let ctrl = ui.input(|i| i.modifiers.ctrl || i.modifiers.command);
-        let painting = self.painting_on && !shift && !ctrl && self.model.is_some();
+        let picking = self.panels[self.active].picking();
+        let painting = self.painting_on && !picking && !shift && !ctrl && self.model.is_some();
+        if picking
+            && resp.clicked()
+            && let Some(p) = resp.interact_pointer_pos()
+        {
+            let ndc = [
+                2.0 * (p.x - rect.left()) / rect.width() - 1.0,
+                1.0 - 2.0 * (p.y - rect.top()) / rect.height(),
+            ];
+            if !self.pick_at(ndc, aspect) {
+                self.note("the click met no surface");
+            }
+        }
         if resp.dragged_by(egui::PointerButton::Primary) && painting {
             if let Some(p) = resp.interact_pointer_pos() {
                 let ndc = [
@@ -629,7 +689,8 @@ impl ViewerApp {
             let d = resp.drag_delta();
             self.camera.pan(d.x, d.y, rect.height());
         } else if resp.dragged_by(egui::PointerButton::Middle)
-            || (resp.dragged_by(egui::PointerButton::Primary) && (ctrl || !self.painting_on))
+            || (resp.dragged_by(egui::PointerButton::Primary)
+                && (ctrl || !self.painting_on || picking))
         {
             let d = resp.drag_delta();
             self.camera.orbit(d.x * 0.01, d.y * 0.01);
@@ -1185,6 +1246,24 @@ impl ViewerApp {
                 self.run_job(false);
                 self.waiting = Waiting::Busy;
             }
+            Action::Method(name) => match self.panels.iter().position(|p| p.name() == name) {
+                Some(k) => self.active = k,
+                None => {
+                    self.fail(ctx, &format!("method `{name}`: no such panel"));
+                    return;
+                }
+            },
+            Action::Pick(x, y) => {
+                let Some(rect) = self.last_viewport else {
+                    self.fail(ctx, "pick: the 3D view is not shown");
+                    return;
+                };
+                let aspect = rect.width() / rect.height().max(1.0);
+                if !self.pick_at([2.0 * x - 1.0, 1.0 - 2.0 * y], aspect) {
+                    self.fail(ctx, "pick: the click met no surface");
+                    return;
+                }
+            }
             Action::Slice(z) => {
                 self.show_slice(ctx, z);
                 self.view = View::Slice;
@@ -1350,6 +1429,30 @@ impl Drop for ViewerApp {
     }
 }
 
+/// The 12 triangles of the box `lo`–`hi`, wound outwards.
+fn box_triangles(lo: Vec3, hi: Vec3) -> Vec<[Vec3; 3]> {
+    let c = |i: usize| {
+        Vec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        )
+    };
+    // Each face as a quad of corner indices, counter-clockwise seen from outside.
+    const FACES: [[usize; 4]; 6] = [
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+    ];
+    FACES
+        .iter()
+        .flat_map(|[a, b, cc, d]| [[c(*a), c(*b), c(*cc)], [c(*a), c(*cc), c(*d)]])
+        .collect()
+}
+
 /// Writes an egui screenshot as a PNG.
 fn write_png(path: &Path, img: &egui::ColorImage) -> Result<(), String> {
     let [w, h] = img.size;
@@ -1466,5 +1569,66 @@ mod tests {
             assert!(app.model.as_ref().is_some_and(|m| m.path == spot()));
         }
         assert!(app.set_brush("mode", "spray").is_err());
+    }
+
+    #[test]
+    fn the_octet_panel_runs_a_load_case_picked_on_the_model_without_a_window() {
+        let ctx = egui::Context::default();
+        let mut app = ViewerApp::new(StartOptions::default(), false);
+        app.open(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/cube20.stl"));
+        settle(&mut app, &ctx);
+        app.active = app
+            .panels
+            .iter()
+            .position(|p| p.name() == "octet")
+            .expect("an octet panel");
+        // The cube (x, y −10..10, z 0..20) as octet's tests load it: its face x = −10 held
+        // (from a file), and a load picked on the top through the camera's ray.
+        std::fs::create_dir_all(&app.work).expect("the work directory");
+        let wall = app.work.join("wall.json");
+        std::fs::write(
+            &wall,
+            r#"{ "supports": [{ "name": "wall", "region": { "halfspace": { "point": [-9.7, 0, 0], "normal": [-1, 0, 0] } }, "fix": ["x", "y", "z"] }] }"#,
+        )
+        .expect("writes");
+        let panel = &mut app.panels[app.active];
+        for (k, v) in [
+            ("loads", wall.to_str().unwrap_or_default()),
+            ("cell", "4,8"),
+            ("pixel_size", "0.5"),
+            ("layer_height", "1"),
+            ("supports", "none"),
+            ("pick", "load"),
+            ("pick_side", "10"),
+            ("force", "0,0,-40"),
+        ] {
+            panel.set(k, v).expect("a setting");
+        }
+        app.camera.orbit(0.0, 1.5);
+        assert!(
+            app.pick_at([0.0, 0.0], 1.0),
+            "the view's centre is on the cube"
+        );
+        assert!(
+            app.layers()
+                .iter()
+                .any(|l| l.slot == 3 && l.vertices.len() == 36)
+        );
+        app.run_job(false);
+        settle(&mut app, &ctx);
+        assert!(app.errors().is_empty(), "{:?}", app.errors());
+        let f = app.finished.as_ref().expect("a finished run");
+        assert!(f.argv.iter().any(|a| a == "octet"));
+        let case = fem::loadcase::LoadCase::load(&app.work.join("loads.json")).expect("parses");
+        assert_eq!((case.supports.len(), case.loads.len()), (1, 1));
+        let figures = crate::methods::report_figures(
+            &f.summary.output.join("report.json"),
+            &[("/cells", "cells")],
+        )
+        .expect("the report");
+        assert!(
+            figures[0].1.parse::<usize>().is_ok_and(|n| n > 0),
+            "{figures:?}"
+        );
     }
 }

@@ -119,26 +119,19 @@ impl FoamSettings {
         flag(&mut a, "--foam-cell", self.cell_mm.to_string());
         flag(&mut a, "--seed", self.seed.to_string());
         flag(&mut a, "--skin", self.skin.clone());
-        // With --sl1 the printer's display sets the pixel.
-        if out.sl1.is_none() {
-            flag(&mut a, "--pixel-size", self.pixel_size.to_string());
-        }
-        flag(&mut a, "--layer-height", self.layer_height.to_string());
-        flag(&mut a, "--supersample", self.supersample.to_string());
-        flag(&mut a, "--supports", self.supports.clone());
-        flag(&mut a, "-o", out.dir.display().to_string());
-        if let Some(s) = &out.sl1 {
-            flag(&mut a, "--sl1", s.display().to_string());
-            a.push("--force".into());
-        }
-        if let Some(m) = &out.mesh {
-            flag(&mut a, "--export-mesh", m.display().to_string());
-            // The slicer's default voxel (twice the pixel), from the panel's pixel also when
-            // the printer's display sets the slices' pixel.
-            flag(&mut a, "--mesh-voxel", (2.0 * self.pixel_size).to_string());
-        }
-        a.extend(self.extra.split_whitespace().map(OsString::from));
+        self.print().push_flags(&mut a, out);
         a
+    }
+
+    /// Its print settings (the flags every method shares).
+    pub fn print(&self) -> PrintFlags<'_> {
+        PrintFlags {
+            pixel_size: self.pixel_size,
+            layer_height: self.layer_height,
+            supersample: self.supersample,
+            supports: &self.supports,
+            extra: &self.extra,
+        }
     }
 
     /// The parsed, checked job: the command line's own parser and checks.
@@ -149,6 +142,51 @@ impl FoamSettings {
         out: &Outputs,
     ) -> Result<slicer::Args, String> {
         parse(&self.argv(model, field, out))
+    }
+}
+
+/// The flags every method's job ends with: the print (pixel, layer, supersampling,
+/// supports), where it writes, and the further flags typed in, so that each panel builds
+/// them the one way the foam's does.
+pub struct PrintFlags<'a> {
+    /// `--pixel-size`, mm (not passed with an SL1 archive: the printer's display sets it).
+    pub pixel_size: f64,
+    /// `--layer-height`, mm.
+    pub layer_height: f64,
+    /// `--supersample`.
+    pub supersample: usize,
+    /// `--supports`: auto or none.
+    pub supports: &'a str,
+    /// Further flags, as typed (split at whitespace).
+    pub extra: &'a str,
+}
+
+impl PrintFlags<'_> {
+    /// Appends the flags to `a`, writing into `out`.
+    pub fn push_flags(&self, a: &mut Vec<OsString>, out: &Outputs) {
+        let flag = |a: &mut Vec<OsString>, k: &str, v: String| {
+            a.push(k.into());
+            a.push(v.into());
+        };
+        // With --sl1 the printer's display sets the pixel.
+        if out.sl1.is_none() {
+            flag(a, "--pixel-size", self.pixel_size.to_string());
+        }
+        flag(a, "--layer-height", self.layer_height.to_string());
+        flag(a, "--supersample", self.supersample.to_string());
+        flag(a, "--supports", self.supports.to_string());
+        flag(a, "-o", out.dir.display().to_string());
+        if let Some(s) = &out.sl1 {
+            flag(a, "--sl1", s.display().to_string());
+            a.push("--force".into());
+        }
+        if let Some(m) = &out.mesh {
+            flag(a, "--export-mesh", m.display().to_string());
+            // The slicer's default voxel (twice the pixel), from the panel's pixel also when
+            // the printer's display sets the slices' pixel.
+            flag(a, "--mesh-voxel", (2.0 * self.pixel_size).to_string());
+        }
+        a.extend(self.extra.split_whitespace().map(OsString::from));
     }
 }
 
@@ -190,6 +228,22 @@ pub struct JobSpec {
     pub argv: Vec<OsString>,
     /// The painted field, when the flags read one.
     pub field: Option<FieldJob>,
+    /// Small input files the flags read, written first: (path, text), e.g. the load case a
+    /// panel built from picked regions (`--loads`).
+    pub files: Vec<(PathBuf, String)>,
+}
+
+impl JobSpec {
+    /// Writes [`Self::files`] (creating their directories); an error names the file.
+    pub fn write_files(&self) -> Result<(), String> {
+        for (p, text) in &self.files {
+            if let Some(dir) = p.parent() {
+                std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            }
+            std::fs::write(p, text).map_err(|e| format!("{}: {e}", p.display()))?;
+        }
+        Ok(())
+    }
 }
 
 /// A job on its background thread.
@@ -265,6 +319,7 @@ pub fn run_job(
     control: &slicer::Control,
     say: &dyn Fn(&str),
 ) -> Result<Finished, String> {
+    spec.write_files()?;
     let field = match spec.field {
         Some(f) => {
             say("extending the painted field into the volume");

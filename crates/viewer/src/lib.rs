@@ -21,6 +21,9 @@
 //! - [`closeup`]: the structure inside a small box, sampled from the job's own infill and
 //!   meshed by `geom`'s isosurface, to see the foam in 3D.
 //! - [`panel`]: a method's panel ([`panel::MethodPanel`]); the foam's is the first.
+//! - [`methods`]: octet's and tpms's panels (designed for a load case; their report and
+//!   history after a run); [`loads`]: their load case, opened from a file or picked on the
+//!   model.
 //! - [`script`]: the `--script FILE` actions the end-to-end test drives the real app with.
 //! - [`app`]: the eframe app tying them together.
 
@@ -31,6 +34,8 @@ pub mod closeup;
 pub mod colormap;
 pub mod extend;
 pub mod job;
+pub mod loads;
+pub mod methods;
 pub mod paint;
 pub mod panel;
 pub mod pick;

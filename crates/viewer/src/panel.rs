@@ -1,9 +1,10 @@
 //! A method's panel: its widgets and the slicer job they describe. The foam's is the first;
-//! tpms, frame and octet add theirs (a struct implementing [`MethodPanel`], listed in
+//! octet's and tpms's follow ([`crate::methods`]); frame adds its own (a struct implementing [`MethodPanel`], listed in
 //! [`panels`]) when their issues land, and the app needs no other change.
 
 use crate::extend::ExtendOptions;
 use crate::job::{FieldJob, FoamSettings, Grading, JobSpec, Outputs, PaintedInput};
+use geom::glam::Vec3;
 use std::path::Path;
 
 /// What a panel needs to know of the app.
@@ -35,11 +36,33 @@ pub trait MethodPanel {
     ) -> JobSpec;
     /// Sets one of its settings by name (for scripts); an error names what is wrong.
     fn set(&mut self, key: &str, value: &str) -> Result<(), String>;
+    /// Does a click on the model go to [`Self::pick`] (rather than paint)?
+    fn picking(&self) -> bool {
+        false
+    }
+    /// A click on the model met its surface at `point` (mm).
+    fn pick(&mut self, _point: [f32; 3]) {}
+    /// Boxes it marks on the model (its load case's regions): low and high corners, mm, and
+    /// colour.
+    fn marks(&self) -> Vec<(Vec3, Vec3, [u8; 3])> {
+        Vec::new()
+    }
+    /// Changes whenever [`Self::marks`] would change (to rebuild them only then).
+    fn marks_version(&self) -> u64 {
+        0
+    }
+    /// A run of its job finished, writing into `dir` (to read the method's report and
+    /// pictures there).
+    fn finished(&mut self, _dir: &Path, _ctx: &egui::Context) {}
 }
 
 /// Every method's panel, in tab order.
 pub fn panels() -> Vec<Box<dyn MethodPanel>> {
-    vec![Box::new(FoamPanel::default())]
+    vec![
+        Box::new(FoamPanel::default()),
+        Box::new(crate::methods::OctetPanel::default()),
+        Box::new(crate::methods::TpmsPanel::default()),
+    ]
 }
 
 /// The foam's panel (procedural Voronoi foam graded by E/E_s).
@@ -78,7 +101,7 @@ fn modulus_widget(ui: &mut egui::Ui, label: &str, v: &mut f64, ctx: &PanelContex
 }
 
 /// A grid row: a length in mm.
-fn mm_row<T: egui::emath::Numeric>(
+pub(crate) fn mm_row<T: egui::emath::Numeric>(
     ui: &mut egui::Ui,
     label: &str,
     v: &mut T,
@@ -96,7 +119,7 @@ fn mm_row<T: egui::emath::Numeric>(
 }
 
 /// A grid row: one of a few words (a flag's values).
-fn choice_row(ui: &mut egui::Ui, label: &str, v: &mut String, options: &[&str]) {
+pub(crate) fn choice_row(ui: &mut egui::Ui, label: &str, v: &mut String, options: &[&str]) {
     ui.label(label);
     egui::ComboBox::from_id_salt(label)
         .selected_text(v.clone())
@@ -192,7 +215,11 @@ impl MethodPanel for FoamPanel {
         let argv = self
             .settings
             .argv(model, field.as_ref().map(|_| header.as_path()), out);
-        JobSpec { argv, field }
+        JobSpec {
+            argv,
+            field,
+            files: Vec::new(),
+        }
     }
 
     fn set(&mut self, key: &str, value: &str) -> Result<(), String> {

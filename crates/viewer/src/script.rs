@@ -10,10 +10,14 @@
 //! stroke X0 Y0 X1 Y1 [STEPS]     drag the brush across the viewport (fractions, y down)
 //! undo | redo
 //! grading painted|constant|crust
-//! set KEY VALUE                  a foam setting: modulus, crust, crust_mm, cell, seed, skin,
-//!                                pixel_size, layer_height, supersample, supports,
-//!                                field_spacing, extra
-//! foam                           run the job (waits for it)
+//! set KEY VALUE                  a setting of the active panel: foam's modulus, crust,
+//!                                crust_mm, cell, seed, skin, pixel_size, layer_height,
+//!                                supersample, supports, field_spacing, extra; octet's and
+//!                                tpms's (crate::methods, crate::loads)
+//! method NAME                    the method's tab: foam, octet, tpms
+//! pick X Y                       click the viewport (fractions, y down) to place the active
+//!                                panel's load case region there (`set pick support|load`)
+//! foam                           run the active method's job (waits for it)
 //! slice Z                        show the slice nearest height Z, mm
 //! view 3d|slice                  which view the central panel shows
 //! clip x|y|z OFFSET | clip off   the clipping plane (cuts away what lies above OFFSET;
@@ -53,6 +57,10 @@ pub enum Action {
     Set(String, String),
     /// Run the job and wait for it.
     Foam,
+    /// Show a method's tab.
+    Method(String),
+    /// Click the viewport at (x, y) fractions to pick a region.
+    Pick(f32, f32),
     /// Show the slice nearest this height.
     Slice(f64),
     /// `3d` or `slice`.
@@ -120,6 +128,8 @@ pub fn parse(text: &str) -> Result<Vec<Action>, String> {
             }
             ("set", n) if n >= 2 => Action::Set(w[1].into(), rest(2)),
             ("foam", 1) => Action::Foam,
+            ("method", 2) => Action::Method(w[1].into()),
+            ("pick", 3) => Action::Pick(num(w[1])?, num(w[2])?),
             ("slice", 2) => Action::Slice(num(w[1])? as f64),
             ("view", 2) if ["3d", "slice"].contains(&w[1]) => Action::View(w[1].into()),
             ("clip", 2) if w[1] == "off" => Action::Clip(None),

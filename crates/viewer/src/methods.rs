@@ -1,0 +1,561 @@
+//! The panels of the methods designed for a load case: octet (the optimised octet lattice,
+//! `--infill octet`) and tpms (the injection channel, `--infill tpms`). Each builds the
+//! slicer's flags from its widgets and its load case ([`crate::loads`]) and runs through the
+//! same job as the foam ([`crate::job`]: the CLI's parser, `slicer::run_with` with progress
+//! and cancel). After a run it shows the figures of the `report.json` the method wrote
+//! beside the slices and its `history.png`.
+//!
+//! Not shown: octet's per-cell wall thicknesses and tpms's per-voxel stress. Neither crate
+//! writes them beside the slices (report.json holds totals, history.png the convergence), so
+//! the model cannot be coloured by them without running the design a second time; the
+//! panels say so.
+
+use crate::job::{JobSpec, Outputs, PaintedInput, PrintFlags};
+use crate::loads::LoadCaseEditor;
+use crate::panel::{MethodPanel, PanelContext, choice_row, mm_row};
+use geom::glam::Vec3;
+use std::ffi::OsString;
+use std::path::Path;
+
+/// The print settings every method's flags end with (see [`PrintFlags`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PrintSettings {
+    /// `--pixel-size`, mm. Default value: 0.25.
+    pub pixel_size: f64,
+    /// `--layer-height`, mm. Default value: 0.5.
+    pub layer_height: f64,
+    /// `--supersample`. Default value: 2.
+    pub supersample: usize,
+    /// `--supports`: auto or none. Default value: "auto".
+    pub supports: String,
+    /// Further flags, as typed.
+    pub extra: String,
+}
+
+impl Default for PrintSettings {
+    fn default() -> Self {
+        PrintSettings {
+            pixel_size: 0.25,
+            layer_height: 0.5,
+            supersample: 2,
+            supports: "auto".into(),
+            extra: String::new(),
+        }
+    }
+}
+
+impl PrintSettings {
+    /// As the shared flags take them.
+    pub fn flags(&self) -> PrintFlags<'_> {
+        PrintFlags {
+            pixel_size: self.pixel_size,
+            layer_height: self.layer_height,
+            supersample: self.supersample,
+            supports: &self.supports,
+            extra: &self.extra,
+        }
+    }
+
+    fn grid_rows(&mut self, ui: &mut egui::Ui) {
+        mm_row(ui, "pixel", &mut self.pixel_size, 0.01..=5.0, 0.005);
+        mm_row(ui, "layer", &mut self.layer_height, 0.01..=5.0, 0.005);
+        ui.label("supersample");
+        ui.add(egui::DragValue::new(&mut self.supersample).range(1..=8));
+        ui.end_row();
+        choice_row(ui, "supports", &mut self.supports, &["auto", "none"]);
+        ui.label("more flags");
+        ui.text_edit_singleline(&mut self.extra);
+        ui.end_row();
+    }
+
+    /// Sets `key` if it is one of these; Ok(false) if not.
+    fn set(&mut self, key: &str, value: &str) -> Result<bool, String> {
+        let bad = |what: &str| format!("setting {key}: `{value}` is not {what}");
+        match key {
+            "pixel_size" => self.pixel_size = value.parse().map_err(|_| bad("a number"))?,
+            "layer_height" => self.layer_height = value.parse().map_err(|_| bad("a number"))?,
+            "supersample" => self.supersample = value.parse().map_err(|_| bad("a whole number"))?,
+            "supports" => self.supports = value.into(),
+            "extra" => self.extra = value.into(),
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+}
+
+/// The figures of a finished run, read from the files the method wrote beside the slices.
+#[derive(Default)]
+pub struct RunReport {
+    /// (label, value) from `report.json`.
+    pub figures: Vec<(String, String)>,
+    /// `history.png`, as a texture.
+    pub history: Option<egui::TextureHandle>,
+    /// What could not be read.
+    pub error: Option<String>,
+}
+
+impl RunReport {
+    /// Reads `dir/report.json` (the figures at the JSON pointers of `keys`, labelled) and
+    /// `dir/history.png`.
+    pub fn read(dir: &Path, keys: &[(&str, &str)], ctx: &egui::Context) -> RunReport {
+        let mut r = RunReport::default();
+        match report_figures(&dir.join("report.json"), keys) {
+            Ok(f) => r.figures = f,
+            Err(e) => r.error = Some(e),
+        }
+        let png = dir.join("history.png");
+        match std::fs::read(&png)
+            .map_err(|e| e.to_string())
+            .and_then(|b| image::load_from_memory(&b).map_err(|e| e.to_string()))
+        {
+            Ok(img) => {
+                let rgba = img.to_rgba8();
+                let size = [rgba.width() as usize, rgba.height() as usize];
+                let ci = egui::ColorImage::from_rgba_unmultiplied(size, rgba.as_raw());
+                r.history = Some(ctx.load_texture("history", ci, egui::TextureOptions::LINEAR));
+            }
+            Err(e) => {
+                let e = format!("{}: {e}", png.display());
+                r.error = Some(r.error.map_or(e.clone(), |a| format!("{a}; {e}")));
+            }
+        }
+        r
+    }
+
+    fn ui(&self, ui: &mut egui::Ui, missing: &str) {
+        if let Some(e) = &self.error {
+            ui.colored_label(egui::Color32::from_rgb(255, 110, 100), format!("⚠ {e}"));
+        }
+        if self.figures.is_empty() && self.history.is_none() {
+            return;
+        }
+        egui::Grid::new("report figures").show(ui, |ui| {
+            for (k, v) in &self.figures {
+                ui.small(k);
+                ui.small(v);
+                ui.end_row();
+            }
+        });
+        if let Some(t) = &self.history {
+            ui.add(
+                egui::Image::from_texture(egui::load::SizedTexture::from_handle(t))
+                    .max_width(ui.available_width()),
+            );
+        }
+        ui.small(missing);
+    }
+}
+
+/// The values at the JSON pointers of `keys` in the report at `path`, labelled; a missing
+/// one is "—" (a report of an older or newer method), an unreadable file an error.
+pub fn report_figures(path: &Path, keys: &[(&str, &str)]) -> Result<Vec<(String, String)>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(keys
+        .iter()
+        .map(|(ptr, label)| {
+            let s = match v.pointer(ptr) {
+                Some(serde_json::Value::Number(n)) => match n.as_u64() {
+                    Some(i) => i.to_string(),
+                    None => format!("{:.4}", n.as_f64().unwrap_or(f64::NAN)),
+                },
+                Some(serde_json::Value::String(s)) => s.clone(),
+                Some(serde_json::Value::Null) | None => "—".into(),
+                Some(other) => other.to_string(),
+            };
+            (label.to_string(), s)
+        })
+        .collect())
+}
+
+/// Flags: `--infill NAME`, the method's own, the load case, the print's; the load case's file
+/// to write first.
+fn method_job(
+    model: &Path,
+    infill: &str,
+    own: Vec<(&str, String)>,
+    loads: &LoadCaseEditor,
+    print: &PrintSettings,
+    work: &Path,
+    out: &Outputs,
+) -> JobSpec {
+    let mut a: Vec<OsString> = vec![
+        model.into(),
+        "--quiet".into(),
+        "--infill".into(),
+        infill.into(),
+    ];
+    let (flags, files) = loads.flags(work);
+    a.extend(flags);
+    for (k, v) in own {
+        a.push(k.into());
+        a.push(v.into());
+    }
+    print.flags().push_flags(&mut a, out);
+    JobSpec {
+        argv: a,
+        field: None,
+        files,
+    }
+}
+
+const OCTET_KEYS: &[(&str, &str)] = &[
+    ("/volume_fraction", "volume fraction (printed / part)"),
+    ("/lattice_volume_fraction", "cells' volume fraction"),
+    ("/target_volume_fraction", "target"),
+    ("/cells", "cells"),
+    ("/compliance_uniform", "compliance, uniform (N·mm)"),
+    ("/compliance_optimised", "compliance, optimised (N·mm)"),
+    ("/converged", "converged"),
+    ("/overhang_violation_percent", "overhang violation %"),
+    ("/thinnest_normal_half_wall_mm", "thinnest half-wall mm"),
+    ("/preprocess_s", "preprocess s"),
+    ("/optimisation_s", "optimisation s"),
+    ("/postprocess_s", "postprocess s"),
+];
+
+/// The octet lattice's panel (`--infill octet`, Wang et al. 2023).
+pub struct OctetPanel {
+    /// `--volume-fraction`: the cells' target. Default value: 0.45.
+    pub volume_fraction: f64,
+    /// `--octet-cell W,H`, mm. Default value: 2, 4.
+    pub cell: [f64; 2],
+    /// `--octet-min-wall`, mm. Default value: 0.4.
+    pub min_wall: f64,
+    /// `--octet-shell`, mm. Default value: 0.8.
+    pub shell: f64,
+    /// The load case.
+    pub loads: LoadCaseEditor,
+    /// The print's flags.
+    pub print: PrintSettings,
+    /// The last run's report.
+    pub report: RunReport,
+}
+
+impl Default for OctetPanel {
+    fn default() -> Self {
+        OctetPanel {
+            volume_fraction: 0.45,
+            cell: [2.0, 4.0],
+            min_wall: 0.4,
+            shell: 0.8,
+            loads: LoadCaseEditor::default(),
+            print: PrintSettings::default(),
+            report: RunReport::default(),
+        }
+    }
+}
+
+impl OctetPanel {
+    /// The job's spec.
+    pub fn spec(&self, model: &Path, work: &Path, out: &Outputs) -> JobSpec {
+        let own = vec![
+            ("--volume-fraction", self.volume_fraction.to_string()),
+            ("--octet-cell", format!("{},{}", self.cell[0], self.cell[1])),
+            ("--octet-min-wall", self.min_wall.to_string()),
+            ("--octet-shell", self.shell.to_string()),
+        ];
+        method_job(model, "octet", own, &self.loads, &self.print, work, out)
+    }
+}
+
+impl MethodPanel for OctetPanel {
+    fn name(&self) -> &str {
+        "octet"
+    }
+
+    fn ui(&mut self, ui: &mut egui::Ui, _ctx: &PanelContext) {
+        self.loads.ui(ui);
+        egui::Grid::new("octet settings").show(ui, |ui| {
+            ui.label("target fraction");
+            ui.add(
+                egui::DragValue::new(&mut self.volume_fraction)
+                    .range(0.01..=1.0)
+                    .speed(0.005),
+            );
+            ui.end_row();
+            mm_row(ui, "cell w", &mut self.cell[0], 0.2..=50.0, 0.05);
+            mm_row(ui, "cell h", &mut self.cell[1], 0.2..=100.0, 0.05);
+            mm_row(ui, "min wall", &mut self.min_wall, 0.0..=10.0, 0.01);
+            mm_row(ui, "shell", &mut self.shell, 0.0..=10.0, 0.01);
+            self.print.grid_rows(ui);
+        });
+        self.report.ui(
+            ui,
+            "cells coloured by thickness: not shown — the octet design writes no per-cell \
+             wall thickness beside the slices (report.json holds totals); the close-up shows \
+             the walls",
+        );
+    }
+
+    fn uses_painting(&self) -> bool {
+        false
+    }
+
+    fn job(&self, model: &Path, _: Option<PaintedInput>, work: &Path, out: &Outputs) -> JobSpec {
+        self.spec(model, work, out)
+    }
+
+    fn set(&mut self, key: &str, value: &str) -> Result<(), String> {
+        if self.loads.set(key, value)? || self.print.set(key, value)? {
+            return Ok(());
+        }
+        let bad = |what: &str| format!("octet setting {key}: `{value}` is not {what}");
+        let f = || value.parse::<f64>().map_err(|_| bad("a number"));
+        match key {
+            "volume_fraction" => self.volume_fraction = f()?,
+            "cell" => {
+                let v: Vec<f64> = value
+                    .split(',')
+                    .filter_map(|x| x.trim().parse().ok())
+                    .collect();
+                self.cell = <[f64; 2]>::try_from(v).map_err(|_| bad("W,H in mm"))?;
+            }
+            "min_wall" => self.min_wall = f()?,
+            "shell" => self.shell = f()?,
+            _ => return Err(format!("the octet panel has no setting `{key}`")),
+        }
+        Ok(())
+    }
+
+    fn picking(&self) -> bool {
+        self.loads.picking
+    }
+
+    fn pick(&mut self, point: [f32; 3]) {
+        self.loads.pick(point);
+    }
+
+    fn marks(&self) -> Vec<(Vec3, Vec3, [u8; 3])> {
+        self.loads.marks()
+    }
+
+    fn marks_version(&self) -> u64 {
+        self.loads.version
+    }
+
+    fn finished(&mut self, dir: &Path, ctx: &egui::Context) {
+        self.report = RunReport::read(dir, OCTET_KEYS, ctx);
+    }
+}
+
+const TPMS_KEYS: &[(&str, &str)] = &[
+    ("/max_von_mises_MPa", "max von Mises MPa"),
+    ("/max_von_mises_uniform_MPa", "… uniform channel MPa"),
+    ("/yield_MPa", "yield χ MPa"),
+    ("/below_yield", "below yield"),
+    ("/saved_percent", "saved %"),
+    ("/fluid_volume_mm3", "injected mm³"),
+    ("/channel_components", "channel components"),
+    ("/entry_mm", "entries ⌀ mm"),
+    ("/vents_mm", "vents ⌀ mm"),
+    ("/stopped", "stopped"),
+    ("/iterations", "rounds"),
+    ("/stress_s", "stress s"),
+    ("/design_s", "design s"),
+    ("/evaluate_s", "evaluate s"),
+    ("/uniform_s", "uniform s"),
+    ("/connectivity_s", "connectivity s"),
+    ("/injection_s", "injection s"),
+];
+
+/// The TPMS injection channel's panel (`--infill tpms`).
+pub struct TpmsPanel {
+    /// `--tpms-surface`: schwarz-p, gyroid or diamond. Default value: "schwarz-p".
+    pub surface: String,
+    /// `--tpms-alpha`, mm. Default value: 8.
+    pub alpha: f32,
+    /// `--tpms-width`, mm. Default value: 2.
+    pub width: f32,
+    /// `--tpms-fem-voxels`. Default value: 40.
+    pub fem_voxels: usize,
+    /// `--tpms-width-rounds`. Default value: 6.
+    pub width_rounds: usize,
+    /// The load case.
+    pub loads: LoadCaseEditor,
+    /// The print's flags.
+    pub print: PrintSettings,
+    /// The last run's report.
+    pub report: RunReport,
+}
+
+impl Default for TpmsPanel {
+    fn default() -> Self {
+        TpmsPanel {
+            surface: "schwarz-p".into(),
+            alpha: 8.0,
+            width: 2.0,
+            fem_voxels: 40,
+            width_rounds: 6,
+            loads: LoadCaseEditor::default(),
+            print: PrintSettings::default(),
+            report: RunReport::default(),
+        }
+    }
+}
+
+impl TpmsPanel {
+    /// The job's spec.
+    pub fn spec(&self, model: &Path, work: &Path, out: &Outputs) -> JobSpec {
+        let own = vec![
+            ("--tpms-surface", self.surface.clone()),
+            ("--tpms-alpha", self.alpha.to_string()),
+            ("--tpms-width", self.width.to_string()),
+            ("--tpms-fem-voxels", self.fem_voxels.to_string()),
+            ("--tpms-width-rounds", self.width_rounds.to_string()),
+        ];
+        method_job(model, "tpms", own, &self.loads, &self.print, work, out)
+    }
+}
+
+impl MethodPanel for TpmsPanel {
+    fn name(&self) -> &str {
+        "tpms"
+    }
+
+    fn ui(&mut self, ui: &mut egui::Ui, _ctx: &PanelContext) {
+        self.loads.ui(ui);
+        egui::Grid::new("tpms settings").show(ui, |ui| {
+            choice_row(
+                ui,
+                "surface",
+                &mut self.surface,
+                &["schwarz-p", "gyroid", "diamond"],
+            );
+            mm_row(ui, "α (least period)", &mut self.alpha, 1.0..=100.0, 0.1);
+            mm_row(ui, "width W₀", &mut self.width, 0.2..=20.0, 0.05);
+            ui.label("FEM voxels");
+            ui.add(egui::DragValue::new(&mut self.fem_voxels).range(4..=200));
+            ui.end_row();
+            ui.label("width rounds");
+            ui.add(egui::DragValue::new(&mut self.width_rounds).range(0..=50));
+            ui.end_row();
+            self.print.grid_rows(ui);
+        });
+        self.report.ui(
+            ui,
+            "stress map: not shown — tpms writes no per-voxel stress beside the slices \
+             (report.json holds the maxima, history.png the rounds); the close-up shows the \
+             channel's walls",
+        );
+    }
+
+    fn uses_painting(&self) -> bool {
+        false
+    }
+
+    fn job(&self, model: &Path, _: Option<PaintedInput>, work: &Path, out: &Outputs) -> JobSpec {
+        self.spec(model, work, out)
+    }
+
+    fn set(&mut self, key: &str, value: &str) -> Result<(), String> {
+        if self.loads.set(key, value)? || self.print.set(key, value)? {
+            return Ok(());
+        }
+        let bad = |what: &str| format!("tpms setting {key}: `{value}` is not {what}");
+        let f = || value.parse::<f32>().map_err(|_| bad("a number"));
+        let n = || value.parse::<usize>().map_err(|_| bad("a whole number"));
+        match key {
+            "surface" => self.surface = value.into(),
+            "alpha" => self.alpha = f()?,
+            "width" => self.width = f()?,
+            "fem_voxels" => self.fem_voxels = n()?,
+            "width_rounds" => self.width_rounds = n()?,
+            _ => return Err(format!("the tpms panel has no setting `{key}`")),
+        }
+        Ok(())
+    }
+
+    fn picking(&self) -> bool {
+        self.loads.picking
+    }
+
+    fn pick(&mut self, point: [f32; 3]) {
+        self.loads.pick(point);
+    }
+
+    fn marks(&self) -> Vec<(Vec3, Vec3, [u8; 3])> {
+        self.loads.marks()
+    }
+
+    fn marks_version(&self) -> u64 {
+        self.loads.version
+    }
+
+    fn finished(&mut self, dir: &Path, ctx: &egui::Context) {
+        self.report = RunReport::read(dir, TPMS_KEYS, ctx);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Where the panels' tests keep their files.
+    fn scratch(name: &str) -> std::path::PathBuf {
+        std::env::temp_dir().join(format!("viewer-methods-{name}-{}", std::process::id()))
+    }
+
+    #[test]
+    fn the_octet_and_tpms_panels_build_the_command_lines_flags() {
+        let work = scratch("flags");
+        let out = Outputs {
+            dir: work.join("slices"),
+            ..Outputs::default()
+        };
+        let model = Path::new("cube.stl");
+        let mut o = OctetPanel::default();
+        o.set("volume_fraction", "0.3").expect("a fraction");
+        o.set("cell", "4,8").expect("a cell");
+        o.set("pixel_size", "0.5").expect("a pixel");
+        assert!(o.set("cell", "4").is_err() && o.set("colour", "red").is_err());
+        // No load case: the slicer's own check says octet needs one.
+        let e = crate::job::parse(&o.job(model, None, &work, &out).argv);
+        assert!(e.is_err_and(|e| e.contains("--loads")));
+        o.pick([0.0, 0.0, 0.0]);
+        let spec = o.job(model, None, &work, &out);
+        let a = crate::job::parse(&spec.argv).expect("parses");
+        assert_eq!(a.volume_fraction, 0.3);
+        assert_eq!(a.octet_cell, [4.0, 8.0]);
+        assert_eq!(a.pixel_size, 0.5);
+        assert_eq!(a.loads.as_deref(), Some(work.join("loads.json").as_path()));
+        assert_eq!(spec.files[0].0, work.join("loads.json"));
+        let mut t = TpmsPanel::default();
+        t.set("surface", "gyroid").expect("a surface");
+        t.set("width_rounds", "0").expect("rounds");
+        t.pick([1.0, 2.0, 3.0]);
+        let a = crate::job::parse(&t.job(model, None, &work, &out).argv).expect("parses");
+        assert_eq!(a.tpms_width_rounds, 0);
+        assert_eq!(a.output.as_deref(), Some(out.dir.as_path()));
+        t.set("surface", "torus").expect("a word");
+        assert!(crate::job::parse(&t.job(model, None, &work, &out).argv).is_err());
+    }
+
+    #[test]
+    fn a_report_shows_its_figures_and_a_broken_one_says_why() {
+        let dir = scratch("report");
+        std::fs::create_dir_all(&dir).expect("a temp dir");
+        std::fs::write(
+            dir.join("report.json"),
+            r#"{ "cells": 12, "volume_fraction": 0.41234, "entry_mm": null, "stopped": "round limit" }"#,
+        )
+        .expect("writes");
+        let ctx = egui::Context::default();
+        let keys = [
+            ("/cells", "cells"),
+            ("/volume_fraction", "vf"),
+            ("/entry_mm", "entry"),
+            ("/stopped", "stopped"),
+            ("/absent", "absent"),
+        ];
+        let r = RunReport::read(&dir, &keys, &ctx);
+        let v: Vec<&str> = r.figures.iter().map(|f| f.1.as_str()).collect();
+        assert_eq!(v, ["12", "0.4123", "—", "round limit", "—"]);
+        // No history.png: said, not a panic.
+        assert!(r.error.is_some_and(|e| e.contains("history.png")));
+        std::fs::write(dir.join("report.json"), "not json").expect("writes");
+        assert!(report_figures(&dir.join("report.json"), &keys).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
