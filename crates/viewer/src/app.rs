@@ -640,6 +640,13 @@ impl ViewerApp {
                 vertices: verts.clone(),
             });
         }
+        if let Some((version, vertices)) = self.panels[self.active].shown() {
+            out.push(Layer {
+                slot: 4,
+                version,
+                vertices,
+            });
+        }
         out
     }
 
@@ -1629,6 +1636,63 @@ mod tests {
         assert!(
             figures[0].1.parse::<usize>().is_ok_and(|n| n > 0),
             "{figures:?}"
+        );
+    }
+
+    #[test]
+    fn the_tpms_panel_runs_picked_regions_and_shows_its_channel_without_a_window() {
+        let ctx = egui::Context::default();
+        let mut app = ViewerApp::new(StartOptions::default(), false);
+        app.open(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/cube20.stl"));
+        settle(&mut app, &ctx);
+        app.active = app
+            .panels
+            .iter()
+            .position(|p| p.name() == "tpms")
+            .expect("a tpms panel");
+        // Both regions picked through the camera's ray, on opposite sides of the cube (the
+        // yaw turns the camera about z by half a turn): one held, one loaded down.
+        let panel = &mut app.panels[app.active];
+        for (k, v) in [
+            ("fem_voxels", "12"),
+            ("width_rounds", "0"),
+            ("pixel_size", "0.5"),
+            ("layer_height", "1"),
+            ("supports", "none"),
+            ("pick_side", "8"),
+            ("force", "0,0,-400"),
+        ] {
+            panel.set(k, v).expect("a setting");
+        }
+        let mut eyes = Vec::new();
+        for (role, yaw) in [("support", 0.0), ("load", std::f32::consts::PI)] {
+            app.panels[app.active].set("pick", role).expect("a role");
+            app.camera.orbit(yaw, 0.0);
+            assert!(
+                app.pick_at([0.0, 0.0], 1.0),
+                "{role}: the view's centre is on the cube"
+            );
+            eyes.push(app.camera.eye() - app.camera.target);
+        }
+        assert!(eyes[0].dot(eyes[1]) < 0.0, "opposite sides: {eyes:?}");
+        app.run_job(false);
+        settle(&mut app, &ctx);
+        assert!(app.errors().is_empty(), "{:?}", app.errors());
+        let f = app.finished.as_ref().expect("a finished run");
+        let figures = crate::methods::report_figures(
+            &f.summary.output.join("report.json"),
+            &[("/max_von_mises_MPa", "max")],
+        )
+        .expect("the report");
+        assert!(
+            figures[0].1.parse::<f64>().is_ok_and(|s| s > 0.0),
+            "{figures:?}"
+        );
+        assert!(
+            app.layers()
+                .iter()
+                .any(|l| l.slot == 4 && !l.vertices.is_empty()),
+            "the channel is drawn"
         );
     }
 }

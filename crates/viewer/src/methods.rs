@@ -3,7 +3,8 @@
 //! slicer's flags from its widgets and its load case ([`crate::loads`]) and runs through the
 //! same job as the foam ([`crate::job`]: the CLI's parser, `slicer::run_with` with progress
 //! and cancel). After a run it shows the figures of the `report.json` the method wrote
-//! beside the slices and its `history.png`.
+//! beside the slices and its `history.png`; tpms also its injected channel
+//! (`--export-injected`), drawn in the view.
 //!
 //! Not shown: octet's per-cell wall thicknesses and tpms's per-voxel stress. Neither crate
 //! writes them beside the slices (report.json holds totals, history.png the convergence), so
@@ -13,9 +14,11 @@
 use crate::job::{JobSpec, Outputs, PaintedInput, PrintFlags};
 use crate::loads::LoadCaseEditor;
 use crate::panel::{MethodPanel, PanelContext, choice_row, mm_row};
+use crate::render::{Vertex, mesh_vertices};
 use geom::glam::Vec3;
 use std::ffi::OsString;
 use std::path::Path;
+use std::sync::Arc;
 
 /// The print settings every method's flags end with (see [`PrintFlags`]).
 #[derive(Clone, Debug, PartialEq)]
@@ -188,9 +191,12 @@ fn method_job(
     ];
     let (flags, files) = loads.flags(work);
     a.extend(flags);
+    // A flag with an empty value is a switch.
     for (k, v) in own {
         a.push(k.into());
-        a.push(v.into());
+        if !v.is_empty() {
+            a.push(v.into());
+        }
     }
     print.flags().push_flags(&mut a, out);
     JobSpec {
@@ -360,6 +366,18 @@ const TPMS_KEYS: &[(&str, &str)] = &[
     ("/injection_s", "injection s"),
 ];
 
+/// Where a tpms run into the slice directory `dir` writes the injected channel's mesh
+/// (`--export-injected`): beside the directory, not in it (the slicer keeps its output
+/// directory to its own files).
+pub fn injected_path(dir: &Path) -> std::path::PathBuf {
+    let mut name = dir.file_name().unwrap_or_default().to_os_string();
+    name.push(".injected.stl");
+    dir.with_file_name(name)
+}
+
+/// The channel's colour in the view.
+const CHANNEL_COLOUR: [u8; 3] = [240, 200, 60];
+
 /// The TPMS injection channel's panel (`--infill tpms`).
 pub struct TpmsPanel {
     /// `--tpms-surface`: schwarz-p, gyroid or diamond. Default value: "schwarz-p".
@@ -378,6 +396,8 @@ pub struct TpmsPanel {
     pub print: PrintSettings,
     /// The last run's report.
     pub report: RunReport,
+    /// The last run's injected channel, as the view draws it (and a version for it).
+    pub channel: Option<(u64, Arc<Vec<Vertex>>)>,
 }
 
 impl Default for TpmsPanel {
@@ -391,6 +411,7 @@ impl Default for TpmsPanel {
             loads: LoadCaseEditor::default(),
             print: PrintSettings::default(),
             report: RunReport::default(),
+            channel: None,
         }
     }
 }
@@ -398,13 +419,22 @@ impl Default for TpmsPanel {
 impl TpmsPanel {
     /// The job's spec.
     pub fn spec(&self, model: &Path, work: &Path, out: &Outputs) -> JobSpec {
-        let own = vec![
+        let mut own = vec![
             ("--tpms-surface", self.surface.clone()),
             ("--tpms-alpha", self.alpha.to_string()),
             ("--tpms-width", self.width.to_string()),
             ("--tpms-fem-voxels", self.fem_voxels.to_string()),
             ("--tpms-width-rounds", self.width_rounds.to_string()),
+            // The channel to show after the run.
+            (
+                "--export-injected",
+                injected_path(&out.dir).display().to_string(),
+            ),
         ];
+        // Rewritten on every run (an SL1 archive's flags already force).
+        if out.sl1.is_none() {
+            own.push(("--force", String::new()));
+        }
         method_job(model, "tpms", own, &self.loads, &self.print, work, out)
     }
 }
@@ -435,9 +465,9 @@ impl MethodPanel for TpmsPanel {
         });
         self.report.ui(
             ui,
-            "stress map: not shown — tpms writes no per-voxel stress beside the slices \
-             (report.json holds the maxima, history.png the rounds); the close-up shows the \
-             channel's walls",
+            "the injected channel is drawn yellow in the view (untick 'model' or clip to see \
+             it). Stress map: not shown — tpms writes no per-voxel stress beside the slices \
+             (report.json holds the maxima, history.png the rounds)",
         );
     }
 
@@ -485,6 +515,28 @@ impl MethodPanel for TpmsPanel {
 
     fn finished(&mut self, dir: &Path, ctx: &egui::Context) {
         self.report = RunReport::read(dir, TPMS_KEYS, ctx);
+        let path = injected_path(dir);
+        match geom::io::load(&path, &geom::io::LoadOptions::default()) {
+            Ok(mesh) => {
+                let colours = vec![CHANNEL_COLOUR; mesh.positions.len()];
+                let version = self.channel.as_ref().map_or(1, |c| c.0 + 1);
+                self.channel = Some((version, Arc::new(mesh_vertices(&mesh, &colours, true))));
+            }
+            Err(e) => {
+                self.channel = None;
+                let e = format!("the channel {}: {e}", path.display());
+                self.report.error = Some(
+                    self.report
+                        .error
+                        .take()
+                        .map_or(e.clone(), |a| format!("{a}; {e}")),
+                );
+            }
+        }
+    }
+
+    fn shown(&self) -> Option<(u64, Arc<Vec<Vertex>>)> {
+        self.channel.clone()
     }
 }
 

@@ -51,6 +51,11 @@ pub trait MethodPanel {
     fn marks_version(&self) -> u64 {
         0
     }
+    /// What the last run made to show in the view (tpms: the injected channel), with a
+    /// version that changes with it.
+    fn shown(&self) -> Option<(u64, std::sync::Arc<Vec<crate::render::Vertex>>)> {
+        None
+    }
     /// A run of its job finished, writing into `dir` (to read the method's report and
     /// pictures there).
     fn finished(&mut self, _dir: &Path, _ctx: &egui::Context) {}
