@@ -1637,6 +1637,20 @@ mod tests {
             figures[0].1.parse::<usize>().is_ok_and(|n| n > 0),
             "{figures:?}"
         );
+        // The close-up samples octet's own infill (the design run again, as the slicer's
+        // infill_of builds it).
+        app.closeup_box = CloseupBox {
+            centre: Vec3::new(0.0, 0.0, 10.0),
+            side: 6.0,
+            voxel: 0.25,
+        };
+        app.run_closeup();
+        settle(&mut app, &ctx);
+        assert!(app.errors().is_empty(), "{:?}", app.errors());
+        assert!(
+            app.closeup.as_ref().is_some_and(|c| c.2 > 0),
+            "walls in the box"
+        );
     }
 
     #[test]
@@ -1693,6 +1707,18 @@ mod tests {
                 .iter()
                 .any(|l| l.slot == 4 && !l.vertices.is_empty()),
             "the channel is drawn"
+        );
+        app.closeup_box = CloseupBox {
+            centre: Vec3::new(0.0, 0.0, 10.0),
+            side: 8.0,
+            voxel: 0.25,
+        };
+        app.run_closeup();
+        settle(&mut app, &ctx);
+        assert!(app.errors().is_empty(), "{:?}", app.errors());
+        assert!(
+            app.closeup.as_ref().is_some_and(|c| c.2 > 0),
+            "the channel's walls"
         );
     }
 }
