@@ -240,13 +240,27 @@ fn the_real_app_paints_runs_the_foam_and_shows_slices_and_structure() {
 fn a_malformed_model_or_an_unprintable_value_shows_an_error_and_leaves_the_app_usable() {
     let Some(xvfb) = xvfb() else { return };
     let dir = TempDir::new("broken");
+    // Then octet on the cube: its face x = −10 held (a file), a load picked on the surface
+    // under the view's centre, a coarse run (a few seconds).
+    let wall = dir.join("wall.json");
+    std::fs::write(
+        &wall,
+        r#"{ "supports": [{ "name": "wall", "region": { "halfspace": { "point": [-9.7, 0, 0], "normal": [-1, 0, 0] } }, "fix": ["x", "y", "z"] }] }"#,
+    )
+    .expect("the load case");
     let script = format!(
         "load {open}\nexpect error the surface is open\nwait 3\nscreenshot {err}\n\
          load {junk}\nexpect error not a valid OBJ\nload /no/such/model.stl\nexpect error cannot read\n\
          dismiss\nexpect no-error\n\
          load {spot}\nexpect model\nexpect no-error\n\
          grading constant\nset pixel_size 0.5\nset layer_height 2\nset extra --foam-crust 5\nfoam\nexpect error printable range\ndismiss\n\
-         stroke 0.4 0.5 0.6 0.5 8\nwait 5\nscreenshot {ok}\nquit\n",
+         stroke 0.4 0.5 0.6 0.5 8\nwait 5\nscreenshot {ok}\n\
+         load {cube}\nmethod octet\nset loads {wall}\nset cell 4,8\nset pixel_size 0.5\n\
+         set layer_height 1\nset supports none\nset pick load\nset pick_side 10\n\
+         pick 0.5 0.5\nfoam\nexpect no-error\nwait 5\nscreenshot {octet}\nquit\n",
+        cube = repo("assets/cube20.stl").display(),
+        wall = wall.display(),
+        octet = dir.join("octet.png").display(),
         open = data("cube_no_bottom.obj").display(),
         junk = data("not_a_mesh.obj").display(),
         spot = repo("assets/spot.obj").display(),
@@ -270,5 +284,18 @@ fn a_malformed_model_or_an_unprintable_value_shows_an_error_and_leaves_the_app_u
     assert!(
         count(&ok, v, map.colour(0.01)) > 1500,
         "the model is not shown after the errors"
+    );
+    // The octet tab: the picked load's red box on the cube, the run without an error.
+    let octet = shot(&dir.join("octet.png"));
+    let red = count(
+        &octet,
+        octet.view.expect("view"),
+        viewer::loads::LOAD_COLOUR,
+    );
+    eprintln!("octet: {red} px of the picked load's box");
+    assert!(red > 500, "the picked load is not drawn: {red} px");
+    assert!(
+        log.contains("sliced:"),
+        "the octet run did not finish: {log}"
     );
 }
