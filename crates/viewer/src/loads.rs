@@ -292,7 +292,7 @@ impl LoadCaseEditor {
                     "{what} at ({x:.1}, {y:.1}, {z:.1}), {:.1} mm",
                     p.side_mm
                 ));
-                if ui.small_button("✕").clicked() {
+                if ui.small_button("remove").clicked() {
                     remove = Some(k);
                 }
             });

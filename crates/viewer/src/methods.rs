@@ -465,8 +465,8 @@ impl MethodPanel for TpmsPanel {
         });
         self.report.ui(
             ui,
-            "the injected channel is drawn yellow in the view (untick 'model' or clip to see \
-             it). Stress map: not shown — tpms writes no per-voxel stress beside the slices \
+            "the injected channel is drawn yellow in the view (untick 'model' to see it; \
+             the clipping plane then cuts it). Stress map: not shown — tpms writes no per-voxel stress beside the slices \
              (report.json holds the maxima, history.png the rounds)",
         );
     }
