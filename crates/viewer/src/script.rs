@@ -187,5 +187,10 @@ mod tests {
         let e = parse("load x\norbit 1 two\n").unwrap_err();
         assert!(e.contains("line 2") && e.contains("two"), "{e}");
         assert!(parse("fly away").unwrap_err().contains("line 1"));
+        assert_eq!(
+            parse("method octet\npick 0.5 0.25\n").expect("parses"),
+            [Action::Method("octet".into()), Action::Pick(0.5, 0.25)]
+        );
+        assert!(parse("pick 0.5").is_err());
     }
 }
