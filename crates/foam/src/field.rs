@@ -143,17 +143,27 @@ impl ModulusGrid {
 
     /// Writes the header and its data file beside it (`<stem>.f32`).
     pub fn save(&self, header: &Path) -> std::io::Result<()> {
-        let data_name = format!(
-            "{}.f32",
-            header.file_stem().unwrap_or_default().to_string_lossy()
-        );
+        let stem = header.file_stem().unwrap_or_default().to_string_lossy();
+        let [(_, json), (data_name, bytes)] = self.files(&stem);
+        std::fs::write(header.with_file_name(data_name), bytes)?;
+        std::fs::write(header, json)
+    }
+
+    /// The header `<stem>.json` and its data file `<stem>.f32`, by name and bytes (the same
+    /// values give the same bytes), for a writer that puts files somewhere other than a path
+    /// (tpms's `stress.json` beside the slices).
+    pub fn files(&self, stem: &str) -> [(String, Vec<u8>); 2] {
+        let data_name = format!("{stem}.f32");
         let json = serde_json::json!({
             "dims": self.dims, "origin_mm": self.origin.to_array(),
             "spacing_mm": self.spacing.to_array(), "data": data_name,
         });
         let bytes: Vec<u8> = self.values.iter().flat_map(|v| v.to_le_bytes()).collect();
-        std::fs::write(header.with_file_name(&data_name), bytes)?;
-        std::fs::write(header, serde_json::to_string_pretty(&json).unwrap() + "\n")
+        let text = serde_json::to_string_pretty(&json).expect("plain numbers") + "\n";
+        [
+            (format!("{stem}.json"), text.into_bytes()),
+            (data_name, bytes),
+        ]
     }
 
     /// Trilinear interpolation of the cell-centred values, clamped at the border.

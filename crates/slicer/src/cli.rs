@@ -369,7 +369,8 @@ pub enum Infill {
     /// history.png beside the slices.
     Octet,
     /// A hollow print around a graded TPMS injection channel (Yan et al.): its period follows
-    /// the stress of --loads (eq. 2); report.json and history.csv beside the slices.
+    /// the stress of --loads (eq. 2); report.json, history.csv, history.png and stress.json
+    /// (the output's von Mises stress per FEM voxel) beside the slices.
     Tpms,
 }
 

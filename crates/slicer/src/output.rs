@@ -197,7 +197,7 @@ pub struct Stage {
 }
 
 /// What a run writes: slices, their manifest, a shard's raw layers, an optimising infill's
-/// report and history.
+/// report and history, and tpms's stress map (`stress.json` and its data).
 fn is_ours(name: &str) -> bool {
     [
         "manifest.json",
@@ -206,6 +206,8 @@ fn is_ours(name: &str) -> bool {
         "report.json",
         "history.csv",
         "history.png",
+        "stress.json",
+        "stress.f32",
     ]
     .contains(&name)
         || (name.starts_with("slice_") && (name.ends_with(".png") || name.ends_with(".svg")))

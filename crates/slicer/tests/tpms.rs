@@ -123,6 +123,13 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
     );
     let png = image::open(dir.join("history.png")).unwrap();
     assert_eq!((png.width(), png.height()), (640, 400));
+    // The output's stress per FEM voxel, in foam's grid format: its largest value is the
+    // report's (both the largest element stress of the same solve), its voxel the report's.
+    let stress = foam::field::ModulusGrid::load(&dir.join("stress.json")).unwrap();
+    let (lo, hi) = stress.range();
+    assert_eq!(lo, 0.0, "void voxels carry no stress");
+    assert_eq!(hi, num("max_von_mises_MPa"), "{report}");
+    assert_eq!(stress.spacing.x as f64, num("fem_voxel_mm"), "{report}");
     // §4.3: the entry holes (5 mm, at least the largest component's) and the vents (1 mm).
     assert_eq!(num("entry_mm"), 5.0, "{report}");
     let inj = &report["injection"];

@@ -2,7 +2,8 @@
 //! solid part's stress, the initial period of eq. 2, the uniform initial width, the
 //! two-material FEM of the result and of a uniform channel of the same injected volume, the
 //! channel's components), then its print (the shell and the channel walls) sliced as any
-//! [`geom::field::Field`]; `report.json` and `history.csv` beside the slices.
+//! [`geom::field::Field`]; `report.json`, `history.csv`, `history.png` and `stress.json`
+//! (the output design's von Mises stress on the FEM's voxels) beside the slices.
 
 use crate::TpmsError;
 use crate::connect::{self, LabelGrid, RepairOptions};
@@ -289,6 +290,7 @@ pub struct TpmsInfill {
     channel: TpmsField,
     print: TpmsField,
     design: Design,
+    stress: foam::field::ModulusGrid,
 }
 
 /// A round's design and what it gave.
@@ -685,6 +687,14 @@ impl TpmsInfill {
             })),
             None => Box::new(field),
         };
+        // The output's element stresses in foam's grid format: values at cell centres, so the
+        // grid's corner is half a voxel below the first element's centre.
+        let stress = foam::field::ModulusGrid {
+            dims: grid.dims,
+            origin: grid.origin - Vec3::splat(0.5 * grid.h),
+            spacing: Vec3::splat(grid.h),
+            values: injected.von_mises,
+        };
         Ok(TpmsInfill {
             field,
             report,
@@ -692,6 +702,7 @@ impl TpmsInfill {
             channel,
             print,
             design: dsn,
+            stress,
         })
     }
 
@@ -713,6 +724,13 @@ impl TpmsInfill {
     /// The design: period, γ and width per design node.
     pub fn design(&self) -> &Design {
         &self.design
+    }
+
+    /// The output design's von Mises stress of the injected part, MPa, per FEM element (0 on
+    /// void), as `stress.json` holds it: its largest value is the report's
+    /// `max_von_mises_MPa`.
+    pub fn stress(&self) -> &foam::field::ModulusGrid {
+        &self.stress
     }
 }
 
@@ -787,6 +805,8 @@ impl TpmsInfill {
         }
         let v: Vec<f64> = self.history.iter().map(|r| r.fluid_volume_mm3).collect();
         let m: Vec<f64> = self.history.iter().map(|r| r.max_von_mises_mpa).collect();
+        // `stress.json` and its data `stress.f32`: the viewer colours the model by it.
+        let [stress, stress_data] = self.stress.files("stress");
         vec![
             ("report.json".into(), report.into_bytes()),
             ("history.csv".into(), csv.into_bytes()),
@@ -794,6 +814,8 @@ impl TpmsInfill {
                 "history.png".into(),
                 crate::plot::history_png(&v, &m, self.report.yield_mpa),
             ),
+            stress,
+            stress_data,
         ]
     }
 

@@ -21,7 +21,8 @@
 //!   and the air vents at the channel's maxima with the 40° shaking cone (§4.3).
 //! - [`overhang`]: the self-supporting check of §4.1.4 on an output mesh.
 //! - [`infill`]: all of it as the slicer's `--infill tpms` (the loop of Algorithm 1), with
-//!   `report.json`, `history.csv` and `history.png` ([`plot`]).
+//!   `report.json`, `history.csv`, `history.png` ([`plot`]) and `stress.json` (the output's
+//!   von Mises stress per FEM voxel, in `foam::field`'s grid format).
 //!
 //! The uniform Schwarz P field of the slicer's `--infill schwarz-p` lives in
 //! [`geom::field::SchwarzP`] and is re-exported here.

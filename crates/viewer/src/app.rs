@@ -151,7 +151,9 @@ pub struct ViewerApp {
     load_task: Option<Task<(PathBuf, geom::Mesh, String)>>,
     save_task: Option<Task<PathBuf>>,
     field_path_box: String,
-    model_vertices: Option<(u64, Arc<Vec<crate::render::Vertex>>)>,
+    /// The model's vertices as drawn, for (the painting's version, the active panel and its
+    /// colours' version when it colours the model), and their layer's version.
+    model_vertices: Option<(ModelKey, u64, Arc<Vec<crate::render::Vertex>>)>,
     /// The active panel's marks as drawn, for (active panel, its marks' version).
     marks: Option<CachedMarks>,
     versions: u64,
@@ -165,6 +167,10 @@ pub struct ViewerApp {
     quit_after_screenshot: bool,
     scripted: bool,
 }
+
+/// What the model's colours depend on: the painting's version, and the active panel with its
+/// colours' version when it colours the model ([`MethodPanel::model_colours`]).
+type ModelKey = (u64, Option<(usize, u64)>);
 
 const CAP_COLOUR: [u8; 3] = [70, 110, 160];
 const CLOSEUP_COLOUR: [u8; 3] = [225, 190, 120];
@@ -582,19 +588,29 @@ impl ViewerApp {
     fn layers(&mut self) -> Vec<Layer> {
         let mut out = Vec::new();
         if let Some(m) = self.model.as_ref() {
-            let v = m.painting.version;
-            if self.model_vertices.as_ref().is_none_or(|(mv, _)| *mv != v) {
-                let colours: Vec<[u8; 3]> = m
-                    .painting
-                    .values
-                    .iter()
-                    .map(|&e| self.colours.colour(e as f64))
-                    .collect();
-                self.model_vertices =
-                    Some((v, Arc::new(mesh_vertices(m.bvh.mesh(), &colours, true))));
+            let panel = &self.panels[self.active];
+            let by_panel = panel.model_colours().map(|v| (self.active, v));
+            let key = (m.painting.version, by_panel);
+            if self
+                .model_vertices
+                .as_ref()
+                .is_none_or(|(k, _, _)| *k != key)
+            {
+                let colours: Vec<[u8; 3]> = match by_panel {
+                    Some(_) => panel.vertex_colours(&m.bvh.mesh().positions),
+                    None => m
+                        .painting
+                        .values
+                        .iter()
+                        .map(|&e| self.colours.colour(e as f64))
+                        .collect(),
+                };
+                let verts = Arc::new(mesh_vertices(m.bvh.mesh(), &colours, true));
+                self.versions += 1;
+                self.model_vertices = Some((key, self.versions, verts));
             }
             if self.show_model
-                && let Some((v, verts)) = &self.model_vertices
+                && let Some((_, v, verts)) = &self.model_vertices
             {
                 out.push(Layer {
                     slot: 0,
@@ -833,28 +849,10 @@ impl ViewerApp {
     }
 
     fn legend(&self, ui: &mut egui::Ui) {
-        let (rect, _) =
-            ui.allocate_exact_size(egui::vec2(ui.available_width(), 18.0), egui::Sense::hover());
-        let p = ui.painter();
-        let stops = self.colours.legend(96);
-        let dx = rect.width() / stops.len() as f32;
-        for (k, (_, c)) in stops.iter().enumerate() {
-            let r = egui::Rect::from_min_size(
-                rect.min + egui::vec2(k as f32 * dx, 0.0),
-                egui::vec2(dx + 0.5, rect.height()),
-            );
-            p.rect_filled(r, 0.0, egui::Color32::from_rgb(c[0], c[1], c[2]));
-        }
-        for e in [self.colours.lo, self.colours.hi] {
-            let x = rect.left() + self.colours.legend_position(e) as f32 * rect.width();
-            p.line_segment(
-                [
-                    egui::pos2(x, rect.top() - 3.0),
-                    egui::pos2(x, rect.bottom() + 3.0),
-                ],
-                egui::Stroke::new(2.0, egui::Color32::WHITE),
-            );
-        }
+        let stops: Vec<[u8; 3]> = self.colours.legend(96).iter().map(|s| s.1).collect();
+        let marks =
+            [self.colours.lo, self.colours.hi].map(|e| self.colours.legend_position(e) as f32);
+        crate::colormap::legend_bar(ui, &stops, &marks);
         let fmt = |e: f64| {
             if self.show_mpa {
                 format!("{:.1} MPa", e * self.e_solid_mpa)
@@ -1708,6 +1706,53 @@ mod tests {
                 .any(|l| l.slot == 4 && !l.vertices.is_empty()),
             "the channel is drawn"
         );
+        // The model coloured by the stress map: each vertex the colour of the stress of
+        // `stress.json` sampled there (within the file's range), not the painting's.
+        let output = app.finished.as_ref().expect("a run").summary.output.clone();
+        let stress =
+            foam::field::ModulusGrid::load(&output.join("stress.json")).expect("the stress map");
+        let (lo, hi) = stress.range();
+        assert!(lo >= 0.0 && hi > lo, "{lo}–{hi} MPa");
+        let chi = 20.0; // the report's χ: the default PLA's
+        let m = app.model.as_ref().expect("the model");
+        let positions = m.bvh.mesh().positions.clone();
+        let expected: Vec<[u8; 3]> = positions
+            .iter()
+            .map(|&p| {
+                let s = stress.sample(p) as f64;
+                assert!((lo..=hi).contains(&s), "{s} MPa at {p}");
+                geom::render::turbo((s / hi.max(chi)) as f32)
+            })
+            .collect();
+        assert_eq!(app.panels[app.active].vertex_colours(&positions), expected);
+        let painted: Vec<[u8; 3]> = m
+            .painting
+            .values
+            .iter()
+            .map(|&e| app.colours.colour(e as f64))
+            .collect();
+        let (by_stress, by_painting) = (
+            mesh_vertices(m.bvh.mesh(), &expected, true),
+            mesh_vertices(m.bvh.mesh(), &painted, true),
+        );
+        let layers = app.layers();
+        let model = layers
+            .iter()
+            .find(|l| l.slot == 0)
+            .expect("the model drawn");
+        let colours = |v: &[crate::render::Vertex]| v.iter().map(|v| v.colour).collect::<Vec<_>>();
+        assert_eq!(colours(&model.vertices), colours(&by_stress));
+        assert_ne!(colours(&model.vertices), colours(&by_painting));
+        // Unticked: the painting again.
+        app.panels[app.active]
+            .set("colour_by_stress", "false")
+            .expect("a switch");
+        let layers = app.layers();
+        let model = layers
+            .iter()
+            .find(|l| l.slot == 0)
+            .expect("the model drawn");
+        assert_eq!(colours(&model.vertices), colours(&by_painting));
         app.closeup_box = CloseupBox {
             centre: Vec3::new(0.0, 0.0, 10.0),
             side: 8.0,

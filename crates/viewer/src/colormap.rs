@@ -65,6 +65,32 @@ impl ColourMap {
     }
 }
 
+/// A legend's bar across the panel: `stops` colours from left to right, a white mark at each
+/// of `marks` (0 at the left end, 1 at the right).
+pub fn legend_bar(ui: &mut egui::Ui, stops: &[[u8; 3]], marks: &[f32]) {
+    let (rect, _) =
+        ui.allocate_exact_size(egui::vec2(ui.available_width(), 18.0), egui::Sense::hover());
+    let p = ui.painter();
+    let dx = rect.width() / stops.len().max(1) as f32;
+    for (k, c) in stops.iter().enumerate() {
+        let r = egui::Rect::from_min_size(
+            rect.min + egui::vec2(k as f32 * dx, 0.0),
+            egui::vec2(dx + 0.5, rect.height()),
+        );
+        p.rect_filled(r, 0.0, egui::Color32::from_rgb(c[0], c[1], c[2]));
+    }
+    for &t in marks {
+        let x = rect.left() + t * rect.width();
+        p.line_segment(
+            [
+                egui::pos2(x, rect.top() - 3.0),
+                egui::pos2(x, rect.bottom() + 3.0),
+            ],
+            egui::Stroke::new(2.0, egui::Color32::WHITE),
+        );
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

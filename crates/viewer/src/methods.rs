@@ -6,10 +6,10 @@
 //! beside the slices and its `history.png`; tpms also its injected channel
 //! (`--export-injected`), drawn in the view.
 //!
-//! Not shown: octet's per-cell wall thicknesses and tpms's per-voxel stress. Neither crate
-//! writes them beside the slices (report.json holds totals, history.png the convergence), so
-//! the model cannot be coloured by them without running the design a second time; the
-//! panels say so.
+//! tpms's panel colours the model by the output's von Mises stress (`stress.json`, foam's grid
+//! format, sampled trilinearly at each vertex; [`StressMap`]). Not shown: octet's per-cell
+//! wall thicknesses, which octet does not write beside the slices (report.json holds totals);
+//! its panel says so.
 
 use crate::job::{JobSpec, Outputs, PaintedInput, PrintFlags};
 use crate::loads::LoadCaseEditor;
@@ -117,12 +117,14 @@ impl RunReport {
                 let ci = egui::ColorImage::from_rgba_unmultiplied(size, rgba.as_raw());
                 r.history = Some(ctx.load_texture("history", ci, egui::TextureOptions::LINEAR));
             }
-            Err(e) => {
-                let e = format!("{}: {e}", png.display());
-                r.error = Some(r.error.map_or(e.clone(), |a| format!("{a}; {e}")));
-            }
+            Err(e) => r.add_error(format!("{}: {e}", png.display())),
         }
         r
+    }
+
+    /// Adds `e` to what could not be read (after what is already there).
+    pub fn add_error(&mut self, e: String) {
+        self.error = Some(self.error.take().map_or(e.clone(), |a| format!("{a}; {e}")));
     }
 
     fn ui(&self, ui: &mut egui::Ui, missing: &str) {
@@ -378,6 +380,74 @@ pub fn injected_path(dir: &Path) -> std::path::PathBuf {
 /// The channel's colour in the view.
 const CHANNEL_COLOUR: [u8; 3] = [240, 200, 60];
 
+/// The von Mises stress of a tpms run's output, MPa, read from `stress.json` beside its
+/// slices (foam's grid format, [`foam::field::ModulusGrid`]), coloured by
+/// [`geom::render::turbo`] linearly from 0 to the larger of its maximum and χ (so a map all
+/// below yield never reaches red).
+pub struct StressMap {
+    /// The stress per FEM voxel, MPa (0 on void).
+    pub grid: foam::field::ModulusGrid,
+    /// Its smallest and largest value, MPa.
+    pub range: (f64, f64),
+    /// χ, the printed material's yield stress, MPa: the report's `yield_MPa`, else 20 (tpms's
+    /// default PLA).
+    pub yield_mpa: f64,
+    /// Changes with each map read.
+    pub version: u64,
+}
+
+impl StressMap {
+    /// Reads `dir/stress.json` and χ from `dir/report.json`; an error names the file.
+    pub fn read(dir: &Path, version: u64) -> Result<StressMap, String> {
+        let path = dir.join("stress.json");
+        let grid =
+            foam::field::ModulusGrid::load(&path).map_err(|e| format!("the stress map: {e}"))?;
+        // χ is a figure of the report; an unreadable report is said by the figures already.
+        let yield_mpa = std::fs::read(dir.join("report.json"))
+            .ok()
+            .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+            .and_then(|v| v["yield_MPa"].as_f64())
+            .filter(|y| *y > 0.0 && y.is_finite())
+            .unwrap_or(20.0);
+        Ok(StressMap {
+            range: grid.range(),
+            grid,
+            yield_mpa,
+            version,
+        })
+    }
+
+    /// The stress at `p` (mm), trilinear between voxel centres, clamped at the border.
+    pub fn at(&self, p: Vec3) -> f64 {
+        self.grid.sample(p) as f64
+    }
+
+    /// The colour scale's top, MPa.
+    pub fn top(&self) -> f64 {
+        self.range.1.max(self.yield_mpa)
+    }
+
+    /// The colour of `mpa`.
+    pub fn colour(&self, mpa: f64) -> [u8; 3] {
+        geom::render::turbo((mpa / self.top()) as f32)
+    }
+
+    /// The legend: 0 to [`Self::top`] MPa, χ marked white.
+    fn legend(&self, ui: &mut egui::Ui) {
+        let n = 96;
+        let stops: Vec<[u8; 3]> = (0..n)
+            .map(|k| self.colour(self.top() * k as f64 / (n - 1) as f64))
+            .collect();
+        crate::colormap::legend_bar(ui, &stops, &[(self.yield_mpa / self.top()) as f32]);
+        ui.small(format!(
+            "von Mises 0 – {:.2} MPa (max {:.2}); white mark: yield χ = {:.1} MPa",
+            self.top(),
+            self.range.1,
+            self.yield_mpa
+        ));
+    }
+}
+
 /// The TPMS injection channel's panel (`--infill tpms`).
 pub struct TpmsPanel {
     /// `--tpms-surface`: schwarz-p, gyroid or diamond. Default value: "schwarz-p".
@@ -398,6 +468,11 @@ pub struct TpmsPanel {
     pub report: RunReport,
     /// The last run's injected channel, as the view draws it (and a version for it).
     pub channel: Option<(u64, Arc<Vec<Vertex>>)>,
+    /// The last run's stress map.
+    pub stress: Option<StressMap>,
+    /// Colour the model by [`Self::stress`] (in place of the painting, which tpms does not
+    /// read). Default value: true.
+    pub colour_by_stress: bool,
 }
 
 impl Default for TpmsPanel {
@@ -412,6 +487,8 @@ impl Default for TpmsPanel {
             print: PrintSettings::default(),
             report: RunReport::default(),
             channel: None,
+            stress: None,
+            colour_by_stress: true,
         }
     }
 }
@@ -463,11 +540,16 @@ impl MethodPanel for TpmsPanel {
             ui.end_row();
             self.print.grid_rows(ui);
         });
+        if let Some(s) = &self.stress {
+            ui.checkbox(&mut self.colour_by_stress, "colour by stress");
+            if self.colour_by_stress {
+                s.legend(ui);
+            }
+        }
         self.report.ui(
             ui,
             "the injected channel is drawn yellow in the view (untick 'model' to see it; \
-             the clipping plane then cuts it). Stress map: not shown — tpms writes no per-voxel stress beside the slices \
-             (report.json holds the maxima, history.png the rounds)",
+             the clipping plane then cuts it)",
         );
     }
 
@@ -492,6 +574,9 @@ impl MethodPanel for TpmsPanel {
             "width" => self.width = f()?,
             "fem_voxels" => self.fem_voxels = n()?,
             "width_rounds" => self.width_rounds = n()?,
+            "colour_by_stress" => {
+                self.colour_by_stress = value.parse().map_err(|_| bad("true or false"))?
+            }
             _ => return Err(format!("the tpms panel has no setting `{key}`")),
         }
         Ok(())
@@ -524,15 +609,31 @@ impl MethodPanel for TpmsPanel {
             }
             Err(e) => {
                 self.channel = None;
-                let e = format!("the channel {}: {e}", path.display());
-                self.report.error = Some(
-                    self.report
-                        .error
-                        .take()
-                        .map_or(e.clone(), |a| format!("{a}; {e}")),
-                );
+                self.report
+                    .add_error(format!("the channel {}: {e}", path.display()));
             }
         }
+        let version = self.stress.as_ref().map_or(1, |s| s.version + 1);
+        match StressMap::read(dir, version) {
+            Ok(s) => self.stress = Some(s),
+            Err(e) => {
+                self.stress = None;
+                self.report.add_error(e);
+            }
+        }
+    }
+
+    fn model_colours(&self) -> Option<u64> {
+        self.stress
+            .as_ref()
+            .filter(|_| self.colour_by_stress)
+            .map(|s| s.version)
+    }
+
+    fn vertex_colours(&self, positions: &[Vec3]) -> Vec<[u8; 3]> {
+        self.stress.as_ref().map_or_else(Vec::new, |s| {
+            positions.iter().map(|&p| s.colour(s.at(p))).collect()
+        })
     }
 
     fn shown(&self) -> Option<(u64, Arc<Vec<Vertex>>)> {
@@ -606,6 +707,10 @@ mod tests {
         assert_eq!(v, ["12", "0.4123", "—", "round limit", "—"]);
         // No history.png: said, not a panic.
         assert!(r.error.is_some_and(|e| e.contains("history.png")));
+        // No stress map, then a broken one: said, naming the file.
+        assert!(StressMap::read(&dir, 1).is_err_and(|e| e.contains("stress.json")));
+        std::fs::write(dir.join("stress.json"), "{ \"dims\": [2] }").expect("writes");
+        assert!(StressMap::read(&dir, 1).is_err_and(|e| e.contains("stress.json")));
         std::fs::write(dir.join("report.json"), "not json").expect("writes");
         assert!(report_figures(&dir.join("report.json"), &keys).is_err());
         let _ = std::fs::remove_dir_all(&dir);

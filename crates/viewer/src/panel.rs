@@ -56,6 +56,16 @@ pub trait MethodPanel {
     fn shown(&self) -> Option<(u64, std::sync::Arc<Vec<crate::render::Vertex>>)> {
         None
     }
+    /// Whether it colours the model's vertices in place of the painting (tpms: by the last
+    /// run's stress), with a version that changes whenever [`Self::vertex_colours`] would.
+    fn model_colours(&self) -> Option<u64> {
+        None
+    }
+    /// The colours of the model's vertices at `positions` (mm) while [`Self::model_colours`]
+    /// is `Some`.
+    fn vertex_colours(&self, _positions: &[Vec3]) -> Vec<[u8; 3]> {
+        Vec::new()
+    }
     /// A run of its job finished, writing into `dir` (to read the method's report and
     /// pictures there).
     fn finished(&mut self, _dir: &Path, _ctx: &egui::Context) {}
