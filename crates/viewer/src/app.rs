@@ -1530,6 +1530,19 @@ mod tests {
         }
     }
 
+    /// The app on cube20 with the panel `name` active, its model loaded.
+    fn cube_with_panel(name: &str, ctx: &egui::Context) -> ViewerApp {
+        let mut app = ViewerApp::new(StartOptions::default(), false);
+        app.open(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/cube20.stl"));
+        settle(&mut app, ctx);
+        app.active = app
+            .panels
+            .iter()
+            .position(|p| p.name() == name)
+            .expect("the panel");
+        app
+    }
+
     #[test]
     fn the_app_opens_paints_under_the_cursor_and_undoes_without_a_window() {
         let ctx = egui::Context::default();
@@ -1579,14 +1592,7 @@ mod tests {
     #[test]
     fn the_octet_panel_runs_a_load_case_picked_on_the_model_without_a_window() {
         let ctx = egui::Context::default();
-        let mut app = ViewerApp::new(StartOptions::default(), false);
-        app.open(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/cube20.stl"));
-        settle(&mut app, &ctx);
-        app.active = app
-            .panels
-            .iter()
-            .position(|p| p.name() == "octet")
-            .expect("an octet panel");
+        let mut app = cube_with_panel("octet", &ctx);
         // The cube (x, y −10..10, z 0..20) as octet's tests load it: its face x = −10 held
         // (from a file), and a load picked on the top through the camera's ray.
         std::fs::create_dir_all(&app.work).expect("the work directory");
@@ -1654,14 +1660,7 @@ mod tests {
     #[test]
     fn the_tpms_panel_runs_picked_regions_and_shows_its_channel_without_a_window() {
         let ctx = egui::Context::default();
-        let mut app = ViewerApp::new(StartOptions::default(), false);
-        app.open(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/cube20.stl"));
-        settle(&mut app, &ctx);
-        app.active = app
-            .panels
-            .iter()
-            .position(|p| p.name() == "tpms")
-            .expect("a tpms panel");
+        let mut app = cube_with_panel("tpms", &ctx);
         // Both regions picked through the camera's ray, on opposite sides of the cube (the
         // yaw turns the camera about z by half a turn): one held, one loaded down.
         let panel = &mut app.panels[app.active];
