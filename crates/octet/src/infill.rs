@@ -6,7 +6,7 @@
 use crate::OctetError;
 use crate::cavity::{self, axial_length, inradius, x_min_bridge, x_min_wall};
 use crate::lattice::{Lattice, LatticeOptions};
-use crate::optimize::{BesoOptions, Merged, merge_thin, optimize, plan_merge};
+use crate::optimize::{BesoOptions, Merged, merge_thin, optimize, plan_frozen, plan_merge};
 use crate::solid::{OctetSolid, distance_grid};
 use crate::superfem::{SuperModel, SuperOptions};
 use fem::loadcase::LoadCase;
@@ -158,8 +158,11 @@ pub struct OctetReport {
     pub compliance_optimised: f64,
     /// The super-element compliance at the end of the thickness optimisation.
     pub compliance_levels: f64,
-    /// Whether the thickness optimisation met its convergence rule.
+    /// Whether the thickness optimisation met its convergence rule (volume within the band
+    /// of the target and the compliance settled, see [`crate::optimize`]).
     pub converged: bool,
+    /// The iteration from which the merge was frozen (the target first reached), if it was.
+    pub merge_frozen_at: Option<usize>,
     /// The topology step.
     pub merge: Merged,
     /// Cells holding an overhanging shell facet (eq. 3–4 bound).
@@ -399,6 +402,22 @@ impl OctetInfill {
         let volume0 = sm0.cell_volume.clone();
         let plan = |x: &[f64]| plan_merge(&lattice, x, fixed, &volume0, &x_min);
         let printed = |x: &[f64]| plan(x).printed;
+        // The optimisation's merge: planned afresh each iteration until it is frozen, then
+        // the last fresh plan's topology (optimize's module docs).
+        let last_plan: std::cell::RefCell<Option<crate::optimize::MergePlan>> =
+            std::cell::RefCell::new(None);
+        let mut printed_in_loop = |x: &[f64], frozen: bool| {
+            let mut last = last_plan.borrow_mut();
+            match (frozen, last.as_ref()) {
+                (true, Some(f)) => plan_frozen(&lattice, x, &volume0, &x_min, f).printed,
+                _ => {
+                    let p = plan(x);
+                    let out = p.printed.clone();
+                    *last = Some(p);
+                    out
+                }
+            }
+        };
         // The least volume fraction the lattice prints with: every cell at its thinnest,
         // merged. A target below it cannot be met: refused before the optimisation.
         let v_all: f64 = volume0.iter().sum();
@@ -413,26 +432,35 @@ impl OctetInfill {
                 t_min: o.t_min_mm,
             });
         }
-        let opt = optimize(&mut sm0, &thinnest, &printed, &o.beso, &mut |it| {
-            let k = count.replace(count.get() + 1);
-            progress(&format!(
-                "  iteration {k}: compliance {:.5e} N·mm, volume fraction {:.4}, {} PCG iterations (set-up {:.2} s, PCG {:.2} s), {:.2} s",
-                it.compliance,
-                it.volume_fraction,
-                it.pcg_iterations,
-                it.setup_s,
-                it.pcg_s,
-                t_it.replace(Instant::now()).elapsed().as_secs_f64()
-            ));
-            true
-        })?;
+        let opt = optimize(
+            &mut sm0,
+            &thinnest,
+            &mut printed_in_loop,
+            &o.beso,
+            &mut |it| {
+                let k = count.replace(count.get() + 1);
+                progress(&format!(
+                    "  iteration {k}: compliance {:.5e} N·mm, volume fraction {:.4}, {} PCG iterations (set-up {:.2} s, PCG {:.2} s), {:.2} s",
+                    it.compliance,
+                    it.volume_fraction,
+                    it.pcg_iterations,
+                    it.setup_s,
+                    it.pcg_s,
+                    t_it.replace(Instant::now()).elapsed().as_secs_f64()
+                ));
+                true
+            },
+        )?;
         let optimisation_s = t.elapsed().as_secs_f64();
         progress("topology merge, comparison, volume");
         let t = Instant::now();
         let cells_initial = lattice.leaves.len();
         let compliance_levels = opt.history.last().map_or(f64::NAN, |h| h.compliance);
         let lattice0 = lattice.clone();
-        let plan = plan(&opt.x);
+        let plan = match (opt.merge_frozen_at, last_plan.borrow().as_ref()) {
+            (Some(_), Some(f)) => plan_frozen(&lattice, &opt.x, &volume0, &x_min, f),
+            _ => plan(&opt.x),
+        };
         let merge = plan.report;
         let (x, _) = merge_thin(&mut lattice, &plan, fixed);
         let mut sm1 = SuperModel::new(&lattice, &sdf, load, material.clone(), &o.super_elements)?;
@@ -506,6 +534,7 @@ impl OctetInfill {
             compliance_optimised: final_sol.compliance,
             compliance_levels,
             converged: opt.converged,
+            merge_frozen_at: opt.merge_frozen_at,
             merge,
             shell_support_cells: support.iter().filter(|&&s| s).count(),
             super_elements: sm1.model.material.iter().filter(|&&m| m != 0).count(),
@@ -549,6 +578,11 @@ impl OctetInfill {
         &self.report
     }
 
+    /// The thickness optimisation's iterations, as `history.csv` has them.
+    pub fn history(&self) -> &[crate::optimize::Iteration] {
+        &self.history
+    }
+
     /// The optimised solid (shell and walls, negative inside; intersect with the part).
     pub fn solid(&self) -> &OctetSolid {
         &self.optimised
@@ -569,11 +603,19 @@ impl OctetInfill {
     /// The files it writes beside the slices, by name.
     pub fn files(&self) -> Vec<(String, Vec<u8>)> {
         let report = serde_json::to_string_pretty(&self.report).expect("plain numbers") + "\n";
-        let mut csv = String::from("iteration,compliance_n_mm,volume_fraction,case,p_add,p_dec\n");
+        let mut csv = String::from(
+            "iteration,compliance_n_mm,volume_fraction,case,p_add,p_dec,damping,merge_frozen\n",
+        );
         for (k, it) in self.history.iter().enumerate() {
             csv += &format!(
-                "{k},{:e},{},{},{},{}\n",
-                it.compliance, it.volume_fraction, it.case, it.p_add, it.p_dec
+                "{k},{:e},{},{},{},{},{},{}\n",
+                it.compliance,
+                it.volume_fraction,
+                it.case,
+                it.p_add,
+                it.p_dec,
+                it.damping,
+                it.merge_frozen as u8
             );
         }
         let c: Vec<f64> = self.history.iter().map(|h| h.compliance).collect();

@@ -9,6 +9,26 @@
 //! the compliance summed over the last `window` iterations differs from the `window` before
 //! by at most `tol`, or after `max_iterations`.
 //!
+//! ## Reaching the target and staying there
+//! Two things keep the loop from oscillating about the target once it is reached (without
+//! them the volume swings ±0.01 about it as merges switch on and off, and a 27 568-cell
+//! spot never meets the rule in 60 iterations):
+//! - The merge is frozen (hysteresis): from the first iteration whose volume lies within
+//!   `band` of the target, or past it, the topology of §4.4 is kept as it was planned then
+//!   ([`plan_frozen`]): no new merges, none undone; a merged cell still takes the
+//!   volume-weighted mean x of the cells it holds, raised to its X_min. Each merge that
+//!   switches on or off moves the volume by a whole parent's worth, more than Table 1's
+//!   ratios can hold within the band.
+//! - The ratios are damped: from then on p_add and p_dec of Table 1's case are multiplied
+//!   by a factor that halves each time the volume crosses from one side of the band to the
+//!   other (down to 1/32), so a swing shrinks instead of repeating. The five cases are
+//!   Table 1's; only their size changes after the target is first met.
+//!
+//! The solves far from the target (Table 1's cases 1 and 5, |V_now − V_target| ≥ 5 % of
+//! V_all) stop at `far_tol`, looser than `solve.tol`: there a step thins or thickens a share
+//! of the cells as large as the volume gap, and the ranking they follow does not change with
+//! the last digits of the displacement (PCG's energy error is quadratic in its residual).
+//!
 //! Topology (§4.4): the children of a parent whose cells are all leaves merge into the parent
 //! (the inverse of Fig. 2's subdivision) when their volume-weighted mean x lies below X_min
 //! of their level (eq. 18, normal to the faces: see [`crate::cavity`]): the region wants
@@ -35,7 +55,8 @@ pub struct BesoOptions {
     pub target: f64,
     /// Table 1's "≈": |V_now − V_target|/V_all within this. Default value: 0.005.
     pub band: f64,
-    /// At most this many iterations. Default value: 60.
+    /// At most this many iterations. Default value: 100 (the convergence rule stops it
+    /// first: spot and kitten at 2 × 4 mm converge in 60–70).
     pub max_iterations: usize,
     /// Convergence: relative change of the compliance summed over `window` iterations.
     /// Default value: 1e-3.
@@ -45,6 +66,12 @@ pub struct BesoOptions {
     /// The super-element solves of the iterations. Default value: relative residual 1e-4,
     /// multigrid (the ranking and the compliance, quadratic in the error, need no more).
     pub solve: SolveOptions,
+    /// The solves' relative residual while the volume is far from the target (Table 1's
+    /// cases 1 and 5, decided by the previous iteration's volume). Default value: 1e-3.
+    pub far_tol: f64,
+    /// Freeze the merge and damp Table 1's ratios once the target is reached (see the
+    /// module docs). Default value: true.
+    pub settle: bool,
 }
 
 impl Default for BesoOptions {
@@ -54,13 +81,15 @@ impl Default for BesoOptions {
             x_lo: 0.0,
             target: 0.45,
             band: 0.005,
-            max_iterations: 60,
+            max_iterations: 100,
             tol: 1e-3,
             window: 5,
             solve: SolveOptions {
                 tol: 1e-4,
                 ..SolveOptions::default()
             },
+            far_tol: 1e-3,
+            settle: true,
         }
     }
 }
@@ -79,6 +108,10 @@ pub struct Iteration {
     pub p_add: f64,
     /// Share of the cells thinned next.
     pub p_dec: f64,
+    /// The damping factor on p_add and p_dec (1 until the target is first reached).
+    pub damping: f64,
+    /// Whether the merge was frozen at this iteration's design.
+    pub merge_frozen: bool,
     /// PCG iterations of the solve.
     pub pcg_iterations: usize,
     /// Seconds of the solve's set-up (checks, operator, multigrid hierarchy).
@@ -114,18 +147,21 @@ pub struct Optimized {
     pub history: Vec<Iteration>,
     /// Whether it stopped by the convergence rule (else by `max_iterations`).
     pub converged: bool,
+    /// The iteration from which the merge was frozen, if it was.
+    pub merge_frozen_at: Option<usize>,
 }
 
 /// Runs BESO on the super-element model. `thinnest[j]` is the thinnest level cell j may
-/// take (a bound of eq. 4, or levels − 1); `printed(x)` maps the cells' level fractions to
-/// the fractions they print with (§4.4's merge and eq. 18's X_min, see [`MergePlan`]):
-/// each iteration's stiffness (eq. 15) and V_now are those of the printed lattice, so the
-/// target holds for it. `progress` is told each iteration and stops the run when it
-/// returns false.
+/// take (a bound of eq. 4, or levels − 1); `printed(x, frozen)` maps the cells' level
+/// fractions to the fractions they print with (§4.4's merge and eq. 18's X_min, see
+/// [`MergePlan`]): each iteration's stiffness (eq. 15) and V_now are those of the printed
+/// lattice, so the target holds for it. With `frozen` it keeps the merge topology of its
+/// last call without it ([`plan_frozen`]). `progress` is told each iteration and stops the
+/// run when it returns false.
 pub fn optimize(
     sm: &mut SuperModel,
     thinnest: &[usize],
-    printed: &dyn Fn(&[f64]) -> Vec<f64>,
+    printed: &mut dyn FnMut(&[f64], bool) -> Vec<f64>,
     o: &BesoOptions,
     progress: &mut dyn FnMut(&Iteration) -> bool,
 ) -> Result<Optimized, crate::OctetError> {
@@ -137,20 +173,56 @@ pub fn optimize(
     let mut history = Vec::new();
     let mut previous: Option<Vec<f64>> = None;
     let mut converged = false;
-    let mut last_u: Option<Vec<f64>> = None;
+    // The last solution: the next solve starts from its displacement (scaling it by the
+    // energy-optimal α = fᵀu/uᵀKu was tried: more PCG iterations far from the target).
+    let mut last: Option<crate::superfem::SuperSolution> = None;
+    // Settling (module docs): the merge frozen from `frozen_at`, the ratios damped by
+    // `damping`, halved at each crossing of the band; `side` is the last side of the band
+    // the volume lay on (−1 below, +1 above).
+    let mut frozen_at: Option<usize> = None;
+    let mut damping = 1.0f64;
+    let mut side = 0i8;
+    // Every cell starts solid: V_now = 1 (Table 1's case 5 unless the target is near 1).
+    let mut far = 1.0 - o.target >= 0.05;
     for it in 0..o.max_iterations {
         let x: Vec<f64> = level.iter().map(|&k| xs[k]).collect();
-        let xp = printed(&x);
+        let mut xp = printed(&x, frozen_at.is_some());
+        let fraction = |xp: &[f64]| {
+            active
+                .iter()
+                .map(|&j| xp[j] * sm.cell_volume[j])
+                .sum::<f64>()
+                / v_all
+        };
+        let mut now = fraction(&xp);
+        if o.settle && frozen_at.is_none() {
+            let s = if (now - o.target).abs() <= o.band {
+                0
+            } else if now < o.target {
+                -1
+            } else {
+                1
+            };
+            // At the target, or past it since the last iteration: freeze this design's merge.
+            if s == 0 || (side != 0 && s != side) {
+                frozen_at = Some(it);
+                xp = printed(&x, true);
+                now = fraction(&xp);
+            }
+            side = s;
+        }
         // Warm-started from the last iteration's displacement: same answer to the
         // tolerance, fewer PCG iterations.
-        let sol = sm.solve(&xp, &o.solve, last_u.as_deref())?;
-        let now = active
-            .iter()
-            .map(|&j| xp[j] * sm.cell_volume[j])
-            .sum::<f64>()
-            / v_all;
+        let solve = SolveOptions {
+            tol: if far {
+                o.far_tol.max(o.solve.tol)
+            } else {
+                o.solve.tol
+            },
+            ..o.solve
+        };
+        let sol = sm.solve(&xp, &solve, last.as_ref().map(|l| &l.solution.u[..]))?;
         let raw = sm.cell_sensitivity(&sol.unit_energy);
-        last_u = Some(sol.solution.u.clone());
         let mut alpha: Vec<f64> = (0..n)
             .map(|j| {
                 if sm.cell_volume[j] > 0.0 {
@@ -167,16 +239,34 @@ pub fn optimize(
                 .for_each(|(a, p)| *a = 0.5 * (*a + p));
         }
         let (case, p_add, p_dec) = table1(now, o.target, o.band);
+        far = case == 1 || case == 5;
+        if frozen_at.is_some_and(|f| f < it) {
+            let s = match case {
+                1 | 2 => -1,
+                4 | 5 => 1,
+                _ => 0,
+            };
+            if s != 0 {
+                if side != 0 && s != side {
+                    damping = (0.5 * damping).max(1.0 / 32.0);
+                }
+                side = s;
+            }
+        }
+        let (p_add, p_dec) = (damping * p_add, damping * p_dec);
         history.push(Iteration {
             compliance: sol.compliance,
             volume_fraction: now,
             case,
             p_add,
             p_dec,
+            damping,
+            merge_frozen: frozen_at.is_some(),
             pcg_iterations: sol.solution.stats.iterations,
             setup_s: sol.solution.stats.setup_s,
             pcg_s: sol.solution.stats.solve_s,
         });
+        last = Some(sol);
         if !progress(history.last().expect("pushed above")) {
             break;
         }
@@ -200,8 +290,15 @@ pub fn optimize(
         let mut order = active.clone();
         order.sort_by(|&a, &b| alpha[b].total_cmp(&alpha[a]).then(a.cmp(&b)));
         let m = order.len() as f64;
-        let n_add = (p_add * m).round() as usize;
-        let n_dec = (p_dec * m).round() as usize;
+        // At least one cell each way while a ratio is positive: a damped ratio never stalls.
+        let count = |p: f64| {
+            if p > 0.0 {
+                ((p * m).round() as usize).max(1)
+            } else {
+                0
+            }
+        };
+        let (n_add, n_dec) = (count(p_add), count(p_dec));
         let mut moved = vec![false; n];
         let up: Vec<usize> = order
             .iter()
@@ -231,6 +328,7 @@ pub fn optimize(
         x,
         history,
         converged,
+        merge_frozen_at: frozen_at,
     })
 }
 
@@ -352,6 +450,74 @@ pub fn plan_merge(
     }
 }
 
+/// The plan of §4.4 with the topology of `frozen` (a plan of the same lattice): the same
+/// cells of the merged lattice, each merged cell at the volume-weighted mean x of the
+/// initial cells it holds (the nested means of [`plan_merge`] in one sum; the plain mean
+/// when they hold no volume), then raised to its X_min as there. What the optimisation uses
+/// once the target is reached (see the module docs).
+pub fn plan_frozen(
+    lattice: &Lattice,
+    x: &[f64],
+    volume: &[f64],
+    x_min: &dyn Fn(&CellKey) -> f64,
+    frozen: &MergePlan,
+) -> MergePlan {
+    let nn = lattice.nodes.len();
+    let owner = frozen.owner.clone();
+    let (mut xv, mut vol, mut count, mut xs) = (
+        vec![0.0; nn],
+        vec![0.0; nn],
+        vec![0usize; nn],
+        vec![0.0; nn],
+    );
+    let mut single = vec![0usize; nn];
+    for (l, &node) in lattice.leaves.iter().enumerate() {
+        let o = owner[node as usize] as usize;
+        xv[o] += x[l] * volume[l];
+        vol[o] += volume[l];
+        xs[o] += x[l];
+        count[o] += 1;
+        single[o] = l;
+    }
+    let mut xn = vec![0.0; nn];
+    let mut report = Merged {
+        merged: frozen.report.merged,
+        raised: 0,
+    };
+    for n in 0..nn {
+        if owner[n] != n as u32 || count[n] == 0 {
+            continue;
+        }
+        let mean = if vol[n] > 0.0 {
+            xv[n] / vol[n]
+        } else {
+            xs[n] / count[n] as f64
+        };
+        // A cell holding one initial cell (one not merged) keeps its x exactly, not x·v/v.
+        xn[n] = if count[n] == 1 {
+            x[single[n]]
+        } else {
+            mean.min(1.0)
+        };
+        let lo = x_min(&lattice.nodes[n].key);
+        if xn[n] < lo {
+            xn[n] = lo;
+            report.raised += 1;
+        }
+    }
+    let printed = lattice
+        .leaves
+        .iter()
+        .map(|&l| xn[owner[l as usize] as usize])
+        .collect();
+    MergePlan {
+        owner,
+        x: xn,
+        printed,
+        report,
+    }
+}
+
 /// §4.4 applied: the plan's merges made on `lattice` (its leaves and table updated).
 /// Returns the new per-leaf x and fixed flags.
 pub fn merge_thin(
@@ -392,6 +558,51 @@ mod tests {
         let (c, a, d) = table1(1.0, t, 0.005);
         assert_eq!(c, 5);
         assert!((d - 0.55).abs() < 1e-12 && (a - 0.275).abs() < 1e-12);
+    }
+
+    /// A frozen plan ([`plan_frozen`]) at the x it was planned at prints the same lattice
+    /// as the fresh plan (the nested means in one sum: equal to rounding); at other x it
+    /// keeps the topology: no cell merges or splits, only the merged cells' x follow.
+    #[test]
+    fn a_frozen_plan_keeps_its_topology() {
+        use crate::cavity::{inradius, x_min_wall};
+        use crate::lattice::{Lattice, LatticeOptions};
+        let bvh = geom::bvh::MeshBvh::new(geom::Mesh::cube(16.0));
+        let lat = Lattice::new(&bvh, &LatticeOptions::default());
+        let frame = lat.frame;
+        let x: Vec<f64> = lat
+            .cells()
+            .map(|k| {
+                if frame.to_mm(k.centre()).z < 8.0 {
+                    0.2
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        let fixed = vec![false; x.len()];
+        let x_min = |k: &CellKey| x_min_wall(inradius(&frame, k), 0.4);
+        let volume: Vec<f64> = lat.cells().map(|k| frame.volume(k)).collect();
+        let fresh = plan_merge(&lat, &x, &fixed, &volume, &x_min);
+        assert!(fresh.report.merged > 0);
+        let same = plan_frozen(&lat, &x, &volume, &x_min, &fresh);
+        assert_eq!(same.owner, fresh.owner);
+        assert_eq!(same.report, fresh.report);
+        for (a, b) in same.printed.iter().zip(&fresh.printed) {
+            assert!((a - b).abs() <= 1e-12, "{a} vs {b}");
+        }
+        // All solid: the fresh plan merges nothing, the frozen one keeps its merges, each
+        // merged cell solid.
+        let solid = vec![1.0; x.len()];
+        assert_eq!(
+            plan_merge(&lat, &solid, &fixed, &volume, &x_min)
+                .report
+                .merged,
+            0
+        );
+        let kept = plan_frozen(&lat, &solid, &volume, &x_min, &fresh);
+        assert_eq!(kept.owner, fresh.owner);
+        assert!(kept.printed.iter().all(|&p| (p - 1.0).abs() <= 1e-12));
     }
 
     /// Thin cells (x = 0) in the lower half of a cube merge into their parents, no cell of

@@ -56,6 +56,28 @@ fn the_optimised_infill_is_stiffer_than_the_uniform_one() {
         "{}",
         r.lattice_volume_fraction
     );
+    // BESO converged by its own rule (optimize's module docs) before the iteration limit:
+    // the last iteration's volume within Table 1's band of the target, the compliance over
+    // the last window within τ of the window before.
+    let o = options().beso;
+    assert!(
+        r.converged && r.iterations < o.max_iterations,
+        "{} iterations",
+        r.iterations
+    );
+    let h = inf.history();
+    let last = h.last().unwrap();
+    assert!(
+        (last.volume_fraction - o.target).abs() <= o.band,
+        "{last:?}"
+    );
+    assert_eq!(last.case, 3);
+    let w = o.window;
+    let sum = |r: std::ops::Range<usize>| h[r].iter().map(|i| i.compliance).sum::<f64>();
+    let k = h.len();
+    let (a, b) = (sum(k - w..k), sum(k - 2 * w..k - w));
+    assert!((a - b).abs() <= o.tol * a, "{a} vs {b}");
+    assert!(r.merge_frozen_at.is_some_and(|f| f < k));
     assert!(
         r.compliance_optimised < r.compliance_uniform,
         "optimised {} vs uniform {}",
