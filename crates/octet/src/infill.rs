@@ -1,7 +1,8 @@
 //! The octet infill as a [`geom::infill::Infill`]: prepared once for the part (the lattice,
 //! the super elements under the load case, the thickness optimisation, the topology merge,
 //! the comparison with the uniform infill), then its solid sliced as any
-//! [`geom::field::Field`]; `report.json`, `history.csv` and `history.png` beside the slices.
+//! [`geom::field::Field`]; `report.json`, `history.csv`, `history.png` and `cells.json`
+//! ([`crate::cells`]) beside the slices.
 
 use crate::OctetError;
 use crate::cavity::{self, axial_length, inradius, x_min_bridge, x_min_wall};
@@ -188,6 +189,8 @@ pub struct OctetInfill {
     uniform: OctetSolid,
     optimised: OctetSolid,
     sdf: geom::grid::Grid3<f32>,
+    /// `cells.json`'s bytes ([`crate::cells`]).
+    cells: Vec<u8>,
 }
 
 /// The leaves that carry a surface facet overhanging as a ceiling (eq. 1): those cut by the
@@ -471,6 +474,7 @@ impl OctetInfill {
             .map(|(x, v)| x * v)
             .sum::<f64>()
             / v_all;
+        let cells = crate::cells::CellsFile::new(&lattice, &x, o.t_min_mm).to_bytes();
         let sigma: Vec<f64> = x.iter().map(|&v| cavity::sigma_of(v)).collect();
         let optimised = OctetSolid::new(&lattice, &sigma, &sdf, o.shell_mm);
         let part = surface.mesh().signed_volume();
@@ -570,6 +574,7 @@ impl OctetInfill {
             uniform,
             optimised,
             sdf,
+            cells,
         })
     }
 
@@ -624,6 +629,7 @@ impl OctetInfill {
             ("report.json".into(), report.into_bytes()),
             ("history.csv".into(), csv.into_bytes()),
             ("history.png".into(), crate::plot::history_png(&c, &v)),
+            ("cells.json".into(), self.cells.clone()),
         ]
     }
 

@@ -8,14 +8,17 @@
 //! lattice ([`superfem`], §4.3, eq. 15–16) on `fem`'s multigrid PCG with a per-voxel
 //! stiffness scale, BESO on discrete levels with Table 1's five cases, then thin cells
 //! merged into their parents ([`optimize`], §4.2, §4.4). [`infill::OctetInfill`] runs it all
-//! for the slicer and writes `report.json`, `history.csv` and `history.png` ([`plot`]);
-//! [`overhang`] checks a printed mesh against eq. 1 and 3.
+//! for the slicer and writes `report.json`, `history.csv`, `history.png` ([`plot`]) and
+//! `cells.json` (each output cell's shape, vertices, level, x and wall, [`cells`]; the
+//! viewer's octet panel colours the model by it); [`overhang`] checks a printed mesh against
+//! eq. 1 and 3.
 //!
-//! Not built: the viewer panel. The wall bound T_min (eq. 17–18) is taken normal to the
+//! The wall bound T_min (eq. 17–18) is taken normal to the
 //! cavity faces, not along the paper's axis (see [`cavity`]): every wall between two
 //! cavities is at least T_min thick.
 
 pub mod cavity;
+pub mod cells;
 pub mod infill;
 pub mod lattice;
 pub mod optimize;

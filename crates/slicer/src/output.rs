@@ -197,7 +197,7 @@ pub struct Stage {
 }
 
 /// What a run writes: slices, their manifest, a shard's raw layers, an optimising infill's
-/// report and history, and tpms's stress map (`stress.json` and its data).
+/// report and history, octet's cells and tpms's stress map (`stress.json` and its data).
 fn is_ours(name: &str) -> bool {
     [
         "manifest.json",
@@ -206,6 +206,7 @@ fn is_ours(name: &str) -> bool {
         "report.json",
         "history.csv",
         "history.png",
+        "cells.json",
         "stress.json",
         "stress.f32",
     ]

@@ -1641,6 +1641,58 @@ mod tests {
             figures[0].1.parse::<usize>().is_ok_and(|n| n > 0),
             "{figures:?}"
         );
+        // The model coloured by the cells' walls (cells.json): every vertex of the cube lies
+        // in a cell, and takes its colour; the cells are not all one colour; unticked, the
+        // painting again.
+        let output = f.summary.output.clone();
+        let cells = octet::cells::CellsFile::read(&output.join("cells.json")).expect("cells");
+        assert_eq!(
+            figures[0].1.parse::<usize>().ok(),
+            Some(cells.cells.len()),
+            "one record a cell"
+        );
+        let m = app.model.as_ref().expect("the model");
+        let positions = m.bvh.mesh().positions.clone();
+        let map = crate::methods::ThicknessMap::read(&output, 0).expect("the map");
+        let expected: Vec<[u8; 3]> = positions
+            .iter()
+            .map(|&p| {
+                let c = cells
+                    .locate(p.as_dvec3().to_array())
+                    .unwrap_or_else(|| panic!("no cell holds the vertex {p}"));
+                map.cell_colour(&cells.cells[c])
+            })
+            .collect();
+        assert_eq!(app.panels[app.active].vertex_colours(&positions), expected);
+        let kinds: std::collections::HashSet<[u8; 3]> =
+            cells.cells.iter().map(|c| map.cell_colour(c)).collect();
+        assert!(kinds.len() > 1, "one colour for every cell");
+        let painted: Vec<[u8; 3]> = m
+            .painting
+            .values
+            .iter()
+            .map(|&e| app.colours.colour(e as f64))
+            .collect();
+        let colours = |v: &[crate::render::Vertex]| v.iter().map(|v| v.colour).collect::<Vec<_>>();
+        let (by_walls, by_painting) = (
+            colours(&mesh_vertices(m.bvh.mesh(), &expected, true)),
+            colours(&mesh_vertices(m.bvh.mesh(), &painted, true)),
+        );
+        let model_colours = |app: &mut ViewerApp| {
+            let layers = app.layers();
+            colours(
+                &layers
+                    .iter()
+                    .find(|l| l.slot == 0)
+                    .expect("the model drawn")
+                    .vertices,
+            )
+        };
+        assert_eq!(model_colours(&mut app), by_walls);
+        app.panels[app.active]
+            .set("colour_by_thickness", "false")
+            .expect("a switch");
+        assert_eq!(model_colours(&mut app), by_painting);
         // The close-up samples octet's own infill (the design run again, as the slicer's
         // infill_of builds it).
         app.closeup_box = CloseupBox {

@@ -7,9 +7,9 @@
 //! (`--export-injected`), drawn in the view.
 //!
 //! tpms's panel colours the model by the output's von Mises stress (`stress.json`, foam's grid
-//! format, sampled trilinearly at each vertex; [`StressMap`]). Not shown: octet's per-cell
-//! wall thicknesses, which octet does not write beside the slices (report.json holds totals);
-//! its panel says so.
+//! format, sampled trilinearly at each vertex; [`StressMap`]); octet's by the wall thickness
+//! of the cell holding each vertex (`cells.json`, [`octet::cells`]; [`ThicknessMap`]). Both
+//! on [`geom::render::turbo`] with a legend drawn by [`crate::colormap::legend_bar`].
 
 use crate::job::{JobSpec, Outputs, PaintedInput, PrintFlags};
 use crate::loads::LoadCaseEditor;
@@ -216,12 +216,75 @@ const OCTET_KEYS: &[(&str, &str)] = &[
     ("/compliance_uniform", "compliance, uniform (N·mm)"),
     ("/compliance_optimised", "compliance, optimised (N·mm)"),
     ("/converged", "converged"),
+    ("/iterations", "iterations"),
+    ("/merge_frozen_at", "merge frozen at iteration"),
     ("/overhang_violation_percent", "overhang violation %"),
     ("/thinnest_normal_half_wall_mm", "thinnest half-wall mm"),
     ("/preprocess_s", "preprocess s"),
     ("/optimisation_s", "optimisation s"),
     ("/postprocess_s", "postprocess s"),
 ];
+
+/// The wall thickness of an octet run's cells, read from `cells.json` beside its slices
+/// ([`octet::cells`]): a model vertex takes the colour of the cell holding it,
+/// [`geom::render::turbo`] linearly from 0 to the thickest wall of a hollow cell (solid cells
+/// at the red end), grey where no cell holds it.
+pub struct ThicknessMap {
+    /// The cells, their point lookup built.
+    pub cells: octet::cells::CellsFile,
+    /// The colour scale's top: the thickest `wall_mm` of a hollow cell, mm.
+    pub top: f64,
+    /// Changes with each map read.
+    pub version: u64,
+}
+
+impl ThicknessMap {
+    /// Reads `dir/cells.json`; an error names the file.
+    pub fn read(dir: &Path, version: u64) -> Result<ThicknessMap, String> {
+        let cells = octet::cells::CellsFile::read(&dir.join("cells.json"))
+            .map_err(|e| format!("the cells: {e}"))?;
+        let top = cells.thickest_hollow_wall_mm();
+        Ok(ThicknessMap {
+            cells,
+            top,
+            version,
+        })
+    }
+
+    /// The colour of a cell: its wall over [`Self::top`], solid cells at 1.
+    pub fn cell_colour(&self, c: &octet::cells::CellRecord) -> [u8; 3] {
+        let t = if c.x >= 1.0 || self.top <= 0.0 {
+            1.0
+        } else {
+            (c.wall_mm / self.top).min(1.0)
+        };
+        geom::render::turbo(t as f32)
+    }
+
+    /// The colour at `p` (mm): its cell's, grey outside every cell.
+    pub fn colour(&self, p: Vec3) -> [u8; 3] {
+        self.cells
+            .locate(p.as_dvec3().to_array())
+            .map_or(crate::colormap::UNPRINTABLE, |c| {
+                self.cell_colour(&self.cells.cells[c])
+            })
+    }
+
+    /// The legend: 0 to [`Self::top`] mm, solid at the red end.
+    fn legend(&self, ui: &mut egui::Ui) {
+        let n = 96;
+        let stops: Vec<[u8; 3]> = (0..n)
+            .map(|k| geom::render::turbo(k as f32 / (n - 1) as f32))
+            .collect();
+        crate::colormap::legend_bar(ui, &stops, &[]);
+        let solid = self.cells.cells.iter().filter(|c| c.x >= 1.0).count();
+        ui.small(format!(
+            "cell wall t 0 – {:.2} mm along the cell's axis (cells.json's wall_mm); red: the              thickest hollow cells and the {solid} solid of {} cells; grey: no cell",
+            self.top,
+            self.cells.cells.len()
+        ));
+    }
+}
 
 /// The octet lattice's panel (`--infill octet`, Wang et al. 2023).
 pub struct OctetPanel {
@@ -239,6 +302,11 @@ pub struct OctetPanel {
     pub print: PrintSettings,
     /// The last run's report.
     pub report: RunReport,
+    /// The last run's cells and their walls.
+    pub thickness: Option<ThicknessMap>,
+    /// Colour the model by [`Self::thickness`] (in place of the painting, which octet does
+    /// not read). Default value: true.
+    pub colour_by_thickness: bool,
 }
 
 impl Default for OctetPanel {
@@ -251,6 +319,8 @@ impl Default for OctetPanel {
             loads: LoadCaseEditor::default(),
             print: PrintSettings::default(),
             report: RunReport::default(),
+            thickness: None,
+            colour_by_thickness: true,
         }
     }
 }
@@ -289,11 +359,16 @@ impl MethodPanel for OctetPanel {
             mm_row(ui, "shell", &mut self.shell, 0.0..=10.0, 0.01);
             self.print.grid_rows(ui);
         });
+        if let Some(t) = &self.thickness {
+            ui.checkbox(&mut self.colour_by_thickness, "colour by wall thickness");
+            if self.colour_by_thickness {
+                t.legend(ui);
+            }
+        }
         self.report.ui(
             ui,
-            "cells coloured by thickness: not shown — the octet design writes no per-cell \
-             wall thickness beside the slices (report.json holds totals); the close-up shows \
-             the walls",
+            "the model's surface takes the colour of the cell under it; the close-up shows \
+             the walls themselves",
         );
     }
 
@@ -322,6 +397,9 @@ impl MethodPanel for OctetPanel {
             }
             "min_wall" => self.min_wall = f()?,
             "shell" => self.shell = f()?,
+            "colour_by_thickness" => {
+                self.colour_by_thickness = value.parse().map_err(|_| bad("true or false"))?
+            }
             _ => return Err(format!("the octet panel has no setting `{key}`")),
         }
         Ok(())
@@ -345,6 +423,27 @@ impl MethodPanel for OctetPanel {
 
     fn finished(&mut self, dir: &Path, ctx: &egui::Context) {
         self.report = RunReport::read(dir, OCTET_KEYS, ctx);
+        let version = self.thickness.as_ref().map_or(1, |t| t.version + 1);
+        match ThicknessMap::read(dir, version) {
+            Ok(t) => self.thickness = Some(t),
+            Err(e) => {
+                self.thickness = None;
+                self.report.add_error(e);
+            }
+        }
+    }
+
+    fn model_colours(&self) -> Option<u64> {
+        self.thickness
+            .as_ref()
+            .filter(|_| self.colour_by_thickness)
+            .map(|t| t.version)
+    }
+
+    fn vertex_colours(&self, positions: &[Vec3]) -> Vec<[u8; 3]> {
+        self.thickness.as_ref().map_or_else(Vec::new, |t| {
+            positions.iter().map(|&p| t.colour(p)).collect()
+        })
     }
 }
 
