@@ -133,6 +133,11 @@ pub struct OctetReport {
     pub optimisation_s: f64,
     /// Seconds of the postprocessing: merge, final and uniform solves, volume, overhangs.
     pub postprocess_s: f64,
+    /// The postprocessing's stages, seconds.
+    pub postprocess_stages_s: PostprocessStages,
+    /// PCG iterations of the final solve (to 1e-6, from the optimisation's last
+    /// displacement).
+    pub final_pcg_iterations: usize,
     /// Cells of the output (after the merge).
     pub cells: usize,
     /// Cells before the merge.
@@ -179,6 +184,21 @@ pub struct OctetReport {
     pub overhang_voxel_mm: f64,
     /// Equal to `overhang.violation_percent`.
     pub overhang_violation_percent: f64,
+}
+
+/// The postprocessing's stages, seconds (they add up to `postprocess_s` but for the report).
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct PostprocessStages {
+    /// The merge applied, the merged lattice's super elements and its solve.
+    pub merge_and_final_solve: f64,
+    /// The output's printed volume (Monte Carlo).
+    pub volume: f64,
+    /// The uniform infill of the same volume, by bisection on that estimate.
+    pub uniform_bisection: f64,
+    /// The uniform infill's solve.
+    pub uniform_solve: f64,
+    /// The output's mesh extracted and its overhangs measured.
+    pub overhang: f64,
 }
 
 /// The octet infill of a part.
@@ -467,7 +487,11 @@ impl OctetInfill {
         let merge = plan.report;
         let (x, _) = merge_thin(&mut lattice, &plan, fixed);
         let mut sm1 = SuperModel::new(&lattice, &sdf, load, material.clone(), &o.super_elements)?;
-        let final_sol = sm1.solve(&x, &SolveOptions::default(), None)?;
+        // Started from the optimisation's last displacement: the same printed design on the
+        // same grid (a merged cell's share of a super element is its children's), solved on
+        // to 1e-6.
+        let final_sol = sm1.solve(&x, &SolveOptions::default(), Some(&opt.u))?;
+        let t_final = t.elapsed().as_secs_f64();
         let lattice_fraction = x
             .iter()
             .zip(&sm1.cell_volume)
@@ -479,6 +503,7 @@ impl OctetInfill {
         let optimised = OctetSolid::new(&lattice, &sigma, &sdf, o.shell_mm);
         let part = surface.mesh().signed_volume();
         let volume_mm3 = solid_volume(&surface, &optimised, 200_000);
+        let t_volume = t.elapsed().as_secs_f64();
         // The uniform infill of the same printed volume: every initial cell at one x, found by
         // bisection on the same seeded volume estimate (monotone in x). It is not held to
         // T_min (at the finest cells no uniform x both prints T_min walls and reaches the
@@ -493,18 +518,57 @@ impl OctetInfill {
                 .collect();
             OctetSolid::new(&lattice0, &sigma, &sdf, o.shell_mm)
         };
+        // The root of vol(x) − volume_mm3 by regula falsi with the Illinois rule (vol is
+        // nearly affine in x: the shell plus x times the cells), bracketed by x = 0 and 1;
+        // it stops when the volumes agree to one sample of the estimate (box / points, below
+        // its resolution) or the bracket is 2⁻¹⁴ wide, as the bisection it replaces was
+        // (14 estimates; this takes about 5).
+        let samples = 200_000;
+        let box_mm3 = {
+            let s = surface.mesh().bounds().size();
+            (s.x * s.y * s.z) as f64
+        };
+        let f = |xu: f64| solid_volume(&surface, &uniform_of(xu), samples) - volume_mm3;
         let (mut lo, mut hi) = (0.0f64, 1.0f64);
-        for _ in 0..14 {
-            let mid = 0.5 * (lo + hi);
-            if solid_volume(&surface, &uniform_of(mid), 200_000) < volume_mm3 {
-                lo = mid;
+        let (mut f_lo, mut f_hi) = (f(lo), f(hi));
+        let mut xu = 0.5;
+        let mut side = 0i8;
+        for _ in 0..30 {
+            if f_lo >= 0.0 {
+                xu = lo;
+                break;
+            }
+            if f_hi <= 0.0 {
+                xu = hi;
+                break;
+            }
+            xu = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+            if !(xu > lo && xu < hi) || hi - lo <= 1.0 / 16384.0 {
+                xu = 0.5 * (lo + hi);
+                break;
+            }
+            let fx = f(xu);
+            if fx.abs() <= box_mm3 / samples as f64 {
+                break;
+            }
+            if fx < 0.0 {
+                (lo, f_lo) = (xu, fx);
+                if side == -1 {
+                    f_hi *= 0.5;
+                }
+                side = -1;
             } else {
-                hi = mid;
+                (hi, f_hi) = (xu, fx);
+                if side == 1 {
+                    f_lo *= 0.5;
+                }
+                side = 1;
             }
         }
-        let xu = 0.5 * (lo + hi);
         let uniform = uniform_of(xu);
+        let t_bisect = t.elapsed().as_secs_f64();
         let uniform_sol = sm0.solve(&uniform_cells(xu), &SolveOptions::default(), None)?;
+        let t_uniform = t.elapsed().as_secs_f64();
         let thinnest_wall = lattice
             .cells()
             .zip(&x)
@@ -521,7 +585,16 @@ impl OctetInfill {
         let depth = (0.5 * o.shell_mm as f32).max(voxel);
         let overhang =
             crate::overhang::measure(&mesh, alpha, o.eps_max_mm, &|p| sdf.eval(p) < -depth);
+        let t_overhang = t.elapsed().as_secs_f64();
         let report = OctetReport {
+            postprocess_stages_s: PostprocessStages {
+                merge_and_final_solve: t_final,
+                volume: t_volume - t_final,
+                uniform_bisection: t_bisect - t_volume,
+                uniform_solve: t_uniform - t_bisect,
+                overhang: t_overhang - t_uniform,
+            },
+            final_pcg_iterations: final_sol.solution.stats.iterations,
             preprocess_s,
             iterations: opt.history.len(),
             optimisation_s,

@@ -63,11 +63,16 @@ pub struct BesoOptions {
     pub tol: f64,
     /// Convergence window. Default value: 5.
     pub window: usize,
-    /// The super-element solves of the iterations. Default value: relative residual 1e-4,
-    /// multigrid (the ranking and the compliance, quadratic in the error, need no more).
+    /// The super-element solves of the iterations. Default value: relative residual 1e-3,
+    /// multigrid. The compliance's error is quadratic in the displacement's: on spot the
+    /// last iteration's compliance at 1e-3 lies within 6e-7 (relative) of the same design
+    /// solved to 1e-6 (`compliance_levels` against `compliance_optimised` in `report.json`),
+    /// three orders below the convergence rule's `tol`; the reported compliances are solved
+    /// to 1e-6.
     pub solve: SolveOptions,
     /// The solves' relative residual while the volume is far from the target (Table 1's
-    /// cases 1 and 5, decided by the previous iteration's volume). Default value: 1e-3.
+    /// cases 1 and 5, decided by the previous iteration's volume), where a step moves 5 % of
+    /// the cells or more and the ranking needs no more. Default value: 1e-2.
     pub far_tol: f64,
     /// Freeze the merge and damp Table 1's ratios once the target is reached (see the
     /// module docs). Default value: true.
@@ -85,10 +90,10 @@ impl Default for BesoOptions {
             tol: 1e-3,
             window: 5,
             solve: SolveOptions {
-                tol: 1e-4,
+                tol: 1e-3,
                 ..SolveOptions::default()
             },
-            far_tol: 1e-3,
+            far_tol: 1e-2,
             settle: true,
         }
     }
@@ -149,6 +154,9 @@ pub struct Optimized {
     pub converged: bool,
     /// The iteration from which the merge was frozen, if it was.
     pub merge_frozen_at: Option<usize>,
+    /// The last solve's displacement (the printed design of [`Self::x`]): a start for a
+    /// tighter solve of the same design.
+    pub u: Vec<f64>,
 }
 
 /// Runs BESO on the super-element model. `thinnest[j]` is the thinnest level cell j may
@@ -329,6 +337,7 @@ pub fn optimize(
         history,
         converged,
         merge_frozen_at: frozen_at,
+        u: last.map(|l| l.solution.u).unwrap_or_default(),
     })
 }
 
