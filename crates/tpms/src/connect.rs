@@ -89,6 +89,60 @@ pub fn label(grid: &LabelGrid, channel: &TpmsField) -> Labels {
         .into_par_iter()
         .map(|e| grid.inside[e] && channel.eval(grid.centre(e)) < 0.0)
         .collect();
+    components_of(&wet, grid.dims)
+}
+
+/// [`label`] of `channel` after a design change that moved only the design nodes `moved`
+/// (per node of `design`, the grid `channel` interpolates) from the design `prev` labelled:
+/// the channel is evaluated again only at the voxels within two nodes of a moved node (the
+/// interpolation reads the node below and the one above; one more against rounding); every other voxel reads the same
+/// design values as before, so its wetness is `prev`'s, and the labels are exactly
+/// [`label`]'s. A step of eq. 4 moves the nodes under one component's mask, a small part of
+/// the grid.
+pub fn relabel(
+    grid: &LabelGrid,
+    channel: &TpmsField,
+    prev: &Labels,
+    design: &geom::grid::Grid3<f32>,
+    moved: &[bool],
+) -> Labels {
+    // Per design node: a moved node within two nodes along each axis (a box dilation, axis
+    // by axis), so a voxel whose nearest-below node is clear reads only unmoved nodes.
+    let [dx, dy, dz] = design.dims;
+    let mut near = moved.to_vec();
+    for (axis, stride) in [(0, 1), (1, dx), (2, dx * dy)] {
+        let n = design.dims[axis];
+        let src = near.clone();
+        for (e, v) in near.iter_mut().enumerate() {
+            let i = e / stride % n;
+            *v = (i.saturating_sub(2)..=(i + 2).min(n - 1))
+                .any(|t| src[e - i * stride + t * stride]);
+        }
+    }
+    let node = |x: f32, lo: f32, n: usize| {
+        (((x - lo) / design.spacing).floor().max(0.0) as usize).min(n - 1)
+    };
+    let o = design.origin;
+    let wet: Vec<bool> = (0..grid.inside.len())
+        .into_par_iter()
+        .map(|e| {
+            if !grid.inside[e] {
+                return false;
+            }
+            let c = grid.centre(e);
+            let at = (node(c.z, o.z, dz) * dy + node(c.y, o.y, dy)) * dx + node(c.x, o.x, dx);
+            if near[at] {
+                channel.eval(c) < 0.0
+            } else {
+                prev.label[e] != 0
+            }
+        })
+        .collect();
+    components_of(&wet, grid.dims)
+}
+
+/// The face-connected components of the `wet` voxels of a grid of `dims`.
+fn components_of(wet: &[bool], dims: [usize; 3]) -> Labels {
     let mut raw = vec![0u32; wet.len()];
     let mut sizes = Vec::new();
     for s in 0..wet.len() {
@@ -100,7 +154,7 @@ pub fn label(grid: &LabelGrid, channel: &TpmsField) -> Labels {
         let (mut stack, mut count) = (vec![s], 0usize);
         while let Some(e) = stack.pop() {
             count += 1;
-            for q in face_neighbours(e, grid.dims).into_iter().flatten() {
+            for q in face_neighbours(e, dims).into_iter().flatten() {
                 if wet[q] && raw[q] == 0 {
                     raw[q] = id;
                     stack.push(q);
@@ -271,17 +325,17 @@ pub fn repair(
             if out.labellings >= o.max_labellings {
                 break;
             }
-            let mut moved = false;
-            for (p, &mk) in design.period.data.iter_mut().zip(&m) {
+            let mut moved = vec![false; m.len()];
+            for ((p, &mk), mv) in design.period.data.iter_mut().zip(&m).zip(&mut moved) {
                 let q = (*p * (1.0 - o.k * mk)).max(o.min_period_mm.min(*p));
-                moved |= q < *p;
+                *mv = q < *p;
                 *p = q;
             }
-            if !moved {
+            if !moved.contains(&true) {
                 break;
             }
             taken += 1;
-            labels = label(grid, &channel(design));
+            labels = relabel(grid, &channel(design), &labels, &design.period, &moved);
             out.labellings += 1;
             if labels.voxels.len() < old.voxels.len() && joined(&old, &labels, c) {
                 done = true;
@@ -336,6 +390,45 @@ mod tests {
             [1, 2, 3, 4, 0]
         );
         assert_eq!(l.count_over(4), 2);
+    }
+
+    /// Lowering the period under a mask about one node changes the channel there only: the
+    /// labels of the voxels evaluated again near it and the others read from the last
+    /// labelling are the full labelling's, voxel for voxel (the field is interpolated, so a
+    /// voxel away from the moved nodes has the same value). The step changes the labels.
+    #[test]
+    fn relabelling_near_the_moved_nodes_gives_the_full_labelling() {
+        let grid = LabelGrid {
+            origin: Vec3::splat(0.25),
+            h: 0.5,
+            dims: [48, 48, 48],
+            inside: (0..48 * 48 * 48).map(|e| e % 7 != 3).collect(),
+        };
+        let mut d = Design::uniform(Vec3::ZERO, Vec3::splat(24.0), 8.0, 2.0);
+        d.period = Grid3::filled(Vec3::ZERO, 2.0, [13, 13, 13], 8.0);
+        d.gamma = vec![1.0; d.period.data.len()];
+        d.width = vec![2.0; d.period.data.len()];
+        let sdf = Grid3::filled(Vec3::ZERO, 24.0, [2, 2, 2], -1.0f32);
+        let field = |d: &Design| {
+            TpmsField::new(
+                crate::Surface::SchwarzP,
+                d,
+                crate::Form::Solid { level: 1.5 },
+                &sdf,
+            )
+        };
+        let before = label(&grid, &field(&d));
+        let m = crate::masks::mask(&d.period, &[d.period.index(4, 5, 6)]);
+        let moved: Vec<bool> = m.iter().map(|&v| v > 0.0).collect();
+        assert!(moved.iter().filter(|&&b| b).count() < moved.len() / 4);
+        for (p, &mk) in d.period.data.iter_mut().zip(&m) {
+            *p *= 1.0 - 0.3 * mk;
+        }
+        let full = label(&grid, &field(&d));
+        let local = relabel(&grid, &field(&d), &before, &d.period, &moved);
+        assert_ne!(full.label, before.label);
+        assert_eq!(local.label, full.label);
+        assert_eq!(local.voxels, full.voxels);
     }
 
     /// A component joined another when its voxels now lie mostly in a component that also

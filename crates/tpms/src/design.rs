@@ -186,6 +186,9 @@ pub struct Injected {
     /// Von Mises stress per element, MPa (0 on void).
     #[serde(skip)]
     pub von_mises: Vec<f32>,
+    /// The displacement per DOF of the FEM grid, mm: the next round's PCG starts from it.
+    #[serde(skip)]
+    pub displacement: Vec<f64>,
 }
 
 /// The injected part in a voxel FEM: each voxel's shares of print and channel from
@@ -193,7 +196,9 @@ pub struct Injected {
 /// (Voigt: s_print·E_print + s_channel·E_channel) as `fem`'s per-voxel stiffness scale of the
 /// printed material (both materials have ν = 0.35 in the paper). Pieces no support holds are
 /// dropped. The stress reported is the voxel's (a mixture's), not resolved inside walls thinner
-/// than a voxel.
+/// than a voxel. PCG starts from `guess` when one is given (the last round's displacement,
+/// [`Injected::displacement`]: the same stopping rule, fewer iterations).
+#[allow(clippy::too_many_arguments)]
 pub fn injected_stress(
     grid: &FemGrid,
     surface: &MeshBvh,
@@ -202,6 +207,7 @@ pub fn injected_stress(
     load: &LoadCase,
     materials: [&Material; 2],
     samples: usize,
+    guess: Option<&[f64]>,
 ) -> Result<Injected, TpmsError> {
     let [nx, ny, _] = grid.dims;
     let n = samples.max(1);
@@ -249,7 +255,7 @@ pub fn injected_stress(
         })
         .collect();
     load.apply(&mut m)?;
-    let sol = fem::solve(&m, &SolveOptions::default())?;
+    let sol = fem::solve_from(&m, &SolveOptions::default(), guess)?;
     let vm: Vec<f32> = (0..m.material.len())
         .into_par_iter()
         .map(|e| {
@@ -294,6 +300,7 @@ pub fn injected_stress(
         pcg_iterations: sol.stats.iterations,
         compliance: sol.compliance,
         von_mises: vm,
+        displacement: sol.u,
     })
 }
 

@@ -141,22 +141,117 @@ pub struct Hole {
 /// The distance (mm) from `p` to the nearest of the bores in `holes` (8 floats each: a,
 /// radius, b, 0), negative inside one; 1e30 when there is none.
 fn bores<T: Real>(holes: &[f32], p: [T; 3]) -> T {
-    let mut best = T::of(1e30);
-    for h in holes.chunks_exact(8) {
-        let (dx, dy, dz) = (p[0] - T::of(h[0]), p[1] - T::of(h[1]), p[2] - T::of(h[2]));
-        let (ex, ey, ez) = (
-            T::of(h[4]) - T::of(h[0]),
-            T::of(h[5]) - T::of(h[1]),
-            T::of(h[6]) - T::of(h[2]),
-        );
-        let ee = (ex * ex + ey * ey + ez * ez).max(T::of(1e-12));
-        let t = ((dx * ex + dy * ey + dz * ez) / ee)
-            .max(T::of(0.0))
-            .min(T::of(1.0));
-        let (qx, qy, qz) = (dx - t * ex, dy - t * ey, dz - t * ez);
-        best = best.min((qx * qx + qy * qy + qz * qz).sqrt() - T::of(h[3]));
+    holes
+        .chunks_exact(8)
+        .fold(T::of(1e30), |best, h| best.min(bore(h, p)))
+}
+
+/// The distance (mm) from `p` to the bore `h` (8 floats: a, radius, b, 0), negative inside.
+fn bore<T: Real>(h: &[f32], p: [T; 3]) -> T {
+    let (dx, dy, dz) = (p[0] - T::of(h[0]), p[1] - T::of(h[1]), p[2] - T::of(h[2]));
+    let (ex, ey, ez) = (
+        T::of(h[4]) - T::of(h[0]),
+        T::of(h[5]) - T::of(h[1]),
+        T::of(h[6]) - T::of(h[2]),
+    );
+    let ee = (ex * ex + ey * ey + ez * ez).max(T::of(1e-12));
+    let t = ((dx * ex + dy * ey + dz * ez) / ee)
+        .max(T::of(0.0))
+        .min(T::of(1.0));
+    let (qx, qy, qz) = (dx - t * ex, dy - t * ey, dz - t * ez);
+    (qx * qx + qy * qy + qz * qz).sqrt() - T::of(h[3])
+}
+
+/// The bores near each cell of a coarse grid: a vent plan has hundreds of bores, and a point
+/// needs only those closer than the value they could change (see [`TpmsField::value`]).
+/// Each cell lists every bore within [`BoreIndex::COVER`] of it; a point whose threshold is
+/// larger reads them all. The minimum over the bores it reads is then the same float as
+/// over all (a min does not round), so the field is the kernel's, which reads them all.
+#[derive(Clone, Debug, Default)]
+struct BoreIndex {
+    lo: [f32; 3],
+    dims: [usize; 3],
+    /// Per cell, the first index into `ids` (and one past the last cell).
+    start: Vec<u32>,
+    ids: Vec<u32>,
+}
+
+impl BoreIndex {
+    /// The cell's edge and the distance its lists cover, mm.
+    const COVER: f32 = 4.0;
+
+    fn new(holes: &[f32]) -> BoreIndex {
+        if holes.is_empty() {
+            return BoreIndex::default();
+        }
+        // Each bore's box, widened by the cover and a rounding margin.
+        let pad = |h: &[f32]| h[3] + Self::COVER + 0.01;
+        let boxes: Vec<([f32; 3], [f32; 3])> = holes
+            .chunks_exact(8)
+            .map(|h| {
+                let lo = [0, 1, 2].map(|a| h[a].min(h[4 + a]) - pad(h));
+                let hi = [0, 1, 2].map(|a| h[a].max(h[4 + a]) + pad(h));
+                (lo, hi)
+            })
+            .collect();
+        let lo = [0, 1, 2].map(|a| boxes.iter().fold(f32::INFINITY, |m, b| m.min(b.0[a])));
+        let hi = [0, 1, 2].map(|a| boxes.iter().fold(-f32::INFINITY, |m, b| m.max(b.1[a])));
+        let dims = [0, 1, 2].map(|a| (((hi[a] - lo[a]) / Self::COVER).ceil() as usize).max(1));
+        let cell = |x: f32, a: usize| {
+            (((x - lo[a]) / Self::COVER).floor().max(0.0) as usize).min(dims[a] - 1)
+        };
+        let mut lists = vec![Vec::new(); dims.iter().product()];
+        for (id, (bl, bh)) in boxes.iter().enumerate() {
+            for k in cell(bl[2], 2)..=cell(bh[2], 2) {
+                for j in cell(bl[1], 1)..=cell(bh[1], 1) {
+                    for i in cell(bl[0], 0)..=cell(bh[0], 0) {
+                        lists[(k * dims[1] + j) * dims[0] + i].push(id as u32);
+                    }
+                }
+            }
+        }
+        let mut start = vec![0u32];
+        let mut ids = Vec::new();
+        for l in lists {
+            ids.extend(l);
+            start.push(ids.len() as u32);
+        }
+        BoreIndex {
+            lo,
+            dims,
+            start,
+            ids,
+        }
     }
-    best
+
+    /// [`bores`] of `holes` at `p` where only a value below `threshold` matters: exactly it
+    /// when it is below, else it or another value not below `threshold` (1e30 where no bore
+    /// is within the cover).
+    fn near<T: Real>(&self, holes: &[f32], p: [T; 3], threshold: T) -> T {
+        if holes.is_empty() {
+            return T::of(1e30);
+        }
+        // (A NaN threshold reads them all too.)
+        let covered = threshold <= T::of(Self::COVER);
+        if !covered {
+            return bores(holes, p);
+        }
+        let mut at = 0;
+        for a in (0..3).rev() {
+            let c = ((p[a] - T::of(self.lo[a])) / T::of(Self::COVER)).floor();
+            let inside = c >= T::of(0.0) && c < T::of(self.dims[a] as f32);
+            if !inside {
+                // Outside every widened box: no bore within the cover.
+                return T::of(1e30);
+            }
+            at = at * self.dims[a] + c.index();
+        }
+        let cell = &self.ids[self.start[at] as usize..self.start[at + 1] as usize];
+        cell.iter().fold(T::of(1e30), |best, &id| {
+            let i = id as usize * 8;
+            best.min(bore(&holes[i..i + 8], p))
+        })
+    }
 }
 
 /// The design: per node of a grid, the period P (mm), γ and the channel's width w (mm).
@@ -190,9 +285,13 @@ pub struct TpmsField {
     params: TpmsParams,
     /// Per design node: 1/P, γ, w/2, 0.
     design: Vec<f32>,
-    sdf: Vec<f32>,
+    /// The part's distance samples, shared by the forms and designs made from this field
+    /// (on a 150 mm part they are over 100 MB; a repair makes a field every step).
+    sdf: std::sync::Arc<[f32]>,
     /// The bores, 8 floats each (a, radius, b, 0).
     holes: Vec<f32>,
+    /// The bores near each cell, for the CPU twin.
+    bore_index: std::sync::Arc<BoreIndex>,
 }
 
 /// The lower node (as T) and the upper node's weight along one axis (the kernel's `axis`).
@@ -277,12 +376,7 @@ impl TpmsField {
             g.dims.iter().all(|&n| n >= 2) && sdf.dims.iter().all(|&n| n >= 2),
             "the design and distance grids need 2 nodes an axis"
         );
-        assert_eq!(design.gamma.len(), g.data.len());
-        assert_eq!(design.width.len(), g.data.len());
-        let mut data = Vec::with_capacity(4 * g.data.len());
-        for ((&p, &gm), &w) in g.data.iter().zip(&design.gamma).zip(&design.width) {
-            data.extend([1.0 / p, gm, 0.5 * w, 0.0]);
-        }
+        let data = Self::design_data(design);
         let (code, level, shell, wall) = match form {
             Form::Solid { level } => (0, level, 0.0, 0.0),
             Form::Sheet { level } => (1, level, 0.0, 0.0),
@@ -307,8 +401,44 @@ impl TpmsField {
                 pad: [0; 3],
             },
             design: data,
-            sdf: sdf.data.clone(),
+            sdf: sdf.data.as_slice().into(),
             holes: Vec::new(),
+            bore_index: Default::default(),
+        }
+    }
+
+    /// Per design node: 1/P, γ, w/2, 0.
+    fn design_data(design: &Design) -> Vec<f32> {
+        let g = &design.period;
+        assert!(
+            g.dims.iter().all(|&n| n >= 2),
+            "the design grid needs 2 nodes an axis"
+        );
+        assert_eq!(design.gamma.len(), g.data.len());
+        assert_eq!(design.width.len(), g.data.len());
+        let mut data = Vec::with_capacity(4 * g.data.len());
+        for ((&p, &gm), &w) in g.data.iter().zip(&design.gamma).zip(&design.width) {
+            data.extend([1.0 / p, gm, 0.5 * w, 0.0]);
+        }
+        data
+    }
+
+    /// The same surface, form and part for another `design` (sharing the distance samples;
+    /// what [`TpmsField::new`] would give), without bores.
+    pub fn with_design(&self, design: &Design) -> TpmsField {
+        let g = &design.period;
+        TpmsField {
+            params: TpmsParams {
+                design_lo: g.origin.to_array(),
+                design_h: g.spacing,
+                design_dims: g.dims.map(|x| x as u32),
+                holes: 0,
+                ..self.params
+            },
+            design: Self::design_data(design),
+            sdf: self.sdf.clone(),
+            holes: Vec::new(),
+            bore_index: Default::default(),
         }
     }
 
@@ -321,6 +451,7 @@ impl TpmsField {
             .flat_map(|h| [h.a.x, h.a.y, h.a.z, h.radius, h.b.x, h.b.y, h.b.z, 0.0])
             .collect();
         f.params.holes = holes.len() as u32;
+        f.bore_index = std::sync::Arc::new(BoreIndex::new(&f.holes));
         f
     }
 
@@ -428,12 +559,17 @@ impl TpmsField {
         let half = d(2);
         let sd = trilinear(&self.sdf, 1, 0, s.sdf_lo, s.sdf_h, s.sdf_dims, p);
         let channel = (dist - half).max(sd + T::of(s.shell));
-        let bore = bores(&self.holes, p);
+        // A bore no closer than `channel` leaves the channel's value; one at least |print| +
+        // T_wall away leaves the print's (both read off the lines below): only nearer bores
+        // are looked up (with a margin for rounding), and the kernel, which reads all, agrees.
         if s.form == 2 {
+            let bore = self.bore_index.near(&self.holes, p, channel);
             return channel.min(bore.max(sd));
         }
         let walls = (dist - half - T::of(s.wall)).max(half - dist);
         let print = walls.min(-sd - T::of(s.shell));
+        let reach = (print.abs() + T::of(s.wall)) * T::of(1.0 + 1e-5) + T::of(1e-5);
+        let bore = self.bore_index.near(&self.holes, p, reach);
         let sleeve = (bore - T::of(s.wall)).max(-bore).max(half - dist);
         print.max(-bore).min(sleeve)
     }
@@ -469,7 +605,7 @@ impl GpuField for TpmsField {
             &[
                 bytemuck::cast_slice(&flat),
                 bytemuck::cast_slice(&self.design),
-                bytemuck::cast_slice(&self.sdf),
+                bytemuck::cast_slice(&self.sdf[..]),
                 bytemuck::cast_slice(&holes),
             ],
             points.len(),
@@ -510,6 +646,120 @@ mod tests {
                 let p = DVec3::new(x, y, z);
                 assert!((f.eval_precise(p) + w).abs() < 1e-12, "{s:?}");
                 assert!((f.eval(p.as_vec3()) as f64 + w).abs() < 1e-5, "{s:?}");
+            }
+        }
+    }
+
+    /// Two hundred bores scattered through a 40 mm part: the index's lookup gives the bores'
+    /// minimum exactly wherever it is below the threshold, and the channel and print fields
+    /// are bit for bit those that read every bore (an index whose every cell lists all).
+    #[test]
+    fn the_bore_index_changes_no_value() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let holes: Vec<Hole> = (0..200)
+            .map(|_| {
+                let a = Vec3::new(rnd(), rnd(), rnd()) * 40.0;
+                Hole {
+                    a,
+                    b: a + Vec3::new(rnd() - 0.5, rnd() - 0.5, rnd()) * 6.0,
+                    radius: 0.5 + 2.0 * rnd(),
+                }
+            })
+            .collect();
+        let sdf = Grid3::from_fn(Vec3::splat(-2.0), 0.5, [89, 89, 89], |p: Vec3| {
+            (p - Vec3::splat(20.0)).length() - 19.0
+        });
+        let d = Design::uniform(Vec3::ZERO, Vec3::splat(40.0), 8.0, 2.0);
+        let channel = TpmsField::new(Surface::SchwarzP, &d, Form::Channel { shell_mm: 0.8 }, &sdf)
+            .with_holes(&holes);
+        let flat = &channel.holes;
+        let index = &channel.bore_index;
+        for _ in 0..20_000 {
+            let p = [rnd(), rnd(), rnd()].map(|x| x * 48.0 - 4.0);
+            let threshold = 6.0 * rnd() - 1.0;
+            let (all, near) = (bores(flat, p), index.near(flat, p, threshold));
+            if all < threshold {
+                assert_eq!(all.to_bits(), near.to_bits(), "{p:?}");
+            } else {
+                assert!(near >= threshold, "{p:?}");
+            }
+        }
+        // Every cell of a grid over the points lists every bore.
+        let cells = 14 * 14 * 14;
+        let every = std::sync::Arc::new(BoreIndex {
+            lo: [-8.0; 3],
+            dims: [14, 14, 14],
+            start: (0..=cells).map(|c| 200 * c as u32).collect(),
+            ids: (0..cells).flat_map(|_| 0..200).collect(),
+        });
+        let print = channel.with_form(Form::Print {
+            shell_mm: 0.8,
+            wall_mm: 0.8,
+        });
+        let (mut near_bores, mut changed) = (0, 0);
+        for f in [channel, print] {
+            let mut reference = f.clone();
+            reference.bore_index = every.clone();
+            let plain = f.with_holes(&[]);
+            for _ in 0..20_000 {
+                let p = Vec3::new(rnd(), rnd(), rnd()) * 44.0 - 2.0;
+                assert_eq!(f.eval(p).to_bits(), reference.eval(p).to_bits(), "{p}");
+                let q = p.as_dvec3();
+                assert_eq!(
+                    f.eval_precise(q).to_bits(),
+                    reference.eval_precise(q).to_bits()
+                );
+                near_bores += (bores(&f.holes, p.to_array()) < 0.0) as usize;
+                changed += (f.eval(p) != plain.eval(p)) as usize;
+            }
+        }
+        // The bores do change the fields at many of the points checked.
+        assert!(
+            near_bores > 1000 && changed > 1000,
+            "{near_bores} {changed}"
+        );
+    }
+
+    /// Another design on the same part through `with_design` is the field `new` makes of it,
+    /// bit for bit, in every form.
+    #[test]
+    fn with_design_is_new_on_the_same_part() {
+        let sdf = Grid3::from_fn(Vec3::splat(-1.0), 0.5, [45, 45, 45], |p: Vec3| {
+            (p - Vec3::splat(10.0)).length() - 9.0
+        });
+        let a = Design::uniform(Vec3::ZERO, Vec3::splat(20.0), 8.0, 2.0);
+        let mut b = Design::uniform(Vec3::splat(1.0), Vec3::splat(19.0), 6.0, 1.5);
+        b.gamma[3] = 0.7;
+        b.period.data[5] = 9.0;
+        for form in [
+            Form::Solid { level: 0.3 },
+            Form::Sheet { level: 0.3 },
+            Form::Channel { shell_mm: 0.8 },
+            Form::Print {
+                shell_mm: 0.8,
+                wall_mm: 0.6,
+            },
+        ] {
+            let via = TpmsField::new(Surface::Gyroid, &a, form, &sdf).with_design(&b);
+            let direct = TpmsField::new(Surface::Gyroid, &b, form, &sdf);
+            assert_eq!(via.params(), direct.params());
+            for i in 0..500 {
+                let p = Vec3::new(
+                    i as f32 * 0.041,
+                    (i * 7 % 20) as f32,
+                    (i * 13 % 20) as f32 + 0.3,
+                );
+                assert_eq!(
+                    via.eval(p).to_bits(),
+                    direct.eval(p).to_bits(),
+                    "{form:?} {p}"
+                );
             }
         }
     }

@@ -389,7 +389,8 @@ impl TpmsInfill {
         // A speck holds less than a ball of the channel's width W₀.
         let min_voxels =
             (std::f32::consts::PI / 6.0 * o.width_mm.powi(3) / labels.h.powi(3)).ceil() as usize;
-        let make = |d: &Design| design::fields(o.surface, d, &sdf, o.shell_mm, o.wall_mm).0;
+        let base = design::fields(o.surface, &dsn, &sdf, o.shell_mm, o.wall_mm).0;
+        let make = |d: &Design| base.with_design(d);
         let repair = connect::repair(
             &mut dsn,
             &labels,
@@ -433,12 +434,14 @@ impl TpmsInfill {
         let mut k = o.period.k;
         let mut components_now = repair.after.len() - repair.specks;
         let mut support_steps = first_support.steps;
+        // Each round's FEM starts from the last one's displacement.
+        let mut last_u: Option<Vec<f64>> = None;
         loop {
             let round = history.len();
             let (channel, print) = design::fields(o.surface, &dsn, &sdf, o.shell_mm, o.wall_mm);
             let fluid = volume(&pts, dv, &channel);
             let printed = volume(&pts, dv, &print);
-            let injected = design::injected_stress(
+            let mut injected = design::injected_stress(
                 &grid,
                 &surface,
                 &print,
@@ -446,7 +449,9 @@ impl TpmsInfill {
                 load,
                 mats,
                 o.fem_samples,
+                last_u.as_deref(),
             )?;
+            last_u = Some(std::mem::take(&mut injected.displacement));
             let max = injected.max_von_mises_mpa;
             progress(&format!(
                 "  round {round} ({stage}): injected {fluid:.1} mm³, printed {printed:.1} mm³, von Mises max {max:.3} MPa, off the supports and loads {:.3} MPa, top 1 % {:.3} MPa, {components_now} components",
@@ -484,10 +489,12 @@ impl TpmsInfill {
                 0
             } else {
                 // Eq. 8–9's w̄ of this round's periods, less one wall between the sheets.
-                let bound: Vec<f32> = crate::medial::width_bound(&channel, &dsn, &o.medial)
-                    .into_iter()
-                    .map(|b| b - o.wall_mm)
-                    .collect();
+                let weak = crate::optimize::weak_nodes(&dsn, &injected.von_mises, yield_mpa as f32);
+                let bound: Vec<f32> =
+                    crate::medial::width_bound_at(&channel, &dsn, &o.medial, &weak)
+                        .into_iter()
+                        .map(|b| b - o.wall_mm)
+                        .collect();
                 crate::optimize::raise_widths(
                     &mut next,
                     &injected.von_mises,
@@ -780,7 +787,16 @@ fn uniform_of_volume(
     let p = (0.5 * (lo + hi)).exp();
     let (channel, print) = make(p);
     let v = volume(pts, dv, &channel);
-    let inj = design::injected_stress(grid, surface, &print, &channel, load, mats, o.fem_samples)?;
+    let inj = design::injected_stress(
+        grid,
+        surface,
+        &print,
+        &channel,
+        load,
+        mats,
+        o.fem_samples,
+        None,
+    )?;
     Ok((p, inj, v))
 }
 

@@ -89,7 +89,7 @@ impl ZeroSet {
                     if (v < 0.0) == (w < 0.0) {
                         continue;
                     }
-                    let (mut p, mut q) = (at(i, j, k).as_dvec3(), at(a, b, c).as_dvec3());
+                    let (p, q) = (at(i, j, k).as_dvec3(), at(a, b, c).as_dvec3());
                     let (fp, fq) = (field.tpms_value(p), field.tpms_value(q));
                     let sp = fp > 0.0;
                     if sp == (fq > 0.0) {
@@ -98,15 +98,7 @@ impl ZeroSet {
                         out.push(if fp.abs() < fq.abs() { p } else { q });
                         continue;
                     }
-                    for _ in 0..30 {
-                        let m = 0.5 * (p + q);
-                        if (field.tpms_value(m) > 0.0) == sp {
-                            p = m;
-                        } else {
-                            q = m;
-                        }
-                    }
-                    out.push(0.5 * (p + q));
+                    out.push(refine(|x| field.tpms_value(x), p, q, fp, fq));
                 }
                 out
             })
@@ -213,6 +205,40 @@ impl ZeroSet {
     }
 }
 
+/// The point of the segment `p`–`q` where `f` (of signs `fp`, `fq`: opposite) crosses zero,
+/// to 1e-9 of the segment's length or |f| ≤ 1e-14: regula falsi with the Illinois rule, which keeps the
+/// crossing bracketed as bisection does but converges superlinearly (a handful of
+/// evaluations where 30 halvings took 30).
+fn refine(f: impl Fn(DVec3) -> f64, mut p: DVec3, mut q: DVec3, mut fp: f64, mut fq: f64) -> DVec3 {
+    let tol = 1e-9 * (q - p).length();
+    let mut side = 0i8;
+    for _ in 0..60 {
+        let t = (fp / (fp - fq)).clamp(0.0, 1.0);
+        let m = p + (q - p) * t;
+        let fm = f(m);
+        if fm.abs() <= 1e-14 {
+            return m;
+        }
+        if (fm > 0.0) == (fp > 0.0) {
+            (p, fp) = (m, fm);
+            if side == -1 {
+                fq *= 0.5;
+            }
+            side = -1;
+        } else {
+            (q, fq) = (m, fm);
+            if side == 1 {
+                fp *= 0.5;
+            }
+            side = 1;
+        }
+        if (q - p).length() <= tol {
+            break;
+        }
+    }
+    p + (q - p) * (fp / (fp - fq)).clamp(0.0, 1.0)
+}
+
 /// The unit normal of TP at `p` towards F > 0 (central differences of F in f64), or None where
 /// ∇F vanishes.
 fn normal(field: &TpmsField, p: DVec3, step: f64) -> Option<DVec3> {
@@ -271,35 +297,69 @@ pub fn bound_at(field: &TpmsField, zero: &ZeroSet, x: DVec3, period: f64) -> Opt
 }
 
 /// Eq. 8's w̄ (mm) at every node of `design`'s grid, for the surface of `field` (built from
-/// `design`): TP sampled over the grid's box at P_min/`samples_per_period` (P_min the
-/// smallest period of the design), each node's bound at its nearest point of TP. A node with
-/// no point of TP within its period keeps the period's half (the sheets' spacing along an
-/// axis of a uniform Schwarz P).
+/// `design`): [`width_bound_at`] on all nodes.
 pub fn width_bound(field: &TpmsField, design: &Design, o: &MedialOptions) -> Vec<f32> {
+    let all: Vec<usize> = (0..design.period.data.len()).collect();
+    width_bound_at(field, design, o, &all)
+}
+
+/// Eq. 8's w̄ (mm) at the design nodes `nodes` (0 at every other node): TP sampled at
+/// P_min/`samples_per_period` (P_min the design's smallest period) over the nodes' box
+/// widened by twice their largest period (a node's bound sees TP within that distance),
+/// within the design's box; each node's bound at its nearest point of TP. A node with no
+/// point of TP within its period keeps the period's half (the sheets' spacing along an axis
+/// of a uniform Schwarz P). The width rounds ask only for the nodes they would raise: on a
+/// 150 mm part the whole box is tens of millions of samples, the weak regions a few.
+pub fn width_bound_at(
+    field: &TpmsField,
+    design: &Design,
+    o: &MedialOptions,
+    nodes: &[usize],
+) -> Vec<f32> {
     let g = &design.period;
+    let mut out = vec![0.0f32; g.data.len()];
+    if nodes.is_empty() {
+        return out;
+    }
     let pmin = g
         .data
         .iter()
         .fold(f32::INFINITY, |a, &b| a.min(b))
         .max(1e-3);
-    let lo = g.origin;
-    let hi = g.point(g.dims[0] - 1, g.dims[1] - 1, g.dims[2] - 1);
+    let [nx, ny, _] = g.dims;
+    let at = |e: usize| g.point(e % nx, e / nx % ny, e / (nx * ny));
+    let (mut lo, mut hi, mut pmax) = (
+        Vec3::splat(f32::INFINITY),
+        Vec3::splat(-f32::INFINITY),
+        0.0f32,
+    );
+    for &e in nodes {
+        lo = lo.min(at(e));
+        hi = hi.max(at(e));
+        pmax = pmax.max(g.data[e]);
+    }
+    let box_lo = g.origin - Vec3::splat(pmin * 0.5);
+    let box_hi = g.point(g.dims[0] - 1, g.dims[1] - 1, g.dims[2] - 1) + Vec3::splat(pmin * 0.5);
+    let lo = (lo - Vec3::splat(2.0 * pmax)).max(box_lo);
+    let hi = (hi + Vec3::splat(2.0 * pmax)).min(box_hi);
     let size = (hi - lo).max(Vec3::splat(1e-3));
     let mut spacing = pmin / o.samples_per_period.max(1.0);
-    let nodes = |s: f32| (size / s + 1.0).to_array().iter().product::<f32>();
-    while nodes(spacing) > o.max_nodes as f32 {
+    let count = |s: f32| (size / s + 1.0).to_array().iter().product::<f32>();
+    while count(spacing) > o.max_nodes as f32 {
         spacing *= 1.25;
     }
-    let zero = ZeroSet::sample(field, lo - pmin * 0.5, hi + pmin * 0.5, spacing);
-    let [nx, ny, _] = g.dims;
-    (0..g.data.len())
-        .into_par_iter()
-        .map(|e| {
-            let x = g.point(e % nx, e / nx % ny, e / (nx * ny)).as_dvec3();
+    let zero = ZeroSet::sample(field, lo, hi, spacing);
+    let bounds: Vec<f32> = nodes
+        .par_iter()
+        .map(|&e| {
             let period = g.data[e] as f64;
-            bound_at(field, &zero, x, period).unwrap_or(0.5 * period) as f32
+            bound_at(field, &zero, at(e).as_dvec3(), period).unwrap_or(0.5 * period) as f32
         })
-        .collect()
+        .collect();
+    for (&e, b) in nodes.iter().zip(bounds) {
+        out[e] = b;
+    }
+    out
 }
 
 #[cfg(test)]

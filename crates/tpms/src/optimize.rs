@@ -68,6 +68,20 @@ fn radius(width: f32, h: f32) -> f32 {
     (0.5 * width).max(h)
 }
 
+/// The design nodes whose neighbourhood in `von_mises` (per element, on the design's own grid)
+/// exceeds `chi`: those [`raise_widths`] raises while below their bound.
+pub fn weak_nodes(design: &Design, von_mises: &[f32], chi: f32) -> Vec<usize> {
+    let g = &design.period;
+    let [nx, ny, _] = g.dims;
+    assert_eq!(von_mises.len(), g.data.len());
+    (0..g.data.len())
+        .filter(|&e| {
+            let ijk = [e % nx, e / nx % ny, e / (nx * ny)];
+            neighbourhood_max(g, von_mises, ijk, radius(design.width[e], g.spacing)) > chi
+        })
+        .collect()
+}
+
 /// Raises by `delta` (clamped to the node's `bound`, mm, never lowered) the width of every
 /// design node whose neighbourhood in `von_mises` (per element, on the design's own grid)
 /// exceeds `chi`.

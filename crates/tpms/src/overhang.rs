@@ -77,8 +77,19 @@ pub fn measure(mesh: &Mesh, o: &OverhangOptions, counted: &dyn Fn(Vec3) -> bool)
 
 /// The print of `print` (shell and channel walls) inside the part whose signed distance
 /// (negative inside) `sdf` samples, as a mesh: marching cubes on `voxel` mm over `sdf`'s box.
+/// Nodes more than two voxels outside the part take the distance alone: max(print, d) is
+/// positive there and at every neighbour (d is 1-Lipschitz), so no edge from them crosses
+/// the surface and the mesh is the same; most of a part's box is outside it, and the print
+/// field is the costly one.
 pub fn print_mesh(print: &TpmsField, sdf: &Grid3<f32>, voxel: f32) -> Mesh {
-    let solid = |p: Vec3| print.eval(p).max(sdf.eval(p));
+    let solid = |p: Vec3| {
+        let d = sdf.eval(p);
+        if d > 2.0 * voxel {
+            d
+        } else {
+            print.eval(p).max(d)
+        }
+    };
     let lo = sdf.origin;
     let size = sdf.spacing * (Vec3::from(sdf.dims.map(|n| n as f32)) - 1.0);
     let dims = size

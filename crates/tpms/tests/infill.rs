@@ -150,7 +150,8 @@ fn raising_the_widths_in_the_weak_region_of_spot_lowers_its_stress() {
     let sdf = tpms::infill::distance_grid(&bvh, o.sdf_spacing_mm, o.shell_mm + 1.6);
     let solve = |d: &tpms::Design| {
         let (c, p) = design::fields(o.surface, d, &sdf, o.shell_mm, o.wall_mm);
-        design::injected_stress(&grid, &bvh, &p, &c, &load, [&o.print, &o.channel], 2).unwrap()
+        design::injected_stress(&grid, &bvh, &p, &c, &load, [&o.print, &o.channel], 2, None)
+            .unwrap()
     };
     let before = solve(&d);
     let weak: Vec<usize> = (0..before.von_mises.len())
