@@ -45,6 +45,7 @@ pub mod isosurface;
 pub mod mesh;
 pub mod overhang;
 pub mod process;
+pub mod rand;
 pub mod raster;
 pub mod render;
 pub mod section;

@@ -1,4 +1,5 @@
-//! Facts about the running process, for run reports and benchmarks.
+//! Facts about the running process, for run reports and benchmarks, and the stop request a
+//! long computation polls.
 
 /// This process's peak resident memory in MiB (Linux `VmHWM`; NaN elsewhere).
 pub fn peak_rss_mb() -> f64 {
@@ -7,4 +8,32 @@ pub fn peak_rss_mb() -> f64 {
         .find(|l| l.starts_with("VmHWM:"))
         .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
         .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// A request to stop a long computation (a signal, a viewer's Cancel button), polled between
+/// its steps: a method's design checks it between its stages and rounds and returns its
+/// `Cancelled` error. The default never asks.
+#[derive(Clone, Default)]
+pub struct Cancel(Option<std::sync::Arc<dyn Fn() -> bool + Send + Sync>>);
+
+impl Cancel {
+    /// Stop when `asked` says so.
+    pub fn new(asked: impl Fn() -> bool + Send + Sync + 'static) -> Cancel {
+        Cancel(Some(std::sync::Arc::new(asked)))
+    }
+
+    /// Has a stop been asked for?
+    pub fn requested(&self) -> bool {
+        self.0.as_ref().is_some_and(|asked| asked())
+    }
+}
+
+impl std::fmt::Debug for Cancel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() {
+            "Cancel(polled)"
+        } else {
+            "Cancel(never)"
+        })
+    }
 }

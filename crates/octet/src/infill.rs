@@ -43,6 +43,9 @@ pub struct OctetOptions {
     pub merge: bool,
     /// The material when the load case names none. Default value: PLA.
     pub material: Material,
+    /// Polled at every stage and BESO iteration: when it asks, the design stops with
+    /// [`OctetError::Cancelled`]. Default value: never.
+    pub cancel: geom::process::Cancel,
 }
 
 impl Default for OctetOptions {
@@ -57,6 +60,7 @@ impl Default for OctetOptions {
             super_elements: SuperOptions::default(),
             merge: true,
             material: Material::pla(),
+            cancel: Default::default(),
         }
     }
 }
@@ -250,13 +254,8 @@ fn solid_volume(surface: &MeshBvh, solid: &OctetSolid, n: usize) -> f64 {
     use rayon::prelude::*;
     let b = surface.mesh().bounds();
     let (lo, size) = (b.min, b.size());
-    let mut seed = 0x2545_F491_4F6C_DD1Du64;
-    let mut u = move || {
-        seed ^= seed << 13;
-        seed ^= seed >> 7;
-        seed ^= seed << 17;
-        (seed >> 40) as f32 / (1u64 << 24) as f32
-    };
+    let mut r = geom::rand::Xorshift64::new(0x2545_F491_4F6C_DD1D);
+    let mut u = move || r.f32();
     let points: Vec<Vec3> = (0..n)
         .map(|_| lo + size * Vec3::new(u(), u(), u()))
         .collect();
@@ -374,6 +373,15 @@ impl OctetInfill {
         progress: &dyn Fn(&str),
     ) -> Result<OctetInfill, OctetError> {
         o.check()?;
+        // Each stage starts here: a cancel asked for stops the design.
+        let told = progress;
+        let progress = |stage: &str| -> Result<(), OctetError> {
+            if o.cancel.requested() {
+                return Err(OctetError::Cancelled);
+            }
+            told(stage);
+            Ok(())
+        };
         let alpha = o.alpha_deg.to_radians();
         let material = load
             .materials
@@ -385,7 +393,7 @@ impl OctetInfill {
                 density: m.density,
                 yield_mpa: m.r#yield,
             });
-        progress("preprocessing (lattice, distance, super elements)");
+        progress("preprocessing (lattice, distance, super elements)")?;
         let t = Instant::now();
         let mut lattice = Lattice::new(&surface, &o.lattice);
         if lattice.leaves.is_empty() {
@@ -414,7 +422,7 @@ impl OctetInfill {
             })
             .collect();
         let preprocess_s = t.elapsed().as_secs_f64();
-        progress("thickness optimisation (BESO on super elements)");
+        progress("thickness optimisation (BESO on super elements)")?;
         let t = Instant::now();
         let t_it = std::cell::Cell::new(Instant::now());
         let count = std::cell::Cell::new(0usize);
@@ -462,7 +470,7 @@ impl OctetInfill {
             &o.beso,
             &mut |it| {
                 let k = count.replace(count.get() + 1);
-                progress(&format!(
+                told(&format!(
                     "  iteration {k}: compliance {:.5e} N·mm, volume fraction {:.4}, {} PCG iterations (set-up {:.2} s, PCG {:.2} s), {:.2} s",
                     it.compliance,
                     it.volume_fraction,
@@ -471,11 +479,14 @@ impl OctetInfill {
                     it.pcg_s,
                     t_it.replace(Instant::now()).elapsed().as_secs_f64()
                 ));
-                true
+                !o.cancel.requested()
             },
         )?;
+        if o.cancel.requested() {
+            return Err(OctetError::Cancelled);
+        }
         let optimisation_s = t.elapsed().as_secs_f64();
-        progress("topology merge, comparison, volume");
+        progress("topology merge, comparison, volume")?;
         let t = Instant::now();
         let cells_initial = lattice.leaves.len();
         let compliance_levels = opt.history.last().map_or(f64::NAN, |h| h.compliance);

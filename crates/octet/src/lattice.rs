@@ -556,13 +556,8 @@ mod tests {
                 _ => assert!(k.centre2.iter().all(|x| x.rem_euclid(2) == 1)),
             }
         }
-        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
-        let mut rnd = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut r = geom::rand::Xorshift64::new(0x9E37_79B9_7F4A_7C15);
+        let mut rnd = || r.f64();
         let mut tried = 0;
         while tried < 4000 {
             let q = DVec3::new(rnd(), rnd(), rnd()) * 16.0 - 8.0;

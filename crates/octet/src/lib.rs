@@ -82,4 +82,7 @@ pub enum OctetError {
     /// No cell lies in the part.
     #[error("the part holds no lattice cell (is it smaller than one cell?)")]
     Empty,
+    /// The caller asked the design to stop ([`OctetOptions::cancel`](crate::infill::OctetOptions)).
+    #[error("cancelled")]
+    Cancelled,
 }

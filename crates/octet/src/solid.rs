@@ -302,13 +302,8 @@ mod tests {
         let shelled = OctetSolid::new(&lat, &vec![sigma; n], &sdf, 1.0);
         // An interior region of whole periods of the honeycomb: q ∈ [−2, 2]³ about the
         // centre, 4 × 4 × 8 mm; seeded uniform points (a regular grid aliases with the faces).
-        let mut seed = 0x2545_F491_4F6C_DD1Du64;
-        let mut rnd = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut r = geom::rand::Xorshift64::new(0x2545_F491_4F6C_DD1D);
+        let mut rnd = || r.f32();
         let (mut pts, mut s0, mut s, mut sh, mut near) = (0usize, 0usize, 0usize, 0usize, 0usize);
         for _ in 0..200_000 {
             let p = Vec3::new(6.0, 6.0, 4.0)

@@ -108,13 +108,8 @@ fn every_wall_between_two_cavities_is_at_least_t_min_thick_normal_to_its_faces()
             DVec3::new(sg(0) / b.x, sg(1) / b.y, sg(2) / b.z).normalize()
         })
         .collect();
-    let mut seed = 0x9E37_79B9_7F4A_7C15u64;
-    let mut rnd = move || {
-        seed ^= seed << 13;
-        seed ^= seed >> 7;
-        seed ^= seed << 17;
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut r = geom::rand::Xorshift64::new(0x9E37_79B9_7F4A_7C15);
+    let mut rnd = move || r.f64();
     for _ in 0..24 {
         let v = DVec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5);
         if v.length() > 0.1 {

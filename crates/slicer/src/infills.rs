@@ -7,11 +7,13 @@ use geom::bvh::MeshBvh;
 use geom::infill::{FieldInfill, GpuFieldInfill, Solid};
 use std::sync::Arc;
 
-/// The infill of `args` for the part of `bvh` (rotated as --rotate says).
+/// The infill of `args` for the part of `bvh` (rotated as --rotate says); the optimising
+/// designs poll `cancel` between their stages and rounds ([`SliceError::Interrupted`]).
 pub fn build(
     args: &Args,
     bvh: &Arc<MeshBvh>,
     gpu: Option<&'static geom::gpu::Gpu>,
+    cancel: &geom::process::Cancel,
 ) -> Result<Box<dyn geom::infill::Infill>, SliceError> {
     Ok(match args.infill {
         Infill::Solid => Box::new(Solid),
@@ -28,7 +30,7 @@ pub fn build(
         }
         Infill::Foam => Box::new(foam(args, bvh, gpu)?),
         Infill::Frame => Box::new(frame(args, bvh, gpu)?.into_infill()),
-        Infill::Octet => Box::new(octet(args, bvh, gpu)?.into_infill()),
+        Infill::Octet => Box::new(octet(args, bvh, gpu, cancel)?.into_infill()),
         Infill::Tpms => {
             // An unwritable --export-injected is refused before the design's work.
             if let Some(path) = &args.export_injected {
@@ -40,7 +42,7 @@ pub fn build(
                     args.force,
                 )?;
             }
-            let t = tpms(args, bvh, gpu)?;
+            let t = tpms(args, bvh, gpu, cancel)?;
             if let Some(path) = &args.export_injected {
                 export_injected(args, &t, bvh, path)?;
             }
@@ -55,6 +57,7 @@ fn tpms(
     args: &Args,
     bvh: &Arc<MeshBvh>,
     gpu: Option<&'static geom::gpu::Gpu>,
+    cancel: &geom::process::Cancel,
 ) -> Result<tpms::TpmsInfill, SliceError> {
     let path = args
         .loads
@@ -75,6 +78,7 @@ fn tpms(
             max_rounds: args.tpms_width_rounds,
             ..Default::default()
         },
+        cancel: cancel.clone(),
         ..Default::default()
     };
     let quiet = args.quiet;
@@ -84,6 +88,9 @@ fn tpms(
         }
     };
     tpms::TpmsInfill::new(bvh.clone(), &load, &o, gpu, &say).map_err(|e| {
+        if let tpms::TpmsError::Cancelled = e {
+            return SliceError::Interrupted;
+        }
         let flag = match e {
             tpms::TpmsError::Option { .. } => "--infill tpms",
             tpms::TpmsError::Empty => "the model",
@@ -123,6 +130,7 @@ fn octet(
     args: &Args,
     bvh: &Arc<MeshBvh>,
     gpu: Option<&'static geom::gpu::Gpu>,
+    cancel: &geom::process::Cancel,
 ) -> Result<octet::infill::OctetInfill, SliceError> {
     let path = args
         .loads
@@ -142,6 +150,7 @@ fn octet(
     o.t_min_mm = args.octet_min_wall;
     o.eps_max_mm = args.octet_bridge;
     o.shell_mm = args.octet_shell;
+    o.cancel = cancel.clone();
     let quiet = args.quiet;
     let say = move |stage: &str| {
         if !quiet {
@@ -149,6 +158,9 @@ fn octet(
         }
     };
     octet::infill::OctetInfill::new(bvh.clone(), &load, &o, gpu, &say).map_err(|e| {
+        if let octet::OctetError::Cancelled = e {
+            return SliceError::Interrupted;
+        }
         let flag = match e {
             octet::OctetError::Target { .. } | octet::OctetError::Unreachable { .. } => {
                 "--volume-fraction"

@@ -294,7 +294,8 @@ fn check_printable(args: &Args, b: geom::mesh::Aabb) -> Result<(), SliceError> {
 
 static CANCEL: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
-/// Asks the runs in progress to stop at their next slice window (from a signal handler):
+/// Asks the runs in progress to stop at their next slice window, or the next stage or round
+/// of an optimising design (from a signal handler):
 /// they return [`SliceError::Interrupted`], and their staged outputs are removed.
 pub fn cancel() {
     CANCEL.store(true, std::sync::atomic::Ordering::SeqCst);
@@ -330,7 +331,7 @@ impl Control {
 /// validated and oriented as [`run`] does it): what the viewer's close-up samples in a box
 /// to show the structure in 3D before printing.
 pub fn infill_of(args: &Args) -> Result<(Box<dyn geom::infill::Infill>, Arc<MeshBvh>), SliceError> {
-    let Planned { infill, bvh, .. } = plan_run(args)?;
+    let Planned { infill, bvh, .. } = plan_run(args, &geom::process::Cancel::new(cancelled))?;
     Ok((infill, bvh))
 }
 
@@ -358,7 +359,10 @@ pub fn run_with(args: &Args, control: &Control) -> Result<Summary, SliceError> {
         gpu,
         t0,
         t_load,
-    } = plan_run(args)?;
+    } = plan_run(args, &{
+        let control = control.clone();
+        geom::process::Cancel::new(move || control.cancelled())
+    })?;
     let mesh = mesh_plan(args, &mut *infill, &bvh)?;
     let out_dir = args.output_dir();
     let mut fin = finish::Finisher::new(
@@ -425,7 +429,7 @@ pub fn run_shard(args: &Args) -> Result<PathBuf, SliceError> {
         grid,
         plan,
         ..
-    } = plan_run(args)?;
+    } = plan_run(args, &geom::process::Cancel::new(cancelled))?;
     let range = match (args.slices, args.shard) {
         (Some(r), _) => r,
         (None, Some((k, n))) => (k * spec.slices / n, (k + 1) * spec.slices / n),
@@ -482,7 +486,7 @@ fn write_mesh(
 pub fn export_mesh(args: &Args) -> Result<MeshReport, SliceError> {
     let Planned {
         mut infill, bvh, ..
-    } = plan_run(args)?;
+    } = plan_run(args, &geom::process::Cancel::new(cancelled))?;
     let Some(m) = mesh_plan(args, &mut *infill, &bvh)? else {
         return Err(SliceError::Option(
             "export_mesh needs --export-mesh FILE".into(),
@@ -504,8 +508,8 @@ struct Planned {
 }
 
 /// Loads, validates, orients and checks the model, decides supports, the layers and the
-/// pixel grid, and builds the infill.
-fn plan_run(args: &Args) -> Result<Planned, SliceError> {
+/// pixel grid, and builds the infill (an optimising design polls `cancel`).
+fn plan_run(args: &Args, cancel: &geom::process::Cancel) -> Result<Planned, SliceError> {
     let t0 = Instant::now();
     args.check()?;
     let load = geom::io::LoadOptions { units: args.units };
@@ -563,7 +567,7 @@ fn plan_run(args: &Args) -> Result<Planned, SliceError> {
     } else {
         None
     };
-    let infill = infills::build(args, &bvh, gpu)?;
+    let infill = infills::build(args, &bvh, gpu, cancel)?;
 
     let model_plan = LayerPlan::new(bounds.min.z as f64, bounds.max.z as f64, args.layer_height);
     let plan = LayerPlan {

@@ -655,13 +655,8 @@ mod tests {
     /// are bit for bit those that read every bore (an index whose every cell lists all).
     #[test]
     fn the_bore_index_changes_no_value() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut rnd = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut r = geom::rand::Xorshift64::new(0x9e37_79b9_7f4a_7c15);
+        let mut rnd = move || r.f32();
         let holes: Vec<Hole> = (0..200)
             .map(|_| {
                 let a = Vec3::new(rnd(), rnd(), rnd()) * 40.0;

@@ -72,6 +72,9 @@ pub struct TpmsOptions {
     /// The injected material when the load case names no second one. Default value: epoxy
     /// (E = 2400 MPa, ν = 0.35, §5).
     pub channel: Material,
+    /// Polled at every stage and round: when it asks, the design stops with
+    /// [`TpmsError::Cancelled`]. Default value: never.
+    pub cancel: geom::process::Cancel,
 }
 
 impl Default for TpmsOptions {
@@ -100,6 +103,7 @@ impl Default for TpmsOptions {
                 ..Material::new("PLA", 1200.0, 0.35)
             },
             channel: Material::new("epoxy", 2400.0, 0.35),
+            cancel: Default::default(),
         }
     }
 }
@@ -307,13 +311,8 @@ struct Best {
 fn box_points(surface: &MeshBvh, n: usize) -> (Vec<Vec3>, f64) {
     let b = surface.mesh().bounds();
     let (lo, size) = (b.min, b.size());
-    let mut seed = 0x2545_F491_4F6C_DD1Du64;
-    let mut u = move || {
-        seed ^= seed << 13;
-        seed ^= seed >> 7;
-        seed ^= seed << 17;
-        (seed >> 40) as f32 / (1u64 << 24) as f32
-    };
+    let mut r = geom::rand::Xorshift64::new(0x2545_F491_4F6C_DD1D);
+    let mut u = move || r.f32();
     let pts = (0..n)
         .map(|_| lo + size * Vec3::new(u(), u(), u()))
         .filter(|&p| surface.inside(p))
@@ -339,6 +338,15 @@ impl TpmsInfill {
         progress: &dyn Fn(&str),
     ) -> Result<TpmsInfill, TpmsError> {
         o.check()?;
+        // Each stage and round starts here: a cancel asked for stops the design.
+        let told = progress;
+        let progress = |stage: &str| -> Result<(), TpmsError> {
+            if o.cancel.requested() {
+                return Err(TpmsError::Cancelled);
+            }
+            told(stage);
+            Ok(())
+        };
         design::check_load_case(load)?;
         let spec = |i: usize, dflt: &Material| {
             load.materials.get(i).map_or(dflt.clone(), |m| Material {
@@ -354,12 +362,12 @@ impl TpmsInfill {
         if solid_volume.is_nan() || solid_volume <= 0.0 {
             return Err(TpmsError::Empty);
         }
-        progress("the solid part's stress (FEM)");
+        progress("the solid part's stress (FEM)")?;
         let t = Instant::now();
         let grid = FemGrid::new(&surface, o.fem_voxels);
         let stress = design::solid_stress(&grid, load, &print_m)?;
         let stress_s = t.elapsed().as_secs_f64();
-        progress("the initial period (eq. 2) and the channel");
+        progress("the initial period (eq. 2) and the channel")?;
         let t = Instant::now();
         let smoothed = design::smooth_masked(&stress.von_mises, &grid.inside.data, o.smoothing_mm);
         let period =
@@ -382,7 +390,7 @@ impl TpmsInfill {
             o.shell_mm + 4.0 * o.sdf_spacing_mm,
         );
         let design_s = t.elapsed().as_secs_f64();
-        progress("connectivity (§4.1.3, eq. 4) and self-support (§4.1.4, eq. 6)");
+        progress("connectivity (§4.1.3, eq. 4) and self-support (§4.1.4, eq. 6)")?;
         let t = Instant::now();
         let longest = surface.mesh().bounds().size().max_element();
         let labels = LabelGrid::new(&surface, o.label_voxel_mm.max(longest / 200.0));
@@ -408,7 +416,7 @@ impl TpmsInfill {
             repair.specks,
             repair.isolated.len(),
             repair.steps
-        ));
+        ))?;
         let first_support = support::correct(
             &mut dsn, o.surface, &labels, &sdf, o.shell_mm, &make, &o.support,
         );
@@ -418,11 +426,11 @@ impl TpmsInfill {
             first_support.before.violating_regions,
             first_support.after.violating_regions,
             first_support.steps
-        ));
+        ))?;
         let connectivity_s = t.elapsed().as_secs_f64();
         progress(
             "Algorithm 1: widths (§4.2.1) and periods (eq. 10), a two-material FEM each round",
-        );
+        )?;
         let t = Instant::now();
         let (pts, dv) = box_points(&surface, o.volume_samples);
         let mats = [&print_m, &channel_m];
@@ -456,7 +464,7 @@ impl TpmsInfill {
             progress(&format!(
                 "  round {round} ({stage}): injected {fluid:.1} mm³, printed {printed:.1} mm³, von Mises max {max:.3} MPa, off the supports and loads {:.3} MPa, top 1 % {:.3} MPa, {components_now} components",
                 injected.max_off_bc_von_mises_mpa, injected.top1_mean_von_mises_mpa
-            ));
+            ))?;
             history.push(Round {
                 iteration: round,
                 stage,
@@ -574,7 +582,7 @@ impl TpmsInfill {
             design: dsn,
         } = best.expect("one round at least");
         let evaluate_s = t.elapsed().as_secs_f64();
-        progress("the entry holes and air vents (§4.3)");
+        progress("the entry holes and air vents (§4.3)")?;
         let t = Instant::now();
         let injection = crate::injection::plan(
             &surface,
@@ -590,7 +598,7 @@ impl TpmsInfill {
         let (channel, print) = (channel.with_holes(&holes), print.with_holes(&holes));
         let (fluid, printed) = (volume(&pts, dv, &channel), volume(&pts, dv, &print));
         let injection_s = t.elapsed().as_secs_f64();
-        progress("the uniform channel of the same injected volume");
+        progress("the uniform channel of the same injected volume")?;
         let t = Instant::now();
         let (uniform_period, uniform, uniform_fluid) = uniform_of_volume(
             &surface,
@@ -604,7 +612,7 @@ impl TpmsInfill {
             mats,
         )?;
         let uniform_s = t.elapsed().as_secs_f64();
-        progress("the channel's components and wall overhangs");
+        progress("the channel's components and wall overhangs")?;
         let t = Instant::now();
         let comps = connect::label(&labels, &channel);
         let specks = comps.voxels.len() - comps.count_over(min_voxels);
@@ -612,7 +620,7 @@ impl TpmsInfill {
         let (wall_overhang, _) =
             support::wall_overhangs(&labels, &channel, &sdf, o.shell_mm, &o.support.rule);
         let connectivity_s = connectivity_s + t.elapsed().as_secs_f64();
-        progress("the print's overhangs, on its mesh (§4.1.4)");
+        progress("the print's overhangs, on its mesh (§4.1.4)")?;
         let t = Instant::now();
         let print_overhang = crate::overhang::measure(
             &crate::overhang::print_mesh(&print, &sdf, o.sdf_spacing_mm),

@@ -176,3 +176,53 @@ fn raising_the_widths_in_the_weak_region_of_spot_lowers_its_stress() {
     );
     assert!(top(&after) < top(&before));
 }
+
+/// A cancel asked for while the rounds run stops the design at the next stage or round:
+/// nothing is reported after round 0 and the call returns `Cancelled` (the slicer says
+/// "interrupted: nothing was written"); without it the same design goes on to its later
+/// stages.
+#[test]
+fn a_cancel_asked_during_the_rounds_stops_the_design_at_the_next_one() {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let bvh = model("cube20.stl");
+    let load = load_case(&bvh, 400.0);
+    let run = |stop_after_round_0: bool| {
+        let asked = Arc::new(AtomicBool::new(false));
+        let seen = Mutex::new(Vec::<String>::new());
+        let o = TpmsOptions {
+            fem_voxels: 20,
+            volume_samples: 20_000,
+            width: tpms::optimize::WidthOptions {
+                max_rounds: 2,
+                ..Default::default()
+            },
+            cancel: {
+                let asked = asked.clone();
+                geom::process::Cancel::new(move || asked.load(Ordering::SeqCst))
+            },
+            ..TpmsOptions::default()
+        };
+        let out = TpmsInfill::new(bvh.clone(), &load, &o, None, &|stage| {
+            seen.lock().unwrap().push(stage.to_string());
+            if stop_after_round_0 && stage.contains("round 0") {
+                asked.store(true, Ordering::SeqCst);
+            }
+        });
+        (out.err(), seen.into_inner().unwrap())
+    };
+    // Stages reported after round 0's.
+    let after = |seen: &[String]| {
+        let at = seen
+            .iter()
+            .position(|s| s.contains("round 0"))
+            .expect("round 0");
+        seen.len() - at - 1
+    };
+    let (err, seen) = run(true);
+    assert!(matches!(err, Some(tpms::TpmsError::Cancelled)), "{err:?}");
+    assert_eq!(after(&seen), 0, "{seen:?}");
+    let (err, seen) = run(false);
+    assert!(err.is_none(), "{err:?}");
+    assert!(after(&seen) >= 3, "{seen:?}");
+}
