@@ -46,6 +46,7 @@ pub mod mesh;
 pub mod overhang;
 pub mod process;
 pub mod rand;
+pub mod roots;
 pub mod raster;
 pub mod render;
 pub mod section;

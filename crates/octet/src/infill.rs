@@ -540,42 +540,14 @@ impl OctetInfill {
             (s.x * s.y * s.z) as f64
         };
         let f = |xu: f64| solid_volume(&surface, &uniform_of(xu), samples) - volume_mm3;
-        let (mut lo, mut hi) = (0.0f64, 1.0f64);
-        let (mut f_lo, mut f_hi) = (f(lo), f(hi));
-        let mut xu = 0.5;
-        let mut side = 0i8;
-        for _ in 0..30 {
-            if f_lo >= 0.0 {
-                xu = lo;
-                break;
-            }
-            if f_hi <= 0.0 {
-                xu = hi;
-                break;
-            }
-            xu = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
-            if !(xu > lo && xu < hi) || hi - lo <= 1.0 / 16384.0 {
-                xu = 0.5 * (lo + hi);
-                break;
-            }
-            let fx = f(xu);
-            if fx.abs() <= box_mm3 / samples as f64 {
-                break;
-            }
-            if fx < 0.0 {
-                (lo, f_lo) = (xu, fx);
-                if side == -1 {
-                    f_hi *= 0.5;
-                }
-                side = -1;
-            } else {
-                (hi, f_hi) = (xu, fx);
-                if side == 1 {
-                    f_lo *= 0.5;
-                }
-                side = 1;
-            }
-        }
+        let xu = geom::roots::illinois(
+            &f,
+            (0.0, f(0.0)),
+            (1.0, f(1.0)),
+            box_mm3 / samples as f64,
+            1.0 / 16384.0,
+            30,
+        );
         let uniform = uniform_of(xu);
         let t_bisect = t.elapsed().as_secs_f64();
         let uniform_sol = sm0.solve(&uniform_cells(xu), &SolveOptions::default(), None)?;

@@ -206,37 +206,20 @@ impl ZeroSet {
 }
 
 /// The point of the segment `p`–`q` where `f` (of signs `fp`, `fq`: opposite) crosses zero,
-/// to 1e-9 of the segment's length or |f| ≤ 1e-14: regula falsi with the Illinois rule, which keeps the
-/// crossing bracketed as bisection does but converges superlinearly (a handful of
-/// evaluations where 30 halvings took 30).
-fn refine(f: impl Fn(DVec3) -> f64, mut p: DVec3, mut q: DVec3, mut fp: f64, mut fq: f64) -> DVec3 {
-    let tol = 1e-9 * (q - p).length();
-    let mut side = 0i8;
-    for _ in 0..60 {
-        let t = (fp / (fp - fq)).clamp(0.0, 1.0);
-        let m = p + (q - p) * t;
-        let fm = f(m);
-        if fm.abs() <= 1e-14 {
-            return m;
-        }
-        if (fm > 0.0) == (fp > 0.0) {
-            (p, fp) = (m, fm);
-            if side == -1 {
-                fq *= 0.5;
-            }
-            side = -1;
-        } else {
-            (q, fq) = (m, fm);
-            if side == 1 {
-                fp *= 0.5;
-            }
-            side = 1;
-        }
-        if (q - p).length() <= tol {
-            break;
-        }
-    }
-    p + (q - p) * (fp / (fp - fq)).clamp(0.0, 1.0)
+/// to 1e-9 of the segment's length or |f| ≤ 1e-14, by [`geom::roots::illinois`] on the
+/// segment's parameter (a handful of evaluations where 30 halvings took 30).
+fn refine(f: impl Fn(DVec3) -> f64, p: DVec3, q: DVec3, fp: f64, fq: f64) -> DVec3 {
+    // Signed so that it rises from p to q.
+    let s = if fp < 0.0 { 1.0 } else { -1.0 };
+    let t = geom::roots::illinois(
+        |t| s * f(p + (q - p) * t),
+        (0.0, s * fp),
+        (1.0, s * fq),
+        1e-14,
+        1e-9,
+        60,
+    );
+    p + (q - p) * t
 }
 
 /// The unit normal of TP at `p` towards F > 0 (central differences of F in f64), or None where
