@@ -46,9 +46,9 @@ pub mod mesh;
 pub mod overhang;
 pub mod process;
 pub mod rand;
-pub mod roots;
 pub mod raster;
 pub mod render;
+pub mod roots;
 pub mod section;
 pub mod validate;
 

@@ -88,7 +88,12 @@ fn an_octet_infill_is_optimised_reported_sliced_and_self_supporting() {
     // cells.json: one record per output cell (octet::cells's format).
     let cells = octet::cells::CellsFile::read(&dir.join("cells.json")).unwrap();
     assert_eq!(cells.cells.len() as f64, num("cells"));
-    assert!(cells.cells.iter().all(|c| c.x > 0.0 && c.x <= 1.0 && c.wall_mm > 0.0));
+    assert!(
+        cells
+            .cells
+            .iter()
+            .all(|c| c.x > 0.0 && c.x <= 1.0 && c.wall_mm > 0.0)
+    );
     // The slices and the exported mesh hold the solid the report measured (Monte Carlo).
     let m = &s.manifest;
     assert_eq!(m.infill, "octet");
