@@ -166,18 +166,24 @@ impl ModulusGrid {
         ]
     }
 
-    /// Trilinear interpolation of the cell-centred values, clamped at the border.
-    pub fn sample(&self, p: Vec3) -> f32 {
+    /// The two cells bracketing `p` along x, y and z, and `p`'s fraction from the first
+    /// cell's centre to the second's, clamped at the border.
+    fn bracket(&self, p: Vec3) -> [(usize, usize, f32); 3] {
         let g = (p - self.origin) / self.spacing - Vec3::splat(0.5);
-        let [nx, ny, nz] = self.dims;
         let axis = |x: f32, n: usize| -> (usize, usize, f32) {
             let x = x.clamp(0.0, (n - 1) as f32);
             let i = (x.floor() as usize).min(n.saturating_sub(2));
             let j = (i + 1).min(n - 1);
             (i, j, x - i as f32)
         };
-        let ((x0, x1, fx), (y0, y1, fy), (z0, z1, fz)) =
-            (axis(g.x, nx), axis(g.y, ny), axis(g.z, nz));
+        let [nx, ny, nz] = self.dims;
+        [axis(g.x, nx), axis(g.y, ny), axis(g.z, nz)]
+    }
+
+    /// Trilinear interpolation of the cell-centred values, clamped at the border.
+    pub fn sample(&self, p: Vec3) -> f32 {
+        let [(x0, x1, fx), (y0, y1, fy), (z0, z1, fz)] = self.bracket(p);
+        let [nx, ny, _] = self.dims;
         let at = |x: usize, y: usize, z: usize| self.values[(z * ny + y) * nx + x];
         let lerp = |a: f32, b: f32, t: f32| a + t * (b - a);
         let plane = |z: usize| {
@@ -188,6 +194,28 @@ impl ModulusGrid {
             )
         };
         lerp(plane(z0), plane(z1), fz)
+    }
+
+    /// [`Self::sample`]'s trilinear weights over the non-zero cells alone, renormalised; 0
+    /// where no non-zero cell has weight. For a grid that is 0 on void (tpms's stress), so
+    /// that a point on the part's surface reads the stress of the part's cells beside it,
+    /// not its blend with the empty cells outside.
+    pub fn sample_nonzero(&self, p: Vec3) -> f32 {
+        let [(x0, x1, fx), (y0, y1, fy), (z0, z1, fz)] = self.bracket(p);
+        let [nx, ny, _] = self.dims;
+        let (mut sum, mut weight) = (0.0f32, 0.0f32);
+        for (z, wz) in [(z0, 1.0 - fz), (z1, fz)] {
+            for (y, wy) in [(y0, 1.0 - fy), (y1, fy)] {
+                for (x, wx) in [(x0, 1.0 - fx), (x1, fx)] {
+                    let v = self.values[(z * ny + y) * nx + x];
+                    if v != 0.0 {
+                        sum += wx * wy * wz * v;
+                        weight += wx * wy * wz;
+                    }
+                }
+            }
+        }
+        if weight > 0.0 { sum / weight } else { 0.0 }
     }
 
     /// Smallest and largest value.
@@ -273,5 +301,38 @@ impl ModulusField {
                 })
             }
         }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 2 × 1 × 1 cells of 1 mm: `values` left to right.
+    fn row(values: [f32; 2]) -> ModulusGrid {
+        ModulusGrid {
+            dims: [2, 1, 1],
+            origin: Vec3::ZERO,
+            spacing: Vec3::ONE,
+            values: values.to_vec(),
+        }
+    }
+
+    #[test]
+    fn the_nonzero_sample_reads_the_part_beside_void_and_trilinear_within_it() {
+        let p = |x: f32| Vec3::new(x, 0.5, 0.5);
+        // Beside void: the whole sample blends towards 0, the non-zero one does not.
+        let edge = row([8.0, 0.0]);
+        assert_eq!(edge.sample(p(1.0)), 4.0);
+        assert_eq!(edge.sample(p(1.25)), 2.0);
+        assert_eq!(edge.sample_nonzero(p(1.0)), 8.0);
+        assert_eq!(edge.sample_nonzero(p(1.25)), 8.0);
+        assert_eq!(row([0.0, 0.0]).sample_nonzero(p(1.0)), 0.0);
+        // Within the part both are the same trilinear value.
+        let inside = row([2.0, 6.0]);
+        for x in [0.5, 0.75, 1.0, 1.4] {
+            assert!((inside.sample_nonzero(p(x)) - inside.sample(p(x))).abs() < 1e-6);
+        }
+        assert_eq!(inside.sample(p(1.0)), 4.0);
     }
 }

@@ -212,6 +212,12 @@ pub struct RepairOptions {
     pub min_voxels: usize,
 }
 
+/// The speck rule: a component of fewer labelling voxels (of `voxel_mm`) than a ball of the
+/// channel's width `width_mm` holds is a speck.
+pub fn speck_voxels(width_mm: f32, voxel_mm: f32) -> usize {
+    (std::f32::consts::PI / 6.0 * width_mm.powi(3) / voxel_mm.powi(3)).ceil() as usize
+}
+
 impl Default for RepairOptions {
     fn default() -> Self {
         RepairOptions {

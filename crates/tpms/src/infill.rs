@@ -394,9 +394,7 @@ impl TpmsInfill {
         let t = Instant::now();
         let longest = surface.mesh().bounds().size().max_element();
         let labels = LabelGrid::new(&surface, o.label_voxel_mm.max(longest / 200.0));
-        // A speck holds less than a ball of the channel's width W₀.
-        let min_voxels =
-            (std::f32::consts::PI / 6.0 * o.width_mm.powi(3) / labels.h.powi(3)).ceil() as usize;
+        let min_voxels = connect::speck_voxels(o.width_mm, labels.h);
         let base = design::fields(o.surface, &dsn, &sdf, o.shell_mm, o.wall_mm).0;
         let make = |d: &Design| base.with_design(d);
         let repair = connect::repair(
@@ -591,7 +589,10 @@ impl TpmsInfill {
             &connect::label(&labels, &channel),
             o.shell_mm,
             o.wall_mm,
-            &o.injection,
+            &crate::injection::InjectionOptions {
+                min_component_voxels: min_voxels,
+                ..o.injection
+            },
         );
         // Bored: the volumes are the output's (the FEM above is the channel's without them).
         let holes = injection.holes();

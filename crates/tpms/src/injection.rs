@@ -5,7 +5,12 @@
 //!   cosine-weighted share of the view directions (a Fibonacci sphere) of its hemisphere from
 //!   which a ray leaving it meets no other part of the surface (`geom::bvh::MeshBvh::ray_hit`);
 //!   a region's visibility is the mean over the samples within the entry hole's diameter.
-//! - **Entry** (5 mm): for each channel component, the least visible sample whose inward axis
+//! - **Specks are sealed**: a component under `min_component_voxels` (the tpms infill's rule:
+//!   less than a ball of the channel's width W₀, where the channel grazes the shell between
+//!   labelling samples) gets no entry and no vent. Boring a 5 mm entry and its vents for a few
+//!   mm³ would weaken the shell and mark the surface for nothing; left sealed, it is a closed
+//!   pocket of that size in the print, which is not injected.
+//! - **Entry** (5 mm): for each other channel component, the least visible sample whose inward axis
 //!   enters that component within one wall below the printed shell ("reaches the channel");
 //!   ties (a convex part is equally visible everywhere) go to the lowest sample, the underside
 //!   that hides the hole when the part stands as printed. Its bore runs from 1 mm outside the
@@ -49,6 +54,9 @@ pub struct InjectionOptions {
     pub sites: usize,
     /// The sampling's seed. Default value: 1.
     pub seed: u64,
+    /// Components of fewer labelling voxels are specks, left sealed (see the module docs).
+    /// Default value: 0 (every component is injected); the tpms infill sets a ball of W₀.
+    pub min_component_voxels: usize,
 }
 
 impl Default for InjectionOptions {
@@ -60,6 +68,7 @@ impl Default for InjectionOptions {
             views: 128,
             sites: 3000,
             seed: 1,
+            min_component_voxels: 0,
         }
     }
 }
@@ -86,10 +95,13 @@ pub struct Injection {
     pub entries: Vec<Opening>,
     /// The vents.
     pub vents: Vec<Opening>,
-    /// The channel's local maxima along `up`, mm.
+    /// The local maxima along `up` of the injected components, mm.
     pub maxima: Vec<Vec3>,
-    /// Components no surface sample reaches: they get no entry (their voxel counts).
+    /// Components (specks aside) no surface sample reaches: they get no entry (their voxel
+    /// counts).
     pub unreached: Vec<usize>,
+    /// Specks left sealed: components under `min_component_voxels`.
+    pub sealed: usize,
 }
 
 impl Injection {
@@ -337,9 +349,13 @@ pub fn plan(
             None
         })
         .collect();
+    let injected = |c: usize| labels.voxels[c] >= o.min_component_voxels;
     let mut entries = Vec::new();
     let mut unreached = Vec::new();
     for (c, &size) in labels.voxels.iter().enumerate() {
+        if !injected(c) {
+            continue;
+        }
         let best = (0..sites.len())
             .filter(|&i| reach[i].is_some_and(|r| r.1 == c))
             .min_by(|&a, &b| {
@@ -371,7 +387,10 @@ pub fn plan(
         None => Vec3::Z,
     };
     let min_depth = grid.h * 3f32.sqrt();
-    let found = maxima(grid, labels, up, min_depth);
+    let found: Vec<(usize, usize)> = maxima(grid, labels, up, min_depth)
+        .into_iter()
+        .filter(|&(_, c)| injected(c))
+        .collect();
     let slack = grid.h * 3f32.sqrt();
     let mut uncovered: Vec<(usize, usize)> = found
         .iter()
@@ -428,6 +447,7 @@ pub fn plan(
         vents,
         maxima: found.iter().map(|&(v, _)| grid.centre(v)).collect(),
         unreached,
+        sealed: (0..labels.voxels.len()).filter(|&c| !injected(c)).count(),
     }
 }
 

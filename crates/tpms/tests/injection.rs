@@ -1,23 +1,33 @@
 //! §4.3's entry hole and vents on a 20 mm cube's uniform Schwarz P channels (P = 8 mm and
-//! 16 mm, W = 2 mm): a flood fill from the entry hole reaches every voxel of its channel component,
-//! and every local maximum of the bored channel along gravity lies in a bore or within the
-//! 40° shaking cone of an opening of its component.
+//! 16 mm, W = 2 mm), with the tpms infill's speck rule: a flood fill from the entry hole
+//! reaches every voxel of its channel component, every local maximum of the bored channel's
+//! injected components along gravity lies in a bore or within the 40° shaking cone of an
+//! opening of its component, and no speck is bored.
 
 use geom::bvh::MeshBvh;
 use geom::field::Field;
 use geom::glam::Vec3;
-use tpms::connect::{LabelGrid, label};
+use tpms::connect::{LabelGrid, label, speck_voxels};
 use tpms::field::{Design, Surface};
 use tpms::injection::{InjectionOptions, Opening, covers, maxima, plan, voxel_of};
 
 #[test]
 fn the_entry_fills_its_component_and_every_maximum_is_vented() {
     for period in [8.0, 16.0] {
-        check(period);
+        check(period, None);
     }
 }
 
-fn check(period: f32) {
+/// The cube's channels have no specks at these periods, so the sealing is shown by counting
+/// every component under the largest as one: they get no opening, the largest is still
+/// filled and vented.
+#[test]
+fn specks_are_sealed_and_the_rest_still_filled_and_vented() {
+    check(16.0, Some(|l: &tpms::connect::Labels| l.voxels[0]));
+}
+
+/// `speck_rule` replaces the infill's speck rule (a ball of W₀) when given.
+fn check(period: f32, speck_rule: Option<fn(&tpms::connect::Labels) -> usize>) {
     let bvh = MeshBvh::new(geom::Mesh::cube(20.0));
     let (shell, wall) = (0.8, 0.8);
     let sdf = tpms::infill::distance_grid(&bvh, 0.4, shell + 1.6);
@@ -25,13 +35,31 @@ fn check(period: f32) {
     let (channel, _) = tpms::design::fields(Surface::SchwarzP, &d, &sdf, shell, wall);
     let grid = LabelGrid::new(&bvh, 0.5);
     let labels = label(&grid, &channel);
-    let o = InjectionOptions::default();
+    let o = InjectionOptions {
+        min_component_voxels: speck_rule.map_or(speck_voxels(2.0, grid.h), |r| r(&labels)),
+        ..InjectionOptions::default()
+    };
     let inj = plan(&bvh, &channel, &grid, &labels, shell, wall, &o);
     assert!(!inj.entries.is_empty(), "{inj:?}");
     assert!((inj.up.length() - 1.0).abs() < 1e-5);
     assert!(inj.entries.iter().all(|e| e.hole.radius == 2.5));
     assert!(inj.vents.iter().all(|e| e.hole.radius == 0.5));
     assert!(!inj.maxima.is_empty());
+    let speck = |c: usize| labels.voxels[c] < o.min_component_voxels;
+    if speck_rule.is_some() {
+        assert!(
+            inj.sealed > 0 && inj.sealed < labels.voxels.len(),
+            "{inj:?}"
+        );
+    }
+    assert_eq!(
+        inj.sealed,
+        (0..labels.voxels.len()).filter(|&c| speck(c)).count()
+    );
+    assert!(
+        inj.openings().all(|op| !speck(op.component)),
+        "a speck bored"
+    );
     let bored = channel.with_holes(&inj.holes());
     let [nx, ny, _] = grid.dims;
     let wet: Vec<bool> = (0..grid.inside.len())
@@ -87,7 +115,8 @@ fn check(period: f32) {
             e.component, labels.voxels[e.component]
         );
     }
-    // The maxima of the bored channel along gravity, each let out by an opening.
+    // The maxima of the bored channel's injected components along gravity, each let out by
+    // an opening.
     let bl = label(&grid, &bored);
     let slack = grid.h * 3f32.sqrt();
     let openings: Vec<Opening> = inj
@@ -101,7 +130,10 @@ fn check(period: f32) {
         })
         .collect();
     let found = maxima(&grid, &bl, inj.up, slack);
-    for &(v, c) in &found {
+    for &(v, c) in found
+        .iter()
+        .filter(|&&(_, c)| bl.voxels[c] >= o.min_component_voxels)
+    {
         let m = grid.centre(v);
         assert!(
             openings
@@ -111,8 +143,9 @@ fn check(period: f32) {
         );
     }
     eprintln!(
-        "P = {period} mm: {} components, {} entries, up {}, {} maxima before the bores, {} vents, {} maxima after",
+        "P = {period} mm: {} components ({} sealed specks), {} entries, up {}, {} maxima before the bores, {} vents, {} maxima after",
         labels.voxels.len(),
+        inj.sealed,
         inj.entries.len(),
         inj.up,
         inj.maxima.len(),

@@ -1758,7 +1758,8 @@ mod tests {
             "the channel is drawn"
         );
         // The model coloured by the stress map: each vertex the colour of the stress of
-        // `stress.json` sampled there (within the file's range), not the painting's.
+        // `stress.json`'s part voxels sampled there (within the file's range), not the
+        // painting's.
         let output = app.finished.as_ref().expect("a run").summary.output.clone();
         let stress =
             foam::field::ModulusGrid::load(&output.join("stress.json")).expect("the stress map");
@@ -1770,11 +1771,20 @@ mod tests {
         let expected: Vec<[u8; 3]> = positions
             .iter()
             .map(|&p| {
-                let s = stress.sample(p) as f64;
+                let s = stress.sample_nonzero(p) as f64;
                 assert!((lo..=hi).contains(&s), "{s} MPa at {p}");
                 geom::render::turbo((s / hi.max(chi)) as f32)
             })
             .collect();
+        // The surface borders void voxels (0 MPa): read with them, it reads lower.
+        let mean = |f: &dyn Fn(Vec3) -> f32| {
+            positions.iter().map(|&p| f(p) as f64).sum::<f64>() / positions.len() as f64
+        };
+        let (part, blended) = (
+            mean(&|p| stress.sample_nonzero(p)),
+            mean(&|p| stress.sample(p)),
+        );
+        assert!(part > blended, "{part} vs {blended} MPa");
         assert_eq!(app.panels[app.active].vertex_colours(&positions), expected);
         let painted: Vec<[u8; 3]> = m
             .painting

@@ -516,9 +516,10 @@ impl StressMap {
         })
     }
 
-    /// The stress at `p` (mm), trilinear between voxel centres, clamped at the border.
+    /// The stress at `p` (mm), trilinear between the centres of the part's voxels (void ones
+    /// left out, so a surface vertex is not read low), clamped at the border.
     pub fn at(&self, p: Vec3) -> f64 {
-        self.grid.sample(p) as f64
+        self.grid.sample_nonzero(p) as f64
     }
 
     /// The colour scale's top, MPa.
