@@ -369,6 +369,40 @@ pub struct MergePlan {
     pub report: Merged,
 }
 
+impl MergePlan {
+    /// The plan of the merged lattice's cells (`owner[n] == n`) at `x`: each raised to its
+    /// X_min (counted in `report.raised`), and the x each initial cell prints at. Every cell
+    /// holds an initial cell, so each is one that [`plan_merge`] or [`plan_frozen`] set.
+    fn raised(
+        lattice: &Lattice,
+        owner: Vec<u32>,
+        mut x: Vec<f64>,
+        mut report: Merged,
+        x_min: &dyn Fn(&CellKey) -> f64,
+    ) -> MergePlan {
+        for (n, xn) in x.iter_mut().enumerate() {
+            if owner[n] == n as u32 {
+                let lo = x_min(&lattice.nodes[n].key);
+                if *xn < lo {
+                    *xn = lo;
+                    report.raised += 1;
+                }
+            }
+        }
+        let printed = lattice
+            .leaves
+            .iter()
+            .map(|&l| x[owner[l as usize] as usize])
+            .collect();
+        MergePlan {
+            owner,
+            x,
+            printed,
+            report,
+        }
+    }
+}
+
 /// The plan of §4.4 on `lattice` with per-leaf volume fractions `x`, per-leaf `fixed` flags
 /// (cells that must not merge) and per-leaf `volume` (mm³ inside the part, the weights of
 /// the means); `x_min(cell)` is eq. 18's bound. Bottom-up (the tree lists parents before
@@ -437,26 +471,7 @@ pub fn plan_merge(
             u32::MAX
         };
     }
-    for n in 0..nn {
-        if owner[n] == n as u32 {
-            let lo = x_min(&nodes[n].key);
-            if xn[n] < lo {
-                xn[n] = lo;
-                report.raised += 1;
-            }
-        }
-    }
-    let printed = lattice
-        .leaves
-        .iter()
-        .map(|&l| xn[owner[l as usize] as usize])
-        .collect();
-    MergePlan {
-        owner,
-        x: xn,
-        printed,
-        report,
-    }
+    MergePlan::raised(lattice, owner, xn, report, x_min)
 }
 
 /// The plan of §4.4 with the topology of `frozen` (a plan of the same lattice): the same
@@ -489,10 +504,6 @@ pub fn plan_frozen(
         single[o] = l;
     }
     let mut xn = vec![0.0; nn];
-    let mut report = Merged {
-        merged: frozen.report.merged,
-        raised: 0,
-    };
     for n in 0..nn {
         if owner[n] != n as u32 || count[n] == 0 {
             continue;
@@ -508,23 +519,12 @@ pub fn plan_frozen(
         } else {
             mean.min(1.0)
         };
-        let lo = x_min(&lattice.nodes[n].key);
-        if xn[n] < lo {
-            xn[n] = lo;
-            report.raised += 1;
-        }
     }
-    let printed = lattice
-        .leaves
-        .iter()
-        .map(|&l| xn[owner[l as usize] as usize])
-        .collect();
-    MergePlan {
-        owner,
-        x: xn,
-        printed,
-        report,
-    }
+    let report = Merged {
+        merged: frozen.report.merged,
+        raised: 0,
+    };
+    MergePlan::raised(lattice, owner, xn, report, x_min)
 }
 
 /// §4.4 applied: the plan's merges made on `lattice` (its leaves and table updated).
