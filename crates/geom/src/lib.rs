@@ -33,6 +33,7 @@
 //! assert_eq!(bvh.section(1.0).area(), 4.0); // mm², the plane z = 1 mm
 //! ```
 
+pub mod bins;
 pub mod bvh;
 pub mod error;
 pub mod field;

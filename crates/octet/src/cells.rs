@@ -65,20 +65,9 @@ pub struct CellsFile {
     pub t_min_mm: f64,
     /// The cells.
     pub cells: Vec<CellRecord>,
-    /// The point lookup, built on read.
+    /// The point lookup (the cells' boxes on bins of one finest cell's width), built on read.
     #[serde(skip)]
-    bins: Option<Bins>,
-}
-
-/// Cells by grid bin.
-#[derive(Clone, Debug, PartialEq)]
-struct Bins {
-    lo: [f64; 3],
-    size: f64,
-    dims: [usize; 3],
-    /// CSR: starts per bin, then cell indices.
-    starts: Vec<u32>,
-    cells: Vec<u32>,
+    bins: Option<geom::bins::BoxBins>,
 }
 
 fn round6(v: f64) -> f64 {
@@ -177,86 +166,30 @@ impl CellsFile {
     }
 
     fn bin(&mut self) {
-        let size = self.cell_mm[0].max(1e-3);
-        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-        for c in &self.cells {
-            for v in &c.vertices {
-                for a in 0..3 {
-                    lo[a] = lo[a].min(v[a]);
-                    hi[a] = hi[a].max(v[a]);
-                }
-            }
-        }
-        if self.cells.is_empty() {
-            lo = [0.0; 3];
-            hi = [0.0; 3];
-        }
-        let dims = [0, 1, 2].map(|a| ((hi[a] - lo[a]) / size).floor() as usize + 1);
-        let cell_of =
-            |p: f64, a: usize| (((p - lo[a]) / size).floor().max(0.0) as usize).min(dims[a] - 1);
-        let ranges: Vec<[(usize, usize); 3]> = self
+        let boxes: Vec<([f64; 3], [f64; 3])> = self
             .cells
             .iter()
             .map(|c| {
-                [0, 1, 2].map(|a| {
-                    let (mn, mx) = c
-                        .vertices
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(m, n), v| {
-                            (m.min(v[a]), n.max(v[a]))
-                        });
-                    (cell_of(mn, a), cell_of(mx, a))
-                })
+                c.vertices.iter().fold(
+                    ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+                    |(lo, hi), v| {
+                        (
+                            [0, 1, 2].map(|a| lo[a].min(v[a])),
+                            [0, 1, 2].map(|a| hi[a].max(v[a])),
+                        )
+                    },
+                )
             })
             .collect();
-        let nb = dims.iter().product::<usize>();
-        let mut count = vec![0u32; nb + 1];
-        let each = |r: &[(usize, usize); 3], f: &mut dyn FnMut(usize)| {
-            for k in r[2].0..=r[2].1 {
-                for j in r[1].0..=r[1].1 {
-                    for i in r[0].0..=r[0].1 {
-                        f((k * dims[1] + j) * dims[0] + i);
-                    }
-                }
-            }
-        };
-        for r in &ranges {
-            each(r, &mut |b| count[b + 1] += 1);
-        }
-        for b in 0..nb {
-            count[b + 1] += count[b];
-        }
-        let mut fill = count.clone();
-        let mut cells = vec![0u32; count[nb] as usize];
-        for (c, r) in ranges.iter().enumerate() {
-            each(r, &mut |b| {
-                cells[fill[b] as usize] = c as u32;
-                fill[b] += 1;
-            });
-        }
-        self.bins = Some(Bins {
-            lo,
-            size,
-            dims,
-            starts: count,
-            cells,
-        });
+        self.bins = Some(geom::bins::BoxBins::new(&boxes, self.cell_mm[0].max(1e-3)));
     }
 
     /// The cell holding `p` (mm; faces included, to 1e-6 of the cell's size), the first in
     /// the file's order; None outside every cell or before the lookup is built ([`Self::read`]).
     pub fn locate(&self, p: [f64; 3]) -> Option<usize> {
-        let b = self.bins.as_ref()?;
-        let mut ijk = [0usize; 3];
-        for a in 0..3 {
-            let t = ((p[a] - b.lo[a]) / b.size).floor();
-            if t < 0.0 || t >= b.dims[a] as f64 {
-                return None;
-            }
-            ijk[a] = t as usize;
-        }
-        let bin = (ijk[2] * b.dims[1] + ijk[1]) * b.dims[0] + ijk[0];
-        b.cells[b.starts[bin] as usize..b.starts[bin + 1] as usize]
+        self.bins
+            .as_ref()?
+            .at(p)
             .iter()
             .map(|&c| c as usize)
             .find(|&c| contains(&self.cells[c], p))

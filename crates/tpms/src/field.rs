@@ -168,60 +168,25 @@ fn bore<T: Real>(h: &[f32], p: [T; 3]) -> T {
 /// larger reads them all. The minimum over the bores it reads is then the same float as
 /// over all (a min does not round), so the field is the kernel's, which reads them all.
 #[derive(Clone, Debug, Default)]
-struct BoreIndex {
-    lo: [f32; 3],
-    dims: [usize; 3],
-    /// Per cell, the first index into `ids` (and one past the last cell).
-    start: Vec<u32>,
-    ids: Vec<u32>,
-}
+struct BoreIndex(geom::bins::BoxBins);
 
 impl BoreIndex {
     /// The cell's edge and the distance its lists cover, mm.
     const COVER: f32 = 4.0;
 
     fn new(holes: &[f32]) -> BoreIndex {
-        if holes.is_empty() {
-            return BoreIndex::default();
-        }
         // Each bore's box, widened by the cover and a rounding margin.
         let pad = |h: &[f32]| h[3] + Self::COVER + 0.01;
-        let boxes: Vec<([f32; 3], [f32; 3])> = holes
+        let boxes: Vec<([f64; 3], [f64; 3])> = holes
             .chunks_exact(8)
             .map(|h| {
-                let lo = [0, 1, 2].map(|a| h[a].min(h[4 + a]) - pad(h));
-                let hi = [0, 1, 2].map(|a| h[a].max(h[4 + a]) + pad(h));
-                (lo, hi)
+                (
+                    [0, 1, 2].map(|a| (h[a].min(h[4 + a]) - pad(h)) as f64),
+                    [0, 1, 2].map(|a| (h[a].max(h[4 + a]) + pad(h)) as f64),
+                )
             })
             .collect();
-        let lo = [0, 1, 2].map(|a| boxes.iter().fold(f32::INFINITY, |m, b| m.min(b.0[a])));
-        let hi = [0, 1, 2].map(|a| boxes.iter().fold(-f32::INFINITY, |m, b| m.max(b.1[a])));
-        let dims = [0, 1, 2].map(|a| (((hi[a] - lo[a]) / Self::COVER).ceil() as usize).max(1));
-        let cell = |x: f32, a: usize| {
-            (((x - lo[a]) / Self::COVER).floor().max(0.0) as usize).min(dims[a] - 1)
-        };
-        let mut lists = vec![Vec::new(); dims.iter().product()];
-        for (id, (bl, bh)) in boxes.iter().enumerate() {
-            for k in cell(bl[2], 2)..=cell(bh[2], 2) {
-                for j in cell(bl[1], 1)..=cell(bh[1], 1) {
-                    for i in cell(bl[0], 0)..=cell(bh[0], 0) {
-                        lists[(k * dims[1] + j) * dims[0] + i].push(id as u32);
-                    }
-                }
-            }
-        }
-        let mut start = vec![0u32];
-        let mut ids = Vec::new();
-        for l in lists {
-            ids.extend(l);
-            start.push(ids.len() as u32);
-        }
-        BoreIndex {
-            lo,
-            dims,
-            start,
-            ids,
-        }
+        BoreIndex(geom::bins::BoxBins::new(&boxes, Self::COVER as f64))
     }
 
     /// [`bores`] of `holes` at `p` where only a value below `threshold` matters: exactly it
@@ -236,18 +201,18 @@ impl BoreIndex {
         if !covered {
             return bores(holes, p);
         }
-        let mut at = 0;
-        for a in (0..3).rev() {
-            let c = ((p[a] - T::of(self.lo[a])) / T::of(Self::COVER)).floor();
-            let inside = c >= T::of(0.0) && c < T::of(self.dims[a] as f32);
+        let b = &self.0;
+        let mut ijk = [0usize; 3];
+        for a in 0..3 {
+            let c = ((p[a] - T::of64(b.lo[a])) / T::of64(b.size)).floor();
+            let inside = c >= T::of(0.0) && c < T::of(b.dims[a] as f32);
             if !inside {
                 // Outside every widened box: no bore within the cover.
                 return T::of(1e30);
             }
-            at = at * self.dims[a] + c.index();
+            ijk[a] = c.index();
         }
-        let cell = &self.ids[self.start[at] as usize..self.start[at + 1] as usize];
-        cell.iter().fold(T::of(1e30), |best, &id| {
+        b.items(ijk).iter().fold(T::of(1e30), |best, &id| {
             let i = id as usize * 8;
             best.min(bore(&holes[i..i + 8], p))
         })
@@ -686,13 +651,12 @@ mod tests {
             }
         }
         // Every cell of a grid over the points lists every bore.
-        let cells = 14 * 14 * 14;
-        let every = std::sync::Arc::new(BoreIndex {
-            lo: [-8.0; 3],
-            dims: [14, 14, 14],
-            start: (0..=cells).map(|c| 200 * c as u32).collect(),
-            ids: (0..cells).flat_map(|_| 0..200).collect(),
-        });
+        let every = std::sync::Arc::new(BoreIndex(geom::bins::BoxBins::new(
+            &[([-8.0; 3], [48.0; 3]); 200],
+            4.0,
+        )));
+        assert!(every.0.dims.iter().all(|&n| n > 1));
+        assert_eq!(every.0.at([0.0; 3]).len(), 200);
         let print = channel.with_form(Form::Print {
             shell_mm: 0.8,
             wall_mm: 0.8,
