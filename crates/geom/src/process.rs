@@ -26,6 +26,22 @@ impl Cancel {
     pub fn requested(&self) -> bool {
         self.0.as_ref().is_some_and(|asked| asked())
     }
+
+    /// `told` (a design's progress line) behind the poll: each stage a design announces is a
+    /// point where it stops, the announcement becoming the method's `cancelled` error.
+    pub fn polled<'a, E>(
+        &'a self,
+        told: &'a dyn Fn(&str),
+        cancelled: impl Fn() -> E + 'a,
+    ) -> impl Fn(&str) -> Result<(), E> + 'a {
+        move |stage| {
+            if self.requested() {
+                return Err(cancelled());
+            }
+            told(stage);
+            Ok(())
+        }
+    }
 }
 
 impl std::fmt::Debug for Cancel {

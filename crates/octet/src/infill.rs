@@ -197,8 +197,8 @@ pub struct PostprocessStages {
     pub merge_and_final_solve: f64,
     /// The output's printed volume (Monte Carlo).
     pub volume: f64,
-    /// The uniform infill of the same volume, by bisection on that estimate.
-    pub uniform_bisection: f64,
+    /// The uniform infill's x of the same volume, searched on that estimate.
+    pub uniform_x: f64,
     /// The uniform infill's solve.
     pub uniform_solve: f64,
     /// The output's mesh extracted and its overhangs measured.
@@ -375,13 +375,7 @@ impl OctetInfill {
         o.check()?;
         // Each stage starts here: a cancel asked for stops the design.
         let told = progress;
-        let progress = |stage: &str| -> Result<(), OctetError> {
-            if o.cancel.requested() {
-                return Err(OctetError::Cancelled);
-            }
-            told(stage);
-            Ok(())
-        };
+        let progress = o.cancel.polled(told, || OctetError::Cancelled);
         let alpha = o.alpha_deg.to_radians();
         let material = load
             .materials
@@ -515,8 +509,8 @@ impl OctetInfill {
         let part = surface.mesh().signed_volume();
         let volume_mm3 = solid_volume(&surface, &optimised, 200_000);
         let t_volume = t.elapsed().as_secs_f64();
-        // The uniform infill of the same printed volume: every initial cell at one x, found by
-        // bisection on the same seeded volume estimate (monotone in x). It is not held to
+        // The uniform infill of the same printed volume: every initial cell at one x, found on
+        // the same seeded volume estimate (monotone in x; below). It is not held to
         // T_min (at the finest cells no uniform x both prints T_min walls and reaches the
         // volume: the finest tetrahedra alone need x ≥ 0.94 at w = 2 mm, T_min = 0.4 mm), so
         // the comparison credits the uniform infill with walls thinner than the optimised
@@ -549,7 +543,7 @@ impl OctetInfill {
             30,
         );
         let uniform = uniform_of(xu);
-        let t_bisect = t.elapsed().as_secs_f64();
+        let t_search = t.elapsed().as_secs_f64();
         let uniform_sol = sm0.solve(&uniform_cells(xu), &SolveOptions::default(), None)?;
         let t_uniform = t.elapsed().as_secs_f64();
         let thinnest_wall = lattice
@@ -573,8 +567,8 @@ impl OctetInfill {
             postprocess_stages_s: PostprocessStages {
                 merge_and_final_solve: t_final,
                 volume: t_volume - t_final,
-                uniform_bisection: t_bisect - t_volume,
-                uniform_solve: t_uniform - t_bisect,
+                uniform_x: t_search - t_volume,
+                uniform_solve: t_uniform - t_search,
                 overhang: t_overhang - t_uniform,
             },
             final_pcg_iterations: final_sol.solution.stats.iterations,

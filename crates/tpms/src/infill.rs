@@ -339,14 +339,7 @@ impl TpmsInfill {
     ) -> Result<TpmsInfill, TpmsError> {
         o.check()?;
         // Each stage and round starts here: a cancel asked for stops the design.
-        let told = progress;
-        let progress = |stage: &str| -> Result<(), TpmsError> {
-            if o.cancel.requested() {
-                return Err(TpmsError::Cancelled);
-            }
-            told(stage);
-            Ok(())
-        };
+        let progress = o.cancel.polled(progress, || TpmsError::Cancelled);
         design::check_load_case(load)?;
         let spec = |i: usize, dflt: &Material| {
             load.materials.get(i).map_or(dflt.clone(), |m| Material {
@@ -501,13 +494,7 @@ impl TpmsInfill {
                         .into_iter()
                         .map(|b| b - o.wall_mm)
                         .collect();
-                crate::optimize::raise_widths(
-                    &mut next,
-                    &injected.von_mises,
-                    yield_mpa as f32,
-                    o.width.delta_mm,
-                    &bound,
-                )
+                crate::optimize::raise_widths(&mut next, &weak, o.width.delta_mm, &bound)
             };
             // Eq. 10 on the weak and the strong regions (only the strong ones once below χ),
             // k halved while a step would split the channel.

@@ -69,7 +69,7 @@ fn radius(width: f32, h: f32) -> f32 {
 }
 
 /// The design nodes whose neighbourhood in `von_mises` (per element, on the design's own grid)
-/// exceeds `chi`: those [`raise_widths`] raises while below their bound.
+/// exceeds `chi` (§4.2.1's weak nodes): those [`raise_widths`] raises.
 pub fn weak_nodes(design: &Design, von_mises: &[f32], chi: f32) -> Vec<usize> {
     let g = &design.period;
     let [nx, ny, _] = g.dims;
@@ -82,30 +82,15 @@ pub fn weak_nodes(design: &Design, von_mises: &[f32], chi: f32) -> Vec<usize> {
         .collect()
 }
 
-/// Raises by `delta` (clamped to the node's `bound`, mm, never lowered) the width of every
-/// design node whose neighbourhood in `von_mises` (per element, on the design's own grid)
-/// exceeds `chi`.
+/// Raises by `delta` (clamped to the node's `bound`, mm, never lowered) the width of each
+/// design node of `weak` ([`weak_nodes`]) below its bound.
 /// Returns how many widths rose.
-pub fn raise_widths(
-    design: &mut Design,
-    von_mises: &[f32],
-    chi: f32,
-    delta: f32,
-    bound: &[f32],
-) -> usize {
-    let g = &design.period;
-    let [nx, ny, _] = g.dims;
-    assert_eq!(von_mises.len(), g.data.len());
-    let old = design.width.clone();
+pub fn raise_widths(design: &mut Design, weak: &[usize], delta: f32, bound: &[f32]) -> usize {
     let mut raised = 0;
-    for e in 0..g.data.len() {
-        let bound = bound[e];
-        if old[e] >= bound {
-            continue;
-        }
-        let ijk = [e % nx, e / nx % ny, e / (nx * ny)];
-        if neighbourhood_max(g, von_mises, ijk, radius(old[e], g.spacing)) > chi {
-            design.width[e] = (old[e] + delta).min(bound);
+    for &e in weak {
+        let w = &mut design.width[e];
+        if *w < bound[e] {
+            *w = (*w + delta).min(bound[e]);
             raised += 1;
         }
     }
@@ -188,7 +173,9 @@ mod tests {
         let mut vm = vec![5.0f32; 10];
         vm[2] = 30.0;
         vm[9] = 30.0;
-        let n = raise_widths(&mut d, &vm, 20.0, 2.0, &[3.2; 10]);
+        let weak = weak_nodes(&d, &vm, 20.0);
+        assert_eq!(weak, [1, 2, 3, 8, 9]);
+        let n = raise_widths(&mut d, &weak, 2.0, &[3.2; 10]);
         // Radius max(1, 1) = 1: nodes 1, 2, 3 and 8 (9 is at its bound 3.2 after one step).
         assert_eq!(n, 5, "{:?}", d.width);
         for (i, &w) in d.width.iter().enumerate() {

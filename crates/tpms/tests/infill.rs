@@ -164,7 +164,8 @@ fn raising_the_widths_in_the_weak_region_of_spot_lowers_its_stress() {
         .into_iter()
         .map(|b| b - o.wall_mm)
         .collect();
-    let n = tpms::optimize::raise_widths(&mut d, &before.von_mises, 20.0, 2.0, &bound);
+    let raise = tpms::optimize::weak_nodes(&d, &before.von_mises, 20.0);
+    let n = tpms::optimize::raise_widths(&mut d, &raise, 2.0, &bound);
     assert!(n > 0);
     let after = solve(&d);
     let top = |s: &design::Injected| weak.iter().fold(0.0f32, |a, &e| a.max(s.von_mises[e]));
