@@ -95,9 +95,9 @@ pub fn label(grid: &LabelGrid, channel: &TpmsField) -> Labels {
 /// [`label`] of `channel` after a design change that moved only the design nodes `moved`
 /// (per node of `design`, the grid `channel` interpolates) from the design `prev` labelled:
 /// the channel is evaluated again only at the voxels within two nodes of a moved node (the
-/// interpolation reads the node below and the one above; one more against rounding); every other voxel reads the same
-/// design values as before, so its wetness is `prev`'s, and the labels are exactly
-/// [`label`]'s. A step of eq. 4 moves the nodes under one component's mask, a small part of
+/// interpolation reads the node below and the one above; one more against rounding); every
+/// other voxel reads the same design values as before, so its wetness is `prev`'s, and the
+/// labels are exactly [`label`]'s. A step of eq. 4 moves the nodes under one component's mask, a small part of
 /// the grid.
 pub fn relabel(
     grid: &LabelGrid,

@@ -8,7 +8,7 @@
 //! folds over itself near p: the ball's centre is the point of MA⁺ that p's normal meets).
 //! Here it is computed on TP itself rather than through a gridded distance field (no grid
 //! error in the distance): TP is sampled where it crosses the edges of a grid of spacing
-//! P_min/`samples_per_period` (each crossing refined by bisection on F in f64, so every
+//! P_min/`samples_per_period` (each crossing refined by regula falsi on F in f64, so every
 //! sample lies on TP), and the ball through p tangent to the normal n = ∇F/|∇F| with a sample
 //! q on its boundary has radius |q − p|²/(2 (q − p)·n) (the shrinking-ball construction): its
 //! least value over the samples with (q − p)·n > 0 is dis(p, MA⁺), over (q − p)·n < 0
@@ -185,7 +185,7 @@ impl ZeroSet {
     /// The radii of the largest empty balls tangent to TP at its point `p` of unit normal `n`
     /// (towards F > 0) on its positive and negative sides: dis(p, MA⁺) and dis(p, MA⁻) of
     /// eq. 9, each at most `cap` mm. Samples closer to p than half a grid step are skipped (their
-    /// direction from p is below the bisection's resolution).
+    /// direction from p is below the refinement's resolution).
     pub fn ball_radii(&self, p: DVec3, n: DVec3, cap: f64) -> (f64, f64) {
         let (mut plus, mut minus) = (cap, cap);
         let skip = (0.5 * self.spacing as f64).powi(2);
