@@ -1521,6 +1521,17 @@ mod tests {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/spot.obj")
     }
 
+    /// The painting's colour at each vertex of the model: what the view shows when no
+    /// method's map colours it.
+    fn painted_colours(app: &ViewerApp) -> Vec<[u8; 3]> {
+        let m = app.model.as_ref().expect("the model");
+        m.painting
+            .values
+            .iter()
+            .map(|&e| app.colours.colour(e as f64))
+            .collect()
+    }
+
     /// Polls the app's background work until nothing runs (no window: a bare egui context).
     fn settle(app: &mut ViewerApp, ctx: &egui::Context) {
         let t0 = std::time::Instant::now();
@@ -1667,12 +1678,7 @@ mod tests {
         let kinds: std::collections::HashSet<[u8; 3]> =
             cells.cells.iter().map(|c| map.cell_colour(c)).collect();
         assert!(kinds.len() > 1, "one colour for every cell");
-        let painted: Vec<[u8; 3]> = m
-            .painting
-            .values
-            .iter()
-            .map(|&e| app.colours.colour(e as f64))
-            .collect();
+        let painted = painted_colours(&app);
         let colours = |v: &[crate::render::Vertex]| v.iter().map(|v| v.colour).collect::<Vec<_>>();
         let (by_walls, by_painting) = (
             colours(&mesh_vertices(m.bvh.mesh(), &expected, true)),
@@ -1786,12 +1792,7 @@ mod tests {
         );
         assert!(part > blended, "{part} vs {blended} MPa");
         assert_eq!(app.panels[app.active].vertex_colours(&positions), expected);
-        let painted: Vec<[u8; 3]> = m
-            .painting
-            .values
-            .iter()
-            .map(|&e| app.colours.colour(e as f64))
-            .collect();
+        let painted = painted_colours(&app);
         let (by_stress, by_painting) = (
             mesh_vertices(m.bvh.mesh(), &expected, true),
             mesh_vertices(m.bvh.mesh(), &painted, true),

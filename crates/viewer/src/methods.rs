@@ -279,7 +279,7 @@ impl ThicknessMap {
         crate::colormap::legend_bar(ui, &stops, &[]);
         let solid = self.cells.cells.iter().filter(|c| c.x >= 1.0).count();
         ui.small(format!(
-            "cell wall t 0 – {:.2} mm along the cell's axis (cells.json's wall_mm); red: the              thickest hollow cells and the {solid} solid of {} cells; grey: no cell",
+            "cell wall t 0 – {:.2} mm along the cell's axis (cells.json's wall_mm); red: the thickest hollow cells and the {solid} solid of {} cells; grey: no cell",
             self.top,
             self.cells.cells.len()
         ));
