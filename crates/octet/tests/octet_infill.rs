@@ -167,3 +167,33 @@ fn bad_input_is_refused_with_a_clear_error() {
         "{e}"
     );
 }
+
+/// A cancel asked for during the thickness optimisation stops it at the next BESO iteration:
+/// no iteration and no stage is reported after the one that asked, and the call returns
+/// `Cancelled` (the slicer's "interrupted: nothing was written").
+#[test]
+fn a_cancel_asked_during_beso_stops_it_at_the_next_iteration() {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let asked = Arc::new(AtomicBool::new(false));
+    let seen = Mutex::new(Vec::<String>::new());
+    let o = OctetOptions {
+        cancel: {
+            let asked = asked.clone();
+            geom::process::Cancel::new(move || asked.load(Ordering::SeqCst))
+        },
+        ..options()
+    };
+    let out = OctetInfill::new(cube(), &cantilever(), &o, None, &|stage| {
+        seen.lock().unwrap().push(stage.to_string());
+        if stage.contains("iteration 2:") {
+            asked.store(true, Ordering::SeqCst);
+        }
+    });
+    assert!(matches!(out, Err(OctetError::Cancelled)), "{:?}", out.err());
+    let seen = seen.into_inner().unwrap();
+    assert!(
+        seen.last().is_some_and(|s| s.contains("iteration 2:")),
+        "{seen:?}"
+    );
+}
