@@ -1,4 +1,14 @@
-//! The 8-node trilinear hexahedron on a cube of side h, fully integrated (2×2×2 Gauss).
+//! The 8-node trilinear hexahedron on a cube of side h, fully integrated (2×2×2 Gauss), and
+//! its incompatible-mode form.
+//!
+//! The fully integrated trilinear element locks in bending: its displacement cannot bend a
+//! wall without a parasitic shear, so a cantilever a few elements thick comes out far too
+//! stiff. Wilson's incompatible modes (Wilson, Taylor, Doherty & Ghaboussi 1973) add three
+//! bubble displacements P_a = 4 ξ_a (1 − ξ_a) per displacement component, condensed out
+//! element by element: K = K_uu − K_ua K_aa⁻¹ K_au. On a cube the bubbles' gradients
+//! integrate to zero, so the element still passes the patch test (uniform strain is exact),
+//! and pure bending is represented exactly. The bubbles' gradients vanish at the centre, so
+//! the centre strain of [`b_matrix`] holds for both elements.
 //!
 //! Corner c has offsets (c & 1, c >> 1 & 1, c >> 2 & 1); DOFs are corner-major (ux, uy, uz).
 //! Strains are Voigt vectors (xx, yy, zz, yz, zx, xy) with engineering shears. The stiffness
@@ -67,6 +77,92 @@ fn unit_matrices() -> &'static (Mat24, Mat24) {
     })
 }
 
+/// Which hexahedron the voxel operators use.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Element {
+    /// Trilinear, fully integrated: exact in uniform strain, locks in bending (a wall needs
+    /// many elements across).
+    #[default]
+    Trilinear,
+    /// Trilinear plus Wilson's nine incompatible bubble modes, condensed: exact in uniform
+    /// strain and in pure bending (the judge's element: `crate::judge`).
+    Incompatible,
+}
+
+/// The bubbles' strain–"displacement" matrix (6×9, row-major) at ξ: mode a of component d is
+/// column 3a + d, with ∂u_d/∂x_a = dP_a/dξ_a = 4 − 8ξ_a (unit cube).
+fn g_matrix(xi: [f64; 3]) -> [f64; 54] {
+    let mut g = [0.0; 54];
+    for a in 0..3 {
+        let dp = 4.0 - 8.0 * xi[a];
+        for d in 0..3 {
+            // The Voigt row of ∂u_d/∂x_a: normal when a = d, else the engineering shear.
+            let row = if a == d { a } else { 6 - a - d };
+            g[row * 9 + 3 * a + d] = dp;
+        }
+    }
+    g
+}
+
+/// The unit-cube blocks of the bubbles, each as (λ part, μ part): K_ua (24×9) and K_aa (9×9).
+type Bubbles = ([f64; 216], [f64; 216], [f64; 81], [f64; 81]);
+
+fn bubble_matrices() -> &'static Bubbles {
+    static M: OnceLock<Bubbles> = OnceLock::new();
+    M.get_or_init(|| {
+        let (mut ual, mut uam, mut aal, mut aam) = ([0.0; 216], [0.0; 216], [0.0; 81], [0.0; 81]);
+        // D = λ m mᵀ + μ diag(2, 2, 2, 1, 1, 1): x ·D· y split into its two parts.
+        let parts = |x: &dyn Fn(usize) -> f64, y: &dyn Fn(usize) -> f64| {
+            let tr = |f: &dyn Fn(usize) -> f64| f(0) + f(1) + f(2);
+            let m: f64 = (0..6)
+                .map(|r| if r < 3 { 2.0 } else { 1.0 } * x(r) * y(r))
+                .sum();
+            (tr(x) * tr(y), m)
+        };
+        for xi in gauss_points() {
+            let (b, g) = (b_matrix(xi), g_matrix(xi));
+            for i in 0..24 {
+                for j in 0..9 {
+                    let (l, m) = parts(&|r| b[r * 24 + i], &|r| g[r * 9 + j]);
+                    ual[i * 9 + j] += l / 8.0;
+                    uam[i * 9 + j] += m / 8.0;
+                }
+            }
+            for i in 0..9 {
+                for j in 0..9 {
+                    let (l, m) = parts(&|r| g[r * 9 + i], &|r| g[r * 9 + j]);
+                    aal[i * 9 + j] += l / 8.0;
+                    aam[i * 9 + j] += m / 8.0;
+                }
+            }
+        }
+        (ual, uam, aal, aam)
+    })
+}
+
+/// The stiffness of a cube of side `h` mm of `element`.
+pub(crate) fn element_stiffness(element: Element, h: f64, lam: f64, mu: f64) -> Mat24 {
+    let mut k = stiffness(h, lam, mu);
+    if element == Element::Incompatible {
+        let (ual, uam, aal, aam) = bubble_matrices();
+        let ua = nalgebra::SMatrix::<f64, 24, 9>::from_fn(|i, j| {
+            h * (lam * ual[i * 9 + j] + mu * uam[i * 9 + j])
+        });
+        let aa = nalgebra::SMatrix::<f64, 9, 9>::from_fn(|i, j| {
+            h * (lam * aal[i * 9 + j] + mu * aam[i * 9 + j])
+        });
+        // K_aa is positive definite for μ > 0 (the bubbles have no rigid motion).
+        let inv = aa.cholesky().expect("μ > 0").inverse();
+        let c = ua * inv * ua.transpose();
+        for i in 0..24 {
+            for j in 0..24 {
+                k[i * 24 + j] -= c[(i, j)];
+            }
+        }
+    }
+    k
+}
+
 /// Lamé parameters (λ, μ) in MPa of an isotropic material (E in MPa, ν).
 pub fn lame(e: f64, nu: f64) -> (f64, f64) {
     (
@@ -125,6 +221,47 @@ mod tests {
                 assert!(f.abs() < 1e-9, "rigid mode gives force {f}");
             }
         }
+    }
+
+    /// The condensed element keeps symmetry, the rigid motions and the uniform strains
+    /// (patch test) of the plain one, and is softer: K_plain − K_incompatible is positive
+    /// semi-definite (it only adds displacement modes).
+    #[test]
+    fn the_incompatible_element_passes_the_patch_test_and_is_softer() {
+        let (lam, mu, h) = (700.0, 300.0, 1.5);
+        let (k0, k) = (
+            stiffness(h, lam, mu),
+            element_stiffness(Element::Incompatible, h, lam, mu),
+        );
+        for i in 0..24 {
+            for j in 0..24 {
+                assert!((k[i * 24 + j] - k[j * 24 + i]).abs() < 1e-9);
+            }
+        }
+        // Uniform strains ε_xx and γ_xy, and a rotation: the same forces as the plain element.
+        for u in [
+            |p: [f64; 3]| [p[0], 0.0, 0.0],
+            |p: [f64; 3]| [p[1], 0.0, 0.0],
+            |p: [f64; 3]| [-p[1], p[0], 0.0],
+        ] {
+            let u: Vec<f64> = (0..8)
+                .flat_map(|c| {
+                    u([
+                        h * (c & 1) as f64,
+                        h * ((c >> 1) & 1) as f64,
+                        h * (c >> 2) as f64,
+                    ])
+                })
+                .collect();
+            for i in 0..24 {
+                let f = |k: &Mat24| (0..24).map(|j| k[i * 24 + j] * u[j]).sum::<f64>();
+                assert!((f(&k) - f(&k0)).abs() < 1e-9 * (1.0 + f(&k0).abs()));
+            }
+        }
+        let diff = nalgebra::DMatrix::from_fn(24, 24, |i, j| k0[i * 24 + j] - k[i * 24 + j]);
+        let min = diff.symmetric_eigenvalues().min();
+        assert!(min > -1e-9, "smallest eigenvalue of K0 − K: {min}");
+        assert!(diff.norm() > 1.0, "the bubbles change the element");
     }
 
     #[test]

@@ -49,13 +49,14 @@ pub mod eigen;
 pub mod frame3dd;
 pub mod hex8;
 pub mod homogenize;
+pub mod judge;
 pub mod loadcase;
 mod operator;
 pub mod solver;
 pub mod sparse;
 pub mod voxel;
 
-pub use hex8::lame;
+pub use hex8::{Element, lame};
 pub use homogenize::{Homogenized, homogenize};
 pub use solver::{Preconditioner, SolveOptions, SolveStats};
-pub use voxel::{FemError, Material, Solution, VoxelModel, solve, solve_from};
+pub use voxel::{FemError, Material, Prepared, Solution, VoxelModel, solve, solve_from};

@@ -10,7 +10,7 @@
 //! solid elements share one scale keeps its assembled stencil (times that scale), so uniform
 //! regions stay on the fast path; a node between different scales sums element by element.
 
-use crate::hex8::{Mat24, lame, stiffness};
+use crate::hex8::{Element, Mat24, element_stiffness, lame};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -52,6 +52,8 @@ pub(crate) struct Level {
     pub(crate) diag: Vec<f64>,
     /// Periodic cell: node indices wrap, there are `dims` nodes per axis.
     periodic: bool,
+    /// The hexahedron of every element matrix (coarser levels keep it).
+    element: Element,
 }
 
 impl Level {
@@ -78,8 +80,9 @@ impl Level {
         h: f64,
         lam_mu: Vec<(f64, f64)>,
         fixed: Vec<bool>,
+        element: Element,
     ) -> Level {
-        Level::build(dims, h, lam_mu, Vec::new(), fixed, false)
+        Level::build(dims, h, lam_mu, Vec::new(), fixed, false, element)
     }
 
     /// As [`Self::new`], each element's matrix times `scale[e]` (one per element, ≥ 0).
@@ -89,8 +92,9 @@ impl Level {
         lam_mu: Vec<(f64, f64)>,
         scale: Vec<f64>,
         fixed: Vec<bool>,
+        element: Element,
     ) -> Level {
-        Level::build(dims, h, lam_mu, scale, fixed, false)
+        Level::build(dims, h, lam_mu, scale, fixed, false, element)
     }
 
     /// A periodic cell (`dims` nodes per axis, wrapping).
@@ -100,7 +104,7 @@ impl Level {
         lam_mu: Vec<(f64, f64)>,
         fixed: Vec<bool>,
     ) -> Level {
-        Level::build(dims, h, lam_mu, Vec::new(), fixed, true)
+        Level::build(dims, h, lam_mu, Vec::new(), fixed, true, Element::Trilinear)
     }
 
     fn build(
@@ -110,6 +114,7 @@ impl Level {
         scale: Vec<f64>,
         mut fixed: Vec<bool>,
         periodic: bool,
+        element: Element,
     ) -> Level {
         let mut table: HashMap<(u64, u64), u32> = HashMap::new();
         let mut mats = Vec::new();
@@ -121,7 +126,7 @@ impl Level {
                     return VOID;
                 }
                 *table.entry((l.to_bits(), m.to_bits())).or_insert_with(|| {
-                    mats.push(stiffness(h, l, m));
+                    mats.push(element_stiffness(element, h, l, m));
                     (mats.len() - 1) as u32
                 })
             })
@@ -139,6 +144,7 @@ impl Level {
             free: vec![],
             diag: vec![],
             periodic,
+            element,
         };
         lv.assign_stencils();
         let diag = lv.diagonal();
@@ -471,7 +477,15 @@ impl Level {
                     }
                 }
             });
-        Level::build(cd, 2.0 * self.h, lm, cscale, fixed, self.periodic)
+        Level::build(
+            cd,
+            2.0 * self.h,
+            lm,
+            cscale,
+            fixed,
+            self.periodic,
+            self.element,
+        )
     }
 
     /// A held DOF of a node that some solid element touches: a real support, not a node held

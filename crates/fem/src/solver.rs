@@ -18,7 +18,7 @@ pub enum Preconditioner {
 
 /// How [`crate::solve`] iterates (default: tol 1e-6, 2000 iterations, multigrid, 2 smoothing
 /// steps).
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolveOptions {
     /// Stop when ‖f − K u‖ ≤ tol·‖f‖.
     pub tol: f64,

@@ -150,6 +150,8 @@ pub struct VoxelModel {
     pub prescribed: Vec<f64>,
     /// Per DOF: nodal force, N.
     pub force: Vec<f64>,
+    /// The hexahedron (default: trilinear; the judge uses the incompatible-mode one).
+    pub element: crate::hex8::Element,
 }
 
 impl VoxelModel {
@@ -166,6 +168,7 @@ impl VoxelModel {
             fixed: vec![false; n],
             prescribed: vec![0.0; n],
             force: vec![0.0; n],
+            element: Default::default(),
         }
     }
 
@@ -248,27 +251,23 @@ impl VoxelModel {
         }
     }
 
-    /// Empties the solid elements whose face-connected piece touches no held DOF (a piece
-    /// the supports do not reach would make the stiffness singular: [`FemError::Disconnected`]);
-    /// how many were emptied. Pieces that touch only along an edge or a corner are apart.
-    pub fn drop_unheld(&mut self) -> usize {
+    /// Per element, its face-connected piece of solid elements (`u32::MAX` for void), and
+    /// how many pieces there are. Elements that touch only along an edge or a corner are in
+    /// different pieces.
+    pub fn pieces(&self) -> (Vec<u32>, usize) {
         let [ex, ey, ez] = self.dims;
         let n = self.material.len();
-        let mut seen = vec![false; n];
-        let mut dropped = 0;
+        let mut label = vec![u32::MAX; n];
+        let mut count = 0u32;
+        let mut stack = Vec::new();
         for start in 0..n {
-            if seen[start] || self.material[start] == 0 {
+            if label[start] != u32::MAX || self.material[start] == 0 {
                 continue;
             }
-            let (mut stack, mut piece, mut held) = (vec![start], Vec::new(), false);
-            seen[start] = true;
+            label[start] = count;
+            stack.push(start);
             while let Some(e) = stack.pop() {
-                piece.push(e);
                 let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
-                held |= (0..8).any(|c| {
-                    let nd = self.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
-                    self.fixed[3 * nd..3 * nd + 3].iter().any(|&f| f)
-                });
                 let next = [
                     (i > 0).then(|| e - 1),
                     (i + 1 < ex).then(|| e + 1),
@@ -278,20 +277,61 @@ impl VoxelModel {
                     (k + 1 < ez).then(|| e + ex * ey),
                 ];
                 for q in next.into_iter().flatten() {
-                    if !seen[q] && self.material[q] != 0 {
-                        seen[q] = true;
+                    if label[q] == u32::MAX && self.material[q] != 0 {
+                        label[q] = count;
                         stack.push(q);
                     }
                 }
             }
-            if !held {
-                dropped += piece.len();
-                for e in piece {
-                    self.material[e] = 0;
-                }
+            count += 1;
+        }
+        (label, count as usize)
+    }
+
+    /// Empties the solid elements of the pieces ([`Self::pieces`]) for which `keep` is false;
+    /// how many were emptied.
+    fn keep_pieces(&mut self, label: &[u32], keep: &[bool]) -> usize {
+        let mut dropped = 0;
+        for (m, &l) in self.material.iter_mut().zip(label) {
+            if l != u32::MAX && !keep[l as usize] {
+                *m = 0;
+                dropped += 1;
             }
         }
         dropped
+    }
+
+    /// Empties the solid elements whose face-connected piece touches no held DOF (a piece
+    /// the supports do not reach would make the stiffness singular: [`FemError::Disconnected`]);
+    /// how many were emptied.
+    pub fn drop_unheld(&mut self) -> usize {
+        let (label, count) = self.pieces();
+        let [ex, ey, _] = self.dims;
+        let mut held = vec![false; count];
+        for (e, &l) in label.iter().enumerate() {
+            if l == u32::MAX || held[l as usize] {
+                continue;
+            }
+            let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
+            held[l as usize] = (0..8).any(|c| {
+                let nd = self.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
+                self.fixed[3 * nd..3 * nd + 3].iter().any(|&f| f)
+            });
+        }
+        self.keep_pieces(&label, &held)
+    }
+
+    /// Empties every solid element outside the largest face-connected piece (ties: the first
+    /// in element order); how many were emptied.
+    pub fn keep_largest_piece(&mut self) -> usize {
+        let (label, count) = self.pieces();
+        let mut size = vec![0usize; count];
+        for &l in label.iter().filter(|&&l| l != u32::MAX) {
+            size[l as usize] += 1;
+        }
+        let best = (0..count).fold(0, |b, p| if size[p] > size[b] { p } else { b });
+        let keep: Vec<bool> = (0..count).map(|p| p == best).collect();
+        self.keep_pieces(&label, &keep)
     }
 
     /// Self-weight under acceleration `g` (m/s²; (0, 0, −9.81) on Earth), lumped to nodes.
@@ -455,7 +495,7 @@ impl VoxelModel {
                 continue;
             }
             let s = self.stiffness_scale.get(e).copied().unwrap_or(1.0);
-            let k = crate::hex8::stiffness(self.h, s * l, s * mu);
+            let k = crate::hex8::element_stiffness(self.element, self.h, s * l, s * mu);
             let (i, j, kk) = (e % ex, e / ex % ey, e / (ex * ey));
             let dof = |a: usize| {
                 let c = a / 3;
@@ -474,7 +514,7 @@ impl VoxelModel {
         let table: Vec<(f64, f64)> = self.materials.iter().map(|m| (m.e, m.nu)).collect();
         let lm = lam_mu_of(&self.material, &table);
         if self.stiffness_scale.is_empty() {
-            Level::new(self.dims, self.h, lm, self.fixed.clone())
+            Level::new(self.dims, self.h, lm, self.fixed.clone(), self.element)
         } else {
             Level::new_scaled(
                 self.dims,
@@ -482,6 +522,7 @@ impl VoxelModel {
                 lm,
                 self.stiffness_scale.clone(),
                 self.fixed.clone(),
+                self.element,
             )
         }
     }
@@ -513,59 +554,112 @@ pub fn solve_from(
     opts: &SolveOptions,
     guess: Option<&[f64]>,
 ) -> Result<Solution, FemError> {
-    model.check()?;
-    let t = std::time::Instant::now();
-    let op = model.level();
-    for (d, &f) in model.force.iter().enumerate() {
-        if f != 0.0 && op.free[d] == 0.0 && !model.fixed[d] {
-            return Err(FemError::LoadOnVoid {
+    Prepared::new(model, opts)?.solve(&model.force, guess)
+}
+
+/// A model's operator and multigrid hierarchy, built once for many right-hand sides (the
+/// judge's loads, a design loop's iterations on one grid): each [`Prepared::solve`] is PCG
+/// only, with the model's supports and prescribed displacements.
+pub struct Prepared<'m> {
+    model: &'m VoxelModel,
+    op: Level,
+    mg: Option<Multigrid>,
+    opts: SolveOptions,
+    setup_s: f64,
+}
+
+impl<'m> Prepared<'m> {
+    /// Checks the model and builds its operator and (with the multigrid preconditioner) its
+    /// hierarchy. Errors as [`solve`] does for ill-posed input.
+    pub fn new(model: &'m VoxelModel, opts: &SolveOptions) -> Result<Prepared<'m>, FemError> {
+        model.check()?;
+        let t = std::time::Instant::now();
+        let op = model.level();
+        let mg = match opts.preconditioner {
+            Preconditioner::Multigrid => Some(Multigrid::new(op.clone(), opts.smoothing)?),
+            _ => None,
+        };
+        Ok(Prepared {
+            model,
+            op,
+            mg,
+            opts: *opts,
+            setup_s: t.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Degrees of freedom (3 per grid node).
+    pub fn dofs(&self) -> usize {
+        self.op.n_dofs()
+    }
+
+    /// Whether DOF `d` is free: held by no support and touched by a solid element.
+    pub fn is_free(&self, d: usize) -> bool {
+        self.op.free[d] != 0.0
+    }
+
+    /// K u = `force` (N per DOF) with the model's supports, from `guess` (see [`solve_from`]).
+    pub fn solve(&self, force: &[f64], guess: Option<&[f64]>) -> Result<Solution, FemError> {
+        let (model, op) = (self.model, &self.op);
+        if force.len() != op.n_dofs() {
+            return Err(FemError::Shape(format!(
+                "{} forces for {} DOFs",
+                force.len(),
+                op.n_dofs()
+            )));
+        }
+        if let Some(d) = force.iter().position(|f| !f.is_finite()) {
+            return Err(FemError::NonFinite {
+                what: "a force",
                 node: d / 3,
-                pos_mm: model.node_position(d / 3),
             });
         }
-    }
-    // Prescribed displacements move to the right-hand side.
-    let mut b = model.force.clone();
-    if model.prescribed.iter().any(|&p| p != 0.0) {
-        let up: Vec<f64> = model
-            .prescribed
-            .iter()
-            .zip(&model.fixed)
-            .map(|(&p, &f)| if f { p } else { 0.0 })
-            .collect();
-        let mut kup = vec![0.0; b.len()];
-        op.apply(&up, &mut kup, false);
-        b.iter_mut().zip(&kup).for_each(|(b, k)| *b -= k);
-    }
-    b.iter_mut().zip(&op.free).for_each(|(b, f)| *b *= f);
-    let mg = match opts.preconditioner {
-        Preconditioner::Multigrid => Some(Multigrid::new(op.clone(), opts.smoothing)?),
-        _ => None,
-    };
-    let setup_s = t.elapsed().as_secs_f64();
-    let mut u = match guess {
-        Some(g) if g.len() == b.len() && g.iter().all(|x| x.is_finite()) => g.to_vec(),
-        _ => vec![0.0; b.len()],
-    };
-    let mut stats = pcg_from(&op, mg.as_ref(), &b, &mut u, opts);
-    stats.setup_s = setup_s;
-    if !stats.converged || !stats.rel_residual.is_finite() {
-        return Err(FemError::NotConverged {
-            iterations: stats.iterations,
-            rel_residual: stats.rel_residual,
-        });
-    }
-    for (d, u) in u.iter_mut().enumerate() {
-        if model.fixed[d] {
-            *u = model.prescribed[d];
+        for (d, &f) in force.iter().enumerate() {
+            if f != 0.0 && op.free[d] == 0.0 && !model.fixed[d] {
+                return Err(FemError::LoadOnVoid {
+                    node: d / 3,
+                    pos_mm: model.node_position(d / 3),
+                });
+            }
         }
+        // Prescribed displacements move to the right-hand side.
+        let mut b = force.to_vec();
+        if model.prescribed.iter().any(|&p| p != 0.0) {
+            let up: Vec<f64> = model
+                .prescribed
+                .iter()
+                .zip(&model.fixed)
+                .map(|(&p, &f)| if f { p } else { 0.0 })
+                .collect();
+            let mut kup = vec![0.0; b.len()];
+            op.apply(&up, &mut kup, false);
+            b.iter_mut().zip(&kup).for_each(|(b, k)| *b -= k);
+        }
+        b.iter_mut().zip(&op.free).for_each(|(b, f)| *b *= f);
+        let mut u = match guess {
+            Some(g) if g.len() == b.len() && g.iter().all(|x| x.is_finite()) => g.to_vec(),
+            _ => vec![0.0; b.len()],
+        };
+        let mut stats = pcg_from(op, self.mg.as_ref(), &b, &mut u, &self.opts);
+        stats.setup_s = self.setup_s;
+        if !stats.converged || !stats.rel_residual.is_finite() {
+            return Err(FemError::NotConverged {
+                iterations: stats.iterations,
+                rel_residual: stats.rel_residual,
+            });
+        }
+        for (d, u) in u.iter_mut().enumerate() {
+            if model.fixed[d] {
+                *u = model.prescribed[d];
+            }
+        }
+        let compliance = force.iter().zip(&u).map(|(f, u)| f * u).sum();
+        Ok(Solution {
+            u,
+            stats,
+            compliance,
+        })
     }
-    let compliance = model.force.iter().zip(&u).map(|(f, u)| f * u).sum();
-    Ok(Solution {
-        u,
-        stats,
-        compliance,
-    })
 }
 
 impl Solution {
@@ -611,7 +705,7 @@ impl Solution {
             .iter()
             .map(|mat| {
                 let (l, mu) = lame(mat.e, mat.nu);
-                crate::hex8::stiffness(model.h, l, mu)
+                crate::hex8::element_stiffness(model.element, model.h, l, mu)
             })
             .collect();
         let [ex, ey] = [model.dims[0], model.dims[1]];

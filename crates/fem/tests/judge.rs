@@ -1,0 +1,132 @@
+//! The judge against beam theory: the resolution it picks, its convergence figure, and a wall
+//! it cannot resolve.
+
+mod cases;
+
+use fem::Element;
+use fem::Material;
+use fem::judge::{JudgeOptions, Loading, Solid, judge, pick};
+
+const E: f64 = 2000.0;
+const NU: f64 = 0.3;
+
+/// A slender cantilever (40 × 4 × 4 mm, L/b = 10): the judge measures its wall, and at the
+/// h it picks from it the tip deflection is Timoshenko's within 3 %; at 2h the error (against
+/// the converged answer, a solve at h/2) is within the coarse answer's Richardson estimate,
+/// twice the reported relative change.
+#[test]
+fn a_slender_cantilever_matches_timoshenko_at_the_resolution_the_judge_picks() {
+    let (l, b, f) = (40.0, 4.0, 10.0);
+    let inside = |p: [f64; 3]| cases::in_box(p, [l, b, b]) as u8;
+    let solid = Solid {
+        bounds: ([0.0; 3], [l, b, b]),
+        material_at: &inside,
+        materials: vec![Material::new("test", E, NU)],
+    };
+    // The wall it measures is the beam's side, within a probe voxel.
+    let o = JudgeOptions {
+        max_elements: 200_000,
+        ..Default::default()
+    };
+    let p = pick(&solid, &o).expect("picked");
+    assert!(p.wall_measured && p.resolved, "{p:?}");
+    assert!(
+        (p.wall_mm - b).abs() < 0.25,
+        "measured wall {} mm",
+        p.wall_mm
+    );
+    assert!((p.h_mm - p.wall_mm / 4.0).abs() < 1e-12);
+    // Judged on the beam's own side (a measured 3.9 mm would put the end between voxels).
+    let case = cases::cantilever_case(l, b, f);
+    let o = JudgeOptions {
+        wall_mm: Some(b),
+        ..o
+    };
+    let v = judge(&solid, &Loading::Case(&case), &o).expect("judged");
+    assert!(v.resolved, "{:?}", v.note);
+    assert_eq!(v.fine.h_mm, 1.0);
+    let want = cases::timoshenko_tip(l, b, E, NU, f);
+    let fine = v.max_displacement.fine;
+    assert!(
+        (fine / want - 1.0).abs() < 0.03,
+        "{fine} mm at h = {} mm against Timoshenko's {want} mm",
+        v.fine.h_mm
+    );
+    let converged = judge(
+        &solid,
+        &Loading::Case(&case),
+        &JudgeOptions {
+            h_mm: Some(0.5),
+            ..o.clone()
+        },
+    )
+    .expect("judged")
+    .max_displacement
+    .fine;
+    let coarse_err = (v.max_displacement.coarse / converged - 1.0).abs();
+    assert!(
+        coarse_err <= 2.0 * v.max_displacement.error_estimate,
+        "coarse error {coarse_err} against the estimate {}",
+        2.0 * v.max_displacement.error_estimate
+    );
+    // The root's bending stress M c / I = 6 F L / b³, read at element centres off the clamped
+    // nodes (half an element in from the surface and one element from the root): a bound,
+    // not a convergence claim.
+    let sigma = 6.0 * f * l / b.powi(3);
+    let vm = v.max_von_mises[0].fine;
+    assert!(
+        vm > 0.6 * sigma && vm < 1.1 * sigma,
+        "{vm} MPa against {sigma}"
+    );
+}
+
+/// The locking that makes the judge use incompatible modes: the plain trilinear element at
+/// the same h is more than 3 % stiff.
+#[test]
+fn the_trilinear_element_locks_where_the_judges_does_not() {
+    let (l, b, f) = (40.0, 4.0, 10.0);
+    let inside = |p: [f64; 3]| cases::in_box(p, [l, b, b]) as u8;
+    let solid = Solid {
+        bounds: ([0.0; 3], [l, b, b]),
+        material_at: &inside,
+        materials: vec![Material::new("test", E, NU)],
+    };
+    let case = cases::cantilever_case(l, b, f);
+    let o = JudgeOptions {
+        wall_mm: Some(b),
+        element: Element::Trilinear,
+        ..Default::default()
+    };
+    let v = judge(&solid, &Loading::Case(&case), &o).expect("judged");
+    let want = cases::timoshenko_tip(l, b, E, NU, f);
+    assert!(v.max_displacement.fine < 0.97 * want, "{v:?}");
+}
+
+/// A 1 mm plate in bending judged at 1 mm voxels (the element budget allows no finer) is
+/// flagged as unresolved, with the reason.
+#[test]
+fn a_thin_plate_at_one_element_across_is_flagged_unresolved() {
+    let (w, t) = (24.0, 1.0);
+    let inside = |p: [f64; 3]| cases::in_box(p, [w, w, t]) as u8;
+    let solid = Solid {
+        bounds: ([0.0; 3], [w, w, t]),
+        material_at: &inside,
+        materials: vec![Material::new("test", E, NU)],
+    };
+    let case = cases::cantilever_case(w, t.max(w), 1.0);
+    // The budget of a 1 mm grid over the plate's box (with its margins).
+    let o = JudgeOptions {
+        max_elements: 26 * 26 * 3,
+        wall_mm: Some(t),
+        ..Default::default()
+    };
+    let v = judge(&solid, &Loading::Case(&case), &o).expect("judged");
+    assert!(!v.resolved);
+    assert!(
+        v.elements_across <= 1.0 + 1e-9,
+        "{} across",
+        v.elements_across
+    );
+    let note = v.note.expect("a reason");
+    assert!(note.contains("budget"), "{note}");
+}
