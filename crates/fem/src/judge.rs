@@ -62,6 +62,11 @@ pub struct JudgeOptions {
     pub element: Element,
     /// The PCG of every solve (default: relative residual 1e-8).
     pub solve: SolveOptions,
+    /// Keep the first load's displacement at the fine resolution ([`Resolution::field`]), for
+    /// a picture. Default value: false.
+    pub keep_field: bool,
+    /// Polled before each solve: [`JudgeError::Cancelled`]. Default value: never.
+    pub cancel: geom::process::Cancel,
 }
 
 impl Default for JudgeOptions {
@@ -77,6 +82,8 @@ impl Default for JudgeOptions {
                 tol: 1e-8,
                 ..Default::default()
             },
+            keep_field: false,
+            cancel: Default::default(),
         }
     }
 }
@@ -138,6 +145,46 @@ pub struct Resolution {
     /// Solid elements emptied as not face-connected to a support (a load case) or to the
     /// largest piece (a free body), mm³.
     pub dropped_mm3: f64,
+    /// The first load's displacement magnitude per node, with [`JudgeOptions::keep_field`]
+    /// at the fine resolution.
+    #[serde(skip)]
+    pub field: Option<NodalField>,
+}
+
+/// A scalar per grid node (a displacement's magnitude, mm).
+#[derive(Clone, Debug, PartialEq)]
+pub struct NodalField {
+    /// Node (0, 0, 0), mm.
+    pub origin: [f64; 3],
+    /// Node spacing, mm.
+    pub h: f64,
+    /// Nodes per axis.
+    pub nodes: [usize; 3],
+    /// Per node (x fastest).
+    pub values: Vec<f32>,
+}
+
+impl NodalField {
+    /// The largest value of the 8 nodes around `p` (0 outside the grid): on a solid's surface
+    /// it reads the solid's nodes, not the zeros of the void beside them.
+    pub fn at(&self, p: [f64; 3]) -> f32 {
+        let [nx, ny, nz] = self.nodes;
+        let c: [f64; 3] = std::array::from_fn(|a| (p[a] - self.origin[a]) / self.h);
+        if (0..3).any(|a| !(c[a] >= 0.0) || c[a] > (self.nodes[a] - 1) as f64) {
+            return 0.0;
+        }
+        let i: [usize; 3] = std::array::from_fn(|a| c[a].floor() as usize);
+        let mut best = 0.0f32;
+        for corner in 0..8 {
+            let q = [
+                (i[0] + (corner & 1)).min(nx - 1),
+                (i[1] + ((corner >> 1) & 1)).min(ny - 1),
+                (i[2] + (corner >> 2)).min(nz - 1),
+            ];
+            best = best.max(self.values[(q[2] * ny + q[1]) * nx + q[0]]);
+        }
+        best
+    }
 }
 
 /// A quantity at the two resolutions.
@@ -217,6 +264,9 @@ pub enum JudgeError {
     /// The load case.
     #[error(transparent)]
     LoadCase(#[from] LoadCaseError),
+    /// Its cancel was asked.
+    #[error("cancelled")]
+    Cancelled,
     /// A solve.
     #[error("at h = {h_mm} mm: {source}")]
     Fem {
@@ -324,11 +374,12 @@ pub fn judge(solid: &Solid, loading: &Loading, o: &JudgeOptions) -> Result<Verdi
         resolved,
         note: wall_note,
     } = pick(solid, o)?;
-    let fine = resolution(solid, loading, h, o)?;
+    let fine = resolution(solid, loading, h, o, o.keep_field)?;
     // A wall under 2h may vanish or come apart at 2h: then there is no convergence figure,
     // and the verdict says why.
-    let (coarse, coarse_note) = match resolution(solid, loading, 2.0 * h, o) {
+    let (coarse, coarse_note) = match resolution(solid, loading, 2.0 * h, o, false) {
         Ok(r) => (Some(r), None),
+        Err(JudgeError::Cancelled) => return Err(JudgeError::Cancelled),
         Err(e) => (
             None,
             Some(format!("no answer at 2h = {:.3} mm: {e}", 2.0 * h)),
@@ -629,6 +680,7 @@ fn resolution(
     loading: &Loading,
     h: f64,
     o: &JudgeOptions,
+    keep_field: bool,
 ) -> Result<Resolution, JudgeError> {
     let t = std::time::Instant::now();
     let mut m = voxelize(solid, h, o.element)?;
@@ -720,7 +772,11 @@ fn resolution(
         .collect();
     let n_materials = m.materials.len();
     let (mut max_u, mut max_vm, mut iterations) = (Vec::new(), Vec::new(), 0);
+    let mut field = None;
     for f in &forces {
+        if o.cancel.requested() {
+            return Err(JudgeError::Cancelled);
+        }
         let mut sol = prepared.solve(f, None).map_err(fem)?;
         iterations += sol.stats.iterations;
         if let Some((nodes, basis)) = &free_body {
@@ -733,15 +789,25 @@ fn resolution(
                 sol.u[3 * n..3 * n + 3].copy_from_slice(&d[3 * i..3 * i + 3]);
             }
         }
-        max_u.push(
-            (0..used.len())
-                .filter(|&n| used[n])
-                .map(|n| {
-                    let u = &sol.u[3 * n..3 * n + 3];
+        let magnitude: Vec<f64> = (0..used.len())
+            .map(|n| {
+                let u = &sol.u[3 * n..3 * n + 3];
+                if used[n] {
                     (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt()
-                })
-                .fold(0.0, f64::max),
-        );
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        max_u.push(magnitude.iter().copied().fold(0.0, f64::max));
+        if keep_field && field.is_none() {
+            field = Some(NodalField {
+                origin: m.origin,
+                h,
+                nodes: m.nodes(),
+                values: magnitude.iter().map(|&x| x as f32).collect(),
+            });
+        }
         let mut vm = vec![0.0f64; n_materials];
         let per: Vec<(u8, f64)> = off
             .par_iter()
@@ -763,6 +829,7 @@ fn resolution(
         seconds: t.elapsed().as_secs_f64(),
         iterations,
         dropped_mm3: dropped as f64 * h.powi(3),
+        field,
     })
 }
 

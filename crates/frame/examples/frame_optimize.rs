@@ -3,9 +3,9 @@
 //! against the uniform frame of the same volume (4000 random 10 N loads); prints
 //! `report.json` and the λ*_min history.
 //!
-//! `cargo run --release -p frame --example frame_optimize -- assets/spot.obj 150 0.35 [48 200 [1]]`
-//! (model, sites, material fraction of the solid volume; the voxel FEM's voxels along the
-//! longest side and its loads; a scale for the model)
+//! `cargo run --release -p frame --example frame_optimize -- assets/spot.obj 150 0.35 [1500000 4 [1]]`
+//! (model, sites, material fraction of the solid volume; the judge's element budget and its
+//! loads; a scale for the model)
 
 use frame::infill::{FrameInfill, FrameOptions};
 use frame::initial::InitialOptions;
@@ -18,7 +18,7 @@ fn main() {
     let fraction: f64 = args.next().map_or(0.2, |a| a.parse().expect("a fraction"));
     let mut solid_fem = frame::solid_fem::SolidFemOptions::default();
     if let Some(v) = args.next() {
-        solid_fem.voxels = v.parse().expect("voxels along the longest side");
+        solid_fem.judge.max_elements = v.parse().expect("an element budget");
     }
     if let Some(l) = args.next() {
         solid_fem.loads = l.parse().expect("voxel FEM loads");
@@ -64,14 +64,24 @@ fn main() {
         100.0 * (r.optimised.max_deformation_mm / r.uniform.max_deformation_mm - 1.0)
     );
     let t2 = &r.voxel_fem;
+    let (uh, fs) = (&t2.uniform_hollowing, &t2.optimised);
     println!(
-        "voxel FEM ({} mm voxels, {} loads): max deformation uniform hollowing {:.4} → frame solid {:.4} mm ({:+.1} %), mean {:.4} → {:.4} mm",
+        "judge ({:.3} mm voxels, {:.2} across the {:.2} mm wall, resolved {}, {} loads, {:.1} s): max deformation uniform hollowing {:.4} → frame solid {:.4} mm ({:+.1} %), at 2h {:.4} → {:.4} mm ({:+.1} %); mean {:.4} → {:.4} mm; hollowing wall {:.2} mm{}",
         t2.voxel_mm,
+        t2.elements_across,
+        t2.wall_mm,
+        t2.resolved,
         t2.loads,
-        t2.uniform_hollowing.max_deformation_mm,
-        t2.optimised.max_deformation_mm,
-        100.0 * (t2.optimised.max_deformation_mm / t2.uniform_hollowing.max_deformation_mm - 1.0),
-        t2.uniform_hollowing.mean_deformation_mm,
-        t2.optimised.mean_deformation_mm,
+        t2.seconds,
+        uh.max_deformation_mm,
+        fs.max_deformation_mm,
+        100.0 * t2.max_difference,
+        uh.coarse_max_deformation_mm,
+        fs.coarse_max_deformation_mm,
+        100.0 * t2.coarse_max_difference,
+        uh.mean_deformation_mm,
+        fs.mean_deformation_mm,
+        t2.hollowing_wall_mm,
+        t2.note.as_ref().map_or(String::new(), |n| format!("; {n}")),
     );
 }

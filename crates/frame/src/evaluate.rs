@@ -111,7 +111,7 @@ impl Solver {
 /// The paper's random loads (§5): load k puts on every loaded point (the surface nodes of
 /// the frame they were drawn for) a force with independent components in [−½, ½), from a
 /// generator seeded by (seed, k), so any load is made on demand and none is stored. Not yet
-/// equilibrated or scaled: [`equilibrated`] does that where they are applied.
+/// equilibrated or scaled: [`RandomLoads::on_frame`] does that where they are applied.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RandomLoads {
     /// How many loads.
@@ -165,25 +165,32 @@ impl RandomLoads {
             .collect()
     }
 
-    /// Load k on frame `m` as a load vector (6 DOFs per node), through `targets`.
+    /// Load k on frame `m` as a load vector (6 DOFs per node), through `targets`,
+    /// equilibrated as eq. 2 asks: the forces summed per target node, their net force and
+    /// moment removed within those nodes' translations alone (no correction on interior
+    /// nodes or rotations), then scaled to ‖F‖ = 10 N.
     pub fn on_frame(&self, k: usize, m: &FrameModel, targets: &[usize]) -> Vec<f64> {
-        let mut out = vec![0.0; 6 * m.nodes.len()];
-        for (f, &j) in self.forces(k).iter().zip(targets) {
+        let mut nodes = targets.to_vec();
+        nodes.sort_unstable();
+        nodes.dedup();
+        let slot = |j: usize| nodes.binary_search(&j).expect("a target");
+        let mut f = vec![0.0; 3 * nodes.len()];
+        for (force, &j) in self.forces(k).iter().zip(targets) {
             for a in 0..3 {
-                out[6 * j + a] += f[a];
+                f[3 * slot(j) + a] += force[a];
+            }
+        }
+        let at: Vec<[f64; 3]> = nodes.iter().map(|&j| m.nodes[j]).collect();
+        project(&fem::judge::rigid_basis_of(&at), &mut f);
+        let scale = 10.0 / norm(&f);
+        let mut out = vec![0.0; 6 * m.nodes.len()];
+        for (i, &j) in nodes.iter().enumerate() {
+            for a in 0..3 {
+                out[6 * j + a] = scale * f[3 * i + a];
             }
         }
         out
     }
-}
-
-/// `load` with its rigid part removed (zero net force and moment, eq. 2) and scaled to
-/// ‖F‖ = 10 N, for the orthonormal rigid `basis` of the DOFs it acts on.
-pub fn equilibrated(basis: &[Vec<f64>], mut load: Vec<f64>) -> Vec<f64> {
-    project(basis, &mut load);
-    let scale = 10.0 / norm(&load);
-    load.iter_mut().for_each(|x| *x *= scale);
-    load
 }
 
 /// Frame deformations under random loads, with the load that deformed it most.
@@ -212,7 +219,7 @@ pub fn random_loads(
         .flat_map_iter(|block| {
             let f: Vec<Vec<f64>> = block
                 .iter()
-                .map(|&k| equilibrated(&s.basis, loads.on_frame(k, m, &targets)))
+                .map(|&k| loads.on_frame(k, m, &targets))
                 .collect();
             s.displacements(&f).into_iter().map(|d| norm(&d))
         })
@@ -246,7 +253,7 @@ pub fn picture(
     for &(m, k) in frames {
         let s = Solver::new(m, material)?;
         let load = loads.on_frame(k, m, &loads.targets(m));
-        let d = s.displacement(&equilibrated(&s.basis, load));
+        let d = s.displacement(&load);
         let node: Vec<f32> = (0..m.nodes.len())
             .map(|i| norm(&d[6 * i..6 * i + 3]) as f32)
             .collect();

@@ -28,6 +28,9 @@ pub struct FrameOptions {
     pub loads: usize,
     /// The voxel FEM of the printed solid against a uniformly hollowed part (Table 2).
     pub solid_fem: SolidFemOptions,
+    /// Polled between the stages, at each outer iteration of the optimisation and before
+    /// each solve of the voxel FEM: [`FrameInfillError::Cancelled`]. Default value: never.
+    pub cancel: geom::process::Cancel,
 }
 
 impl Default for FrameOptions {
@@ -38,6 +41,7 @@ impl Default for FrameOptions {
             optimize: OptimizeOptions::default(),
             loads: 4000,
             solid_fem: SolidFemOptions::default(),
+            cancel: Default::default(),
         }
     }
 }
@@ -53,13 +57,37 @@ pub enum FrameInfillError {
     Initial(#[from] InitialError),
     /// The optimisation.
     #[error(transparent)]
-    Optimize(#[from] OptimizeError),
+    Optimize(OptimizeError),
     /// The stiffness or an eigen-solve of the evaluation.
     #[error(transparent)]
     Stiffness(#[from] StiffnessError),
     /// The voxel FEM of the printed solids.
     #[error(transparent)]
-    SolidFem(#[from] SolidFemError),
+    SolidFem(SolidFemError),
+    /// Its cancel was asked; nothing was made.
+    #[error("cancelled")]
+    Cancelled,
+}
+
+impl From<OptimizeError> for FrameInfillError {
+    fn from(e: OptimizeError) -> FrameInfillError {
+        match e {
+            OptimizeError::Cancelled => FrameInfillError::Cancelled,
+            e => FrameInfillError::Optimize(e),
+        }
+    }
+}
+
+impl From<SolidFemError> for FrameInfillError {
+    fn from(e: SolidFemError) -> FrameInfillError {
+        match e {
+            SolidFemError::Judge {
+                source: fem::judge::JudgeError::Cancelled,
+                ..
+            } => FrameInfillError::Cancelled,
+            e => FrameInfillError::SolidFem(e),
+        }
+    }
 }
 
 /// `report.json`: the frame, λ*_min before and after, Table 1 for the uniform and the
@@ -121,26 +149,29 @@ pub struct FrameInfill {
 impl FrameInfill {
     /// Optimises the frame of the part of `surface` and makes its solid, evaluated through
     /// its WGSL kernel on `gpu` when one is given; `progress` is told each stage's name as it
-    /// starts.
+    /// starts. A cancel asked in `o.cancel` stops it at the next poll with
+    /// [`FrameInfillError::Cancelled`].
     pub fn new(
         surface: Arc<MeshBvh>,
         o: &FrameOptions,
         gpu: Option<&'static geom::gpu::Gpu>,
-        progress: &dyn Fn(&str),
+        told: &dyn Fn(&str),
     ) -> Result<FrameInfill, FrameInfillError> {
+        let progress = o.cancel.polled(told, || FrameInfillError::Cancelled);
         let f = o.material_fraction;
         if !(f > 0.0 && f < 1.0) {
             return Err(FrameInfillError::Fraction(f));
         }
         let solid = surface.mesh().signed_volume();
-        progress("initial frame (constrained CVT, Delaunay)");
+        progress("initial frame (constrained CVT, Delaunay)")?;
         let t = Instant::now();
         let (m0, _) = initial_frame(&surface, &o.initial)?;
         let initial_s = t.elapsed().as_secs_f64();
-        progress("optimisation (λ*_min, MMA)");
+        progress("optimisation (λ*_min, MMA)")?;
         let t = Instant::now();
         let oo = OptimizeOptions {
             budget_mm3: f * solid,
+            cancel: o.cancel.clone(),
             ..o.optimize.clone()
         };
         let r = optimize(
@@ -150,7 +181,7 @@ impl FrameInfill {
             o.initial.slenderness,
             &oo,
         )?;
-        progress("topology clean-up");
+        progress("topology clean-up")?;
         let (model, cleanup) = crate::cleanup::clean(
             &surface,
             r.model.clone(),
@@ -172,7 +203,7 @@ impl FrameInfill {
             ..again
         };
         let optimisation_s = t.elapsed().as_secs_f64();
-        progress("evaluation (random loads)");
+        progress("evaluation (random loads)")?;
         let t = Instant::now();
         let v = volume(&r.model);
         let uniform = uniform_of_volume(&m0, v);
@@ -185,11 +216,27 @@ impl FrameInfill {
         let (frame_png, frame_scale) =
             picture(&[(&uniform, k), (&r.model, k)], &loads, oo.material)?;
         let evaluation_s = t.elapsed().as_secs_f64();
-        progress("voxel FEM of the solid against a uniform hollowing");
+        progress("voxel FEM of the solid against a uniform hollowing (fem's judge)")?;
         let t = Instant::now();
         let solid_field = FrameSolid::new(&r.model, &surface);
-        let (voxel_fem, solid_png) =
-            crate::solid_fem::compare(&surface, &solid_field, &loads, oo.material, &o.solid_fem)?;
+        let (voxel_fem, solid_png) = crate::solid_fem::compare(
+            &surface,
+            &solid_field,
+            &loads,
+            [k, on_optimised.worst_load],
+            o.initial.r_min,
+            oo.material,
+            &SolidFemOptions {
+                judge: fem::judge::JudgeOptions {
+                    cancel: o.cancel.clone(),
+                    ..o.solid_fem.judge.clone()
+                },
+                ..o.solid_fem.clone()
+            },
+        )?;
+        if o.cancel.requested() {
+            return Err(FrameInfillError::Cancelled);
+        }
         let report = FrameReport {
             nodes: r.model.nodes.len(),
             beams: r.model.beams.len(),

@@ -38,6 +38,8 @@ pub struct OptimizeOptions {
     pub move_nodes: bool,
     /// Test points per interior beam for the shape barrier.
     pub test_points: usize,
+    /// Polled at each outer iteration: [`OptimizeError::Cancelled`]. Default value: never.
+    pub cancel: geom::process::Cancel,
 }
 
 impl Default for OptimizeOptions {
@@ -52,6 +54,7 @@ impl Default for OptimizeOptions {
             move_limit: 0.2,
             move_nodes: true,
             test_points: 3,
+            cancel: Default::default(),
         }
     }
 }
@@ -104,6 +107,9 @@ pub enum OptimizeError {
     /// The stiffness or its eigenpair.
     #[error(transparent)]
     Stiffness(#[from] StiffnessError),
+    /// Its cancel was asked.
+    #[error("cancelled")]
+    Cancelled,
 }
 
 /// The material volume of eq. 6: interior beams πr²l, surface beams 2r·a, mm³.
@@ -212,6 +218,9 @@ pub fn optimize(
     let mut history = Vec::new();
     let mut limit = o.move_limit;
     for _ in 0..o.max_outer {
+        if o.cancel.requested() {
+            return Err(OptimizeError::Cancelled);
+        }
         let mut trial = m.clone();
         for _ in 0..o.inner {
             mma_step(bvh, &mut trial, &at, &u, o, limit, r_min, slenderness)?;

@@ -154,9 +154,13 @@ fn the_optimised_frame_deforms_less_than_the_uniform_one_on_two_models() {
                 ..InitialOptions::default()
             },
             // Table 2 is checked end to end in the slicer's tests; small here.
-            solid_fem: frame::solid_fem::SolidFemOptions {
-                voxels: 16,
-                loads: 4,
+            solid_fem: {
+                let mut s = frame::solid_fem::SolidFemOptions {
+                    loads: 1,
+                    ..Default::default()
+                };
+                s.judge.max_elements = 8000;
+                s
             },
             ..FrameOptions::default()
         };
@@ -243,4 +247,42 @@ fn the_clean_up_merges_short_struts_and_drops_idle_ones() {
             }
         }
     }
+}
+
+/// A cancel asked once the optimisation has started stops the design inside it (at its next
+/// outer iteration, before any later stage is announced) with `Cancelled`, and nothing is
+/// made.
+#[test]
+fn a_cancel_during_the_optimisation_stops_the_frame_design() {
+    use frame::infill::{FrameInfill, FrameInfillError, FrameOptions};
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let started = Arc::new(AtomicBool::new(false));
+    let asked = started.clone();
+    let o = FrameOptions {
+        material_fraction: 0.4,
+        initial: InitialOptions {
+            sites: 60,
+            ..InitialOptions::default()
+        },
+        cancel: geom::process::Cancel::new(move || asked.load(Ordering::SeqCst)),
+        ..FrameOptions::default()
+    };
+    let stages = std::sync::Mutex::new(Vec::new());
+    let told = |stage: &str| {
+        stages.lock().unwrap().push(stage.to_string());
+        if stage.starts_with("optimisation") {
+            started.store(true, Ordering::SeqCst);
+        }
+    };
+    let bvh = Arc::new(MeshBvh::new(geom::Mesh::cube(20.0)));
+    let r = FrameInfill::new(bvh, &o, None, &told);
+    assert!(
+        matches!(r, Err(FrameInfillError::Cancelled)),
+        "{:?}",
+        r.err()
+    );
+    let stages = stages.into_inner().unwrap();
+    assert_eq!(stages.len(), 2, "{stages:?}");
+    assert!(stages[1].starts_with("optimisation"));
 }

@@ -41,16 +41,19 @@ pub struct Args {
     #[arg(long, default_value_t = 200, value_name = "N")]
     pub frame_sites: usize,
 
-    /// Frame: voxels along the part's longest side in the voxel FEM that compares the
-    /// printed solid with a uniformly hollowed part of the same volume (report.json's
-    /// `voxel_fem`, the paper's Table 2). Walls thinner than a voxel count by their share of
-    /// it. At least 8.
-    #[arg(long, default_value_t = 48, value_name = "N")]
-    pub frame_fem_voxels: usize,
+    /// Frame: the element budget of the voxel FEM (fem's judge) that compares the printed
+    /// solid with a uniformly hollowed part of the same volume (report.json's `voxel_fem`,
+    /// the paper's Table 2): elements of the part's box at the finest resolution. The judge
+    /// picks its voxel from the thinnest wall (2 elements across the 2 r̲ struts and shell)
+    /// and coarsens it to this budget when it must, saying so (`resolved`, `note`); it also
+    /// solves at twice the voxel and reports both. At least 1000.
+    #[arg(long, default_value_t = 1_500_000, value_name = "N")]
+    pub frame_fem_elements: usize,
 
-    /// Frame: how many of the random loads (the first ones) the voxel FEM applies to both
-    /// solids; each is one solve of each solid. At least 1.
-    #[arg(long, default_value_t = 200, value_name = "N")]
+    /// Frame: how many of the random loads the voxel FEM applies to both solids (the ones
+    /// that deform the uniform and the optimised frame most, then the first others); each is
+    /// one solve of each solid at each resolution. At least 1.
+    #[arg(long, default_value_t = 4, value_name = "N")]
     pub frame_fem_loads: usize,
 
     /// Octet and TPMS: the load case (supports, loads, materials; the JSON of
@@ -598,10 +601,10 @@ impl Args {
                 )));
             }
         }
-        if self.frame_fem_voxels < 8 || self.frame_fem_loads < 1 {
+        if self.frame_fem_elements < 1000 || self.frame_fem_loads < 1 {
             return Err(SliceError::Option(format!(
-                "--frame-fem-voxels {} / --frame-fem-loads {}: the voxel FEM needs at least 8 voxels and 1 load",
-                self.frame_fem_voxels, self.frame_fem_loads
+                "--frame-fem-elements {} / --frame-fem-loads {}: the voxel FEM needs at least 1000 elements and 1 load",
+                self.frame_fem_elements, self.frame_fem_loads
             )));
         }
         if self.frame_sites < 5 {

@@ -29,7 +29,7 @@ pub fn build(
             }))
         }
         Infill::Foam => Box::new(foam(args, bvh, gpu)?),
-        Infill::Frame => Box::new(frame(args, bvh, gpu)?.into_infill()),
+        Infill::Frame => Box::new(frame(args, bvh, gpu, cancel)?.into_infill()),
         Infill::Octet => Box::new(octet(args, bvh, gpu, cancel)?.into_infill()),
         Infill::Tpms => {
             // An unwritable --export-injected is refused before the design's work.
@@ -187,6 +187,7 @@ fn frame(
     args: &Args,
     bvh: &Arc<MeshBvh>,
     gpu: Option<&'static geom::gpu::Gpu>,
+    cancel: &geom::process::Cancel,
 ) -> Result<frame::infill::FrameInfill, SliceError> {
     let o = frame::infill::FrameOptions {
         material_fraction: args.material_fraction,
@@ -195,10 +196,15 @@ fn frame(
             seed: u64::from(args.seed),
             ..Default::default()
         },
-        solid_fem: frame::solid_fem::SolidFemOptions {
-            voxels: args.frame_fem_voxels,
-            loads: args.frame_fem_loads,
+        solid_fem: {
+            let mut f = frame::solid_fem::SolidFemOptions {
+                loads: args.frame_fem_loads,
+                ..Default::default()
+            };
+            f.judge.max_elements = args.frame_fem_elements;
+            f
         },
+        cancel: cancel.clone(),
         ..Default::default()
     };
     let quiet = args.quiet;
@@ -207,8 +213,10 @@ fn frame(
             eprintln!("frame: {stage}");
         }
     };
-    frame::infill::FrameInfill::new(bvh.clone(), &o, gpu, &say)
-        .map_err(|e| SliceError::Option(format!("--infill frame: {e}")))
+    frame::infill::FrameInfill::new(bvh.clone(), &o, gpu, &say).map_err(|e| match e {
+        frame::infill::FrameInfillError::Cancelled => SliceError::Interrupted,
+        e => SliceError::Option(format!("--infill frame: {e}")),
+    })
 }
 
 /// The foam of the flags: its parameters through the table, graded in the model's own frame,

@@ -21,10 +21,10 @@ fn a_frame_infill_is_optimised_reported_and_sliced() {
             "0.4",
             "--frame-sites",
             "60",
-            "--frame-fem-voxels",
-            "24",
+            "--frame-fem-elements",
+            "20000",
             "--frame-fem-loads",
-            "50",
+            "2",
             "--pixel-size",
             "0.4",
             "--layer-height",
@@ -58,22 +58,31 @@ fn a_frame_infill_is_optimised_reported_and_sliced() {
     for d in [u, o] {
         assert!(max(d) <= d["worst_case_deformation_mm"].as_f64().unwrap() * (1.0 + 1e-9));
     }
-    // Table 2: the voxel FEM of the solid and of a uniform hollowing of the same volume, under
-    // the same loads; both deform, and the colour maps of both are written.
+    // Table 2 through fem's judge: the solid and a uniform hollowing of the same voxel
+    // volume, under the same two loads, at h and 2h. At this small a budget (20 000 elements
+    // of the box: h ≈ 0.8 mm) the 0.8 mm struts are not resolved, and the report says so and
+    // why; both solids deform at both resolutions, and the colour maps of both are written.
     let t2 = &report["voxel_fem"];
     let vol = |k: &str| t2[k].as_f64().unwrap_or_else(|| panic!("{k} in {t2}"));
-    assert!(
-        (vol("frame_volume_mm3") - num("solid_volume_mm3")).abs() <= 0.05 * num("solid_volume_mm3"),
-        "{t2}"
-    );
-    assert!(vol("hollowing_volume_mm3") <= vol("frame_volume_mm3"));
+    assert_eq!(t2["resolved"].as_bool(), Some(false), "{t2}");
+    assert!(t2["note"].as_str().unwrap().contains("budget"), "{t2}");
+    assert_eq!(t2["loads"].as_u64(), Some(2));
+    assert!(vol("voxel_mm") >= 0.79 && vol("wall_mm") == 0.8, "{t2}");
+    // Voxel for voxel (a flat face's layer of equal depths goes in or out whole).
+    let (fv, hv) = (vol("frame_volume_mm3"), vol("hollowing_volume_mm3"));
+    assert!((hv - fv).abs() <= 0.15 * fv, "{t2}");
     for solid in ["uniform_hollowing", "optimised"] {
         let d = &t2[solid];
-        let (mean, max) = (
-            d["mean_deformation_mm"].as_f64().unwrap(),
-            d["max_deformation_mm"].as_f64().unwrap(),
-        );
-        assert!(mean > 0.0 && mean <= max && max.is_finite(), "{solid}: {d}");
+        let at = |k: &str| d[k].as_f64().unwrap_or_else(|| panic!("{k} in {d}"));
+        for (mean, max) in [
+            (at("mean_deformation_mm"), at("max_deformation_mm")),
+            (
+                at("coarse_mean_deformation_mm"),
+                at("coarse_max_deformation_mm"),
+            ),
+        ] {
+            assert!(mean > 0.0 && mean <= max && max.is_finite(), "{solid}: {d}");
+        }
     }
     for png in ["deformation_frame.png", "deformation_solid.png"] {
         let img = image::open(dir.join(png)).unwrap().to_rgb8();
@@ -131,7 +140,7 @@ fn bad_frame_values_are_refused_with_nothing_written() {
             "--material-fraction must lie strictly between 0 and 1",
         ),
         (vec!["--frame-sites", "3"], "--frame-sites 3"),
-        (vec!["--frame-fem-voxels", "4"], "--frame-fem-voxels 4"),
+        (vec!["--frame-fem-elements", "4"], "--frame-fem-elements 4"),
         // A budget below the frame at its thinnest printable beams.
         (vec!["--material-fraction", "0.01"], "below the"),
     ] {
@@ -170,10 +179,10 @@ fn the_frame_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
         "0.4",
         "--frame-sites",
         "60",
-        "--frame-fem-voxels",
-        "16",
+        "--frame-fem-elements",
+        "5000",
         "--frame-fem-loads",
-        "8",
+        "1",
         "--pixel-size",
         "0.4",
         "--layer-height",
