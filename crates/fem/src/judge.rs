@@ -170,7 +170,8 @@ impl NodalField {
     pub fn at(&self, p: [f64; 3]) -> f32 {
         let [nx, ny, nz] = self.nodes;
         let c: [f64; 3] = std::array::from_fn(|a| (p[a] - self.origin[a]) / self.h);
-        if (0..3).any(|a| !(c[a] >= 0.0) || c[a] > (self.nodes[a] - 1) as f64) {
+        let within = |a: usize| (0.0..=(self.nodes[a] - 1) as f64).contains(&c[a]);
+        if !(0..3).all(within) {
             return 0.0;
         }
         let i: [usize; 3] = std::array::from_fn(|a| c[a].floor() as usize);
@@ -674,6 +675,9 @@ fn project(basis: &[Vec<f64>], v: &mut [f64]) {
     }
 }
 
+/// A free body's used nodes and the orthonormal rigid motions of their DOFs.
+type FreeBody = (Vec<usize>, Vec<Vec<f64>>);
+
 /// The answers of one resolution.
 fn resolution(
     solid: &Solid,
@@ -694,7 +698,7 @@ fn resolution(
     };
     let used = used_nodes(&m);
     // Per load: the force vector; and the rigid basis of the used nodes when free-floating.
-    let (forces, free_body): (Vec<Vec<f64>>, Option<(Vec<usize>, Vec<Vec<f64>>)>) = match loading {
+    let (forces, free_body): (Vec<Vec<f64>>, Option<FreeBody>) = match loading {
         Loading::Case(_) => (vec![m.force.clone()], None),
         Loading::Patches {
             points,
@@ -870,7 +874,7 @@ mod tests {
                 s ^= s << 13;
                 s ^= s >> 7;
                 s ^= s << 17;
-                s % 5 != 0
+                !s.is_multiple_of(5)
             })
             .collect();
         let d = distance_to_void(&occ, dims);
