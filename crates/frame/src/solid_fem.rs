@@ -184,7 +184,8 @@ pub fn compare(
         keep_field: true,
         ..o.judge.clone()
     };
-    let h = pick(&frame_solid, &jo).map_err(err("frame"))?.h_mm;
+    let picked = pick(&frame_solid, &jo).map_err(err("frame"))?;
+    let h = picked.h_mm;
     // The hollowing's wall: as many voxel centres at h within t of the surface as the
     // frame's solid has.
     let (origin, dims) = fem::judge::grid_of(bounds, h);
@@ -267,16 +268,21 @@ pub fn compare(
         SolidDeformations::of(&framed),
     );
     let diff = |f: f64, h: f64| (f - h) / h;
-    let note = match (&framed.note, &hollow.note) {
-        (Some(a), Some(b)) if a != b => Some(format!("frame: {a}; hollowing: {b}")),
-        (a, b) => a.clone().or(b.clone()),
-    };
+    // The wall's note is the pick's (it names the budget); a solid without an answer at 2h
+    // adds its own.
+    let mut notes: Vec<String> = picked.note.clone().into_iter().collect();
+    for (name, v) in [("frame", &framed), ("hollowing", &hollow)] {
+        if v.coarse.is_none() {
+            notes.push(format!("{name}: {}", v.note.clone().unwrap_or_default()));
+        }
+    }
+    let note = (!notes.is_empty()).then(|| notes.join("; "));
     Ok((
         SolidComparison {
             voxel_mm: h,
             wall_mm: framed.wall_mm,
             elements_across: framed.elements_across,
-            resolved: framed.resolved && hollow.resolved,
+            resolved: picked.resolved,
             note,
             loads: chosen.len(),
             load_indices: chosen.clone(),
