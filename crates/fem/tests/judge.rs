@@ -10,6 +10,15 @@ use fem::judge::{JudgeOptions, Loading, Solid, judge, pick};
 const E: f64 = 2000.0;
 const NU: f64 = 0.3;
 
+/// The beam [0, l] × [0, b]² of the test material, `inside` its occupancy.
+fn beam(l: f64, b: f64, inside: &(dyn Fn([f64; 3]) -> u8 + Sync)) -> Solid<'_> {
+    Solid {
+        bounds: ([0.0; 3], [l, b, b]),
+        material_at: inside,
+        materials: vec![Material::new("test", E, NU)],
+    }
+}
+
 /// A slender cantilever (40 × 4 × 4 mm, L/b = 10): the judge measures its wall, and at the
 /// h it picks from it the tip deflection is Timoshenko's within 3 %; at 2h the error (against
 /// the converged answer, a solve at h/2) is within the coarse answer's Richardson estimate,
@@ -18,11 +27,7 @@ const NU: f64 = 0.3;
 fn a_slender_cantilever_matches_timoshenko_at_the_resolution_the_judge_picks() {
     let (l, b, f) = (40.0, 4.0, 10.0);
     let inside = |p: [f64; 3]| cases::in_box(p, [l, b, b]) as u8;
-    let solid = Solid {
-        bounds: ([0.0; 3], [l, b, b]),
-        material_at: &inside,
-        materials: vec![Material::new("test", E, NU)],
-    };
+    let solid = beam(l, b, &inside);
     // The wall it measures is the beam's side, within a probe voxel.
     let o = JudgeOptions {
         max_elements: 200_000,
@@ -86,11 +91,7 @@ fn a_slender_cantilever_matches_timoshenko_at_the_resolution_the_judge_picks() {
 fn the_trilinear_element_locks_where_the_judges_does_not() {
     let (l, b, f) = (40.0, 4.0, 10.0);
     let inside = |p: [f64; 3]| cases::in_box(p, [l, b, b]) as u8;
-    let solid = Solid {
-        bounds: ([0.0; 3], [l, b, b]),
-        material_at: &inside,
-        materials: vec![Material::new("test", E, NU)],
-    };
+    let solid = beam(l, b, &inside);
     let case = cases::cantilever_case(l, b, f);
     let o = JudgeOptions {
         wall_mm: Some(b),
