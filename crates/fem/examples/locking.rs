@@ -22,6 +22,7 @@ fn main() {
         bounds: ([0.0; 3], [l, b, b]),
         material_at: &inside,
         materials: vec![Material::new("test", e, nu)],
+        voxels: None,
     };
     for n in [1, 2, 3, 4, 6, 8] {
         let h = b / n as f64;

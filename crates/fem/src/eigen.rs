@@ -119,6 +119,28 @@ pub fn rigid_modes(nodes: &[[f64; 3]], rotations: bool) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// [`rigid_modes`] made orthonormal (in their order); a mode the others already span (nodes
+/// on one line) is left out, so there may be fewer than six.
+pub fn rigid_basis(nodes: &[[f64; 3]], rotations: bool) -> Vec<Vec<f64>> {
+    orthonormal(rigid_modes(nodes, rotations))
+}
+
+/// Gram–Schmidt of `vectors` in their order ([`project_out`] against those before); one
+/// that the others already span is left out.
+pub fn orthonormal(vectors: impl IntoIterator<Item = Vec<f64>>) -> Vec<Vec<f64>> {
+    let mut q: Vec<Vec<f64>> = Vec::new();
+    for mut v in vectors {
+        let before = dot(&v, &v).sqrt();
+        project_out(&mut v, &q);
+        let nv = dot(&v, &v).sqrt();
+        if nv > 1e-9 * before {
+            v.iter_mut().for_each(|x| *x /= nv);
+            q.push(v);
+        }
+    }
+    q
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     crate::solver::dot(a, b)
 }
@@ -127,7 +149,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// Classical Gram–Schmidt against the whole basis at once (all coefficients from one pass,
 /// then one update pass), parallel over chunks of the vector, so a step costs two sweeps
 /// instead of one thread hand-off per basis vector.
-fn project_out(v: &mut [f64], basis: &[Vec<f64>]) {
+pub fn project_out(v: &mut [f64], basis: &[Vec<f64>]) {
     const CHUNK: usize = 8192;
     for _ in 0..2 {
         let parts: Vec<Vec<f64>> = v
@@ -210,15 +232,7 @@ pub fn smallest_positive(
     let solve = |b: &[f64]| chol.solve(b);
 
     let t = std::time::Instant::now();
-    // Orthonormal rigid basis.
-    let mut q: Vec<Vec<f64>> = Vec::new();
-    for m in rigid {
-        let mut v = m.clone();
-        project_out(&mut v, &q);
-        let nv = dot(&v, &v).sqrt();
-        v.iter_mut().for_each(|x| *x /= nv);
-        q.push(v);
-    }
+    let q = orthonormal(rigid.iter().cloned());
     let rigid_rq: Vec<f64> = q.iter().map(|v| dot(v, &spmv(&k, v))).collect();
 
     // Lanczos on P A⁻¹ P from a deterministic start vector.

@@ -8,7 +8,7 @@
 //! element by element: K = K_uu − K_ua K_aa⁻¹ K_au. On a cube the bubbles' gradients
 //! integrate to zero, so the element still passes the patch test (uniform strain is exact),
 //! and pure bending is represented exactly. The bubbles' gradients vanish at the centre, so
-//! the centre strain of [`b_matrix`] holds for both elements.
+//! the centre strain of the compatible part holds for both elements.
 //!
 //! Corner c has offsets (c & 1, c >> 1 & 1, c >> 2 & 1); DOFs are corner-major (ux, uy, uz).
 //! Strains are Voigt vectors (xx, yy, zz, yz, zx, xy) with engineering shears. The stiffness

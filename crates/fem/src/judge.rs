@@ -26,7 +26,7 @@
 //! few nodes is a singularity whose displacement grows as h shrinks (spread it: a patch, a
 //! load case's region).
 
-use crate::eigen::rigid_modes;
+use crate::eigen::{project_out, rigid_basis};
 use crate::hex8::Element;
 use crate::loadcase::{LoadCase, LoadCaseError};
 use crate::solver::SolveOptions;
@@ -97,6 +97,18 @@ pub struct Solid<'a> {
     pub material_at: &'a (dyn Fn([f64; 3]) -> u8 + Sync),
     /// The material table.
     pub materials: Vec<Material>,
+    /// Its voxels at one resolution, when the caller has them (a rank-matched set, or a
+    /// field too slow to sample twice): used instead of `material_at` at that h.
+    pub voxels: Option<Voxels<'a>>,
+}
+
+/// A solid's voxels on the judge's grid at edge `h` ([`grid_of`]'s layout, x fastest).
+#[derive(Clone, Copy)]
+pub struct Voxels<'a> {
+    /// The voxel edge, mm.
+    pub h: f64,
+    /// Per element: 0 void, m ≥ 1 material m.
+    pub material: &'a [u8],
 }
 
 /// What the solid carries.
@@ -195,12 +207,10 @@ pub struct Convergence {
     pub fine: f64,
     /// At 2h (NaN, null in JSON, when there is no answer at 2h).
     pub coarse: f64,
-    /// |fine − coarse| / |fine| (infinite, null in JSON, without a coarse answer).
+    /// |fine − coarse| / |fine| (infinite, null in JSON, without a coarse answer): the
+    /// Richardson estimate of the fine answer's relative error for first-order convergence
+    /// (the slowest this element shows), and half that of the coarse answer's.
     pub change: f64,
-    /// A Richardson estimate of the fine answer's relative error for first-order
-    /// convergence (the slowest this element shows): |fine − coarse| / |fine|, and twice
-    /// that for the coarse answer's.
-    pub error_estimate: f64,
 }
 
 impl Convergence {
@@ -218,7 +228,6 @@ impl Convergence {
             fine,
             coarse,
             change,
-            error_estimate: change,
         }
     }
 }
@@ -226,15 +235,9 @@ impl Convergence {
 /// The judge's verdict on a solid.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Verdict {
-    /// The thinnest wall, mm.
-    pub wall_mm: f64,
-    /// Whether `wall_mm` was measured (else given).
-    pub wall_measured: bool,
-    /// Elements across that wall at the fine resolution.
-    pub elements_across: f64,
-    /// Whether the fine resolution has [`JudgeOptions::elements_across`] across the wall.
-    pub resolved: bool,
-    /// Why not, when not resolved.
+    /// The resolution and whether it resolves the wall.
+    pub pick: Pick,
+    /// Why the wall is not resolved, or why there is no answer at 2h; none when neither.
     pub note: Option<String>,
     /// The answers at h.
     pub fine: Resolution,
@@ -280,7 +283,7 @@ pub enum JudgeError {
 
 /// The resolution the judge picks for a solid: the voxel edge, the wall it resolves, and
 /// whether it resolves it.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Pick {
     /// The fine voxel edge h, mm.
     pub h_mm: f64,
@@ -367,14 +370,8 @@ pub fn grid_of(bounds: ([f64; 3], [f64; 3]), h: f64) -> ([f64; 3], [usize; 3]) {
 
 /// Judges `solid` under `loading`.
 pub fn judge(solid: &Solid, loading: &Loading, o: &JudgeOptions) -> Result<Verdict, JudgeError> {
-    let Pick {
-        h_mm: h,
-        wall_mm: wall,
-        wall_measured: measured,
-        elements_across: across,
-        resolved,
-        note: wall_note,
-    } = pick(solid, o)?;
+    let pick = pick(solid, o)?;
+    let h = pick.h_mm;
     let fine = resolution(solid, loading, h, o, o.keep_field)?;
     // A wall under 2h may vanish or come apart at 2h: then there is no convergence figure,
     // and the verdict says why.
@@ -400,15 +397,12 @@ pub fn judge(solid: &Solid, loading: &Loading, o: &JudgeOptions) -> Result<Verdi
     let both = |q: &dyn Fn(&Resolution) -> f64| {
         Convergence::of(q(&fine), coarse.as_ref().map_or(f64::NAN, q))
     };
-    let note = match (wall_note, coarse_note) {
+    let note = match (pick.note.clone(), coarse_note) {
         (Some(a), Some(b)) => Some(format!("{a}; {b}")),
         (a, b) => a.or(b),
     };
     Ok(Verdict {
-        wall_mm: wall,
-        wall_measured: measured,
-        elements_across: across,
-        resolved,
+        pick,
         note,
         max_displacement: both(&|r| max(&r.max_displacement_mm)),
         mean_displacement: both(&mean),
@@ -430,16 +424,19 @@ pub fn voxelize(solid: &Solid, h: f64, element: Element) -> Result<VoxelModel, J
     m.origin = origin;
     m.element = element;
     let [nx, ny, _] = dims;
-    m.material = (0..dims.iter().product::<usize>())
-        .into_par_iter()
-        .with_min_len(256)
-        .map(|e| {
-            let ijk = [e % nx, e / nx % ny, e / (nx * ny)];
-            (solid.material_at)(std::array::from_fn(|a| {
-                origin[a] + h * (ijk[a] as f64 + 0.5)
-            }))
-        })
-        .collect();
+    m.material = match solid.voxels {
+        Some(v) if v.h == h && v.material.len() == m.material.len() => v.material.to_vec(),
+        _ => (0..dims.iter().product::<usize>())
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|e| {
+                let ijk = [e % nx, e / nx % ny, e / (nx * ny)];
+                (solid.material_at)(std::array::from_fn(|a| {
+                    origin[a] + h * (ijk[a] as f64 + 0.5)
+                }))
+            })
+            .collect(),
+    };
     if m.material.iter().all(|&v| v == 0) {
         return Err(JudgeError::Empty { h_mm: h });
     }
@@ -473,7 +470,10 @@ fn thinnest_wall(solid: &Solid, h: f64, quantile: f64) -> Result<f64, JudgeError
     let mut ridge: Vec<f64> = (0..d2.len()).into_par_iter().filter_map(ridge_of).collect();
     ridge.sort_by(f64::total_cmp);
     let q = quantile.clamp(0.0, 1.0);
-    Ok(ridge[((ridge.len() - 1) as f64 * q).round() as usize].max(h))
+    // No ridge inside the margin (a solid that fills its box to the grid's edge): one voxel.
+    Ok(ridge
+        .get((ridge.len().saturating_sub(1) as f64 * q).round() as usize)
+        .map_or(h, |&t| t.max(h)))
 }
 
 /// Per voxel, the squared distance (in voxels) from its centre to the nearest void voxel's
@@ -644,37 +644,6 @@ fn three_two_one(m: &VoxelModel, nodes: &[usize]) -> Option<[(usize, usize); 6]>
     Some([(a, 0), (a, 1), (a, 2), (b, i1), (b, i2), (c, j)])
 }
 
-/// Orthonormal rigid motions (3 translations, 3 rotations) of `nodes`' DOFs, in their order.
-fn rigid_basis(m: &VoxelModel, nodes: &[usize]) -> Vec<Vec<f64>> {
-    let p: Vec<[f64; 3]> = nodes.iter().map(|&n| m.node_position(n)).collect();
-    rigid_basis_of(&p)
-}
-
-/// Orthonormal rigid motions of points' translations (3 per point), in their order; fewer
-/// than six when the points are on a line.
-pub fn rigid_basis_of(p: &[[f64; 3]]) -> Vec<Vec<f64>> {
-    let mut basis: Vec<Vec<f64>> = Vec::new();
-    for mut v in rigid_modes(p, false) {
-        for b in &basis {
-            let d: f64 = v.iter().zip(b).map(|(x, y)| x * y).sum();
-            v.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
-        }
-        let l = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if l > 1e-9 {
-            v.iter_mut().for_each(|x| *x /= l);
-            basis.push(v);
-        }
-    }
-    basis
-}
-
-fn project(basis: &[Vec<f64>], v: &mut [f64]) {
-    for b in basis {
-        let d: f64 = v.iter().zip(b).map(|(x, y)| x * y).sum();
-        v.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
-    }
-}
-
 /// A free body's used nodes and the orthonormal rigid motions of their DOFs.
 type FreeBody = (Vec<usize>, Vec<Vec<f64>>);
 
@@ -724,13 +693,13 @@ fn resolution(
                     })
                 })
                 .collect();
-            let basis = rigid_basis_of(&centroids);
+            let basis = rigid_basis(&centroids, false);
             let n_dofs = 3 * used.len();
             let f: Vec<Vec<f64>> = forces
                 .par_iter()
                 .map(|load| {
                     let mut flat: Vec<f64> = load.iter().flatten().copied().collect();
-                    project(&basis, &mut flat);
+                    project_out(&mut flat, &basis);
                     let norm = flat.iter().map(|x| x * x).sum::<f64>().sqrt();
                     let s = if norm > 0.0 { scale_n / norm } else { 0.0 };
                     let mut out = vec![0.0; n_dofs];
@@ -752,7 +721,8 @@ fn resolution(
                 mask[axis] = true;
                 m.fix(n, mask, [0.0; 3]);
             }
-            let basis = rigid_basis(&m, &nodes);
+            let positions: Vec<[f64; 3]> = nodes.iter().map(|&n| m.node_position(n)).collect();
+            let basis = rigid_basis(&positions, false);
             (f, Some((nodes, basis)))
         }
     };
@@ -788,7 +758,7 @@ fn resolution(
                 .iter()
                 .flat_map(|&n| [sol.u[3 * n], sol.u[3 * n + 1], sol.u[3 * n + 2]])
                 .collect();
-            project(basis, &mut d);
+            project_out(&mut d, basis);
             for (i, &n) in nodes.iter().enumerate() {
                 sol.u[3 * n..3 * n + 3].copy_from_slice(&d[3 * i..3 * i + 3]);
             }

@@ -7,7 +7,11 @@
 //! analytic derivatives and frames solved sparsely ([`beam`]); the smallest positive
 //! eigenpairs of free-floating stiffness matrices
 //! (frames or voxels) by shift-invert Lanczos with rigid-mode deflation ([`eigen`]);
-//! Frame3DD input files with shear-deformable general sections ([`frame3dd`]).
+//! Frame3DD input files with shear-deformable general sections ([`frame3dd`]); and the judge
+//! every method's "stronger than the simple alternative" goes through ([`judge`]): a printed
+//! solid solved at the voxel its thinnest wall needs (incompatible-mode hexahedra, which do not
+//! lock in bending) and again at twice it, each answer with its convergence figure, and an
+//! unresolved wall said as such. Its method and limits are in its module docs.
 //!
 //! Load cases (supports, loads, materials by region) come from one JSON format ([`loadcase`]).
 //! Units: mm, N, MPa.

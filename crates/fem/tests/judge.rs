@@ -16,6 +16,7 @@ fn beam(l: f64, b: f64, inside: &(dyn Fn([f64; 3]) -> u8 + Sync)) -> Solid<'_> {
         bounds: ([0.0; 3], [l, b, b]),
         material_at: inside,
         materials: vec![Material::new("test", E, NU)],
+        voxels: None,
     }
 }
 
@@ -48,7 +49,7 @@ fn a_slender_cantilever_matches_timoshenko_at_the_resolution_the_judge_picks() {
         ..o
     };
     let v = judge(&solid, &Loading::Case(&case), &o).expect("judged");
-    assert!(v.resolved, "{:?}", v.note);
+    assert!(v.pick.resolved, "{:?}", v.note);
     assert_eq!(v.fine.h_mm, 1.0);
     let want = cases::timoshenko_tip(l, b, E, NU, f);
     let fine = v.max_displacement.fine;
@@ -70,9 +71,9 @@ fn a_slender_cantilever_matches_timoshenko_at_the_resolution_the_judge_picks() {
     .fine;
     let coarse_err = (v.max_displacement.coarse / converged - 1.0).abs();
     assert!(
-        coarse_err <= 2.0 * v.max_displacement.error_estimate,
+        coarse_err <= 2.0 * v.max_displacement.change,
         "coarse error {coarse_err} against the estimate {}",
-        2.0 * v.max_displacement.error_estimate
+        2.0 * v.max_displacement.change
     );
     // The root's bending stress M c / I = 6 F L / b³, read at element centres off the clamped
     // nodes (half an element in from the surface and one element from the root): a bound,
@@ -113,6 +114,7 @@ fn a_thin_plate_at_one_element_across_is_flagged_unresolved() {
         bounds: ([0.0; 3], [w, w, t]),
         material_at: &inside,
         materials: vec![Material::new("test", E, NU)],
+        voxels: None,
     };
     let case = cases::cantilever_case(w, t.max(w), 1.0);
     // The budget of a 1 mm grid over the plate's box (with its margins).
@@ -122,11 +124,11 @@ fn a_thin_plate_at_one_element_across_is_flagged_unresolved() {
         ..Default::default()
     };
     let v = judge(&solid, &Loading::Case(&case), &o).expect("judged");
-    assert!(!v.resolved);
+    assert!(!v.pick.resolved);
     assert!(
-        v.elements_across <= 1.0 + 1e-9,
+        v.pick.elements_across <= 1.0 + 1e-9,
         "{} across",
-        v.elements_across
+        v.pick.elements_across
     );
     let note = v.note.expect("a reason");
     assert!(note.contains("budget"), "{note}");

@@ -9,6 +9,7 @@
 use crate::initial::FrameModel;
 use crate::stiffness::{StiffnessError, beams};
 use fem::beam::BeamMaterial;
+use fem::eigen::{project_out, rigid_basis};
 use fem::sparse::SparseCholesky;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -22,30 +23,6 @@ pub struct Deformations {
     pub max_deformation_mm: f64,
     /// 10 N / λ*_min: the largest ‖D‖ any equilibrated load of 10 N can give.
     pub worst_case_deformation_mm: f64,
-}
-
-/// An orthonormal basis of the rigid motions of the nodes (6 DOFs each, or 3 without
-/// `rotations`).
-pub fn rigid_basis(nodes: &[[f64; 3]], rotations: bool) -> Vec<Vec<f64>> {
-    let mut basis: Vec<Vec<f64>> = Vec::new();
-    for mut v in fem::eigen::rigid_modes(nodes, rotations) {
-        for b in &basis {
-            let d: f64 = v.iter().zip(b).map(|(x, y)| x * y).sum();
-            v.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
-        }
-        let l = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        v.iter_mut().for_each(|x| *x /= l);
-        basis.push(v);
-    }
-    basis
-}
-
-/// Removes the rigid motions (an orthonormal `basis`) from v.
-pub fn project(basis: &[Vec<f64>], v: &mut [f64]) {
-    for b in basis {
-        let d: f64 = v.iter().zip(b).map(|(x, y)| x * y).sum();
-        v.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
-    }
 }
 
 /// The Euclidean norm.
@@ -91,7 +68,7 @@ impl Solver {
             .iter()
             .map(|l| {
                 let mut f = l.clone();
-                project(&self.basis, &mut f);
+                project_out(&mut f, &self.basis);
                 f.split_off(6)
             })
             .collect();
@@ -101,7 +78,7 @@ impl Solver {
             .map(|x| {
                 let mut d = vec![0.0; 6];
                 d.extend(x);
-                project(&self.basis, &mut d);
+                project_out(&mut d, &self.basis);
                 d
             })
             .collect()
@@ -181,7 +158,7 @@ impl RandomLoads {
             }
         }
         let at: Vec<[f64; 3]> = nodes.iter().map(|&j| m.nodes[j]).collect();
-        project(&fem::judge::rigid_basis_of(&at), &mut f);
+        project_out(&mut f, &rigid_basis(&at, false));
         let scale = 10.0 / norm(&f);
         let mut out = vec![0.0; 6 * m.nodes.len()];
         for (i, &j) in nodes.iter().enumerate() {

@@ -234,9 +234,6 @@ impl FrameInfill {
                 ..o.solid_fem.clone()
             },
         )?;
-        if o.cancel.requested() {
-            return Err(FrameInfillError::Cancelled);
-        }
         let report = FrameReport {
             nodes: r.model.nodes.len(),
             beams: r.model.beams.len(),

@@ -5,9 +5,10 @@
 //! thinnest) and the element budget, with every answer at h and at 2h.
 //!
 //! Both solids are voxelised at element centres at the judge's h: the frame's where the part
-//! and its field are inside; the hollowing's where the part is inside within t of its
-//! surface, t chosen so that it has as many voxels as the frame's at h (the same volume,
-//! voxel for voxel). Each keeps its largest face-connected piece.
+//! and its field are inside (its largest face-connected piece kept); the hollowing's as many
+//! of the part's inside voxels, those nearest its surface (ties in index order), so the two
+//! volumes are equal voxel for voxel; at 2h the hollowing is the part within that depth t of
+//! its surface.
 //!
 //! The loads are the frame evaluation's: a force at each of the frame's surface nodes, each
 //! acting on the solid's surface nodes within [`PATCH_MM`] of it (a fingertip's contact, and
@@ -20,7 +21,7 @@
 
 use crate::evaluate::RandomLoads;
 use fem::beam::BeamMaterial;
-use fem::judge::{JudgeError, JudgeOptions, Loading, Solid, Verdict, judge, pick};
+use fem::judge::{JudgeError, JudgeOptions, Loading, Solid, Verdict, Voxels, judge};
 use geom::bvh::MeshBvh;
 use geom::field::Field;
 use geom::glam::Vec3;
@@ -116,6 +117,8 @@ pub struct SolidComparison {
     pub hollowing_volume_mm3: f64,
     /// Frame solid left out as not face-connected to its main piece at h, mm³.
     pub dropped_mm3: f64,
+    /// Hollowing left out the same way, mm³ (its volume is the frame's less this).
+    pub hollowing_dropped_mm3: f64,
     /// The uniform hollowing's wall thickness, mm.
     pub hollowing_wall_mm: f64,
     /// The uniformly hollowed part.
@@ -177,50 +180,9 @@ pub fn compare(
         bounds,
         material_at: &in_frame,
         materials: materials.clone(),
+        voxels: None,
     };
     let err = |solid| move |source| SolidFemError::Judge { solid, source };
-    let jo = JudgeOptions {
-        wall_mm: Some(2.0 * r_min),
-        keep_field: true,
-        ..o.judge.clone()
-    };
-    let picked = pick(&frame_solid, &jo).map_err(err("frame"))?;
-    let h = picked.h_mm;
-    // The hollowing's wall: as many voxel centres at h within t of the surface as the
-    // frame's solid has.
-    let (origin, dims) = fem::judge::grid_of(bounds, h);
-    let centre = Vec3::new(origin[0] as f32, origin[1] as f32, origin[2] as f32)
-        + Vec3::splat(0.5 * h as f32);
-    let sdf = geom::grid::sdf(surface, centre, h as f32, dims, f32::INFINITY);
-    let mut frame_model =
-        fem::judge::voxelize(&frame_solid, h, jo.element).map_err(err("frame"))?;
-    frame_model.keep_largest_piece();
-    let n = frame_model.material.iter().filter(|&&m| m != 0).count();
-    let mut depth: Vec<f32> = sdf.data.iter().filter(|&&d| d < 0.0).map(|d| -d).collect();
-    depth.par_sort_unstable_by(f32::total_cmp);
-    // The n shallowest; a run of equal depths at the n-th (a flat face's layer) goes in or
-    // out whole, whichever leaves the count nearer n.
-    let wall = match depth.get(n.saturating_sub(1)) {
-        None => depth.last().copied().unwrap_or(0.0),
-        Some(&d) => {
-            let first = depth.partition_point(|&x| x < d);
-            let last = depth.partition_point(|&x| x <= d);
-            if n - first < last - n && first > 0 {
-                depth[first - 1]
-            } else {
-                d
-            }
-        }
-    };
-    let in_hollow = |p: [f64; 3]| {
-        let q = v3(p);
-        (surface.inside(q) && surface.closest(q, wall).is_some_and(|c| c.distance <= wall)) as u8
-    };
-    let hollow_solid = Solid {
-        bounds,
-        material_at: &in_hollow,
-        materials,
-    };
     // The loads: the two worst first, then the others in order.
     let mut chosen: Vec<usize> = Vec::new();
     for k in worst.into_iter().chain(0..loads.count) {
@@ -239,11 +201,49 @@ pub fn compare(
         scale_n: 10.0,
     };
     let jo = JudgeOptions {
-        h_mm: Some(h),
-        ..jo
+        wall_mm: Some(2.0 * r_min),
+        keep_field: true,
+        ..o.judge.clone()
     };
-    let hollow = judge(&hollow_solid, &loading, &jo).map_err(err("uniformly hollowed"))?;
     let framed = judge(&frame_solid, &loading, &jo).map_err(err("frame"))?;
+    let h = framed.pick.h_mm;
+    // The hollowing at h: the frame's count of voxels (its main piece), the inside voxel
+    // centres nearest the surface (ties in index order). At 2h: within the n-th's depth.
+    let n = framed.fine.elements;
+    let (origin, dims) = fem::judge::grid_of(bounds, h);
+    let centre = Vec3::new(origin[0] as f32, origin[1] as f32, origin[2] as f32)
+        + Vec3::splat(0.5 * h as f32);
+    let sdf = geom::grid::sdf(surface, centre, h as f32, dims, f32::INFINITY);
+    let mut inside: Vec<usize> = (0..sdf.data.len()).filter(|&v| sdf.data[v] < 0.0).collect();
+    inside.par_sort_unstable_by(|&x, &y| sdf.data[y].total_cmp(&sdf.data[x]).then(x.cmp(&y)));
+    inside.truncate(n);
+    let wall = inside.last().map_or(0.0, |&v| -sdf.data[v]);
+    let mut hollow_voxels = vec![0u8; sdf.data.len()];
+    for v in inside {
+        hollow_voxels[v] = 1;
+    }
+    let in_hollow = |p: [f64; 3]| {
+        let q = v3(p);
+        (surface.inside(q) && surface.closest(q, wall).is_some_and(|c| c.distance <= wall)) as u8
+    };
+    let hollow_solid = Solid {
+        bounds,
+        material_at: &in_hollow,
+        materials,
+        voxels: Some(Voxels {
+            h,
+            material: &hollow_voxels,
+        }),
+    };
+    let hollow = judge(
+        &hollow_solid,
+        &loading,
+        &JudgeOptions {
+            h_mm: Some(h),
+            ..jo
+        },
+    )
+    .map_err(err("uniformly hollowed"))?;
     // Fig. 5: both solids' surfaces under the first load.
     let positions = &surface.mesh().positions;
     let on_surface = |v: &Verdict| -> Vec<f32> {
@@ -268,21 +268,22 @@ pub fn compare(
         SolidDeformations::of(&framed),
     );
     let diff = |f: f64, h: f64| (f - h) / h;
-    // The wall's note is the pick's (it names the budget); a solid without an answer at 2h
-    // adds its own.
-    let mut notes: Vec<String> = picked.note.clone().into_iter().collect();
-    for (name, v) in [("frame", &framed), ("hollowing", &hollow)] {
-        if v.coarse.is_none() {
-            notes.push(format!("{name}: {}", v.note.clone().unwrap_or_default()));
-        }
-    }
-    let note = (!notes.is_empty()).then(|| notes.join("; "));
+    // The frame's note (the wall at its pick, which names the budget; no answer at 2h), and
+    // the hollowing's when it has no answer at 2h.
+    let note = match (&framed.note, hollow.coarse.is_none()) {
+        (a, true) => Some(format!(
+            "{}hollowing: {}",
+            a.as_ref().map_or(String::new(), |a| format!("{a}; ")),
+            hollow.note.clone().unwrap_or_default()
+        )),
+        (a, false) => a.clone(),
+    };
     Ok((
         SolidComparison {
             voxel_mm: h,
-            wall_mm: framed.wall_mm,
-            elements_across: framed.elements_across,
-            resolved: picked.resolved,
+            wall_mm: framed.pick.wall_mm,
+            elements_across: framed.pick.elements_across,
+            resolved: framed.pick.resolved,
             note,
             loads: chosen.len(),
             load_indices: chosen.clone(),
@@ -290,6 +291,7 @@ pub fn compare(
             hollowing_volume_mm3: hollow.fine.volume_mm3,
             dropped_mm3: framed.fine.dropped_mm3,
             hollowing_wall_mm: wall as f64,
+            hollowing_dropped_mm3: hollow.fine.dropped_mm3,
             max_difference: diff(uf.max_deformation_mm, uh.max_deformation_mm),
             coarse_max_difference: diff(uf.coarse_max_deformation_mm, uh.coarse_max_deformation_mm),
             uniform_hollowing: uh,

@@ -68,9 +68,13 @@ fn a_frame_infill_is_optimised_reported_and_sliced() {
     assert!(t2["note"].as_str().unwrap().contains("budget"), "{t2}");
     assert_eq!(t2["loads"].as_u64(), Some(2));
     assert!(vol("voxel_mm") >= 0.79 && vol("wall_mm") == 0.8, "{t2}");
-    // Voxel for voxel (a flat face's layer of equal depths goes in or out whole).
+    // Voxel for voxel: the hollowing has the frame's count at h, less any piece of it not
+    // face-connected to its main one.
     let (fv, hv) = (vol("frame_volume_mm3"), vol("hollowing_volume_mm3"));
-    assert!((hv - fv).abs() <= 0.15 * fv, "{t2}");
+    assert!(
+        (hv + vol("hollowing_dropped_mm3") - fv).abs() <= 1e-9 * fv,
+        "{t2}"
+    );
     for solid in ["uniform_hollowing", "optimised"] {
         let d = &t2[solid];
         let at = |k: &str| d[k].as_f64().unwrap_or_else(|| panic!("{k} in {d}"));
