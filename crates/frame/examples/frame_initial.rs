@@ -32,13 +32,18 @@ fn main() {
             frame::stiffness::smallest_mode(&m, BeamMaterial::isotropic(2000.0, 0.35)).expect("λ");
         let eig = t.elapsed().as_secs_f64();
         println!(
-            "{model}, {sites} sites ({} on the surface): {} nodes, {} beams ({} on the surface), {}/{} tetrahedra kept; CVT energy {:.3} → {:.3} mm²; initial frame {init:.2} s, λ*_min = {lambda:.4e} N/mm in {eig:.2} s",
+            "{model}, {sites} sites ({} on the surface): {} nodes, {} beams ({} on the surface), {}/{} tetrahedra kept ({} unsound nodes dropped with {} tetrahedra; worst valence {}, spread {:.3}, tet quality {:.3}); CVT energy {:.3} → {:.3} mm²; initial frame {init:.2} s, λ*_min = {lambda:.4e} N/mm in {eig:.2} s",
             r.surface_sites,
             m.nodes.len(),
             m.beams.len(),
             m.beam_on_surface.iter().filter(|&&s| s).count(),
             r.tets_kept,
             r.tets,
+            r.unsound_nodes,
+            r.unsound_tets,
+            r.worst_valence,
+            r.worst_spread,
+            r.worst_tet_quality,
             r.energy[0],
             r.energy.last().unwrap(),
         );

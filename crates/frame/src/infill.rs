@@ -108,6 +108,9 @@ pub struct FrameReport {
     /// the part's box inside both the part and the solid; its standard error is below 0.3 %
     /// of the part's volume).
     pub solid_volume_mm3: f64,
+    /// The initial frame: its CVT, the tetrahedra kept and the unsound nodes dropped, its
+    /// worst node valence, spread and tetrahedron quality (Table 1's uniform frame is it).
+    pub initial: crate::initial::InitialReport,
     /// The topology clean-up after the optimisation.
     pub cleanup: crate::cleanup::Cleanup,
     /// The uniform-radius frame of the same volume under the random loads.
@@ -165,7 +168,7 @@ impl FrameInfill {
         let solid = surface.mesh().signed_volume();
         progress("initial frame (constrained CVT, Delaunay)")?;
         let t = Instant::now();
-        let (m0, _) = initial_frame(&surface, &o.initial)?;
+        let (m0, initial) = initial_frame(&surface, &o.initial)?;
         let initial_s = t.elapsed().as_secs_f64();
         progress("optimisation (λ*_min, MMA)")?;
         let t = Instant::now();
@@ -239,6 +242,7 @@ impl FrameInfill {
             beams: r.model.beams.len(),
             lambda_min_initial: r.lambda_initial,
             lambda_min_final: r.lambda_final,
+            initial,
             cleanup,
             volume_fraction: v / solid,
             solid_volume_mm3: solid_volume(&surface, &solid_field, 200_000),

@@ -7,8 +7,11 @@
 //! on dense samplings: each interior site moves to the centroid of the volume samples nearest
 //! to it (its Voronoi cell clipped to the shape), each surface site to the centroid of the
 //! surface samples nearest to it among the surface sites (its restricted Voronoi cell on S),
-//! projected back onto S. The tetrahedra whose centroid is inside S are kept; their edges are
-//! the beams, those on the kept set's boundary faces between surface sites forming E_S.
+//! projected back onto S. The tetrahedra whose centroid is inside S are kept, less those of
+//! unsound nodes (fewer than four beams, or beams nearly in a plane: where the cut leaves a
+//! node hanging, a near-mechanism that would make the uniform frame a straw man), dropped
+//! until none is left; their edges are the beams, those on the kept set's boundary faces
+//! between surface sites forming E_S.
 
 use crate::delaunay::{Delaunay, DelaunayError};
 use geom::bvh::MeshBvh;
@@ -69,7 +72,7 @@ pub struct FrameModel {
 }
 
 /// What the relaxation did.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct InitialReport {
     /// Sites on the surface.
     pub surface_sites: usize,
@@ -80,6 +83,112 @@ pub struct InitialReport {
     pub tets_kept: usize,
     /// All the Delaunay tetrahedra.
     pub tets: usize,
+    /// Nodes dropped as unsound (fewer than [`MIN_VALENCE`] beams, or beams nearly in a
+    /// plane: [`MIN_SPREAD`]) with their tetrahedra, until none was left.
+    pub unsound_nodes: usize,
+    /// Tetrahedra dropped with them.
+    pub unsound_tets: usize,
+    /// The kept frame's fewest beams at a node.
+    pub worst_valence: usize,
+    /// The kept frame's smallest spread of beam directions at a node (see [`spread`]).
+    pub worst_spread: f64,
+    /// The kept tetrahedra's worst quality (see [`tet_quality`]; 1 for a regular one).
+    pub worst_tet_quality: f64,
+}
+
+/// A node needs this many beams: fewer leave it hanging (a near-mechanism of the frame).
+pub const MIN_VALENCE: usize = 4;
+
+/// A node's beam directions must spread out of a plane at least this much ([`spread`]): three
+/// beams in a plane and a fourth 18° out of it give about 0.1.
+pub const MIN_SPREAD: f64 = 0.1;
+
+/// The smallest eigenvalue of Σ d̂ d̂ᵀ over a node's unit beam directions d̂: 0 when they lie
+/// in a plane (the node can move across it against the beams' bending alone), 4/3 for a
+/// regular tetrahedron's four.
+pub fn spread(directions: &[DVec3]) -> f64 {
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    for d in directions {
+        let u = d.normalize_or_zero();
+        let v = nalgebra::Vector3::new(u.x, u.y, u.z);
+        m += v * v.transpose();
+    }
+    m.symmetric_eigenvalues().min()
+}
+
+/// A tetrahedron's quality 6√2·V / l_rms³ (l_rms the root mean square of its six edges): 1 for
+/// a regular tetrahedron, 0 for a flat one.
+pub fn tet_quality(p: [DVec3; 4]) -> f64 {
+    let v = ((p[1] - p[0]).cross(p[2] - p[0]).dot(p[3] - p[0]) / 6.0).abs();
+    let l2 = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+        .iter()
+        .map(|&(i, j)| (p[i] - p[j]).length_squared())
+        .sum::<f64>()
+        / 6.0;
+    if l2 > 0.0 {
+        6.0 * 2f64.sqrt() * v / l2.powf(1.5)
+    } else {
+        0.0
+    }
+}
+
+/// Per node of the tetrahedra `tets` (indices into `sites`): its distinct neighbours.
+fn neighbours(sites: usize, tets: &[[u32; 4]]) -> Vec<Vec<u32>> {
+    let mut at: Vec<Vec<u32>> = vec![Vec::new(); sites];
+    for t in tets {
+        for (i, j) in [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)] {
+            at[t[i] as usize].push(t[j]);
+            at[t[j] as usize].push(t[i]);
+        }
+    }
+    for a in &mut at {
+        a.sort_unstable();
+        a.dedup();
+    }
+    at
+}
+
+/// Whether each node of `tets` is sound: at least [`MIN_VALENCE`] beams, spread at least
+/// [`MIN_SPREAD`]; with the worst valence and spread of the used nodes.
+fn soundness(sites: &[[f64; 3]], tets: &[[u32; 4]]) -> (Vec<bool>, usize, f64) {
+    let at = neighbours(sites.len(), tets);
+    let (mut valence, mut worst) = (usize::MAX, f64::INFINITY);
+    let sound = at
+        .iter()
+        .enumerate()
+        .map(|(i, n)| {
+            if n.is_empty() {
+                return true;
+            }
+            let p = DVec3::from(sites[i]);
+            let dirs: Vec<DVec3> = n.iter().map(|&j| DVec3::from(sites[j as usize]) - p).collect();
+            let s = spread(&dirs);
+            valence = valence.min(n.len());
+            worst = worst.min(s);
+            n.len() >= MIN_VALENCE && s >= MIN_SPREAD
+        })
+        .collect();
+    (sound, valence, worst)
+}
+
+/// Drops the tetrahedra of unsound nodes until every node left is sound: (nodes, tetrahedra)
+/// dropped.
+fn drop_unsound(sites: &[[f64; 3]], tets: &mut Vec<[u32; 4]>) -> (usize, usize) {
+    let (mut nodes, before) = (0, tets.len());
+    loop {
+        let (sound, _, _) = soundness(sites, tets);
+        let used = neighbours(sites.len(), tets);
+        let bad = sound
+            .iter()
+            .zip(&used)
+            .filter(|(s, n)| !**s && !n.is_empty())
+            .count();
+        if bad == 0 {
+            return (nodes, before - tets.len());
+        }
+        nodes += bad;
+        tets.retain(|t| t.iter().all(|&v| sound[v as usize]));
+    }
 }
 
 /// Why no initial frame could be made.
@@ -391,7 +500,7 @@ pub fn initial_frame(
         .map(|s| s.to_array())
         .collect();
     let d = Delaunay::new(&sites)?;
-    let kept: Vec<[u32; 4]> = d
+    let mut kept: Vec<[u32; 4]> = d
         .tets
         .iter()
         .filter(|t| {
@@ -403,6 +512,7 @@ pub fn initial_frame(
         })
         .copied()
         .collect();
+    let (unsound_nodes, unsound_tets) = drop_unsound(&sites, &mut kept);
     // Too few sites cut the shape to a sliver: the frame must stand for most of it.
     let kept_volume: f64 = kept
         .iter()
@@ -417,11 +527,21 @@ pub fn initial_frame(
             min: 2 * o.sites,
         });
     }
+    let (_, worst_valence, worst_spread) = soundness(&sites, &kept);
+    let worst_tet_quality = kept
+        .iter()
+        .map(|t| tet_quality(t.map(|v| DVec3::from(sites[v as usize]))))
+        .fold(f64::INFINITY, f64::min);
     let report = InitialReport {
         surface_sites: n_surf,
         energy,
         tets_kept: kept.len(),
         tets: d.tets.len(),
+        unsound_nodes,
+        unsound_tets,
+        worst_valence,
+        worst_spread,
+        worst_tet_quality,
     };
     Ok((frame_of(&sites, n_surf, &kept, o), report))
 }

@@ -9,11 +9,14 @@
 //!   beams; values per node and per vertex make ζ continuous, which edge weights are not).
 //! - H_I, the struts: capsules of radius r_j around the interior beams.
 //!
-//! Both are looked up on one uniform grid: each cell lists the struts within r + its
-//! half-diagonal of its centre and the triangles of S within ζ_max + its half-diagonal, so a
-//! point's cell holds every strut that contains it and its closest triangle whenever the
-//! shell can reach it. The value is min(distance to the closest listed triangle − ζ there,
-//! distance to the listed struts − r): the same operations in the same order on the CPU (f32
+//! Both are looked up on one uniform grid of small cells (about 4 M; slicing costs what a
+//! cell lists): each cell lists the struts within r + its half-diagonal h of its centre c,
+//! and of the triangles of S within ζ_max + h of c only those within d_c + 2h, d_c the
+//! distance from c to S (`list_triangles` proves it). So a point's cell holds every strut that
+//! contains it, and its closest triangle whenever that lies within ζ_max: the value is exact
+//! wherever it is ≤ 0 (inside H, or on its boundary) and positive elsewhere. It is
+//! min(distance to the closest listed triangle − ζ there, distance to the listed struts − r):
+//! the same operations in the same order on the CPU (f32
 //! in [`Field::eval`], f64 in [`Field::eval_precise`]) and in the kernel.
 
 use crate::initial::FrameModel;
@@ -149,6 +152,149 @@ fn triangle_closest<T: Real>(p: V<T>, a: V<T>, b: V<T>, c: V<T>) -> (T, [T; 3]) 
     (dot(q, q), w)
 }
 
+/// Cells of the lookup grid at most, about: small cells keep a cell's lists short, the
+/// cost that bounds slicing (a point tests every item of its cell).
+const GRID_CELLS: f32 = 4.0e6;
+
+/// The lookup grid of a part of bounds `b` whose shell reaches `zeta_max` out of it: its
+/// lowest corner, its cell's side and its cells along x, y, z (at most 256 along the longest
+/// side, about [`GRID_CELLS`] in all).
+fn solid_grid(b: geom::Aabb, zeta_max: f32) -> (Vec3, f32, [u32; 3]) {
+    let size = b.size() + Vec3::splat(2.0 * zeta_max);
+    let cell = (size.max_element() / 256.0)
+        .max((size.x * size.y * size.z / GRID_CELLS).cbrt())
+        .max(1e-3);
+    let dims = [size.x, size.y, size.z].map(|s| ((s / cell).ceil() as u32).max(1));
+    (b.min - Vec3::splat(zeta_max), cell, dims)
+}
+
+/// The centre of cell `k` in f64.
+fn cell_centre(k: usize, lo: Vec3, cell: f32, dims: [u32; 3]) -> V<f64> {
+    let (x, y, z) = (
+        k as u32 % dims[0],
+        k as u32 / dims[0] % dims[1],
+        k as u32 / (dims[0] * dims[1]),
+    );
+    (lo + (Vec3::new(x as f32, y as f32, z as f32) + 0.5) * cell)
+        .as_dvec3()
+        .to_array()
+}
+
+/// The cells (clamped to the grid) of the box [p0, p1], as the ids of its rows along x:
+/// (first id of the row, cells in it).
+fn cell_box(p0: Vec3, p1: Vec3, lo: Vec3, cell: f32, dims: [u32; 3]) -> Vec<(u32, u32)> {
+    let c = |p: Vec3| {
+        let q = ((p - lo) / cell).floor();
+        [q.x, q.y, q.z]
+            .iter()
+            .zip(dims)
+            .map(|(&x, d)| (x.max(0.0) as u32).min(d - 1))
+            .collect::<Vec<_>>()
+    };
+    let (c0, c1) = (c(p0), c(p1));
+    let mut rows = Vec::new();
+    for z in c0[2]..=c1[2] {
+        for y in c0[1]..=c1[1] {
+            rows.push(((z * dims[1] + y) * dims[0] + c0[0], c1[0] - c0[0] + 1));
+        }
+    }
+    rows
+}
+
+/// Per cell, the struts (a.xyz, r, b.xyz, 0 each) within r + the cell's half-diagonal of its
+/// centre: every strut that contains a point of the cell.
+fn list_struts(struts: &[f32], lo: Vec3, cell: f32, dims: [u32; 3]) -> Lists {
+    use rayon::prelude::*;
+    let half_diag = 0.5 * 3f32.sqrt() * cell;
+    let mut pairs: Vec<(u32, u32)> = struts
+        .par_chunks(8)
+        .enumerate()
+        .flat_map_iter(|(k, s)| {
+            let (a, b, r) = (Vec3::new(s[0], s[1], s[2]), Vec3::new(s[4], s[5], s[6]), s[3]);
+            let reach = Vec3::splat(r + half_diag);
+            let (ad, bd) = (a.as_dvec3().to_array(), b.as_dvec3().to_array());
+            cell_box(a.min(b) - reach, a.max(b) + reach, lo, cell, dims)
+                .into_iter()
+                .flat_map(move |(first, n)| first..first + n)
+                .filter(move |&id| {
+                    segment_distance(cell_centre(id as usize, lo, cell, dims), ad, bd)
+                        <= (r + half_diag) as f64 * 1.0001 + 1e-6
+                })
+                .map(move |id| (id, k as u32))
+        })
+        .collect();
+    pairs.par_sort_unstable();
+    Lists::of((dims[0] * dims[1] * dims[2]) as usize, &pairs)
+}
+
+/// Items per cell in compressed rows: cell k's are `items[starts[k]..starts[k + 1]]`.
+struct Lists {
+    starts: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl Lists {
+    /// The lists of (cell, item) pairs sorted by cell.
+    fn of(cells: usize, pairs: &[(u32, u32)]) -> Lists {
+        let mut starts = vec![0u32; cells + 1];
+        for &(id, _) in pairs {
+            starts[id as usize + 1] += 1;
+        }
+        for k in 0..cells {
+            starts[k + 1] += starts[k];
+        }
+        Lists {
+            starts,
+            items: pairs.iter().map(|p| p.1).collect(),
+        }
+    }
+}
+
+/// Per cell, the triangles of S that can be the closest to one of its points within reach
+/// of the shell: of those within ζ_max + h of its centre c (h its half-diagonal), the ones
+/// within d_c + 2h, d_c the distance from c to S. A point p of the cell whose closest
+/// triangle T lies within ζ_max has |cT| ≤ |pT| + h ≤ ζ_max + h, and |pT| ≤ |pS| ≤ d_c + h,
+/// so T is listed; a point farther than ζ_max from S is outside the shell whatever is listed.
+fn list_triangles(
+    mesh: &geom::Mesh,
+    zeta_max: f32,
+    lo: Vec3,
+    cell: f32,
+    dims: [u32; 3],
+) -> Lists {
+    use rayon::prelude::*;
+    let half_diag = 0.5 * 3f32.sqrt() * cell;
+    let reach = (zeta_max + half_diag) as f64 * 1.0001 + 1e-6;
+    let mut pairs: Vec<(u32, f64, u32)> = mesh
+        .triangles
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(|(k, t)| {
+            let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
+            let r = Vec3::splat(zeta_max + half_diag);
+            let [ad, bd, cd] = [a, b, c].map(|v| v.as_dvec3().to_array());
+            cell_box(a.min(b).min(c) - r, a.max(b).max(c) + r, lo, cell, dims)
+                .into_iter()
+                .flat_map(move |(first, n)| first..first + n)
+                .filter_map(move |id| {
+                    let (d2, _) =
+                        triangle_closest(cell_centre(id as usize, lo, cell, dims), ad, bd, cd);
+                    (d2.sqrt() <= reach).then(|| (id, d2.sqrt(), k as u32))
+                })
+        })
+        .collect();
+    pairs.par_sort_unstable_by(|x, y| (x.0, x.2).cmp(&(y.0, y.2)));
+    let slack = 2.0 * half_diag as f64 * 1.0001 + 1e-6;
+    let kept: Vec<(u32, u32)> = pairs
+        .chunk_by(|x, y| x.0 == y.0)
+        .flat_map(|run| {
+            let near = run.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+            run.iter().filter(move |x| x.1 <= near + slack).map(|x| (x.0, x.2))
+        })
+        .collect();
+    Lists::of((dims[0] * dims[1] * dims[2]) as usize, &kept)
+}
+
 impl FrameSolid {
     /// The solid of frame `m` in the part of `surface`.
     pub fn new(m: &FrameModel, surface: &MeshBvh) -> FrameSolid {
@@ -209,107 +355,17 @@ impl FrameSolid {
                 tris.extend([p.x, p.y, p.z, zeta_vertex[v as usize]]);
             }
         }
-        // The grid: cells about a beam long, at most 200 along the part's longest side.
-        let b = mesh.bounds();
-        let n_struts = struts.len() / 8;
-        let mean_len = (0..n_struts)
-            .map(|k| {
-                let s = &struts[8 * k..8 * k + 8];
-                Vec3::new(s[4] - s[0], s[5] - s[1], s[6] - s[2]).length()
-            })
-            .sum::<f32>()
-            / n_struts.max(1) as f32;
-        let size = b.size() + Vec3::splat(2.0 * zeta_max);
-        let cell = mean_len.max(size.max_element() / 200.0).max(1e-3);
-        let lo = b.min - Vec3::splat(zeta_max);
-        let dims = [size.x, size.y, size.z].map(|s| ((s / cell).ceil() as u32).max(1));
-        let cells = (dims[0] * dims[1] * dims[2]) as usize;
-        let half_diag = 0.5 * 3f32.sqrt() * cell;
-        let centre = |k: usize| {
-            let (x, y, z) = (
-                k as u32 % dims[0],
-                k as u32 / dims[0] % dims[1],
-                k as u32 / (dims[0] * dims[1]),
-            );
-            (lo + (Vec3::new(x as f32, y as f32, z as f32) + 0.5) * cell)
-                .as_dvec3()
-                .to_array()
-        };
-        let cell_range = |p0: Vec3, p1: Vec3| {
-            let c = |p: Vec3| {
-                let q = ((p - lo) / cell).floor();
-                [q.x, q.y, q.z]
-                    .iter()
-                    .zip(dims)
-                    .map(|(&x, d)| (x.max(0.0) as u32).min(d - 1))
-                    .collect::<Vec<_>>()
-            };
-            (c(p0), c(p1))
-        };
-        let mut strut_lists: Vec<Vec<u32>> = vec![Vec::new(); cells];
-        for k in 0..n_struts {
-            let s = &struts[8 * k..8 * k + 8];
-            let (a, bb, r) = (
-                Vec3::new(s[0], s[1], s[2]),
-                Vec3::new(s[4], s[5], s[6]),
-                s[3],
-            );
-            let reach = Vec3::splat(r + half_diag);
-            let (c0, c1) = cell_range(a.min(bb) - reach, a.max(bb) + reach);
-            for z in c0[2]..=c1[2] {
-                for y in c0[1]..=c1[1] {
-                    for x in c0[0]..=c1[0] {
-                        let id = ((z * dims[1] + y) * dims[0] + x) as usize;
-                        let d = segment_distance(
-                            centre(id),
-                            a.as_dvec3().to_array(),
-                            bb.as_dvec3().to_array(),
-                        );
-                        if d <= (r + half_diag) as f64 * 1.0001 + 1e-6 {
-                            strut_lists[id].push(k as u32);
-                        }
-                    }
-                }
-            }
-        }
-        let mut tri_lists: Vec<Vec<u32>> = vec![Vec::new(); cells];
-        for (k, t) in mesh.triangles.iter().enumerate() {
-            let [a, bb, c] = t.map(|v| mesh.positions[v as usize]);
-            let reach = Vec3::splat(zeta_max + half_diag);
-            let (c0, c1) = cell_range(a.min(bb).min(c) - reach, a.max(bb).max(c) + reach);
-            let [ad, bd, cd] = [a, bb, c].map(|v| v.as_dvec3().to_array());
-            for z in c0[2]..=c1[2] {
-                for y in c0[1]..=c1[1] {
-                    for x in c0[0]..=c1[0] {
-                        let id = ((z * dims[1] + y) * dims[0] + x) as usize;
-                        let (d2, _) = triangle_closest(centre(id), ad, bd, cd);
-                        if d2.sqrt() <= (zeta_max + half_diag) as f64 * 1.0001 + 1e-6 {
-                            tri_lists[id].push(k as u32);
-                        }
-                    }
-                }
-            }
-        }
+        let (lo, cell, dims) = solid_grid(mesh.bounds(), zeta_max);
+        let strut_lists = list_struts(&struts, lo, cell, dims);
+        let tri_lists = list_triangles(mesh, zeta_max, lo, cell, dims);
+        let cells = strut_lists.starts.len() - 1;
         // One index buffer: strut starts, triangle starts, strut items, triangle items.
-        let mut index = Vec::with_capacity(2 * (cells + 1));
-        let total = |l: &[Vec<u32>]| l.iter().map(Vec::len).sum::<usize>() as u32;
-        let (ns, _nt) = (total(&strut_lists), total(&tri_lists));
         let strut_items = 2 * (cells as u32 + 1);
-        let tri_items = strut_items + ns;
-        let mut acc = 0u32;
-        for l in &strut_lists {
-            index.push(acc);
-            acc += l.len() as u32;
-        }
-        index.push(acc);
-        acc = 0;
-        for l in &tri_lists {
-            index.push(acc);
-            acc += l.len() as u32;
-        }
-        index.push(acc);
-        index.extend(strut_lists.into_iter().flatten());
-        index.extend(tri_lists.into_iter().flatten());
+        let tri_items = strut_items + strut_lists.items.len() as u32;
+        let mut index = strut_lists.starts;
+        index.extend(tri_lists.starts);
+        index.extend(strut_lists.items);
+        index.extend(tri_lists.items);
         let params = SolidParams {
             lo: lo.to_array(),
             cell,
@@ -345,18 +401,27 @@ impl FrameSolid {
 
     /// The field at p in T, the cell found in f32 (as the kernel finds it).
     fn value<T: Real>(&self, cell: Option<usize>, p: V<T>) -> T {
-        let far = T::of(self.params.far);
         let Some(k) = cell else {
-            return far;
+            return T::of(self.params.far);
         };
         let (ts, si, ti) = (
             self.params.tri_start as usize,
-            self.params.strut_items,
-            self.params.tri_items,
+            self.params.strut_items as usize,
+            self.params.tri_items as usize,
         );
+        let (i, s) = (&self.index, |k: usize| self.index[k] as usize);
+        self.value_of(
+            &i[si + s(k)..si + s(k + 1)],
+            &i[ti + s(ts + k)..ti + s(ts + k + 1)],
+            p,
+        )
+    }
+
+    /// The field at p from the struts and triangles listed, in their order.
+    fn value_of<T: Real>(&self, struts: &[u32], tris: &[u32], p: V<T>) -> T {
         let f = |x: f32| T::of(x);
-        let mut best = far;
-        for &j in &self.index[(si + self.index[k]) as usize..(si + self.index[k + 1]) as usize] {
+        let mut best = T::of(self.params.far);
+        for &j in struts {
             let s = &self.struts[8 * j as usize..8 * j as usize + 8];
             let d = segment_distance(p, [f(s[0]), f(s[1]), f(s[2])], [f(s[4]), f(s[5]), f(s[6])])
                 - f(s[3]);
@@ -365,9 +430,7 @@ impl FrameSolid {
             }
         }
         let (mut d2, mut zeta, mut any) = (T::of(0.0), T::of(0.0), false);
-        for &t in
-            &self.index[(ti + self.index[ts + k]) as usize..(ti + self.index[ts + k + 1]) as usize]
-        {
+        for &t in tris {
             let v = &self.tris[12 * t as usize..12 * t as usize + 12];
             let (e2, w) = triangle_closest(
                 p,
@@ -386,6 +449,21 @@ impl FrameSolid {
             }
         }
         best
+    }
+
+    /// The field at p in f64 with every strut and every triangle of S tested, no grid: what
+    /// the grid's lists must give wherever the solid is (slow: the tests' reference).
+    pub fn eval_exhaustive(&self, p: DVec3) -> f64 {
+        let all = |n: usize| (0..n as u32).collect::<Vec<_>>();
+        self.value_of(&all(self.struts.len() / 8), &all(self.tris.len() / 12), p.to_array())
+    }
+
+    /// Cells of the lookup grid and the items they list (struts, triangles), for benchmarks.
+    pub fn grid_size(&self) -> ([u32; 3], usize, usize) {
+        let p = &self.params;
+        let items = self.index.len() - p.strut_items as usize;
+        let struts = (p.tri_items - p.strut_items) as usize;
+        (p.dims, struts, items - struts)
     }
 }
 

@@ -220,3 +220,38 @@ fn the_solid_holds_the_struts_and_the_shell() {
         .expect("a point away from the struts, deep inside");
     assert!(solid.eval(far) > 0.0, "{far} is void");
 }
+
+/// Table 1's baseline is a sound frame: on the embedded feature-type part at 200 sites (thin
+/// plates and holes, where the cut to the shape leaves nodes hanging) every node of the initial frame has at least four
+/// beams spread out of a plane, the report's worst valence and spread are the frame's own,
+/// and some nodes had to be dropped for it (so the check is not empty).
+#[test]
+fn the_initial_frame_has_no_hanging_node() {
+    use frame::initial::{MIN_SPREAD, MIN_VALENCE, spread, tet_quality};
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/featuretype.stl");
+    let mesh = geom::io::load(&path, &geom::io::LoadOptions::default()).unwrap();
+    let bvh = MeshBvh::new(mesh);
+    let o = InitialOptions {
+        sites: 200,
+        ..InitialOptions::default()
+    };
+    let (m, r) = initial_frame(&bvh, &o).unwrap();
+    let mut at: Vec<Vec<DVec3>> = vec![Vec::new(); m.nodes.len()];
+    for &[a, b] in &m.beams {
+        let (pa, pb) = (DVec3::from(m.nodes[a as usize]), DVec3::from(m.nodes[b as usize]));
+        at[a as usize].push(pb - pa);
+        at[b as usize].push(pa - pb);
+    }
+    let valence = at.iter().map(Vec::len).min().unwrap();
+    let worst = at.iter().map(|d| spread(d)).fold(f64::INFINITY, f64::min);
+    assert!(valence >= MIN_VALENCE && worst >= MIN_SPREAD, "{valence} beams, spread {worst}");
+    assert_eq!(r.worst_valence, valence, "{r:?}");
+    assert!((r.worst_spread - worst).abs() < 1e-12, "{} against {worst}", r.worst_spread);
+    assert!(r.unsound_nodes > 0 && r.unsound_tets > 0, "{r:?}");
+    assert!(r.worst_tet_quality > 0.0 && r.worst_tet_quality < 1.0, "{r:?}");
+    // The quality's scale: 1 for a regular tetrahedron, 0 for a flat one.
+    let regular = [[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]];
+    assert!((tet_quality(regular.map(DVec3::from)) - 1.0).abs() < 1e-12);
+    let flat = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]];
+    assert_eq!(tet_quality(flat.map(DVec3::from)), 0.0);
+}

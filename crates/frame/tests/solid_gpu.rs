@@ -1,4 +1,5 @@
-//! The frame solid's kernel: its parameter block as the WGSL declares it, and its values those
+//! The frame solid: its lookup grid gives the exhaustive value wherever the solid is (and a
+//! positive one elsewhere); its kernel's parameter block is the WGSL's, and its values those
 //! of the CPU twin (on lavapipe in CI).
 
 use frame::initial::{InitialOptions, initial_frame};
@@ -78,4 +79,40 @@ fn the_kernel_gives_the_cpu_twins_values() {
         inside > 1000 && inside < points.len() / 2,
         "{inside} points of the solid"
     );
+}
+
+/// At points all through spot's box (the embedded model: curved, with thin legs), the grid's
+/// value equals the value with every strut and triangle tested wherever that is ≤ 0, and is
+/// positive wherever that is positive: the lists miss nothing that decides a point.
+#[test]
+fn the_grid_gives_the_exhaustive_value_wherever_the_solid_is() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/spot.obj");
+    let mesh = geom::io::load(&path, &geom::io::LoadOptions::default()).unwrap();
+    let bvh = MeshBvh::new(mesh);
+    let o = InitialOptions {
+        sites: 150,
+        ..InitialOptions::default()
+    };
+    let (mut m, _) = initial_frame(&bvh, &o).unwrap();
+    // Radii that vary, as an optimised frame's do.
+    for (j, r) in m.radii.iter_mut().enumerate() {
+        *r *= 1.0 + (j % 5) as f64;
+    }
+    let solid = FrameSolid::new(&m, &bvh);
+    let b = bvh.mesh().bounds();
+    let (lo, size) = (b.min - Vec3::splat(1.0), b.size() + Vec3::splat(2.0));
+    let mut rng = geom::rand::Xorshift64::new(7);
+    let (mut inside, mut near) = (0, 0);
+    for _ in 0..60_000 {
+        let p = (lo + Vec3::new(rng.f32(), rng.f32(), rng.f32()) * size).as_dvec3();
+        let (grid, exact) = (solid.eval_precise(p), solid.eval_exhaustive(p));
+        if exact <= 0.0 {
+            assert!((grid - exact).abs() <= 1e-12, "{p}: grid {grid}, exhaustive {exact}");
+            inside += 1;
+        } else {
+            assert!(grid > 0.0, "{p}: grid {grid}, exhaustive {exact}");
+            near += (exact < 0.5) as usize;
+        }
+    }
+    assert!(inside > 2000 && near > 1000, "{inside} points inside, {near} within 0.5 mm");
 }
