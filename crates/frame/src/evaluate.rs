@@ -217,17 +217,18 @@ pub fn random_loads(
     })
 }
 
-/// Fig. 3–4: frames side by side, each under one of `loads` (by index), beams coloured by
-/// the displacement of their nodes on one scale, with a colour bar; and that scale's top, mm.
+/// Fig. 3–4: frames side by side, each under one of `loads` (by index) and titled, beams
+/// coloured by the displacement of their nodes on one scale, with a colour bar numbered in
+/// mm; and that scale's top, mm.
 pub fn picture(
-    frames: &[(&FrameModel, usize)],
+    frames: &[(&FrameModel, usize, &str)],
     loads: &RandomLoads,
     material: BeamMaterial,
 ) -> Result<(geom::render::Image, f64), StiffnessError> {
     use geom::glam::Vec3;
     use geom::render::{Image, View, colour_bar, colour_segments};
     let mut fields = Vec::new();
-    for &(m, k) in frames {
+    for &(m, k, _) in frames {
         let s = Solver::new(m, material)?;
         let load = loads.on_frame(k, m, &loads.targets(m));
         let d = s.displacement(&load);
@@ -240,17 +241,17 @@ pub fn picture(
     let mut parts: Vec<Image> = frames
         .iter()
         .zip(&fields)
-        .map(|(&(m, _), d)| {
+        .map(|(&(m, _, title), d)| {
             let v = |i: u32| {
                 let p = m.nodes[i as usize];
                 Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32)
             };
             let segments: Vec<[Vec3; 2]> = m.beams.iter().map(|e| e.map(v)).collect();
             let values: Vec<[f32; 2]> = m.beams.iter().map(|e| e.map(|i| d[i as usize])).collect();
-            colour_segments(&segments, &values, [0.0, top], View::FRONT, 400, 3.0)
+            colour_segments(&segments, &values, [0.0, top], View::FRONT, 400, 3.0).titled(title)
         })
         .collect();
-    parts.push(colour_bar(40, 400));
+    parts.push(colour_bar(400, [0.0, top as f64], "mm").titled("DISPLACEMENT"));
     Ok((Image::beside(&parts, [255; 4]), top as f64))
 }
 

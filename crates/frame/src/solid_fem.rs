@@ -257,9 +257,11 @@ pub fn compare(
     let scale = vh.iter().chain(&vf).copied().fold(0.0f32, f32::max);
     let picture = Image::beside(
         &[
-            colour_map(surface.mesh(), &vh, [0.0, scale], View::FRONT, 400),
-            colour_map(surface.mesh(), &vf, [0.0, scale], View::FRONT, 400),
-            colour_bar(40, 400),
+            colour_map(surface.mesh(), &vh, [0.0, scale], View::FRONT, 400)
+                .titled("UNIFORM HOLLOWING"),
+            colour_map(surface.mesh(), &vf, [0.0, scale], View::FRONT, 400)
+                .titled("FRAME SOLID"),
+            colour_bar(400, [0.0, scale as f64], "mm").titled("DISPLACEMENT"),
         ],
         [255; 4],
     );

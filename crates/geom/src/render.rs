@@ -62,6 +62,25 @@ impl Image {
         out
     }
 
+    /// `part` drawn with its top left corner at (x, y), clipped to this image.
+    pub fn draw(&mut self, part: &Image, x: usize, y: usize) {
+        for py in 0..part.height.min(self.height.saturating_sub(y)) {
+            for px in 0..part.width.min(self.width.saturating_sub(x)) {
+                self.set(x + px, y + py, part.pixel(px, py));
+            }
+        }
+    }
+
+    /// This image under a band that says what it shows: `title` centred in black.
+    pub fn titled(&self, title: &str) -> Image {
+        let t = text(title, 2, [0, 0, 0, 255]);
+        let band = t.height + 12;
+        let mut out = Image::filled(self.width.max(t.width + 8), self.height + band, [255; 4]);
+        out.draw(&t, (out.width - t.width) / 2, 6);
+        out.draw(self, (out.width - self.width) / 2, band);
+        out
+    }
+
     /// The image as PNG bytes.
     pub fn png(&self) -> Vec<u8> {
         use image::ImageEncoder;
@@ -287,23 +306,130 @@ pub fn colour_segments(
     img
 }
 
-/// A vertical colour bar `height` pixels tall, high values at the top, with a black tick
-/// every quarter: the legend of [`colour_map`] (the numbers go in the caption or report).
-pub fn colour_bar(width: usize, height: usize) -> Image {
-    let mut img = Image::filled(width, height, [255; 4]);
-    let (x0, x1) = (width / 4, width - width / 4);
+/// A vertical colour bar `height` pixels tall for values in [lo, hi], high values at the top,
+/// with a black tick and its number (`unit` after it, e.g. "mm") every quarter: the legend of
+/// [`colour_map`] and [`colour_segments`].
+pub fn colour_bar(height: usize, [lo, hi]: [f64; 2], unit: &str) -> Image {
+    let labels: Vec<Image> = (0..=4)
+        .map(|k| {
+            let v = hi - (hi - lo) * k as f64 / 4.0;
+            text(&format!("{} {unit}", number(v, hi.abs().max(lo.abs()))), 2, [0, 0, 0, 255])
+        })
+        .collect();
+    let label_w = labels.iter().map(|l| l.width).max().unwrap_or(0);
+    let (bar_w, gap) = (24, 6);
+    let mut img = Image::filled(bar_w + gap + label_w + 4, height, [255; 4]);
+    let (x0, x1) = (4, 4 + bar_w - 8);
     let (y0, y1) = (height / 20, height - height / 20);
+    let tick_y = |k: usize| y0 + k * (y1 - y0 - 1) / 4;
     for y in y0..y1 {
         let t = 1.0 - (y - y0) as f32 / (y1 - y0 - 1).max(1) as f32;
         let rgb = turbo(t);
-        let tick = (0..=4).any(|k| y == y0 + k * (y1 - y0 - 1) / 4);
-        for x in x0..x1 {
+        let tick = (0..=4).any(|k| y == tick_y(k));
+        for x in x0..x1 + if tick { 4 } else { 0 } {
             let c = if tick && x >= x1 - (x1 - x0) / 3 {
                 [0, 0, 0, 255]
             } else {
                 [rgb[0], rgb[1], rgb[2], 255]
             };
             img.set(x, y, c);
+        }
+    }
+    for (k, l) in labels.iter().enumerate() {
+        let y = tick_y(k).saturating_sub(l.height / 2).min(height.saturating_sub(l.height));
+        img.draw(l, bar_w + gap, y);
+    }
+    img
+}
+
+/// `v` with the decimals that a scale whose largest value is `top` needs (three significant
+/// digits of `top`): 0.0512, 1.25, 38.5, 1040.
+pub fn number(v: f64, top: f64) -> String {
+    let digits = if top > 0.0 && top.is_finite() {
+        (2 - top.log10().floor() as i32).clamp(0, 6) as usize
+    } else {
+        2
+    };
+    format!("{v:.digits$}")
+}
+
+/// The rows of a 5 × 7 pixel glyph, top first, bit 4 the leftmost column: digits, capital
+/// letters (lower case is drawn as capitals but for the m of "mm") and the punctuation of
+/// numbers and titles.
+fn glyph(c: char) -> [u8; 7] {
+    if c == 'm' {
+        return [0, 0, 0x1A, 0x15, 0x15, 0x11, 0x11];
+    }
+    match c.to_ascii_uppercase() {
+        '0' => [0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E],
+        '1' => [0x04, 0x0C, 0x04, 0x04, 0x04, 0x04, 0x0E],
+        '2' => [0x0E, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1F],
+        '3' => [0x1F, 0x02, 0x04, 0x02, 0x01, 0x11, 0x0E],
+        '4' => [0x02, 0x06, 0x0A, 0x12, 0x1F, 0x02, 0x02],
+        '5' => [0x1F, 0x10, 0x1E, 0x01, 0x01, 0x11, 0x0E],
+        '6' => [0x06, 0x08, 0x10, 0x1E, 0x11, 0x11, 0x0E],
+        '7' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08],
+        '8' => [0x0E, 0x11, 0x11, 0x0E, 0x11, 0x11, 0x0E],
+        '9' => [0x0E, 0x11, 0x11, 0x0F, 0x01, 0x02, 0x0C],
+        'A' => [0x0E, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
+        'B' => [0x1E, 0x11, 0x11, 0x1E, 0x11, 0x11, 0x1E],
+        'C' => [0x0E, 0x11, 0x10, 0x10, 0x10, 0x11, 0x0E],
+        'D' => [0x1C, 0x12, 0x11, 0x11, 0x11, 0x12, 0x1C],
+        'E' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x1F],
+        'F' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x10],
+        'G' => [0x0E, 0x11, 0x10, 0x17, 0x11, 0x11, 0x0F],
+        'H' => [0x11, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
+        'I' => [0x0E, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E],
+        'J' => [0x07, 0x02, 0x02, 0x02, 0x02, 0x12, 0x0C],
+        'K' => [0x11, 0x12, 0x14, 0x18, 0x14, 0x12, 0x11],
+        'L' => [0x10, 0x10, 0x10, 0x10, 0x10, 0x10, 0x1F],
+        'M' => [0x11, 0x1B, 0x15, 0x15, 0x11, 0x11, 0x11],
+        'N' => [0x11, 0x11, 0x19, 0x15, 0x13, 0x11, 0x11],
+        'O' => [0x0E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
+        'P' => [0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10, 0x10],
+        'Q' => [0x0E, 0x11, 0x11, 0x11, 0x15, 0x12, 0x0D],
+        'R' => [0x1E, 0x11, 0x11, 0x1E, 0x14, 0x12, 0x11],
+        'S' => [0x0F, 0x10, 0x10, 0x0E, 0x01, 0x01, 0x1E],
+        'T' => [0x1F, 0x04, 0x04, 0x04, 0x04, 0x04, 0x04],
+        'U' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
+        'V' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x0A, 0x04],
+        'W' => [0x11, 0x11, 0x11, 0x15, 0x15, 0x15, 0x0A],
+        'X' => [0x11, 0x11, 0x0A, 0x04, 0x0A, 0x11, 0x11],
+        'Y' => [0x11, 0x11, 0x11, 0x0A, 0x04, 0x04, 0x04],
+        'Z' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x10, 0x1F],
+        ' ' => [0; 7],
+        '.' => [0, 0, 0, 0, 0, 0x0C, 0x0C],
+        ',' => [0, 0, 0, 0, 0x0C, 0x04, 0x08],
+        '-' => [0, 0, 0, 0x1F, 0, 0, 0],
+        '+' => [0, 0x04, 0x04, 0x1F, 0x04, 0x04, 0],
+        ':' => [0, 0x0C, 0x0C, 0, 0x0C, 0x0C, 0],
+        '(' => [0x02, 0x04, 0x08, 0x08, 0x08, 0x04, 0x02],
+        ')' => [0x08, 0x04, 0x02, 0x02, 0x02, 0x04, 0x08],
+        '/' => [0, 0x01, 0x02, 0x04, 0x08, 0x10, 0],
+        '%' => [0x18, 0x19, 0x02, 0x04, 0x08, 0x13, 0x03],
+        '=' => [0, 0, 0x1F, 0, 0x1F, 0, 0],
+        '_' => [0, 0, 0, 0, 0, 0, 0x1F],
+        _ => [0x0E, 0x11, 0x01, 0x02, 0x04, 0, 0x04],
+    }
+}
+
+/// `s` in the 5 × 7 pixel font of [`glyph`], each font pixel `scale` × `scale`, one column
+/// between letters, in `colour` on white.
+pub fn text(s: &str, scale: usize, colour: [u8; 4]) -> Image {
+    let scale = scale.max(1);
+    let n = s.chars().count();
+    let mut img = Image::filled((6 * n).saturating_sub(1).max(1) * scale, 7 * scale, [255; 4]);
+    for (i, c) in s.chars().enumerate() {
+        for (row, bits) in glyph(c).iter().enumerate() {
+            for col in 0..5 {
+                if bits >> (4 - col) & 1 == 1 {
+                    for dy in 0..scale {
+                        for dx in 0..scale {
+                            img.set((6 * i + col) * scale + dx, row * scale + dy, colour);
+                        }
+                    }
+                }
+            }
         }
     }
     img
@@ -403,6 +529,60 @@ pub fn fit_scale(values: &[f64], at_least: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The font draws a glyph's pixels where its rows say, scaled: "1" at 2× has the foot of
+    /// its stem (row 6, columns 1–3) dark and its top left corner white.
+    #[test]
+    fn text_draws_the_glyphs_rows() {
+        let t = text("1-", 2, [0, 0, 0, 255]);
+        assert_eq!((t.width, t.height), (22, 14));
+        for col in 1..=3 {
+            assert_eq!(t.pixel(2 * col, 12), [0, 0, 0, 255], "column {col}");
+        }
+        assert_eq!(t.pixel(0, 0), [255; 4]);
+        // The dash's row 3 runs across the second glyph (6 columns on).
+        assert_eq!(t.pixel(2 * 6, 6), [0, 0, 0, 255]);
+        assert_eq!(t.pixel(2 * 6, 4), [255; 4]);
+        assert_eq!(text("a", 1, [0; 4]), text("A", 1, [0; 4]), "lower case as capitals");
+        assert_ne!(text("m", 1, [0; 4]), text("M", 1, [0; 4]), "but millimetres");
+    }
+
+    /// The colour bar writes its five numbers in black to the right of the bar: the top's
+    /// label is the range's top ("1.25 mm") and differs from the bottom's ("0.00 mm").
+    #[test]
+    fn the_colour_bar_is_numbered() {
+        let bar = colour_bar(400, [0.0, 1.25], "mm");
+        let label = |k: usize| {
+            let t = text(&format!("{} mm", number(1.25 * (1.0 - k as f64 / 4.0), 1.25)), 2, [0; 4]);
+            t.width
+        };
+        assert_eq!(number(1.25, 1.25), "1.25");
+        assert_eq!(number(0.0512, 0.0512), "0.0512");
+        assert_eq!(number(1040.0, 1040.0), "1040");
+        assert!(bar.width >= 30 + label(0), "{} px", bar.width);
+        let dark = |y0: usize, y1: usize| {
+            (y0..y1)
+                .flat_map(|y| (30..bar.width).map(move |x| (x, y)))
+                .filter(|&(x, y)| bar.pixel(x, y)[0] < 128)
+                .count()
+        };
+        // Labels at the top (y ≈ 20) and the bottom (y ≈ 380), none halfway between ticks.
+        assert!(dark(10, 30) > 20 && dark(370, 390) > 20);
+        assert_eq!(dark(60, 90), 0);
+        // The bar itself runs blue (bottom) to red (top).
+        let (top, bottom) = (bar.pixel(10, 25), bar.pixel(10, 375));
+        assert!(top[0] > top[2] && bottom[2] > bottom[0], "{top:?} {bottom:?}");
+    }
+
+    /// A title band sits above the picture, the picture below it unchanged.
+    #[test]
+    fn a_titled_image_keeps_the_picture_under_its_title() {
+        let img = Image::filled(200, 100, [10, 20, 30, 255]);
+        let t = img.titled("FRAME SOLID");
+        assert_eq!((t.width, t.height), (200, 100 + 14 + 12));
+        assert_eq!(t.pixel(0, 14 + 12), [10, 20, 30, 255]);
+        assert!((0..26).any(|y| (0..200).any(|x| t.pixel(x, y)[0] == 0)), "no title drawn");
+    }
 
     /// Turbo runs from blue through green to red.
     #[test]
