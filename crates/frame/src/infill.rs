@@ -134,6 +134,8 @@ pub struct FrameReport {
     pub optimisation_s: f64,
     /// Seconds of the frame evaluation (random loads, Table 1).
     pub evaluation_s: f64,
+    /// Seconds to build the printed solid's lookup grid ([`FrameSolid::new`]).
+    pub solid_s: f64,
     /// Seconds of the voxel FEM of the solids (Table 2).
     pub voxel_fem_s: f64,
 }
@@ -226,6 +228,8 @@ impl FrameInfill {
         progress("voxel FEM of the solid against a uniform hollowing (fem's judge)")?;
         let t = Instant::now();
         let solid_field = FrameSolid::new(&r.model, &surface);
+        let solid_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
         let (voxel_fem, solid_png) = crate::solid_fem::compare(
             &surface,
             &solid_field,
@@ -259,6 +263,7 @@ impl FrameInfill {
             initial_s,
             optimisation_s,
             evaluation_s,
+            solid_s,
             voxel_fem_s: t.elapsed().as_secs_f64(),
         };
         let params = serde_json::json!({

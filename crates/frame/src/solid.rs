@@ -9,8 +9,8 @@
 //!   beams; values per node and per vertex make ζ continuous, which edge weights are not).
 //! - H_I, the struts: capsules of radius r_j around the interior beams.
 //!
-//! Both are looked up on one uniform grid of small cells (about 4 M; slicing costs what a
-//! cell lists): each cell lists the struts within r + its half-diagonal h of its centre c,
+//! Both are looked up on one uniform grid of small cells (about 4 M, fewer for a thick shell;
+//! slicing costs what a cell lists): each cell lists the struts within r + its half-diagonal h of its centre c,
 //! and of the triangles of S within ζ_max + h of c only those within d_c + 2h, d_c the
 //! distance from c to S (`list_triangles` proves it). So a point's cell holds every strut that
 //! contains it, and its closest triangle whenever that lies within ζ_max: the value is exact
@@ -156,14 +156,49 @@ fn triangle_closest<T: Real>(p: V<T>, a: V<T>, b: V<T>, c: V<T>) -> (T, [T; 3]) 
 /// cost that bounds slicing (a point tests every item of its cell).
 const GRID_CELLS: f32 = 4.0e6;
 
-/// The lookup grid of a part of bounds `b` whose shell reaches `zeta_max` out of it: its
-/// lowest corner, its cell's side and its cells along x, y, z (at most 256 along the longest
-/// side, about [`GRID_CELLS`] in all).
-fn solid_grid(b: geom::Aabb, zeta_max: f32) -> (Vec3, f32, [u32; 3]) {
+/// Cell tests of the listing at most, about: each strut and triangle is tested against the
+/// cells of its box grown by its reach, so a thick shell (a large ζ_max) on a fine grid costs
+/// more than the slicing it saves.
+const LISTING_TESTS: f32 = 8.0e7;
+
+/// The lookup grid of the part of `mesh` whose shell reaches `zeta_max` out of it, for the
+/// `struts` (a.xyz, r, b.xyz, 0 each): its lowest corner, its cell's side and its cells along
+/// x, y, z. As fine as [`GRID_CELLS`] (and 256 along the longest side) and [`LISTING_TESTS`]
+/// allow.
+fn solid_grid(mesh: &geom::Mesh, struts: &[f32], zeta_max: f32) -> (Vec3, f32, [u32; 3]) {
+    let b = mesh.bounds();
     let size = b.size() + Vec3::splat(2.0 * zeta_max);
-    let cell = (size.max_element() / 256.0)
+    let finest = (size.max_element() / 256.0)
         .max((size.x * size.y * size.z / GRID_CELLS).cbrt())
         .max(1e-3);
+    // The cells each item's box grown by its reach covers, summed.
+    let tests = |cell: f32| {
+        let hd = 0.5 * 3f32.sqrt() * cell;
+        let boxed = |lo: Vec3, hi: Vec3, reach: f32| {
+            let s = (hi - lo + Vec3::splat(2.0 * reach)) / cell + 1.0;
+            s.x * s.y * s.z
+        };
+        let tris: f32 = mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
+                boxed(a.min(b).min(c), a.max(b).max(c), zeta_max + hd)
+            })
+            .sum();
+        let rods: f32 = struts
+            .chunks(8)
+            .map(|s| {
+                let (a, b) = (Vec3::new(s[0], s[1], s[2]), Vec3::new(s[4], s[5], s[6]));
+                boxed(a.min(b), a.max(b), s[3] + hd)
+            })
+            .sum();
+        tris + rods
+    };
+    let mut cell = finest;
+    while tests(cell) > LISTING_TESTS {
+        cell *= 1.25;
+    }
     let dims = [size.x, size.y, size.z].map(|s| ((s / cell).ceil() as u32).max(1));
     (b.min - Vec3::splat(zeta_max), cell, dims)
 }
@@ -355,7 +390,7 @@ impl FrameSolid {
                 tris.extend([p.x, p.y, p.z, zeta_vertex[v as usize]]);
             }
         }
-        let (lo, cell, dims) = solid_grid(mesh.bounds(), zeta_max);
+        let (lo, cell, dims) = solid_grid(mesh, &struts, zeta_max);
         let strut_lists = list_struts(&struts, lo, cell, dims);
         let tri_lists = list_triangles(mesh, zeta_max, lo, cell, dims);
         let cells = strut_lists.starts.len() - 1;
