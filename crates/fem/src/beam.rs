@@ -254,7 +254,8 @@ impl Frame {
         Ok(m)
     }
 
-    /// The global stiffness (CSR, both triangles), assembled from COO triplets.
+    /// The global stiffness (CSR, both triangles, in 6×6 node blocks: every diagonal entry
+    /// stored, explicit zeros included).
     pub fn stiffness(&self) -> Result<sprs::CsMat<f64>, FrameError> {
         let m = self.check()?;
         let n = self.n_dofs();
@@ -263,18 +264,40 @@ impl Frame {
             .par_iter()
             .map(|&(i, j, r)| (i, j, stiffness(m, self.nodes[i], self.nodes[j], r)))
             .collect();
-        let mut tri = sprs::TriMat::with_capacity((n, n), 144 * self.beams.len());
+        // The pattern of 6×6 node blocks: each node with itself and its beams' other ends,
+        // sorted; the blocks summed in beam order straight into the CSR arrays (no triplets
+        // to sort: an optimisation assembles K once per trial design).
+        let mut adj: Vec<Vec<usize>> = (0..self.nodes.len()).map(|i| vec![i]).collect();
+        for &(i, j, _) in &self.beams {
+            adj[i].push(j);
+            adj[j].push(i);
+        }
+        for a in &mut adj {
+            a.sort_unstable();
+            a.dedup();
+        }
+        let mut indptr = Vec::with_capacity(n + 1);
+        indptr.push(0);
+        let mut indices = Vec::new();
+        for a in &adj {
+            for _ in 0..6 {
+                indices.extend(a.iter().flat_map(|&k| 6 * k..6 * k + 6));
+                indptr.push(indices.len());
+            }
+        }
+        let mut data = vec![0.0; indices.len()];
         for (i, j, k) in blocks {
-            let dof = |a: usize| if a < 6 { 6 * i + a } else { 6 * j + a - 6 };
-            for a in 0..12 {
-                for b in 0..12 {
-                    if k[a][b] != 0.0 {
-                        tri.add_triplet(dof(a), dof(b), k[a][b]);
+            for (p, q, rows, cols) in [(i, i, 0, 0), (i, j, 0, 6), (j, i, 6, 0), (j, j, 6, 6)] {
+                let slot = adj[p].binary_search(&q).expect("q is p's neighbour");
+                for a in 0..6 {
+                    let start = indptr[6 * p + a] + 6 * slot;
+                    for b in 0..6 {
+                        data[start + b] += k[rows + a][cols + b];
                     }
                 }
             }
         }
-        Ok(tri.to_csr())
+        Ok(sprs::CsMat::new((n, n), indptr, indices, data))
     }
 
     /// Static solve: `held` DOFs are zero, `f` the nodal loads (N, N·mm); sparse Cholesky of

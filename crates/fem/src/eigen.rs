@@ -218,16 +218,17 @@ pub fn smallest_positive(
         .sum::<f64>()
         / n as f64;
     let sigma = opts.shift_factor * diag_mean;
-    // Lower triangle of K − σI.
-    let mut tri = Vec::with_capacity(k.nnz() / 2 + n);
-    for (r, row) in k.outer_iterator().enumerate() {
-        for (c, &v) in row.iter() {
-            if c <= r {
-                tri.push((r, c, if c == r { v - sigma } else { v }));
+    // K − σI factored in place when K stores its diagonal; else from its lower triangle.
+    let chol = match SparseCholesky::shifted(&k, sigma) {
+        Some(c) => c?,
+        None => {
+            let mut tri: Vec<(usize, usize, f64)> = (0..n).map(|r| (r, r, -sigma)).collect();
+            for (r, row) in k.outer_iterator().enumerate() {
+                tri.extend(row.iter().filter(|(c, _)| *c <= r).map(|(c, &v)| (r, c, v)));
             }
+            SparseCholesky::new(n, &tri)?
         }
-    }
-    let chol = SparseCholesky::new(n, &tri)?;
+    };
     let factor_s = t.elapsed().as_secs_f64();
     let solve = |b: &[f64]| chol.solve(b);
 

@@ -52,6 +52,32 @@ impl SparseCholesky {
         Ok(SparseCholesky { n, llt })
     }
 
+    /// Factors A − σI for a symmetric CSR matrix A with both triangles and every diagonal
+    /// entry stored (as [`crate::beam::Frame::stiffness`] gives it), read in place as its own
+    /// CSC transpose: no triplets to sort. `None` when a diagonal entry is missing.
+    pub fn shifted(a: &sprs::CsMat<f64>, sigma: f64) -> Option<Result<SparseCholesky, FactorError>> {
+        let a = if a.is_csr() { a.view() } else { return None };
+        let n = a.rows();
+        let indptr = a.indptr().to_proper().into_owned();
+        let indices = a.indices().to_vec();
+        let mut values = a.data().to_vec();
+        for r in 0..n {
+            let row = &indices[indptr[r]..indptr[r + 1]];
+            let d = row.binary_search(&r).ok()?;
+            values[indptr[r] + d] -= sigma;
+        }
+        let sym = faer::sparse::SymbolicSparseColMat::new_checked(n, n, indptr, None, indices);
+        let mat = SparseColMat::<usize, f64>::new(sym, values);
+        Some(
+            mat.sp_cholesky(faer::Side::Lower)
+                .map(|llt| SparseCholesky { n, llt })
+                .map_err(|e| match e {
+                    faer::sparse::linalg::LltError::Numeric(_) => FactorError::NotPositiveDefinite,
+                    e => FactorError::Failed(e.to_string()),
+                }),
+        )
+    }
+
     /// x = A⁻¹ b.
     pub fn solve(&self, b: &[f64]) -> Vec<f64> {
         let mut x = faer::Mat::<f64>::from_fn(self.n, 1, |i, _| b[i]);
