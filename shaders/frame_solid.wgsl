@@ -21,7 +21,7 @@ struct Params {
 @group(0) @binding(2) var<storage, read> lists: array<u32>;
 // Per strut: a.xyz, r, b.xyz, 0.
 @group(0) @binding(3) var<storage, read> struts: array<f32>;
-// Per triangle: a.xyz, ζ_a, b.xyz, ζ_b, c.xyz, ζ_c.
+// Per triangle: a.xyz, ζ_a, b.xyz, ζ_b, c.xyz, ζ_c, n.xyz, n·a (its unit normal).
 @group(0) @binding(4) var<storage, read> tris: array<f32>;
 @group(0) @binding(5) var<storage, read_write> out: array<f32>;
 
@@ -127,7 +127,14 @@ fn solid(p: vec3<f32>) -> f32 {
     var found = false;
     let ts = params.tri_start;
     for (var i = lists[ts + k]; i < lists[ts + k + 1u]; i = i + 1u) {
-        let t = lists[params.tri_items + i] * 12u;
+        let t = lists[params.tri_items + i] * 16u;
+        // A triangle whose plane is farther than the closest so far cannot be closer.
+        if (found) {
+            let pd = p.x * tris[t + 12u] + p.y * tris[t + 13u] + p.z * tris[t + 14u] - tris[t + 15u];
+            if (pd * pd > d2 * 1.00001) {
+                continue;
+            }
+        }
         let r = triangle_closest(p, vec3<f32>(tris[t], tris[t + 1u], tris[t + 2u]), vec3<f32>(tris[t + 4u], tris[t + 5u], tris[t + 6u]), vec3<f32>(tris[t + 8u], tris[t + 9u], tris[t + 10u]));
         if (!found || r.x < d2) {
             d2 = r.x;

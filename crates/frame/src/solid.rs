@@ -15,7 +15,9 @@
 //! distance from c to S (`list_triangles` proves it). So a point's cell holds every strut that
 //! contains it, and its closest triangle whenever that lies within ζ_max: the value is exact
 //! wherever it is ≤ 0 (inside H, or on its boundary) and positive elsewhere. It is
-//! min(distance to the closest listed triangle − ζ there, distance to the listed struts − r):
+//! min(distance to the closest listed triangle − ζ there, distance to the listed struts − r),
+//! a cell's triangles nearest first and one skipped when its plane lies farther than the
+//! closest so far (by more than rounding, so the skip changes nothing):
 //! the same operations in the same order on the CPU (f32
 //! in [`Field::eval`], f64 in [`Field::eval_precise`]) and in the kernel.
 
@@ -62,7 +64,7 @@ pub struct FrameSolid {
     index: Vec<u32>,
     /// Per strut: a.xyz, r, b.xyz, 0.
     struts: Vec<f32>,
-    /// Per triangle of S: a.xyz, ζ_a, b.xyz, ζ_b, c.xyz, ζ_c.
+    /// Per triangle of S: a.xyz, ζ_a, b.xyz, ζ_b, c.xyz, ζ_c, n.xyz, n·a (its unit normal).
     tris: Vec<f32>,
 }
 
@@ -285,8 +287,8 @@ impl Lists {
     }
 }
 
-/// Per cell, the triangles of S that can be the closest to one of its points within reach
-/// of the shell: of those within ζ_max + h of its centre c (h its half-diagonal), the ones
+/// Per cell, nearest to its centre first, the triangles of S that can be the closest to one
+/// of its points within reach of the shell: of those within ζ_max + h of its centre c (h its half-diagonal), the ones
 /// within d_c + 2h, d_c the distance from c to S. A point p of the cell whose closest
 /// triangle T lies within ζ_max has |cT| ≤ |pT| + h ≤ ζ_max + h, and |pT| ≤ |pS| ≤ d_c + h,
 /// so T is listed; a point farther than ζ_max from S is outside the shell whatever is listed.
@@ -324,7 +326,10 @@ fn list_triangles(
         .chunk_by(|x, y| x.0 == y.0)
         .flat_map(|run| {
             let near = run.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
-            run.iter().filter(move |x| x.1 <= near + slack).map(|x| (x.0, x.2))
+            // Nearest first, so that the plane test skips most of the rest.
+            let mut kept: Vec<_> = run.iter().filter(|x| x.1 <= near + slack).collect();
+            kept.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.2.cmp(&y.2)));
+            kept.into_iter().map(|x| (x.0, x.2))
         })
         .collect();
     Lists::of((dims[0] * dims[1] * dims[2]) as usize, &kept)
@@ -383,12 +388,16 @@ impl FrameSolid {
                 struts.extend([a.x, a.y, a.z, m.radii[j] as f32, b.x, b.y, b.z, 0.0]);
             }
         }
-        let mut tris = Vec::with_capacity(12 * mesh.triangles.len());
+        let mut tris = Vec::with_capacity(16 * mesh.triangles.len());
         for t in &mesh.triangles {
             for &v in t {
                 let p = mesh.positions[v as usize];
                 tris.extend([p.x, p.y, p.z, zeta_vertex[v as usize]]);
             }
+            // The unit normal and its offset (0 for a degenerate triangle: never culled).
+            let [a, b, c] = t.map(|v| mesh.positions[v as usize].as_dvec3());
+            let n = (b - a).cross(c - a).normalize_or_zero();
+            tris.extend([n.x as f32, n.y as f32, n.z as f32, n.dot(a) as f32]);
         }
         let (lo, cell, dims) = solid_grid(mesh, &struts, zeta_max);
         let strut_lists = list_struts(&struts, lo, cell, dims);
@@ -466,7 +475,15 @@ impl FrameSolid {
         }
         let (mut d2, mut zeta, mut any) = (T::of(0.0), T::of(0.0), false);
         for &t in tris {
-            let v = &self.tris[12 * t as usize..12 * t as usize + 12];
+            let v = &self.tris[16 * t as usize..16 * t as usize + 16];
+            // A triangle whose plane is farther than the closest so far (by more than
+            // rounding) cannot be closer: skipped for a dot product.
+            if any {
+                let pd = p[0] * f(v[12]) + p[1] * f(v[13]) + p[2] * f(v[14]) - f(v[15]);
+                if pd * pd > d2 * T::of(1.00001) {
+                    continue;
+                }
+            }
             let (e2, w) = triangle_closest(
                 p,
                 [f(v[0]), f(v[1]), f(v[2])],
@@ -490,7 +507,7 @@ impl FrameSolid {
     /// the grid's lists must give wherever the solid is (slow: the tests' reference).
     pub fn eval_exhaustive(&self, p: DVec3) -> f64 {
         let all = |n: usize| (0..n as u32).collect::<Vec<_>>();
-        self.value_of(&all(self.struts.len() / 8), &all(self.tris.len() / 12), p.to_array())
+        self.value_of(&all(self.struts.len() / 8), &all(self.tris.len() / 16), p.to_array())
     }
 
     /// Cells of the lookup grid and the items they list (struts, triangles), for benchmarks.

@@ -1,5 +1,6 @@
-//! The panels of the methods designed for a load case: octet (the optimised octet lattice,
-//! `--infill octet`) and tpms (the injection channel, `--infill tpms`). Each builds the
+//! The panels of the designed methods: octet (the optimised octet lattice, `--infill
+//! octet`) and tpms (the injection channel, `--infill tpms`), for a load case, and frame
+//! (`--infill frame`, for unknown loads). Each builds the
 //! slicer's flags from its widgets and its load case ([`crate::loads`]) and runs through the
 //! same job as the foam ([`crate::job`]: the CLI's parser, `slicer::run_with` with progress
 //! and cancel). After a run it shows the figures of the `report.json` the method wrote
@@ -91,33 +92,41 @@ impl PrintSettings {
 pub struct RunReport {
     /// (label, value) from `report.json`.
     pub figures: Vec<(String, String)>,
-    /// `history.png`, as a texture.
-    pub history: Option<egui::TextureHandle>,
+    /// The method's pictures (`history.png`; frame's deformation maps), as textures.
+    pub pictures: Vec<egui::TextureHandle>,
     /// What could not be read.
     pub error: Option<String>,
 }
 
 impl RunReport {
-    /// Reads `dir/report.json` (the figures at the JSON pointers of `keys`, labelled) and
-    /// `dir/history.png`.
-    pub fn read(dir: &Path, keys: &[(&str, &str)], ctx: &egui::Context) -> RunReport {
+    /// Reads `dir/report.json` (the figures at the JSON pointers of `keys`, labelled) and the
+    /// `pictures` (PNG files) in `dir`.
+    pub fn read(
+        dir: &Path,
+        keys: &[(&str, &str)],
+        pictures: &[&str],
+        ctx: &egui::Context,
+    ) -> RunReport {
         let mut r = RunReport::default();
         match report_figures(&dir.join("report.json"), keys) {
             Ok(f) => r.figures = f,
             Err(e) => r.error = Some(e),
         }
-        let png = dir.join("history.png");
-        match std::fs::read(&png)
-            .map_err(|e| e.to_string())
-            .and_then(|b| image::load_from_memory(&b).map_err(|e| e.to_string()))
-        {
-            Ok(img) => {
-                let rgba = img.to_rgba8();
-                let size = [rgba.width() as usize, rgba.height() as usize];
-                let ci = egui::ColorImage::from_rgba_unmultiplied(size, rgba.as_raw());
-                r.history = Some(ctx.load_texture("history", ci, egui::TextureOptions::LINEAR));
+        for name in pictures {
+            let png = dir.join(name);
+            match std::fs::read(&png)
+                .map_err(|e| e.to_string())
+                .and_then(|b| image::load_from_memory(&b).map_err(|e| e.to_string()))
+            {
+                Ok(img) => {
+                    let rgba = img.to_rgba8();
+                    let size = [rgba.width() as usize, rgba.height() as usize];
+                    let ci = egui::ColorImage::from_rgba_unmultiplied(size, rgba.as_raw());
+                    r.pictures
+                        .push(ctx.load_texture(*name, ci, egui::TextureOptions::LINEAR));
+                }
+                Err(e) => r.add_error(format!("{}: {e}", png.display())),
             }
-            Err(e) => r.add_error(format!("{}: {e}", png.display())),
         }
         r
     }
@@ -131,7 +140,7 @@ impl RunReport {
         if let Some(e) = &self.error {
             ui.colored_label(egui::Color32::from_rgb(255, 110, 100), format!("⚠ {e}"));
         }
-        if self.figures.is_empty() && self.history.is_none() {
+        if self.figures.is_empty() && self.pictures.is_empty() {
             return;
         }
         egui::Grid::new("report figures").show(ui, |ui| {
@@ -141,7 +150,7 @@ impl RunReport {
                 ui.end_row();
             }
         });
-        if let Some(t) = &self.history {
+        for t in &self.pictures {
             ui.add(
                 egui::Image::from_texture(egui::load::SizedTexture::from_handle(t))
                     .max_width(ui.available_width()),
@@ -180,7 +189,7 @@ fn method_job(
     model: &Path,
     infill: &str,
     own: Vec<(&str, String)>,
-    loads: &LoadCaseEditor,
+    loads: Option<&LoadCaseEditor>,
     print: &PrintSettings,
     work: &Path,
     out: &Outputs,
@@ -191,7 +200,7 @@ fn method_job(
         "--infill".into(),
         infill.into(),
     ];
-    let (flags, files) = loads.flags(work);
+    let (flags, files) = loads.map_or_else(Default::default, |l| l.flags(work));
     a.extend(flags);
     // A flag with an empty value is a switch.
     for (k, v) in own {
@@ -334,7 +343,7 @@ impl OctetPanel {
             ("--octet-min-wall", self.min_wall.to_string()),
             ("--octet-shell", self.shell.to_string()),
         ];
-        method_job(model, "octet", own, &self.loads, &self.print, work, out)
+        method_job(model, "octet", own, Some(&self.loads), &self.print, work, out)
     }
 }
 
@@ -422,7 +431,7 @@ impl MethodPanel for OctetPanel {
     }
 
     fn finished(&mut self, dir: &Path, ctx: &egui::Context) {
-        self.report = RunReport::read(dir, OCTET_KEYS, ctx);
+        self.report = RunReport::read(dir, OCTET_KEYS, &["history.png"], ctx);
         let version = self.thickness.as_ref().map_or(1, |t| t.version + 1);
         match ThicknessMap::read(dir, version) {
             Ok(t) => self.thickness = Some(t),
@@ -444,6 +453,148 @@ impl MethodPanel for OctetPanel {
         self.thickness.as_ref().map_or_else(Vec::new, |t| {
             positions.iter().map(|&p| t.colour(p)).collect()
         })
+    }
+}
+
+/// The frame's panel (`--infill frame`, Wang et al. 2016): no load case (the frame is
+/// designed for the worst load of unit norm); after a run, Table 1 and 2's figures from
+/// `report.json` and its two pictures (the uniform and optimised frames, the hollowing and
+/// the frame's solid, coloured by displacement with a colour bar in mm).
+pub struct FramePanel {
+    /// `--frame-sites`. Default value: 200.
+    pub sites: usize,
+    /// `--material-fraction`. Default value: 0.2.
+    pub material_fraction: f64,
+    /// `--frame-fem-elements`: the judge's element budget. Default value: 1 500 000.
+    pub fem_elements: usize,
+    /// `--frame-fem-loads`. Default value: 4.
+    pub fem_loads: usize,
+    /// The print's flags.
+    pub print: PrintSettings,
+    /// The last run's report.
+    pub report: RunReport,
+}
+
+impl Default for FramePanel {
+    fn default() -> Self {
+        FramePanel {
+            sites: 200,
+            material_fraction: 0.2,
+            fem_elements: 1_500_000,
+            fem_loads: 4,
+            print: PrintSettings::default(),
+            report: RunReport::default(),
+        }
+    }
+}
+
+const FRAME_KEYS: &[(&str, &str)] = &[
+    ("/nodes", "nodes"),
+    ("/beams", "beams"),
+    ("/initial/worst_valence", "initial: fewest beams at a node"),
+    ("/initial/worst_tet_quality", "initial: worst tetrahedron"),
+    ("/lambda_min_initial", "λ*min initial N/mm"),
+    ("/lambda_min_final", "λ*min optimised N/mm"),
+    ("/volume_fraction", "frame volume fraction"),
+    ("/uniform/max_deformation_mm", "Table 1: uniform frame max mm"),
+    ("/optimised/max_deformation_mm", "Table 1: optimised frame max mm"),
+    ("/voxel_fem/voxel_mm", "Table 2: voxel mm"),
+    ("/voxel_fem/resolved", "Table 2: walls resolved"),
+    ("/voxel_fem/uniform_hollowing/max_deformation_mm", "Table 2: hollowing max mm"),
+    ("/voxel_fem/optimised/max_deformation_mm", "Table 2: frame solid max mm"),
+    ("/voxel_fem/note", "Table 2: note"),
+    ("/initial_s", "initial s"),
+    ("/optimisation_s", "optimisation s"),
+    ("/evaluation_s", "evaluation s"),
+    ("/voxel_fem_s", "voxel FEM s"),
+];
+
+impl FramePanel {
+    /// The job's spec.
+    pub fn spec(&self, model: &Path, work: &Path, out: &Outputs) -> JobSpec {
+        let mut own = vec![
+            ("--frame-sites", self.sites.to_string()),
+            ("--material-fraction", self.material_fraction.to_string()),
+            ("--frame-fem-elements", self.fem_elements.to_string()),
+            ("--frame-fem-loads", self.fem_loads.to_string()),
+        ];
+        // Rewritten on every run (an SL1 archive's flags already force).
+        if out.sl1.is_none() {
+            own.push(("--force", String::new()));
+        }
+        method_job(model, "frame", own, None, &self.print, work, out)
+    }
+}
+
+impl MethodPanel for FramePanel {
+    fn name(&self) -> &str {
+        "frame"
+    }
+
+    fn ui(&mut self, ui: &mut egui::Ui, _ctx: &PanelContext) {
+        egui::Grid::new("frame settings").show(ui, |ui| {
+            ui.label("sites (nodes)");
+            ui.add(egui::DragValue::new(&mut self.sites).range(5..=20_000));
+            ui.end_row();
+            ui.label("material fraction");
+            ui.add(
+                egui::DragValue::new(&mut self.material_fraction)
+                    .range(0.01..=0.99)
+                    .speed(0.005),
+            );
+            ui.end_row();
+            ui.label("judge's elements");
+            ui.add(
+                egui::DragValue::new(&mut self.fem_elements)
+                    .range(1000..=50_000_000)
+                    .speed(10_000),
+            );
+            ui.end_row();
+            ui.label("judge's loads");
+            ui.add(egui::DragValue::new(&mut self.fem_loads).range(1..=64));
+            ui.end_row();
+            self.print.grid_rows(ui);
+        });
+        self.report.ui(
+            ui,
+            "Table 1: the frames under 4000 random 10 N loads; Table 2: the printed solid and \
+             a uniform hollowing of its volume in fem's judge",
+        );
+    }
+
+    fn uses_painting(&self) -> bool {
+        false
+    }
+
+    fn job(&self, model: &Path, _: Option<PaintedInput>, work: &Path, out: &Outputs) -> JobSpec {
+        self.spec(model, work, out)
+    }
+
+    fn set(&mut self, key: &str, value: &str) -> Result<(), String> {
+        if self.print.set(key, value)? {
+            return Ok(());
+        }
+        let bad = |what: &str| format!("frame setting {key}: `{value}` is not {what}");
+        let n = || value.parse::<usize>().map_err(|_| bad("a whole number"));
+        match key {
+            "sites" => self.sites = n()?,
+            "material_fraction" => {
+                self.material_fraction = value.parse().map_err(|_| bad("a number"))?
+            }
+            "fem_elements" => self.fem_elements = n()?,
+            "fem_loads" => self.fem_loads = n()?,
+            _ => return Err(format!("the frame panel has no setting `{key}`")),
+        }
+        Ok(())
+    }
+
+    fn finished(&mut self, dir: &Path, ctx: &egui::Context) {
+        self.report = RunReport::read(
+            dir,
+            FRAME_KEYS,
+            &["deformation_frame.png", "deformation_solid.png"],
+            ctx,
+        );
     }
 }
 
@@ -612,7 +763,7 @@ impl TpmsPanel {
         if out.sl1.is_none() {
             own.push(("--force", String::new()));
         }
-        method_job(model, "tpms", own, &self.loads, &self.print, work, out)
+        method_job(model, "tpms", own, Some(&self.loads), &self.print, work, out)
     }
 }
 
@@ -699,7 +850,7 @@ impl MethodPanel for TpmsPanel {
     }
 
     fn finished(&mut self, dir: &Path, ctx: &egui::Context) {
-        self.report = RunReport::read(dir, TPMS_KEYS, ctx);
+        self.report = RunReport::read(dir, TPMS_KEYS, &["history.png"], ctx);
         let path = injected_path(dir);
         match geom::io::load(&path, &geom::io::LoadOptions::default()) {
             Ok(mesh) => {
@@ -785,6 +936,43 @@ mod tests {
         assert!(crate::job::parse(&t.job(model, None, &work, &out).argv).is_err());
     }
 
+    /// The frame's panel: its settings become the slicer's frame flags (no load case asked),
+    /// a bad one is refused by name, and a run's two pictures are read (a missing one said).
+    #[test]
+    fn the_frame_panel_builds_its_flags_and_reads_its_pictures() {
+        let work = scratch("frame-panel");
+        let out = Outputs {
+            dir: work.join("slices"),
+            ..Outputs::default()
+        };
+        let mut f = FramePanel::default();
+        f.set("sites", "150").expect("a count");
+        f.set("material_fraction", "0.3").expect("a fraction");
+        f.set("fem_elements", "200000").expect("a budget");
+        f.set("fem_loads", "2").expect("loads");
+        assert!(f.set("sites", "many").is_err_and(|e| e.contains("sites")));
+        assert!(f.set("colour", "red").is_err());
+        let a = crate::job::parse(&f.job(Path::new("cube.stl"), None, &work, &out).argv)
+            .expect("parses");
+        assert_eq!(a.infill, slicer::Infill::Frame);
+        assert_eq!(
+            (a.frame_sites, a.material_fraction, a.frame_fem_elements, a.frame_fem_loads),
+            (150, 0.3, 200_000, 2)
+        );
+        assert!(a.loads.is_none());
+        std::fs::create_dir_all(&out.dir).expect("a temp dir");
+        std::fs::write(out.dir.join("report.json"), r#"{ "nodes": 150 }"#).expect("writes");
+        let png = geom::render::Image::filled(8, 4, [255, 0, 0, 255]).png();
+        std::fs::write(out.dir.join("deformation_frame.png"), png).expect("writes");
+        let ctx = egui::Context::default();
+        f.finished(&out.dir, &ctx);
+        assert_eq!(f.report.pictures.len(), 1);
+        assert_eq!(f.report.figures[0], ("nodes".into(), "150".into()));
+        let e = f.report.error.clone().unwrap_or_default();
+        assert!(e.contains("deformation_solid.png"), "{e}");
+        let _ = std::fs::remove_dir_all(&work);
+    }
+
     #[test]
     fn a_report_shows_its_figures_and_a_broken_one_says_why() {
         let dir = scratch("report");
@@ -802,7 +990,7 @@ mod tests {
             ("/stopped", "stopped"),
             ("/absent", "absent"),
         ];
-        let r = RunReport::read(&dir, &keys, &ctx);
+        let r = RunReport::read(&dir, &keys, &["history.png"], &ctx);
         let v: Vec<&str> = r.figures.iter().map(|f| f.1.as_str()).collect();
         assert_eq!(v, ["12", "0.4123", "—", "round limit", "—"]);
         // No history.png: said, not a panic.

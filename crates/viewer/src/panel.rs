@@ -77,6 +77,7 @@ pub fn panels() -> Vec<Box<dyn MethodPanel>> {
         Box::new(FoamPanel::default()),
         Box::new(crate::methods::OctetPanel::default()),
         Box::new(crate::methods::TpmsPanel::default()),
+        Box::new(crate::methods::FramePanel::default()),
     ]
 }
 
