@@ -62,6 +62,10 @@ pub struct JudgeOptions {
     pub element: Element,
     /// The PCG of every solve (default: relative residual 1e-8).
     pub solve: SolveOptions,
+    /// Solve by a sparse Cholesky factor instead of PCG when it holds at most this many
+    /// values (8 bytes each; default 4·10⁸, 3.2 GB): thin walls factor with little fill and are where
+    /// multigrid is slow ([`Prepared::direct`]). 0: always PCG.
+    pub direct_max_factor: usize,
     /// Keep the first load's displacement at the fine resolution ([`Resolution::field`]), for
     /// a picture. Default value: false.
     pub keep_field: bool,
@@ -82,6 +86,7 @@ impl Default for JudgeOptions {
                 tol: 1e-8,
                 ..Default::default()
             },
+            direct_max_factor: 400_000_000,
             keep_field: false,
             cancel: Default::default(),
         }
@@ -152,8 +157,10 @@ pub struct Resolution {
     pub max_von_mises_mpa: Vec<Vec<f64>>,
     /// Seconds of this resolution (voxels, operator, hierarchy, every solve).
     pub seconds: f64,
-    /// PCG iterations, summed over the loads.
+    /// PCG iterations, summed over the loads (one a load when solved directly).
     pub iterations: usize,
+    /// Whether the solves were direct (a sparse Cholesky factor, [`Prepared::direct`]).
+    pub direct: bool,
     /// Solid elements emptied as not face-connected to a support (a load case) or to the
     /// largest piece (a free body), mm³.
     pub dropped_mm3: f64,
@@ -726,7 +733,12 @@ fn resolution(
             (f, Some((nodes, basis)))
         }
     };
-    let prepared = Prepared::new(&m, &o.solve).map_err(fem)?;
+    let prepared = if o.direct_max_factor > 0 {
+        Prepared::direct(&m, &o.solve, o.direct_max_factor)
+    } else {
+        Prepared::new(&m, &o.solve)
+    }
+    .map_err(fem)?;
     // Elements off the supports and loads: none of their nodes held or loaded.
     let [ex, ey, _] = m.dims;
     let loaded: Vec<bool> = (0..used.len())
@@ -802,6 +814,7 @@ fn resolution(
         max_von_mises_mpa: max_vm,
         seconds: t.elapsed().as_secs_f64(),
         iterations,
+        direct: prepared.is_direct(),
         dropped_mm3: dropped as f64 * h.powi(3),
         field,
     })

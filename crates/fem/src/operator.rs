@@ -21,6 +21,16 @@ const VOID: u32 = u32::MAX;
 /// arrangements are summed element by element.
 const MAX_STENCILS: usize = 4096;
 
+/// The free DOFs' stiffness of a level ([`Level::free_block`]).
+pub(crate) struct FreeBlock {
+    /// Per DOF: its index among the free DOFs, or `u32::MAX` when held.
+    pub(crate) index: Vec<u32>,
+    /// The lower triangle in compressed columns: column pointers, row indices, values.
+    pub(crate) col_ptr: Vec<usize>,
+    pub(crate) row_idx: Vec<usize>,
+    pub(crate) values: Vec<f64>,
+}
+
 /// One grid level: element dims, element size, per-element matrix index, fixed DOFs.
 #[derive(Clone)]
 pub(crate) struct Level {
@@ -372,6 +382,94 @@ impl Level {
                 }
             }
         });
+    }
+
+    /// The stiffness of the free DOFs, for a direct solve: per DOF its index among the free
+    /// ones (`u32::MAX` if held), and the lower triangle of the free block in compressed
+    /// columns (column pointers, sorted row indices, values), as the upper triangle of each
+    /// free DOF's row. A non-periodic grid only (`None` for a periodic cell).
+    pub(crate) fn free_block(&self) -> Option<FreeBlock> {
+        if self.periodic {
+            return None;
+        }
+        let [nx, ny, _] = self.nodes();
+        let mut index = vec![u32::MAX; self.n_dofs()];
+        let mut count = 0u32;
+        for (d, &f) in self.free.iter().enumerate() {
+            if f != 0.0 {
+                index[d] = count;
+                count += 1;
+            }
+        }
+        // Per node: its free rows' upper-triangle entries (their counts), summed element by
+        // element in corner order (deterministic), neighbours in node order.
+        type Rows = (Vec<usize>, Vec<f64>, Vec<usize>);
+        let rows: Vec<Rows> = (0..self.n_nodes())
+            .into_par_iter()
+            .map(|n| {
+                let (i, j, k) = (n % nx, n / nx % ny, n / (nx * ny));
+                let mut blocks: Vec<(usize, [f64; 9])> = Vec::with_capacity(27);
+                self.for_each_element(i, j, k, |e, c| {
+                    let m = &self.mats[self.id[e] as usize];
+                    let s = self.scale.get(e).copied().unwrap_or(1.0);
+                    let (ei, ej, ek) = (i - (c & 1), j - ((c >> 1) & 1), k - ((c >> 2) & 1));
+                    for c2 in 0..8 {
+                        let other = ((ek + ((c2 >> 2) & 1)) * ny + ej + ((c2 >> 1) & 1)) * nx
+                            + ei
+                            + (c2 & 1);
+                        let at = match blocks.iter().position(|b| b.0 == other) {
+                            Some(p) => p,
+                            None => {
+                                blocks.push((other, [0.0; 9]));
+                                blocks.len() - 1
+                            }
+                        };
+                        for r in 0..3 {
+                            for q in 0..3 {
+                                blocks[at].1[3 * r + q] += s * m[(3 * c + r) * 24 + 3 * c2 + q];
+                            }
+                        }
+                    }
+                });
+                blocks.sort_unstable_by_key(|b| b.0);
+                let (mut cols, mut vals, mut lens) = (Vec::new(), Vec::new(), Vec::new());
+                for r in 0..3 {
+                    let row = index[3 * n + r];
+                    if row == u32::MAX {
+                        continue;
+                    }
+                    let before = cols.len();
+                    for &(other, b) in &blocks {
+                        for q in 0..3 {
+                            let col = index[3 * other + q];
+                            if col != u32::MAX && col >= row {
+                                cols.push(col as usize);
+                                vals.push(b[3 * r + q]);
+                            }
+                        }
+                    }
+                    lens.push(cols.len() - before);
+                }
+                (cols, vals, lens)
+            })
+            .collect();
+        let total: usize = rows.iter().map(|r| r.0.len()).sum();
+        let mut ptr = Vec::with_capacity(count as usize + 1);
+        ptr.push(0);
+        let (mut idx, mut val) = (Vec::with_capacity(total), Vec::with_capacity(total));
+        for (cols, vals, lens) in rows {
+            for len in lens {
+                ptr.push(ptr[ptr.len() - 1] + len);
+            }
+            idx.extend(cols);
+            val.extend(vals);
+        }
+        Some(FreeBlock {
+            index,
+            col_ptr: ptr,
+            row_idx: idx,
+            values: val,
+        })
     }
 
     /// Whether [`Self::coarsen`] applies (a periodic cell needs even sizes).

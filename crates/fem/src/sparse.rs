@@ -78,6 +78,38 @@ impl SparseCholesky {
         )
     }
 
+    /// Factors the n×n symmetric matrix whose lower triangle is given in compressed columns
+    /// (column pointers, row indices sorted within each column, values), when its factor
+    /// holds at most `max_factor` values (the ordering and fill are found first, cheaply);
+    /// `Ok(None)` when it would hold more.
+    pub fn lower_csc_within(
+        n: usize,
+        col_ptr: Vec<usize>,
+        row_idx: Vec<usize>,
+        values: Vec<f64>,
+        max_factor: usize,
+    ) -> Result<Option<SparseCholesky>, FactorError> {
+        let sym = faer::sparse::SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        let fill = faer::sparse::linalg::cholesky::factorize_symbolic_cholesky(
+            sym.as_ref(),
+            faer::Side::Lower,
+            Default::default(),
+            Default::default(),
+        )
+        .map_err(|e| FactorError::Failed(format!("{e:?}")))?
+        .len_val();
+        if fill > max_factor {
+            return Ok(None);
+        }
+        let mat = SparseColMat::<usize, f64>::new(sym, values);
+        mat.sp_cholesky(faer::Side::Lower)
+            .map(|llt| Some(SparseCholesky { n, llt }))
+            .map_err(|e| match e {
+                faer::sparse::linalg::LltError::Numeric(_) => FactorError::NotPositiveDefinite,
+                e => FactorError::Failed(e.to_string()),
+            })
+    }
+
     /// x = A⁻¹ b.
     pub fn solve(&self, b: &[f64]) -> Vec<f64> {
         let mut x = faer::Mat::<f64>::from_fn(self.n, 1, |i, _| b[i]);

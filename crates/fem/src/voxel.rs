@@ -564,6 +564,8 @@ pub struct Prepared<'m> {
     model: &'m VoxelModel,
     op: Level,
     mg: Option<Multigrid>,
+    /// The free block's Cholesky factor and each DOF's index in it ([`Prepared::direct`]).
+    direct: Option<(crate::sparse::SparseCholesky, Vec<u32>)>,
     opts: SolveOptions,
     setup_s: f64,
 }
@@ -583,9 +585,53 @@ impl<'m> Prepared<'m> {
             model,
             op,
             mg,
+            direct: None,
             opts: *opts,
             setup_s: t.elapsed().as_secs_f64(),
         })
+    }
+
+    /// As [`Prepared::new`], but solved by a sparse Cholesky factor of the free block (faer,
+    /// AMD ordering) when that factor holds at most `max_factor` values: thin walls and
+    /// struts, where the geometric multigrid coarsens the walls it must resolve and PCG
+    /// needs hundreds of iterations, factor with little fill (a shell is nearly 2-D), and
+    /// then every load is two triangular solves. A bulkier model (more fill) or a periodic
+    /// cell keeps the multigrid PCG of `opts`.
+    pub fn direct(
+        model: &'m VoxelModel,
+        opts: &SolveOptions,
+        max_factor: usize,
+    ) -> Result<Prepared<'m>, FemError> {
+        model.check()?;
+        let t = std::time::Instant::now();
+        let op = model.level();
+        if let Some(b) = op.free_block() {
+            let n = b.col_ptr.len() - 1;
+            let chol = crate::sparse::SparseCholesky::lower_csc_within(
+                n,
+                b.col_ptr,
+                b.row_idx,
+                b.values,
+                max_factor,
+            )
+            .map_err(|e| FemError::Singular(format!("the direct factor: {e}")))?;
+            if let Some(chol) = chol {
+                return Ok(Prepared {
+                    model,
+                    op,
+                    mg: None,
+                    direct: Some((chol, b.index)),
+                    opts: *opts,
+                    setup_s: t.elapsed().as_secs_f64(),
+                });
+            }
+        }
+        Prepared::new(model, opts)
+    }
+
+    /// Whether its solves are direct (see [`Prepared::direct`]).
+    pub fn is_direct(&self) -> bool {
+        self.direct.is_some()
     }
 
     /// Degrees of freedom (3 per grid node).
@@ -640,7 +686,36 @@ impl<'m> Prepared<'m> {
             Some(g) if g.len() == b.len() && g.iter().all(|x| x.is_finite()) => g.to_vec(),
             _ => vec![0.0; b.len()],
         };
-        let mut stats = pcg_from(op, self.mg.as_ref(), &b, &mut u, &self.opts);
+        let mut stats = match &self.direct {
+            Some((chol, index)) => {
+                let free: Vec<f64> = (0..b.len())
+                    .filter(|&d| index[d] != u32::MAX)
+                    .map(|d| b[d])
+                    .collect();
+                let x = chol.solve(&free);
+                for (d, u) in u.iter_mut().enumerate() {
+                    *u = if index[d] == u32::MAX {
+                        0.0
+                    } else {
+                        x[index[d] as usize]
+                    };
+                }
+                // The true residual, as PCG reports it.
+                let mut ku = vec![0.0; b.len()];
+                op.apply(&u, &mut ku, true);
+                let r: f64 = b.iter().zip(&ku).map(|(b, k)| (b - k).powi(2)).sum();
+                let bn: f64 = b.iter().map(|b| b * b).sum();
+                let rel = if bn > 0.0 { (r / bn).sqrt() } else { 0.0 };
+                crate::solver::SolveStats {
+                    iterations: 1,
+                    rel_residual: rel,
+                    converged: rel <= self.opts.tol,
+                    levels: 1,
+                    ..Default::default()
+                }
+            }
+            None => pcg_from(op, self.mg.as_ref(), &b, &mut u, &self.opts),
+        };
         stats.setup_s = self.setup_s;
         if !stats.converged || !stats.rel_residual.is_finite() {
             return Err(FemError::NotConverged {

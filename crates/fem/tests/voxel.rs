@@ -457,3 +457,35 @@ fn a_warm_started_solve_gives_the_cold_answer_in_fewer_iterations() {
     let short = fem::solve_from(&m, &o, Some(&warm.u[1..])).unwrap();
     assert_eq!(short.stats.iterations, cold.stats.iterations);
 }
+
+/// The direct solve (a sparse Cholesky factor of the free block) gives PCG's displacements on
+/// a cantilever with a hole, a second material, incompatible-mode elements and a prescribed
+/// displacement; with too small a factor budget it falls back to PCG.
+#[test]
+fn the_direct_solve_gives_the_pcg_answer() {
+    let mut m = cantilever(24, 6, 6, Material::new("a", 1000.0, 0.3));
+    m.materials.push(Material::new("b", 3000.0, 0.2));
+    m.element = fem::Element::Incompatible;
+    let [ex, ey, _] = m.dims;
+    for e in 0..m.material.len() {
+        let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
+        if (10..14).contains(&i) && (2..4).contains(&j) {
+            m.material[e] = 0;
+        } else if i >= 18 && k >= 3 {
+            m.material[e] = 2;
+        }
+    }
+    let corner = m.node(24, 6, 6);
+    m.fix(corner, [false, false, true], [0.0, 0.0, -0.05]);
+    let pcg = fem::Prepared::new(&m, &tight()).unwrap().solve(&m.force, None).unwrap();
+    let p = fem::Prepared::direct(&m, &tight(), usize::MAX).unwrap();
+    assert!(p.is_direct());
+    let direct = p.solve(&m.force, None).unwrap();
+    let top = pcg.u.iter().fold(0.0f64, |a, u| a.max(u.abs()));
+    let worst = pcg.u.iter().zip(&direct.u).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(top > 1e-3 && worst <= 1e-8 * top, "differ by {worst} of {top}");
+    assert!(direct.stats.converged && direct.stats.rel_residual < 1e-11);
+    assert_eq!(direct.u[3 * corner + 2], -0.05);
+    let fallback = fem::Prepared::direct(&m, &tight(), 10).unwrap();
+    assert!(!fallback.is_direct());
+}
