@@ -14,7 +14,11 @@
 //!    element budget when it must be, and says so ([`Verdict::resolved`] false, with why);
 //! 3. solves at h and again at 2h, with the incompatible-mode hexahedron
 //!    ([`crate::hex8::Element::Incompatible`]: linear hexahedra lock in bending, this one
-//!    represents it) and the multigrid PCG, one hierarchy for all the loads of a resolution;
+//!    represents it), one factor or hierarchy for all the loads of a resolution: a sparse
+//!    Cholesky factor of the free block when it fits [`JudgeOptions::direct_max_factor`]
+//!    (thin walls and struts factor with little fill, and there the geometric multigrid,
+//!    which coarsens the walls it should resolve, needs hundreds of PCG iterations), else
+//!    the multigrid PCG;
 //! 4. reports each quantity (the largest displacement, its mean over the loads, the largest
 //!    von Mises stress off the supports and loads, per material) at both resolutions, with
 //!    their relative change and a Richardson estimate of the fine answer's error.
@@ -24,7 +28,10 @@
 //! figure says so); the solid is voxelised at element centres (its faces are staircases at
 //! h); loads on the boundary faces or nodes of the voxel solid, so a load concentrated on a
 //! few nodes is a singularity whose displacement grows as h shrinks (spread it: a patch, a
-//! load case's region).
+//! load case's region). The 2h check of a wall resolved by exactly 2 elements at h is at
+//! one element across (its change is large and says so): a converged figure needs the wall
+//! 4 elements across at h, whose factor a 60 mm part's shell (about 5·10⁸ values at 0.4 mm)
+//! does not fit at 0.2 mm on a desktop.
 
 use crate::eigen::{project_out, rigid_basis};
 use crate::hex8::Element;
