@@ -55,7 +55,10 @@ impl SparseCholesky {
     /// Factors A − σI for a symmetric CSR matrix A with both triangles and every diagonal
     /// entry stored (as [`crate::beam::Frame::stiffness`] gives it), read in place as its own
     /// CSC transpose: no triplets to sort. `None` when a diagonal entry is missing.
-    pub fn shifted(a: &sprs::CsMat<f64>, sigma: f64) -> Option<Result<SparseCholesky, FactorError>> {
+    pub fn shifted(
+        a: &sprs::CsMat<f64>,
+        sigma: f64,
+    ) -> Option<Result<SparseCholesky, FactorError>> {
         let a = if a.is_csr() { a.view() } else { return None };
         let n = a.rows();
         let indptr = a.indptr().to_proper().into_owned();

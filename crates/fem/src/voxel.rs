@@ -608,11 +608,7 @@ impl<'m> Prepared<'m> {
         if let Some(b) = op.free_block() {
             let n = b.col_ptr.len() - 1;
             let chol = crate::sparse::SparseCholesky::lower_csc_within(
-                n,
-                b.col_ptr,
-                b.row_idx,
-                b.values,
-                max_factor,
+                n, b.col_ptr, b.row_idx, b.values, max_factor,
             )
             .map_err(|e| FemError::Singular(format!("the direct factor: {e}")))?;
             if let Some(chol) = chol {

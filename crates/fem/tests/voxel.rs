@@ -477,13 +477,24 @@ fn the_direct_solve_gives_the_pcg_answer() {
     }
     let corner = m.node(24, 6, 6);
     m.fix(corner, [false, false, true], [0.0, 0.0, -0.05]);
-    let pcg = fem::Prepared::new(&m, &tight()).unwrap().solve(&m.force, None).unwrap();
+    let pcg = fem::Prepared::new(&m, &tight())
+        .unwrap()
+        .solve(&m.force, None)
+        .unwrap();
     let p = fem::Prepared::direct(&m, &tight(), usize::MAX).unwrap();
     assert!(p.is_direct());
     let direct = p.solve(&m.force, None).unwrap();
     let top = pcg.u.iter().fold(0.0f64, |a, u| a.max(u.abs()));
-    let worst = pcg.u.iter().zip(&direct.u).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-    assert!(top > 1e-3 && worst <= 1e-8 * top, "differ by {worst} of {top}");
+    let worst = pcg
+        .u
+        .iter()
+        .zip(&direct.u)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        top > 1e-3 && worst <= 1e-8 * top,
+        "differ by {worst} of {top}"
+    );
     assert!(direct.stats.converged && direct.stats.rel_residual < 1e-11);
     assert_eq!(direct.u[3 * corner + 2], -0.05);
     let fallback = fem::Prepared::direct(&m, &tight(), 10).unwrap();

@@ -218,12 +218,14 @@ impl FrameInfill {
         let on_uniform = random_loads(&uniform, oo.material, lu, &loads)?;
         let on_optimised = random_loads(&r.model, oo.material, r.lambda_final, &loads)?;
         let k = on_uniform.worst_load;
-        let (frame_png, frame_scale) =
-            picture(
-                &[(&uniform, k, "UNIFORM FRAME"), (&r.model, k, "OPTIMISED FRAME")],
-                &loads,
-                oo.material,
-            )?;
+        let (frame_png, frame_scale) = picture(
+            &[
+                (&uniform, k, "UNIFORM FRAME"),
+                (&r.model, k, "OPTIMISED FRAME"),
+            ],
+            &loads,
+            oo.material,
+        )?;
         let evaluation_s = t.elapsed().as_secs_f64();
         progress("voxel FEM of the solid against a uniform hollowing (fem's judge)")?;
         let t = Instant::now();

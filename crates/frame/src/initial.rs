@@ -161,7 +161,10 @@ fn soundness(sites: &[[f64; 3]], tets: &[[u32; 4]]) -> (Vec<bool>, usize, f64) {
                 return true;
             }
             let p = DVec3::from(sites[i]);
-            let dirs: Vec<DVec3> = n.iter().map(|&j| DVec3::from(sites[j as usize]) - p).collect();
+            let dirs: Vec<DVec3> = n
+                .iter()
+                .map(|&j| DVec3::from(sites[j as usize]) - p)
+                .collect();
             let s = spread(&dirs);
             valence = valence.min(n.len());
             worst = worst.min(s);

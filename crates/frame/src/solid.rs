@@ -247,7 +247,11 @@ fn list_struts(struts: &[f32], lo: Vec3, cell: f32, dims: [u32; 3]) -> Lists {
         .par_chunks(8)
         .enumerate()
         .flat_map_iter(|(k, s)| {
-            let (a, b, r) = (Vec3::new(s[0], s[1], s[2]), Vec3::new(s[4], s[5], s[6]), s[3]);
+            let (a, b, r) = (
+                Vec3::new(s[0], s[1], s[2]),
+                Vec3::new(s[4], s[5], s[6]),
+                s[3],
+            );
             let reach = Vec3::splat(r + half_diag);
             let (ad, bd) = (a.as_dvec3().to_array(), b.as_dvec3().to_array());
             cell_box(a.min(b) - reach, a.max(b) + reach, lo, cell, dims)
@@ -292,13 +296,7 @@ impl Lists {
 /// within d_c + 2h, d_c the distance from c to S. A point p of the cell whose closest
 /// triangle T lies within ζ_max has |cT| ≤ |pT| + h ≤ ζ_max + h, and |pT| ≤ |pS| ≤ d_c + h,
 /// so T is listed; a point farther than ζ_max from S is outside the shell whatever is listed.
-fn list_triangles(
-    mesh: &geom::Mesh,
-    zeta_max: f32,
-    lo: Vec3,
-    cell: f32,
-    dims: [u32; 3],
-) -> Lists {
+fn list_triangles(mesh: &geom::Mesh, zeta_max: f32, lo: Vec3, cell: f32, dims: [u32; 3]) -> Lists {
     use rayon::prelude::*;
     let half_diag = 0.5 * 3f32.sqrt() * cell;
     let reach = (zeta_max + half_diag) as f64 * 1.0001 + 1e-6;
@@ -507,7 +505,11 @@ impl FrameSolid {
     /// the grid's lists must give wherever the solid is (slow: the tests' reference).
     pub fn eval_exhaustive(&self, p: DVec3) -> f64 {
         let all = |n: usize| (0..n as u32).collect::<Vec<_>>();
-        self.value_of(&all(self.struts.len() / 8), &all(self.tris.len() / 16), p.to_array())
+        self.value_of(
+            &all(self.struts.len() / 8),
+            &all(self.tris.len() / 16),
+            p.to_array(),
+        )
     }
 
     /// Cells of the lookup grid and the items they list (struts, triangles), for benchmarks.

@@ -259,8 +259,7 @@ pub fn compare(
         &[
             colour_map(surface.mesh(), &vh, [0.0, scale], View::FRONT, 400)
                 .titled("UNIFORM HOLLOWING"),
-            colour_map(surface.mesh(), &vf, [0.0, scale], View::FRONT, 400)
-                .titled("FRAME SOLID"),
+            colour_map(surface.mesh(), &vf, [0.0, scale], View::FRONT, 400).titled("FRAME SOLID"),
             colour_bar(400, [0.0, scale as f64], "mm").titled("DISPLACEMENT"),
         ],
         [255; 4],

@@ -228,7 +228,8 @@ fn the_solid_holds_the_struts_and_the_shell() {
 #[test]
 fn the_initial_frame_has_no_hanging_node() {
     use frame::initial::{MIN_SPREAD, MIN_VALENCE, spread, tet_quality};
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/featuretype.stl");
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/featuretype.stl");
     let mesh = geom::io::load(&path, &geom::io::LoadOptions::default()).unwrap();
     let bvh = MeshBvh::new(mesh);
     let o = InitialOptions {
@@ -238,20 +239,43 @@ fn the_initial_frame_has_no_hanging_node() {
     let (m, r) = initial_frame(&bvh, &o).unwrap();
     let mut at: Vec<Vec<DVec3>> = vec![Vec::new(); m.nodes.len()];
     for &[a, b] in &m.beams {
-        let (pa, pb) = (DVec3::from(m.nodes[a as usize]), DVec3::from(m.nodes[b as usize]));
+        let (pa, pb) = (
+            DVec3::from(m.nodes[a as usize]),
+            DVec3::from(m.nodes[b as usize]),
+        );
         at[a as usize].push(pb - pa);
         at[b as usize].push(pa - pb);
     }
     let valence = at.iter().map(Vec::len).min().unwrap();
     let worst = at.iter().map(|d| spread(d)).fold(f64::INFINITY, f64::min);
-    assert!(valence >= MIN_VALENCE && worst >= MIN_SPREAD, "{valence} beams, spread {worst}");
+    assert!(
+        valence >= MIN_VALENCE && worst >= MIN_SPREAD,
+        "{valence} beams, spread {worst}"
+    );
     assert_eq!(r.worst_valence, valence, "{r:?}");
-    assert!((r.worst_spread - worst).abs() < 1e-12, "{} against {worst}", r.worst_spread);
+    assert!(
+        (r.worst_spread - worst).abs() < 1e-12,
+        "{} against {worst}",
+        r.worst_spread
+    );
     assert!(r.unsound_nodes > 0 && r.unsound_tets > 0, "{r:?}");
-    assert!(r.worst_tet_quality > 0.0 && r.worst_tet_quality < 1.0, "{r:?}");
+    assert!(
+        r.worst_tet_quality > 0.0 && r.worst_tet_quality < 1.0,
+        "{r:?}"
+    );
     // The quality's scale: 1 for a regular tetrahedron, 0 for a flat one.
-    let regular = [[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]];
+    let regular = [
+        [1.0, 1.0, 1.0],
+        [1.0, -1.0, -1.0],
+        [-1.0, 1.0, -1.0],
+        [-1.0, -1.0, 1.0],
+    ];
     assert!((tet_quality(regular.map(DVec3::from)) - 1.0).abs() < 1e-12);
-    let flat = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]];
+    let flat = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [1.0, 1.0, 0.0],
+    ];
     assert_eq!(tet_quality(flat.map(DVec3::from)), 0.0);
 }

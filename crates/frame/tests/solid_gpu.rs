@@ -107,12 +107,18 @@ fn the_grid_gives_the_exhaustive_value_wherever_the_solid_is() {
         let p = (lo + Vec3::new(rng.f32(), rng.f32(), rng.f32()) * size).as_dvec3();
         let (grid, exact) = (solid.eval_precise(p), solid.eval_exhaustive(p));
         if exact <= 0.0 {
-            assert!((grid - exact).abs() <= 1e-12, "{p}: grid {grid}, exhaustive {exact}");
+            assert!(
+                (grid - exact).abs() <= 1e-12,
+                "{p}: grid {grid}, exhaustive {exact}"
+            );
             inside += 1;
         } else {
             assert!(grid > 0.0, "{p}: grid {grid}, exhaustive {exact}");
             near += (exact < 0.5) as usize;
         }
     }
-    assert!(inside > 2000 && near > 1000, "{inside} points inside, {near} within 0.5 mm");
+    assert!(
+        inside > 2000 && near > 1000,
+        "{inside} points inside, {near} within 0.5 mm"
+    );
 }

@@ -313,7 +313,11 @@ pub fn colour_bar(height: usize, [lo, hi]: [f64; 2], unit: &str) -> Image {
     let labels: Vec<Image> = (0..=4)
         .map(|k| {
             let v = hi - (hi - lo) * k as f64 / 4.0;
-            text(&format!("{} {unit}", number(v, hi.abs().max(lo.abs()))), 2, [0, 0, 0, 255])
+            text(
+                &format!("{} {unit}", number(v, hi.abs().max(lo.abs()))),
+                2,
+                [0, 0, 0, 255],
+            )
         })
         .collect();
     let label_w = labels.iter().map(|l| l.width).max().unwrap_or(0);
@@ -336,7 +340,9 @@ pub fn colour_bar(height: usize, [lo, hi]: [f64; 2], unit: &str) -> Image {
         }
     }
     for (k, l) in labels.iter().enumerate() {
-        let y = tick_y(k).saturating_sub(l.height / 2).min(height.saturating_sub(l.height));
+        let y = tick_y(k)
+            .saturating_sub(l.height / 2)
+            .min(height.saturating_sub(l.height));
         img.draw(l, bar_w + gap, y);
     }
     img
@@ -418,7 +424,11 @@ fn glyph(c: char) -> [u8; 7] {
 pub fn text(s: &str, scale: usize, colour: [u8; 4]) -> Image {
     let scale = scale.max(1);
     let n = s.chars().count();
-    let mut img = Image::filled((6 * n).saturating_sub(1).max(1) * scale, 7 * scale, [255; 4]);
+    let mut img = Image::filled(
+        (6 * n).saturating_sub(1).max(1) * scale,
+        7 * scale,
+        [255; 4],
+    );
     for (i, c) in s.chars().enumerate() {
         for (row, bits) in glyph(c).iter().enumerate() {
             for col in 0..5 {
@@ -543,8 +553,16 @@ mod tests {
         // The dash's row 3 runs across the second glyph (6 columns on).
         assert_eq!(t.pixel(2 * 6, 6), [0, 0, 0, 255]);
         assert_eq!(t.pixel(2 * 6, 4), [255; 4]);
-        assert_eq!(text("a", 1, [0; 4]), text("A", 1, [0; 4]), "lower case as capitals");
-        assert_ne!(text("m", 1, [0; 4]), text("M", 1, [0; 4]), "but millimetres");
+        assert_eq!(
+            text("a", 1, [0; 4]),
+            text("A", 1, [0; 4]),
+            "lower case as capitals"
+        );
+        assert_ne!(
+            text("m", 1, [0; 4]),
+            text("M", 1, [0; 4]),
+            "but millimetres"
+        );
     }
 
     /// The colour bar writes its five numbers in black to the right of the bar: the top's
@@ -553,7 +571,11 @@ mod tests {
     fn the_colour_bar_is_numbered() {
         let bar = colour_bar(400, [0.0, 1.25], "mm");
         let label = |k: usize| {
-            let t = text(&format!("{} mm", number(1.25 * (1.0 - k as f64 / 4.0), 1.25)), 2, [0; 4]);
+            let t = text(
+                &format!("{} mm", number(1.25 * (1.0 - k as f64 / 4.0), 1.25)),
+                2,
+                [0; 4],
+            );
             t.width
         };
         assert_eq!(number(1.25, 1.25), "1.25");
@@ -571,7 +593,10 @@ mod tests {
         assert_eq!(dark(60, 90), 0);
         // The bar itself runs blue (bottom) to red (top).
         let (top, bottom) = (bar.pixel(10, 25), bar.pixel(10, 375));
-        assert!(top[0] > top[2] && bottom[2] > bottom[0], "{top:?} {bottom:?}");
+        assert!(
+            top[0] > top[2] && bottom[2] > bottom[0],
+            "{top:?} {bottom:?}"
+        );
     }
 
     /// A title band sits above the picture, the picture below it unchanged.
@@ -581,7 +606,10 @@ mod tests {
         let t = img.titled("FRAME SOLID");
         assert_eq!((t.width, t.height), (200, 100 + 14 + 12));
         assert_eq!(t.pixel(0, 14 + 12), [10, 20, 30, 255]);
-        assert!((0..26).any(|y| (0..200).any(|x| t.pixel(x, y)[0] == 0)), "no title drawn");
+        assert!(
+            (0..26).any(|y| (0..200).any(|x| t.pixel(x, y)[0] == 0)),
+            "no title drawn"
+        );
     }
 
     /// Turbo runs from blue through green to red.

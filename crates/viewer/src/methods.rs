@@ -343,7 +343,15 @@ impl OctetPanel {
             ("--octet-min-wall", self.min_wall.to_string()),
             ("--octet-shell", self.shell.to_string()),
         ];
-        method_job(model, "octet", own, Some(&self.loads), &self.print, work, out)
+        method_job(
+            model,
+            "octet",
+            own,
+            Some(&self.loads),
+            &self.print,
+            work,
+            out,
+        )
     }
 }
 
@@ -496,12 +504,24 @@ const FRAME_KEYS: &[(&str, &str)] = &[
     ("/lambda_min_initial", "λ*min initial N/mm"),
     ("/lambda_min_final", "λ*min optimised N/mm"),
     ("/volume_fraction", "frame volume fraction"),
-    ("/uniform/max_deformation_mm", "Table 1: uniform frame max mm"),
-    ("/optimised/max_deformation_mm", "Table 1: optimised frame max mm"),
+    (
+        "/uniform/max_deformation_mm",
+        "Table 1: uniform frame max mm",
+    ),
+    (
+        "/optimised/max_deformation_mm",
+        "Table 1: optimised frame max mm",
+    ),
     ("/voxel_fem/voxel_mm", "Table 2: voxel mm"),
     ("/voxel_fem/resolved", "Table 2: walls resolved"),
-    ("/voxel_fem/uniform_hollowing/max_deformation_mm", "Table 2: hollowing max mm"),
-    ("/voxel_fem/optimised/max_deformation_mm", "Table 2: frame solid max mm"),
+    (
+        "/voxel_fem/uniform_hollowing/max_deformation_mm",
+        "Table 2: hollowing max mm",
+    ),
+    (
+        "/voxel_fem/optimised/max_deformation_mm",
+        "Table 2: frame solid max mm",
+    ),
     ("/voxel_fem/note", "Table 2: note"),
     ("/initial_s", "initial s"),
     ("/optimisation_s", "optimisation s"),
@@ -763,7 +783,15 @@ impl TpmsPanel {
         if out.sl1.is_none() {
             own.push(("--force", String::new()));
         }
-        method_job(model, "tpms", own, Some(&self.loads), &self.print, work, out)
+        method_job(
+            model,
+            "tpms",
+            own,
+            Some(&self.loads),
+            &self.print,
+            work,
+            out,
+        )
     }
 }
 
@@ -956,7 +984,12 @@ mod tests {
             .expect("parses");
         assert_eq!(a.infill, slicer::Infill::Frame);
         assert_eq!(
-            (a.frame_sites, a.material_fraction, a.frame_fem_elements, a.frame_fem_loads),
+            (
+                a.frame_sites,
+                a.material_fraction,
+                a.frame_fem_elements,
+                a.frame_fem_loads
+            ),
             (150, 0.3, 200_000, 2)
         );
         assert!(a.loads.is_none());
