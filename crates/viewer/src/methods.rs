@@ -14,7 +14,7 @@
 
 use crate::job::{JobSpec, Outputs, PaintedInput, PrintFlags};
 use crate::loads::LoadCaseEditor;
-use crate::panel::{MethodPanel, PanelContext, choice_row, mm_row};
+use crate::panel::{MethodPanel, PanelContext, choice_row, mm_row, value_row};
 use crate::render::{Vertex, mesh_vertices};
 use geom::glam::Vec3;
 use std::ffi::OsString;
@@ -553,26 +553,12 @@ impl MethodPanel for FramePanel {
 
     fn ui(&mut self, ui: &mut egui::Ui, _ctx: &PanelContext) {
         egui::Grid::new("frame settings").show(ui, |ui| {
-            ui.label("sites (nodes)");
-            ui.add(egui::DragValue::new(&mut self.sites).range(5..=20_000));
-            ui.end_row();
-            ui.label("material fraction");
-            ui.add(
-                egui::DragValue::new(&mut self.material_fraction)
-                    .range(0.01..=0.99)
-                    .speed(0.005),
-            );
-            ui.end_row();
-            ui.label("judge's elements");
-            ui.add(
-                egui::DragValue::new(&mut self.fem_elements)
-                    .range(1000..=50_000_000)
-                    .speed(10_000),
-            );
-            ui.end_row();
-            ui.label("judge's loads");
-            ui.add(egui::DragValue::new(&mut self.fem_loads).range(1..=64));
-            ui.end_row();
+            value_row(ui, "sites (nodes)", &mut self.sites, 5..=20_000, 1.0, "");
+            let f = &mut self.material_fraction;
+            value_row(ui, "material fraction", f, 0.01..=0.99, 0.005, "");
+            let e = &mut self.fem_elements;
+            value_row(ui, "judge's elements", e, 1000..=50_000_000, 10_000.0, "");
+            value_row(ui, "judge's loads", &mut self.fem_loads, 1..=64, 1.0, "");
             self.print.grid_rows(ui);
         });
         self.report.ui(

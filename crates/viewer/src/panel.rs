@@ -124,12 +124,24 @@ pub(crate) fn mm_row<T: egui::emath::Numeric>(
     range: std::ops::RangeInclusive<T>,
     speed: f64,
 ) {
+    value_row(ui, label, v, range, speed, " mm");
+}
+
+/// A grid row: a number in `range`, dragged by `speed` a pixel, shown with `suffix`.
+pub(crate) fn value_row<T: egui::emath::Numeric>(
+    ui: &mut egui::Ui,
+    label: &str,
+    v: &mut T,
+    range: std::ops::RangeInclusive<T>,
+    speed: f64,
+    suffix: &str,
+) {
     ui.label(label);
     ui.add(
         egui::DragValue::new(v)
             .range(range)
             .speed(speed)
-            .suffix(" mm"),
+            .suffix(suffix),
     );
     ui.end_row();
 }
