@@ -108,6 +108,9 @@ pub struct FrameReport {
     /// the part's box inside both the part and the solid; its standard error is below 0.3 %
     /// of the part's volume).
     pub solid_volume_mm3: f64,
+    /// The share of that volume in the shell H_S (the rest is struts alone), from the same
+    /// points.
+    pub shell_share: f64,
     /// The initial frame: its CVT, the tetrahedra kept and the unsound nodes dropped, its
     /// worst node valence, spread and tetrahedron quality (Table 1's uniform frame is it).
     pub initial: crate::initial::InitialReport,
@@ -231,6 +234,7 @@ impl FrameInfill {
         let t = Instant::now();
         let solid_field = FrameSolid::new(&r.model, &surface);
         let solid_s = t.elapsed().as_secs_f64();
+        let (solid_volume_mm3, shell_share) = solid_volume(&surface, &solid_field, 200_000);
         let t = Instant::now();
         let (voxel_fem, solid_png) = crate::solid_fem::compare(
             &surface,
@@ -255,7 +259,8 @@ impl FrameInfill {
             initial,
             cleanup,
             volume_fraction: v / solid,
-            solid_volume_mm3: solid_volume(&surface, &solid_field, 200_000),
+            solid_volume_mm3,
+            shell_share,
             uniform: on_uniform.deformations,
             optimised: on_optimised.deformations,
             loads: o.loads,
@@ -300,7 +305,7 @@ impl FrameInfill {
 
 /// The volume of the part of `surface` inside `solid`, by `n` uniform points of its box
 /// (seeded: the same every run).
-fn solid_volume(surface: &MeshBvh, solid: &FrameSolid, n: usize) -> f64 {
+fn solid_volume(surface: &MeshBvh, solid: &FrameSolid, n: usize) -> (f64, f64) {
     use geom::field::Field;
     use rayon::prelude::*;
     let b = surface.mesh().bounds();
@@ -310,11 +315,15 @@ fn solid_volume(surface: &MeshBvh, solid: &FrameSolid, n: usize) -> f64 {
     let points: Vec<Vec3> = (0..n)
         .map(|_| lo + size * Vec3::new(u(), u(), u()))
         .collect();
-    let hits = points
+    let (hits, shell) = points
         .par_iter()
         .filter(|&&p| surface.inside(p) && solid.eval(p) < 0.0)
-        .count();
-    hits as f64 / n as f64 * (size.x * size.y * size.z) as f64
+        .map(|&p| (1usize, (solid.shell(p) < 0.0) as usize))
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    (
+        hits as f64 / n as f64 * (size.x * size.y * size.z) as f64,
+        shell as f64 / hits.max(1) as f64,
+    )
 }
 
 impl FrameInfill {

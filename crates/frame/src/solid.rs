@@ -459,6 +459,21 @@ impl FrameSolid {
         )
     }
 
+    /// The shell H_S alone at p (negative inside it; the struts left out): which part of the
+    /// solid a point is in, for the report's shell share.
+    pub fn shell(&self, p: Vec3) -> f32 {
+        let Some(k) = self.cell_of(p) else {
+            return self.params.far;
+        };
+        let (ts, ti) = (
+            self.params.tri_start as usize,
+            self.params.tri_items as usize,
+        );
+        let s = |k: usize| self.index[k] as usize;
+        let tris = &self.index[ti + s(ts + k)..ti + s(ts + k + 1)];
+        self.value_of(&[], tris, p.to_array())
+    }
+
     /// The field at p from the struts and triangles listed, in their order.
     fn value_of<T: Real>(&self, struts: &[u32], tris: &[u32], p: V<T>) -> T {
         let f = |x: f32| T::of(x);

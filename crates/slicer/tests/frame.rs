@@ -128,6 +128,9 @@ fn a_frame_infill_is_optimised_reported_and_sliced() {
         (solid - eq6).abs() <= 0.25 * eq6,
         "eq. 6 gives {eq6}, the solid is {solid} mm³"
     );
+    // Both parts are printed: the shell holds most of the solid, the struts the rest.
+    let shell = num("shell_share");
+    assert!(shell > 0.2 && shell < 1.0, "shell share {shell}");
     assert_eq!(m.infill, "frame");
     assert_eq!(m.infill_params["nodes"].as_u64(), Some(60));
     let _ = std::fs::remove_dir_all(&dir);
