@@ -3,9 +3,9 @@
 //! against the uniform frame of the same volume (4000 random 10 N loads); prints
 //! `report.json` and the λ*_min history.
 //!
-//! `cargo run --release -p frame --example frame_optimize -- assets/spot.obj 150 0.35 [1500000 4 [1]]`
+//! `cargo run --release -p frame --example frame_optimize -- assets/spot.obj 150 0.35 [1500000 4 [1 [2]]]`
 //! (model, sites, material fraction of the solid volume; the judge's element budget and its
-//! loads; a scale for the model)
+//! loads; a scale for the model; the judge's elements across the thinnest wall)
 
 use frame::infill::{FrameInfill, FrameOptions};
 use frame::initial::InitialOptions;
@@ -24,6 +24,9 @@ fn main() {
         solid_fem.loads = l.parse().expect("voxel FEM loads");
     }
     let scale: f64 = args.next().map_or(1.0, |a| a.parse().expect("a scale"));
+    if let Some(a) = args.next() {
+        solid_fem.judge.elements_across = a.parse().expect("elements across the wall");
+    }
     let mut mesh = geom::io::load(
         std::path::Path::new(&model),
         &geom::io::LoadOptions::default(),

@@ -286,3 +286,38 @@ fn a_cancel_during_the_optimisation_stops_the_frame_design() {
     assert_eq!(stages.len(), 2, "{stages:?}");
     assert!(stages[1].starts_with("optimisation"));
 }
+
+/// Table 2's claim with the walls resolved: on spot at half size (30 mm, 60 sites, 45 %), the
+/// judge at 2 elements across the 0.8 mm struts (h = 0.4 mm) finds the printed frame solid's
+/// max deformation under the hollowing's of the same voxel volume, at h and again at 2h, and
+/// each solid's answer moves less than 20 % between the two. (At 4 elements across, h = 0.2
+/// mm, the frame is 18.8 % below and each answer holds within 4.5 % of h = 0.4 mm's:
+/// BENCHMARKS, too slow for a test.)
+#[test]
+fn with_its_walls_resolved_the_frame_solid_deforms_less_than_the_hollowing() {
+    use frame::infill::{FrameInfill, FrameOptions};
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/spot.obj");
+    let mut mesh = geom::io::load(&path, &geom::io::LoadOptions::default()).unwrap();
+    mesh.scale(0.5);
+    let o = FrameOptions {
+        material_fraction: 0.45,
+        initial: InitialOptions {
+            sites: 60,
+            ..InitialOptions::default()
+        },
+        solid_fem: frame::solid_fem::SolidFemOptions {
+            loads: 2,
+            ..Default::default()
+        },
+        ..FrameOptions::default()
+    };
+    let f = FrameInfill::new(std::sync::Arc::new(MeshBvh::new(mesh)), &o, None, &|_| {}).unwrap();
+    let t = &f.report().voxel_fem;
+    assert!(t.resolved && (t.voxel_mm - 0.4).abs() < 1e-9, "{t:?}");
+    let (h, s) = (&t.uniform_hollowing, &t.optimised);
+    assert!(s.max_deformation_mm < 0.9 * h.max_deformation_mm, "{t:?}");
+    assert!(s.coarse_max_deformation_mm < 0.9 * h.coarse_max_deformation_mm, "{t:?}");
+    for d in [h, s] {
+        assert!(d.max_change < 0.2, "{t:?}");
+    }
+}
