@@ -316,7 +316,10 @@ fn with_its_walls_resolved_the_frame_solid_deforms_less_than_the_hollowing() {
     assert!(t.resolved && (t.voxel_mm - 0.4).abs() < 1e-9, "{t:?}");
     let (h, s) = (&t.uniform_hollowing, &t.optimised);
     assert!(s.max_deformation_mm < 0.9 * h.max_deformation_mm, "{t:?}");
-    assert!(s.coarse_max_deformation_mm < 0.9 * h.coarse_max_deformation_mm, "{t:?}");
+    assert!(
+        s.coarse_max_deformation_mm < 0.9 * h.coarse_max_deformation_mm,
+        "{t:?}"
+    );
     for d in [h, s] {
         assert!(d.max_change < 0.2, "{t:?}");
     }
