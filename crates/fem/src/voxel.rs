@@ -576,7 +576,16 @@ impl<'m> Prepared<'m> {
     pub fn new(model: &'m VoxelModel, opts: &SolveOptions) -> Result<Prepared<'m>, FemError> {
         model.check()?;
         let t = std::time::Instant::now();
-        let op = model.level();
+        Prepared::iterative(model, model.level(), opts, t)
+    }
+
+    /// The PCG of `opts` on the operator `op` of `model`, its setup timed from `t`.
+    fn iterative(
+        model: &'m VoxelModel,
+        op: Level,
+        opts: &SolveOptions,
+        t: std::time::Instant,
+    ) -> Result<Prepared<'m>, FemError> {
         let mg = match opts.preconditioner {
             Preconditioner::Multigrid => Some(Multigrid::new(op.clone(), opts.smoothing)?),
             _ => None,
@@ -622,7 +631,7 @@ impl<'m> Prepared<'m> {
                 });
             }
         }
-        Prepared::new(model, opts)
+        Prepared::iterative(model, op, opts, t)
     }
 
     /// Whether its solves are direct (see [`Prepared::direct`]).
