@@ -128,10 +128,13 @@ fn solid(p: vec3<f32>) -> f32 {
     let ts = params.tri_start;
     for (var i = lists[ts + k]; i < lists[ts + k + 1u]; i = i + 1u) {
         let t = lists[params.tri_items + i] * 16u;
-        // A triangle whose plane is farther than the closest so far cannot be closer.
+        // A triangle whose plane is farther than the closest so far (less its rounding)
+        // cannot be closer.
         if (found) {
             let pd = p.x * tris[t + 12u] + p.y * tris[t + 13u] + p.z * tris[t + 14u] - tris[t + 15u];
-            if (pd * pd > d2 * 1.00001) {
+            let slack = 1e-6 * (abs(p.x) + abs(p.y) + abs(p.z) + abs(tris[t + 15u]));
+            let gap = abs(pd) - slack;
+            if (gap > 0.0 && gap * gap > d2) {
                 continue;
             }
         }

@@ -9,16 +9,16 @@
 //!   beams; values per node and per vertex make ζ continuous, which edge weights are not).
 //! - H_I, the struts: capsules of radius r_j around the interior beams.
 //!
-//! Both are looked up on one uniform grid of small cells (about 4 M, fewer for a thick shell;
-//! slicing costs what a cell lists): each cell lists the struts within r + its half-diagonal h of its centre c,
-//! and of the triangles of S within ζ_max + h of c only those within d_c + 2h, d_c the
-//! distance from c to S (`list_triangles` proves it). So a point's cell holds every strut that
-//! contains it, and its closest triangle whenever that lies within ζ_max: the value is exact
-//! wherever it is ≤ 0 (inside H, or on its boundary) and positive elsewhere. It is
-//! min(distance to the closest listed triangle − ζ there, distance to the listed struts − r),
-//! a cell's triangles nearest first and one skipped when its plane lies farther than the
-//! closest so far (by more than rounding, so the skip changes nothing):
-//! the same operations in the same order on the CPU (f32
+//! Both are looked up on one uniform grid of small cells (about 4 M, fewer for a thick
+//! shell; slicing costs what a cell lists): each cell lists the struts within r + its
+//! half-diagonal h of its centre c, and of the triangles of S within ζ_max + h of c only those
+//! within d_c + 2h, d_c the distance from c to S (`list_triangles` proves it). So a point's
+//! cell holds every strut that contains it, and its closest triangle whenever that lies within
+//! ζ_max: the value is exact wherever it is ≤ 0 (inside H, or on its boundary) and positive
+//! elsewhere. It is min(distance to the closest listed triangle − ζ there, distance to the
+//! listed struts − r), a cell's triangles nearest first and one skipped when its plane lies
+//! farther than the closest so far by more than the plane distance's rounding (so the skip
+//! changes nothing): the same operations in the same order on the CPU (f32
 //! in [`Field::eval`], f64 in [`Field::eval_precise`]) and in the kernel.
 
 use crate::initial::FrameModel;
@@ -175,7 +175,7 @@ fn solid_grid(mesh: &geom::Mesh, struts: &[f32], zeta_max: f32) -> (Vec3, f32, [
         .max(1e-3);
     // The cells each item's box grown by its reach covers, summed.
     let tests = |cell: f32| {
-        let hd = 0.5 * 3f32.sqrt() * cell;
+        let hd = half_diagonal(cell);
         let boxed = |lo: Vec3, hi: Vec3, reach: f32| {
             let s = (hi - lo + Vec3::splat(2.0 * reach)) / cell + 1.0;
             s.x * s.y * s.z
@@ -203,6 +203,11 @@ fn solid_grid(mesh: &geom::Mesh, struts: &[f32], zeta_max: f32) -> (Vec3, f32, [
     }
     let dims = [size.x, size.y, size.z].map(|s| ((s / cell).ceil() as u32).max(1));
     (b.min - Vec3::splat(zeta_max), cell, dims)
+}
+
+/// Half the diagonal of a cubic cell of side `cell`: how far a point of it lies from its centre.
+fn half_diagonal(cell: f32) -> f32 {
+    0.5 * 3f32.sqrt() * cell
 }
 
 /// The centre of cell `k` in f64.
@@ -242,7 +247,7 @@ fn cell_box(p0: Vec3, p1: Vec3, lo: Vec3, cell: f32, dims: [u32; 3]) -> Vec<(u32
 /// centre: every strut that contains a point of the cell.
 fn list_struts(struts: &[f32], lo: Vec3, cell: f32, dims: [u32; 3]) -> Lists {
     use rayon::prelude::*;
-    let half_diag = 0.5 * 3f32.sqrt() * cell;
+    let half_diag = half_diagonal(cell);
     let mut pairs: Vec<(u32, u32)> = struts
         .par_chunks(8)
         .enumerate()
@@ -292,13 +297,13 @@ impl Lists {
 }
 
 /// Per cell, nearest to its centre first, the triangles of S that can be the closest to one
-/// of its points within reach of the shell: of those within ζ_max + h of its centre c (h its half-diagonal), the ones
-/// within d_c + 2h, d_c the distance from c to S. A point p of the cell whose closest
+/// of its points within reach of the shell: of those within ζ_max + h of its centre c (h its
+/// half-diagonal), the ones within d_c + 2h, d_c the distance from c to S. A point p of the cell whose closest
 /// triangle T lies within ζ_max has |cT| ≤ |pT| + h ≤ ζ_max + h, and |pT| ≤ |pS| ≤ d_c + h,
 /// so T is listed; a point farther than ζ_max from S is outside the shell whatever is listed.
 fn list_triangles(mesh: &geom::Mesh, zeta_max: f32, lo: Vec3, cell: f32, dims: [u32; 3]) -> Lists {
     use rayon::prelude::*;
-    let half_diag = 0.5 * 3f32.sqrt() * cell;
+    let half_diag = half_diagonal(cell);
     let reach = (zeta_max + half_diag) as f64 * 1.0001 + 1e-6;
     let mut pairs: Vec<(u32, f64, u32)> = mesh
         .triangles
@@ -441,37 +446,39 @@ impl FrameSolid {
         Some(((z * s.dims[1] + y) * s.dims[0] + x) as usize)
     }
 
+    /// The struts and the triangles cell `k` lists.
+    fn lists(&self, k: usize) -> (&[u32], &[u32]) {
+        let p = &self.params;
+        let (ts, si, ti) = (
+            p.tri_start as usize,
+            p.strut_items as usize,
+            p.tri_items as usize,
+        );
+        let s = |k: usize| self.index[k] as usize;
+        (
+            &self.index[si + s(k)..si + s(k + 1)],
+            &self.index[ti + s(ts + k)..ti + s(ts + k + 1)],
+        )
+    }
+
     /// The field at p in T, the cell found in f32 (as the kernel finds it).
     fn value<T: Real>(&self, cell: Option<usize>, p: V<T>) -> T {
-        let Some(k) = cell else {
-            return T::of(self.params.far);
-        };
-        let (ts, si, ti) = (
-            self.params.tri_start as usize,
-            self.params.strut_items as usize,
-            self.params.tri_items as usize,
-        );
-        let (i, s) = (&self.index, |k: usize| self.index[k] as usize);
-        self.value_of(
-            &i[si + s(k)..si + s(k + 1)],
-            &i[ti + s(ts + k)..ti + s(ts + k + 1)],
-            p,
-        )
+        match cell {
+            Some(k) => {
+                let (struts, tris) = self.lists(k);
+                self.value_of(struts, tris, p)
+            }
+            None => T::of(self.params.far),
+        }
     }
 
     /// The shell H_S alone at p (negative inside it; the struts left out): which part of the
     /// solid a point is in, for the report's shell share.
     pub fn shell(&self, p: Vec3) -> f32 {
-        let Some(k) = self.cell_of(p) else {
-            return self.params.far;
-        };
-        let (ts, ti) = (
-            self.params.tri_start as usize,
-            self.params.tri_items as usize,
-        );
-        let s = |k: usize| self.index[k] as usize;
-        let tris = &self.index[ti + s(ts + k)..ti + s(ts + k + 1)];
-        self.value_of(&[], tris, p.to_array())
+        match self.cell_of(p) {
+            Some(k) => self.value_of(&[], self.lists(k).1, p.to_array()),
+            None => self.params.far,
+        }
     }
 
     /// The field at p from the struts and triangles listed, in their order.
@@ -489,11 +496,14 @@ impl FrameSolid {
         let (mut d2, mut zeta, mut any) = (T::of(0.0), T::of(0.0), false);
         for &t in tris {
             let v = &self.tris[16 * t as usize..16 * t as usize + 16];
-            // A triangle whose plane is farther than the closest so far (by more than
-            // rounding) cannot be closer: skipped for a dot product.
+            // A triangle whose plane is farther than the closest so far cannot be closer:
+            // skipped for a dot product when the plane distance, less a bound on its f32
+            // rounding (16 ulps of its terms' magnitude), still exceeds it.
             if any {
                 let pd = p[0] * f(v[12]) + p[1] * f(v[13]) + p[2] * f(v[14]) - f(v[15]);
-                if pd * pd > d2 * T::of(1.00001) {
+                let slack = T::of(1e-6) * (p[0].abs() + p[1].abs() + p[2].abs() + f(v[15]).abs());
+                let gap = pd.abs() - slack;
+                if gap > T::of(0.0) && gap * gap > d2 {
                     continue;
                 }
             }
@@ -525,14 +535,6 @@ impl FrameSolid {
             &all(self.tris.len() / 16),
             p.to_array(),
         )
-    }
-
-    /// Cells of the lookup grid and the items they list (struts, triangles), for benchmarks.
-    pub fn grid_size(&self) -> ([u32; 3], usize, usize) {
-        let p = &self.params;
-        let items = self.index.len() - p.strut_items as usize;
-        let struts = (p.tri_items - p.strut_items) as usize;
-        (p.dims, struts, items - struts)
     }
 }
 
