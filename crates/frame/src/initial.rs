@@ -179,13 +179,9 @@ fn soundness(sites: &[[f64; 3]], tets: &[[u32; 4]]) -> (Vec<bool>, usize, f64) {
 fn drop_unsound(sites: &[[f64; 3]], tets: &mut Vec<[u32; 4]>) -> (usize, usize) {
     let (mut nodes, before) = (0, tets.len());
     loop {
+        // Nodes no tetrahedron uses count as sound.
         let (sound, _, _) = soundness(sites, tets);
-        let used = neighbours(sites.len(), tets);
-        let bad = sound
-            .iter()
-            .zip(&used)
-            .filter(|(s, n)| !**s && !n.is_empty())
-            .count();
+        let bad = sound.iter().filter(|s| !**s).count();
         if bad == 0 {
             return (nodes, before - tets.len());
         }
