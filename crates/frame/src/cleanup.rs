@@ -123,7 +123,7 @@ fn beam_energy(m: &FrameModel, material: BeamMaterial, u: &[f64]) -> Vec<f64> {
                 material,
                 m.nodes[a as usize],
                 m.nodes[b as usize],
-                m.radii[j],
+                crate::stiffness::section_radius(m, j),
             );
             let dof = |x: usize| {
                 if x < 6 {
@@ -232,7 +232,9 @@ pub fn clean(
         }
     }
     let (drop, dropped) = (with(lo), lo);
-    let m = rebuild(&m, None, &drop);
+    let mut m = rebuild(&m, None, &drop);
+    // Merges may have changed the outer faces: the areas the surface beams stand for follow.
+    m.area = crate::shell::ShellMap::new(&m, bvh).areas(&m);
     let (lambda_after, _) = smallest_mode(&m, material)?;
     Ok((
         m,

@@ -63,8 +63,8 @@ pub struct FrameModel {
     pub radii: Vec<f64>,
     /// Each beam's lower radius bound η_j = max(l_j/α, r̲), mm (eq. 5).
     pub lower: Vec<f64>,
-    /// The surface area a surface beam stands for (a third of each boundary face it borders),
-    /// mm²; 0 for interior beams (eq. 6).
+    /// The surface area a surface beam stands for: that of S whose shell thickness it sets
+    /// ([`crate::shell`]), mm²; 0 for interior beams (eq. 6).
     pub area: Vec<f64>,
     /// The frame's outer faces (the kept tetrahedra's boundary), as node triples: the
     /// triangles the shell's thickness is interpolated on (§4.3).
@@ -542,7 +542,9 @@ pub fn initial_frame(
         worst_spread,
         worst_tet_quality,
     };
-    Ok((frame_of(&sites, n_surf, &kept, o), report))
+    let mut m = frame_of(&sites, n_surf, &kept, o);
+    m.area = crate::shell::ShellMap::new(&m, bvh).areas(&m);
+    Ok((m, report))
 }
 
 /// The frame of the kept tetrahedra: their used nodes, edges, surface flags, areas and radii.
@@ -552,7 +554,7 @@ fn frame_of(
     tets: &[[u32; 4]],
     o: &InitialOptions,
 ) -> FrameModel {
-    use std::collections::HashMap;
+    use std::collections::{HashMap, HashSet};
     // Boundary faces: those of exactly one kept tetrahedron.
     let mut faces: HashMap<[u32; 3], u32> = HashMap::new();
     for t in tets {
@@ -593,21 +595,16 @@ fn frame_of(
         .collect();
     beams.sort_unstable();
     beams.dedup();
-    let mut area: HashMap<[u32; 2], f64> = HashMap::new();
+    // E_S: the edges of boundary faces between two surface sites.
+    let mut on_boundary = HashSet::new();
     for f in &boundary {
-        let [a, b, c] = f.map(|v| DVec3::from(sites[v as usize]));
-        let third = (b - a).cross(c - a).length() / 6.0;
         for (i, j) in [(0, 1), (0, 2), (1, 2)] {
             if (f[i] as usize) < n_surf && (f[j] as usize) < n_surf {
-                *area.entry(edge(f[i], f[j])).or_default() += third;
+                on_boundary.insert(edge(f[i], f[j]));
             }
         }
     }
-    let beam_on_surface: Vec<bool> = beams.iter().map(|e| area.contains_key(e)).collect();
-    let area: Vec<f64> = beams
-        .iter()
-        .map(|e| area.get(e).copied().unwrap_or(0.0))
-        .collect();
+    let beam_on_surface: Vec<bool> = beams.iter().map(|e| on_boundary.contains(e)).collect();
     let lower: Vec<f64> = beams
         .iter()
         .map(|&[a, b]| {
@@ -619,11 +616,11 @@ fn frame_of(
     FrameModel {
         nodes,
         on_surface,
+        area: vec![0.0; beams.len()],
         beams,
         beam_on_surface,
         radii: lower.clone(),
         lower,
-        area,
         faces,
     }
 }

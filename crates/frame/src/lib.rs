@@ -11,6 +11,8 @@
 //! - [`optimize`] (§4.2, Algorithm 1): the saddle-point iteration with MMA inner steps, the
 //!   volume budget (eq. 6), radius bounds and the shape barrier; [`cleanup`]: short struts
 //!   merged, idle thin struts dropped;
+//! - [`shell`] (§4.3, eq. 6): the shell's thickness ζ over S from the surface beams, and the
+//!   area each surface beam stands for, from one map;
 //! - [`solid`] (§4.3): H = H_S ∪ H_I as a `geom::Field` with its WGSL kernel;
 //! - [`evaluate`] (§5, Table 1): random equilibrated loads on the frame, against the uniform
 //!   frame of the same volume; [`solid_fem`] (Table 2, Fig. 5): the printed solid against a
@@ -24,6 +26,7 @@ pub mod evaluate;
 pub mod infill;
 pub mod initial;
 pub mod optimize;
+pub mod shell;
 pub mod solid;
 pub mod solid_fem;
 pub mod stiffness;

@@ -153,7 +153,10 @@ pub fn rayleigh_gradient(
     let dr = f.d_energy_d_radius(u).map_err(StiffnessError::from)?;
     let dv = f.d_energy_d_positions(u).map_err(StiffnessError::from)?;
     Ok((
-        dr.into_iter().map(|g| g / uu).collect(),
+        dr.into_iter()
+            .enumerate()
+            .map(|(j, g)| g * crate::stiffness::d_section_radius(m, j) / uu)
+            .collect(),
         dv.into_iter().map(|g| g.map(|x| x / uu)).collect(),
     ))
 }

@@ -4,9 +4,10 @@
 //!
 //! - H_S, the shell: the points within ζ(p) of the surface S, p the closest point of S. ζ is
 //!   linear over S's triangles from a value per vertex of S: the thickness of the frame's
-//!   outer face nearest to the vertex, itself linear over that face from 2 × each surface
-//!   node's mean beam radius (the paper pairs a face's barycentric weights with its three
-//!   beams; values per node and per vertex make ζ continuous, which edge weights are not).
+//!   nearest outer face of E_S, itself linear over that face from 2 × each node's mean
+//!   surface-beam radius ([`crate::shell`]; the paper pairs a face's barycentric weights with
+//!   its three beams; values per node and per vertex make ζ continuous, which edge weights
+//!   are not).
 //! - H_I, the struts: capsules of radius r_j around the interior beams.
 //!
 //! Both are looked up on one uniform grid of small cells (about 4 M, fewer for a thick
@@ -22,6 +23,7 @@
 //! in [`Field::eval`], f64 in [`Field::eval_precise`]) and in the kernel.
 
 use crate::initial::FrameModel;
+use crate::shell::ShellMap;
 use geom::bvh::MeshBvh;
 use geom::field::{Field, Real};
 use geom::glam::{DVec3, Vec3};
@@ -105,7 +107,7 @@ fn segment_distance<T: Real>(p: V<T>, a: V<T>, b: V<T>) -> T {
 /// Squared distance from p to the triangle abc and the barycentric weights of the closest
 /// point (Ericson, Real-Time Collision Detection §5.1.5: the Voronoi regions of the vertices,
 /// the edges, then the face).
-fn triangle_closest<T: Real>(p: V<T>, a: V<T>, b: V<T>, c: V<T>) -> (T, [T; 3]) {
+pub(crate) fn triangle_closest<T: Real>(p: V<T>, a: V<T>, b: V<T>, c: V<T>) -> (T, [T; 3]) {
     let (zero, one) = (T::of(0.0), T::of(1.0));
     let (ab, ac, ap) = (sub(b, a), sub(c, a), sub(p, a));
     let (d1, d2) = (dot(ab, ap), dot(ac, ap));
@@ -345,45 +347,11 @@ impl FrameSolid {
             let p = m.nodes[i as usize];
             Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32)
         };
-        // ζ per surface node: twice the mean radius of its surface beams.
-        let (mut sum, mut count) = (vec![0.0f64; m.nodes.len()], vec![0usize; m.nodes.len()]);
-        for (j, e) in m.beams.iter().enumerate() {
-            if m.beam_on_surface[j] {
-                for &n in e {
-                    sum[n as usize] += m.radii[j];
-                    count[n as usize] += 1;
-                }
-            }
-        }
-        let zeta_node: Vec<f32> = (0..m.nodes.len())
-            .map(|i| {
-                if count[i] > 0 {
-                    (2.0 * sum[i] / count[i] as f64) as f32
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        // ζ per vertex of S: from the frame's outer face nearest to it.
-        let outer = MeshBvh::new(geom::Mesh::new(
-            (0..m.nodes.len() as u32).map(node).collect(),
-            m.faces.clone(),
-        ));
-        let mesh = surface.mesh();
-        let zeta_vertex: Vec<f32> = mesh
-            .positions
-            .iter()
-            .map(|&v| {
-                outer.closest(v, f32::INFINITY).map_or(0.0, |c| {
-                    let f = m.faces[c.triangle as usize];
-                    let [a, b, cc] = f.map(node).map(|x| x.to_array());
-                    let (_, w) = triangle_closest(c.point.to_array(), a, b, cc);
-                    let z = f.map(|i| zeta_node[i as usize]);
-                    w[0] * z[0] + w[1] * z[1] + w[2] * z[2]
-                })
-            })
-            .collect();
+        // S refined and ζ per vertex of it (`shell`).
+        let shell = ShellMap::new(m, surface);
+        let zeta_vertex: Vec<f32> = shell.zeta(m).into_iter().map(|z| z as f32).collect();
         let zeta_max = zeta_vertex.iter().copied().fold(0.0, f32::max);
+        let mesh = &shell.surface;
         let mut struts = Vec::new();
         for (j, &[a, b]) in m.beams.iter().enumerate() {
             if !m.beam_on_surface[j] {

@@ -6,15 +6,38 @@ use crate::initial::FrameModel;
 use fem::beam::{BeamMaterial, Frame};
 use fem::eigen::{EigenError, EigenOptions, rigid_modes, smallest_positive};
 
-/// The frame as `fem` beams of `material`.
+/// The radius `fem` models beam j with: r_j for a strut; for a surface beam, the round
+/// section of the shell strip it prints, 2 r_j a_j / l_j (its volume of eq. 6 over its
+/// length), so π ρ² l_j = 2 r_j a_j. Read as a rod of radius r_j, a surface beam stood for a
+/// shell far weaker than the one printed (π r² against 2 r a / l, some 10× less), and the
+/// optimiser put into struts what the printed part needed in its shell (BENCHMARKS, issue
+/// 21). A surface beam that stands for no area (a_j = 0) stays a rod.
+pub fn section_radius(m: &FrameModel, j: usize) -> f64 {
+    let r = m.radii[j];
+    if !m.beam_on_surface[j] || m.area[j] <= 0.0 {
+        return r;
+    }
+    let [a, b] = m.beams[j].map(|i| geom::glam::DVec3::from(m.nodes[i as usize]));
+    (2.0 * r * m.area[j] / (std::f64::consts::PI * a.distance(b))).sqrt()
+}
+
+/// dρ_j/dr_j of [`section_radius`]: 1 for a strut, ρ/(2r) for a surface beam's strip.
+pub fn d_section_radius(m: &FrameModel, j: usize) -> f64 {
+    if !m.beam_on_surface[j] || m.area[j] <= 0.0 {
+        return 1.0;
+    }
+    section_radius(m, j) / (2.0 * m.radii[j])
+}
+
+/// The frame as `fem` beams of `material`, each at its [`section_radius`].
 pub fn beams(m: &FrameModel, material: BeamMaterial) -> Frame {
     Frame {
         nodes: m.nodes.clone(),
         beams: m
             .beams
             .iter()
-            .zip(&m.radii)
-            .map(|(&[a, b], &r)| (a as usize, b as usize, r))
+            .enumerate()
+            .map(|(j, &[a, b])| (a as usize, b as usize, section_radius(m, j)))
             .collect(),
         material: Some(material),
     }

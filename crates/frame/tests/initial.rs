@@ -1,6 +1,8 @@
 //! The initial frame of a 20 mm cube: nodes on and in the shape, the CVT energy falling, beams
 //! at their bounds, one connected rigid frame; its eigen-mode bounds every equilibrated load.
 
+mod common;
+
 use fem::beam::BeamMaterial;
 use frame::initial::{InitialError, InitialOptions, initial_frame};
 use frame::stiffness::{beams, smallest_mode};
@@ -41,24 +43,27 @@ fn the_initial_frame_fills_the_shape_at_its_radius_bounds() {
     assert!(last < 0.8 * first, "CVT energy {first} → {last}");
     // Bounds, surface beams between surface nodes, their areas the cube's surface.
     let mut area = 0.0;
+    let mut carried = 0;
     for (j, &[a, b]) in m.beams.iter().enumerate() {
         let l = (DVec3::from(m.nodes[a as usize]) - DVec3::from(m.nodes[b as usize])).length();
         assert_eq!(m.lower[j], (l / o.slenderness).max(o.r_min));
         assert_eq!(m.radii[j], m.lower[j]);
         if m.beam_on_surface[j] {
             assert!(m.on_surface[a as usize] && m.on_surface[b as usize]);
-            assert!(m.area[j] > 0.0);
+            carried += (m.area[j] > 0.0) as usize;
             area += m.area[j];
         } else {
             assert_eq!(m.area[j], 0.0);
         }
     }
-    // The frame's outer faces are inscribed in the cube (its edges and corners cut at the
-    // sites' spacing): their area is most of the cube's 2400 mm², never more.
+    // The surface beams share out the cube's 2400 mm², each some of it: S (12 triangles) is
+    // refined for the shell, so no beam is left standing for no area.
     assert!(
-        (0.8 * 2400.0..=2400.0).contains(&area),
+        (area - 2400.0).abs() < 1e-9 * 2400.0,
         "surface beams cover {area} of 2400 mm²"
     );
+    let surface_beams = m.beam_on_surface.iter().filter(|&&s| s).count();
+    assert_eq!(carried, surface_beams);
     // One connected frame.
     let mut seen = vec![false; m.nodes.len()];
     let mut stack = vec![0usize];
@@ -228,10 +233,7 @@ fn the_solid_holds_the_struts_and_the_shell() {
 #[test]
 fn the_initial_frame_has_no_hanging_node() {
     use frame::initial::{MIN_SPREAD, MIN_VALENCE, spread, tet_quality};
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/featuretype.stl");
-    let mesh = geom::io::load(&path, &geom::io::LoadOptions::default()).unwrap();
-    let bvh = MeshBvh::new(mesh);
+    let bvh = MeshBvh::new(common::asset("featuretype.stl"));
     let o = InitialOptions {
         sites: 200,
         ..InitialOptions::default()
@@ -278,4 +280,42 @@ fn the_initial_frame_has_no_hanging_node() {
         [1.0, 1.0, 0.0],
     ];
     assert_eq!(tet_quality(flat.map(DVec3::from)), 0.0);
+}
+
+/// On spot the shape's cut leaves interior nodes on the frame's outer faces. The shell
+/// reads ζ only from faces of E_S, so it is nowhere thinner than the printable 2 r̲ (reading
+/// those faces gave ζ = 0 at their interior nodes: holes in the printed shell), and the areas
+/// the surface beams stand for are S's area, shared out exactly.
+#[test]
+fn the_shell_is_nowhere_thinner_than_printable_and_its_areas_are_the_surface() {
+    let (bvh, m, o) = common::spot_frame(150);
+    let cut = m
+        .faces
+        .iter()
+        .filter(|f| f.iter().any(|&i| !m.on_surface[i as usize]))
+        .count();
+    assert!(
+        cut > 0,
+        "{cut} outer faces with an interior node: the case is not shown"
+    );
+    let map = frame::shell::ShellMap::new(&m, &bvh);
+    let zeta = map.zeta(&m);
+    assert_eq!(zeta.len(), map.surface.positions.len());
+    let thinnest = zeta.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(
+        thinnest >= 2.0 * o.r_min * (1.0 - 1e-12),
+        "ζ {thinnest} mm somewhere, below 2 r̲ = {} mm ({cut} cut faces)",
+        2.0 * o.r_min
+    );
+    let areas = map.areas(&m);
+    assert_eq!(areas, m.area);
+    let (sum, s) = (areas.iter().sum::<f64>(), bvh.mesh().area());
+    assert!((map.surface.area() - s).abs() < 1e-9 * s);
+    assert!(
+        (sum - s).abs() < 1e-9 * s,
+        "Σ a_j {sum} against S's {s} mm²"
+    );
+    for (j, &a) in areas.iter().enumerate() {
+        assert!(m.beam_on_surface[j] || a == 0.0);
+    }
 }

@@ -2,6 +2,8 @@
 //! positive one elsewhere); its kernel's parameter block is the WGSL's, and its values those
 //! of the CPU twin (on lavapipe in CI).
 
+mod common;
+
 use frame::initial::{InitialOptions, initial_frame};
 use frame::solid::{FrameSolid, SHADER, SolidParams};
 use geom::assert_wgsl_layout;
@@ -86,14 +88,7 @@ fn the_kernel_gives_the_cpu_twins_values() {
 /// positive wherever that is positive: the lists miss nothing that decides a point.
 #[test]
 fn the_grid_gives_the_exhaustive_value_wherever_the_solid_is() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/spot.obj");
-    let mesh = geom::io::load(&path, &geom::io::LoadOptions::default()).unwrap();
-    let bvh = MeshBvh::new(mesh);
-    let o = InitialOptions {
-        sites: 150,
-        ..InitialOptions::default()
-    };
-    let (mut m, _) = initial_frame(&bvh, &o).unwrap();
+    let (bvh, mut m, _) = common::spot_frame(150);
     // Radii that vary, as an optimised frame's do.
     for (j, r) in m.radii.iter_mut().enumerate() {
         *r *= 1.0 + (j % 5) as f64;

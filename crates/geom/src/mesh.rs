@@ -152,6 +152,91 @@ impl Mesh {
         Mesh::new(p, t)
     }
 
+    /// This mesh with every edge longer than `max_edge` (mm) split at its midpoint, round after
+    /// round until none is, each triangle cut by its split edges into 2, 3 or 4 with its
+    /// orientation: the same surface (area and enclosed volume to rounding) with shared edges
+    /// still shared, so a value per vertex interpolated over it stays continuous. Use it where
+    /// values at vertices must sample the surface finely (a CAD part's long facets).
+    /// A `max_edge` that is not positive leaves the mesh as it is.
+    pub fn refined(&self, max_edge: f32) -> Mesh {
+        let mut m = self.clone();
+        if max_edge.is_nan() || max_edge <= 0.0 {
+            return m;
+        }
+        let long = |m: &Mesh, a: u32, b: u32| {
+            m.positions[a as usize].distance(m.positions[b as usize]) > max_edge
+        };
+        loop {
+            // The midpoint of each long edge, numbered in first-met order (deterministic).
+            let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
+            let mut positions = m.positions.clone();
+            for t in &m.triangles {
+                for k in 0..3 {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    if long(&m, a, b) {
+                        mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                            let p = 0.5 * (m.positions[a as usize] + m.positions[b as usize]);
+                            positions.push(p);
+                            (positions.len() - 1) as u32
+                        });
+                    }
+                }
+            }
+            if mid.is_empty() {
+                return m;
+            }
+            let mut triangles = Vec::with_capacity(4 * m.triangles.len());
+            for &t in &m.triangles {
+                // e_k = (v_k, v_k+1) and its midpoint, if split.
+                let at = |k: usize| {
+                    let (a, b) = (t[k % 3], t[(k + 1) % 3]);
+                    mid.get(&(a.min(b), a.max(b))).copied()
+                };
+                let split = [at(0), at(1), at(2)];
+                let v = |k: usize| t[k % 3];
+                match split {
+                    [Some(m0), Some(m1), Some(m2)] => triangles.extend([
+                        [v(0), m0, m2],
+                        [m0, v(1), m1],
+                        [m2, m1, v(2)],
+                        [m0, m1, m2],
+                    ]),
+                    [None, None, None] => triangles.push(t),
+                    _ => {
+                        let n = split.iter().flatten().count();
+                        // Rotate so e_r is split and, with two, e_r+1 is too.
+                        let r = (0..3)
+                            .find(|&r| {
+                                split[r].is_some() && (n == 1 || split[(r + 1) % 3].is_some())
+                            })
+                            .expect("a split edge");
+                        let m0 = split[r].expect("split");
+                        let (a, b, c) = (v(r), v(r + 1), v(r + 2));
+                        if n == 1 {
+                            triangles.extend([[a, m0, c], [m0, b, c]]);
+                        } else {
+                            let m1 = split[(r + 1) % 3].expect("split");
+                            triangles.push([m0, b, m1]);
+                            // The quad a, m0, m1, c by its shorter diagonal.
+                            let d = |i: u32, j: u32| {
+                                positions[i as usize].distance(positions[j as usize])
+                            };
+                            if d(a, m1) <= d(m0, c) {
+                                triangles.extend([[a, m0, m1], [a, m1, c]]);
+                            } else {
+                                triangles.extend([[a, m0, c], [m0, m1, c]]);
+                            }
+                        }
+                    }
+                }
+            }
+            m = Mesh {
+                positions,
+                triangles,
+            };
+        }
+    }
+
     /// Appends another mesh.
     pub fn append(&mut self, other: &Mesh) {
         let off = self.positions.len() as u32;
@@ -217,5 +302,37 @@ mod tests {
         soup.weld();
         assert_eq!(soup.positions.len(), 8);
         assert!((soup.signed_volume() - 1.0).abs() < 1e-12);
+    }
+
+    /// Refinement keeps the surface and its closedness, and leaves short edges alone.
+    #[test]
+    fn refined_splits_every_long_edge_and_keeps_the_surface() {
+        let c = Mesh::cube(20.0);
+        assert_eq!(c.refined(30.0), c);
+        assert_eq!(c.refined(f32::NAN), c);
+        let r = c.refined(3.0);
+        assert!(
+            r.triangles.len() > 12 * 16,
+            "{} triangles",
+            r.triangles.len()
+        );
+        assert!((r.area() - 2400.0).abs() < 1e-9 * 2400.0, "{}", r.area());
+        assert!((r.signed_volume() - 8000.0).abs() < 1e-9 * 8000.0);
+        // Every edge short, every directed edge met once and its reverse once (closed, no
+        // T-junction, oriented).
+        let mut directed = HashMap::new();
+        for t in &r.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                assert!(r.positions[a as usize].distance(r.positions[b as usize]) <= 3.0);
+                *directed.entry((a, b)).or_insert(0) += 1;
+            }
+        }
+        for (&(a, b), &n) in &directed {
+            assert_eq!((n, directed.get(&(b, a))), (1, Some(&1)), "edge {a}–{b}");
+        }
+        // A part whose facets are already short is unchanged.
+        let fine = c.refined(3.0);
+        assert_eq!(fine.refined(3.0), fine);
     }
 }

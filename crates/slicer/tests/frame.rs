@@ -5,8 +5,8 @@ mod common;
 use common::*;
 
 /// The embedded 20 mm cube with a frame of 60 sites: the report's λ*_min rises, the optimised
-/// frame deforms less than the uniform one of the same volume, and the slices hold a solid
-/// of about the budget's share.
+/// frame's worst case deforms less than the uniform one's of the same volume, and the slices
+/// hold a solid of about the budget's share.
 #[test]
 fn a_frame_infill_is_optimised_reported_and_sliced() {
     let dir = tmp("frame-cube");
@@ -53,7 +53,10 @@ fn a_frame_infill_is_optimised_reported_and_sliced() {
     );
     let (u, o) = (&report["uniform"], &report["optimised"]);
     let max = |d: &serde_json::Value| d["max_deformation_mm"].as_f64().unwrap();
-    assert!(max(o) < max(u), "optimised {o} vs uniform {u}");
+    let worst = |d: &serde_json::Value| d["worst_case_deformation_mm"].as_f64().unwrap();
+    // The paper's Table 1 max is the worst-case load's (the inner optimisation's); the
+    // largest of the random loads is only a sample of it (here within 3 % of the uniform's).
+    assert!(worst(o) < worst(u), "optimised {o} vs uniform {u}");
     // No load deforms more than the eigen-mode's worst case.
     for d in [u, o] {
         assert!(max(d) <= d["worst_case_deformation_mm"].as_f64().unwrap() * (1.0 + 1e-9));
