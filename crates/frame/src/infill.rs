@@ -36,7 +36,7 @@ pub struct FrameOptions {
 impl Default for FrameOptions {
     fn default() -> Self {
         FrameOptions {
-            material_fraction: 0.3,
+            material_fraction: 0.35,
             initial: InitialOptions::default(),
             optimize: OptimizeOptions::default(),
             loads: 4000,

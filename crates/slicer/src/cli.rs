@@ -33,9 +33,10 @@ pub struct Args {
 
     /// Frame: the printed material (shell and struts) as a share of the part's volume, in
     /// (0, 1). It must exceed the frame at its thinnest printable beams (0.4 mm radius, a
-    /// 0.8 mm shell over the whole surface: already 19 % of the embedded 60 mm spot): a
-    /// small part needs a larger share or fewer --frame-sites.
-    #[arg(long, default_value_t = 0.3, value_name = "FRACTION")]
+    /// 0.8 mm shell over the whole surface: already 19 % of the embedded 60 mm spot, and
+    /// 30.5 % with its 200 sites' struts): a small part needs a larger share or fewer
+    /// --frame-sites.
+    #[arg(long, default_value_t = 0.35, value_name = "FRACTION")]
     pub material_fraction: f64,
 
     /// Frame: sites (nodes) of the initial frame, on the surface and inside.

@@ -471,7 +471,7 @@ impl MethodPanel for OctetPanel {
 pub struct FramePanel {
     /// `--frame-sites`. Default value: 200.
     pub sites: usize,
-    /// `--material-fraction`. Default value: 0.3.
+    /// `--material-fraction`. Default value: 0.35.
     pub material_fraction: f64,
     /// `--frame-fem-elements`: the judge's element budget. Default value: 1 500 000.
     pub fem_elements: usize,
@@ -487,7 +487,7 @@ impl Default for FramePanel {
     fn default() -> Self {
         FramePanel {
             sites: 200,
-            material_fraction: 0.3,
+            material_fraction: 0.35,
             fem_elements: 1_500_000,
             fem_loads: 4,
             print: PrintSettings::default(),
