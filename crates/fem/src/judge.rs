@@ -19,9 +19,10 @@
 //!    (thin walls and struts factor with little fill, and there the geometric multigrid,
 //!    which coarsens the walls it should resolve, needs hundreds of PCG iterations), else
 //!    the multigrid PCG;
-//! 4. reports each quantity (the largest displacement, its mean over the loads, the largest
-//!    von Mises stress off the supports and loads, per material) at both resolutions, with
-//!    their relative change and a Richardson estimate of the fine answer's error.
+//! 4. reports each quantity (the largest displacement, its mean over the loads, the
+//!    compliance, the largest von Mises stress off the supports and loads, per material) at
+//!    both resolutions, with their relative change and a Richardson estimate of the fine
+//!    answer's error.
 //!
 //! Limits: the stress is the element-centre stress (it under-reads a surface's by up to half
 //! an element's gradient, and a re-entrant corner's does not converge at all: its convergence
@@ -159,6 +160,9 @@ pub struct Resolution {
     pub volume_mm3: f64,
     /// Per load: the largest nodal displacement, mm.
     pub max_displacement_mm: Vec<f64>,
+    /// Per load: the compliance fᵀu, N·mm (the work of the load; for a free body's
+    /// equilibrated load the rigid motion does none).
+    pub compliance_nmm: Vec<f64>,
     /// Per load, per material: the largest element-centre von Mises stress of the elements
     /// that touch no held or loaded node, MPa.
     pub max_von_mises_mpa: Vec<Vec<f64>>,
@@ -262,6 +266,8 @@ pub struct Verdict {
     pub max_displacement: Convergence,
     /// The mean over the loads of each load's largest displacement, mm.
     pub mean_displacement: Convergence,
+    /// The largest compliance fᵀu over the loads, N·mm.
+    pub compliance: Convergence,
     /// Per material, the largest von Mises stress off the supports and loads over the loads,
     /// MPa.
     pub max_von_mises: Vec<Convergence>,
@@ -420,6 +426,7 @@ pub fn judge(solid: &Solid, loading: &Loading, o: &JudgeOptions) -> Result<Verdi
         note,
         max_displacement: both(&|r| max(&r.max_displacement_mm)),
         mean_displacement: both(&mean),
+        compliance: both(&|r| max(&r.compliance_nmm)),
         max_von_mises: (0..materials).map(|m| both(&|r| stress(r, m))).collect(),
         fine,
         coarse,
@@ -675,7 +682,16 @@ fn resolution(
     let dropped = match loading {
         Loading::Case(case) => {
             case.apply(&mut m)?;
-            m.drop_unheld()
+            let dropped = m.drop_unheld();
+            // A load whose region reached a dropped piece (a wall thinner than h that came
+            // apart) is applied again to what is left: the part that exists carries it.
+            if dropped > 0 {
+                m.force.fill(0.0);
+                m.fixed.fill(false);
+                m.prescribed.fill(0.0);
+                case.apply(&mut m)?;
+            }
+            dropped
         }
         Loading::Patches { .. } => m.keep_largest_piece(),
     };
@@ -765,6 +781,7 @@ fn resolution(
         .collect();
     let n_materials = m.materials.len();
     let (mut max_u, mut max_vm, mut iterations) = (Vec::new(), Vec::new(), 0);
+    let mut compliance = Vec::new();
     let mut field = None;
     for f in &forces {
         if o.cancel.requested() {
@@ -772,6 +789,7 @@ fn resolution(
         }
         let mut sol = prepared.solve(f, None).map_err(fem)?;
         iterations += sol.stats.iterations;
+        compliance.push(sol.compliance);
         if let Some((nodes, basis)) = &free_body {
             let mut d: Vec<f64> = nodes
                 .iter()
@@ -818,6 +836,7 @@ fn resolution(
         elements,
         volume_mm3: elements as f64 * h.powi(3),
         max_displacement_mm: max_u,
+        compliance_nmm: compliance,
         max_von_mises_mpa: max_vm,
         seconds: t.elapsed().as_secs_f64(),
         iterations,

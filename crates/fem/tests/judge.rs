@@ -58,6 +58,13 @@ fn a_slender_cantilever_matches_timoshenko_at_the_resolution_the_judge_picks() {
         "{fine} mm at h = {} mm against Timoshenko's {want} mm",
         v.fine.h_mm
     );
+    // The load's work: the tip force over its end face's mean deflection, Timoshenko's too.
+    let c = v.compliance.fine;
+    assert!(
+        (c / (f * want) - 1.0).abs() < 0.03,
+        "compliance {c} N·mm against F δ = {} N·mm",
+        f * want
+    );
     let converged = judge(
         &solid,
         &Loading::Case(&case),
@@ -132,4 +139,43 @@ fn a_thin_plate_at_one_element_across_is_flagged_unresolved() {
     );
     let note = v.note.expect("a reason");
     assert!(note.contains("budget"), "{note}");
+}
+
+/// A piece that no support holds but that the load's region reaches (a wall thinner than h
+/// comes apart, as an octet's top does at a coarse h) is dropped and reported, and the load
+/// acts on what is left: the verdict is the beam's without the piece, not a load on void.
+#[test]
+fn a_loaded_piece_that_comes_apart_is_dropped_and_the_load_carried_by_the_rest() {
+    let (l, b, f) = (10.0, 2.0, 1.0);
+    let beam = |p: [f64; 3]| cases::in_box(p, [l, b, b]);
+    let block = |p: [f64; 3]| p[0] > l + 0.5 && p[0] < l + 1.0 && cases::in_box(p, [l + 2.0, b, b]);
+    let with_block = |p: [f64; 3]| (beam(p) || block(p)) as u8;
+    let alone = |p: [f64; 3]| beam(p) as u8;
+    fn solid(inside: &(dyn Fn([f64; 3]) -> u8 + Sync), size: [f64; 3]) -> Solid<'_> {
+        Solid {
+            bounds: ([0.0; 3], size),
+            material_at: inside,
+            materials: vec![Material::new("test", E, NU)],
+            voxels: None,
+        }
+    }
+    let case = cases::cantilever_case(l, b, f);
+    let o = JudgeOptions {
+        h_mm: Some(0.5),
+        ..Default::default()
+    };
+    let size = [l + 2.0, b, b];
+    let v = judge(&solid(&with_block, size), &Loading::Case(&case), &o).expect("judged");
+    let w = judge(&solid(&alone, size), &Loading::Case(&case), &o).expect("judged");
+    assert!(
+        (v.fine.dropped_mm3 - 0.5 * b * b).abs() < 1e-9,
+        "{} mm³",
+        v.fine.dropped_mm3
+    );
+    assert_eq!(w.fine.dropped_mm3, 0.0);
+    let (a, c) = (v.max_displacement.fine, w.max_displacement.fine);
+    assert!(
+        (a / c - 1.0).abs() < 1e-9,
+        "{a} mm with the piece, {c} without"
+    );
 }

@@ -11,7 +11,7 @@ use crate::optimize::{BesoOptions, Merged, merge_thin, optimize, plan_frozen, pl
 use crate::solid::{OctetSolid, distance_grid};
 use crate::superfem::{SuperModel, SuperOptions};
 use fem::loadcase::LoadCase;
-use fem::{Material, SolveOptions, VoxelModel};
+use fem::{Material, SolveOptions};
 use geom::bvh::MeshBvh;
 use geom::field::Field;
 use geom::glam::Vec3;
@@ -275,90 +275,35 @@ impl Field for InPart<'_> {
     }
 }
 
-/// A full-resolution voxel FEM of a solid in its part: compliance and the largest von Mises
-/// stress.
-#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
-pub struct FullResolution {
-    /// fᵀu, N·mm.
-    pub compliance: f64,
-    /// The largest element von Mises stress, MPa (of the voxel's material share: the stress
-    /// in the solid it holds is this over the share for a wall along the load).
-    pub max_von_mises: f64,
-    /// Voxels holding solid.
-    pub voxels: usize,
-    /// The solid's volume in the model, Σ share · voxel volume, mm³.
-    pub solid_mm3: f64,
-}
-
-/// Voxelises `solid` ∩ part at `voxel` mm, applies `load` and solves. Each voxel's share of
-/// solid comes from `samples`³ midpoint samples (1: the centre alone, a plain mask); a voxel
-/// holding any is solid, its stiffness scaled by its share (`fem`'s per-voxel scale), so
-/// walls thinner than a voxel count by their share of it. Pieces that no support holds are
-/// dropped.
-pub fn full_resolution(
+/// The judge's verdict (`fem::judge`) on a printed solid in its part under `load`: the
+/// resolution picked from `wall_mm` (the thinnest wall it must resolve: the octet's T_min)
+/// within `o`'s element budget, compliance, largest displacement and von Mises stress off
+/// the supports and loads at h and 2h with their convergence figures. The load case's
+/// materials are the print's (PLA without any).
+pub fn judged(
     surface: &MeshBvh,
     solid: &dyn Field,
     load: &LoadCase,
-    material: Material,
-    voxel: f32,
-    samples: usize,
-) -> Result<FullResolution, OctetError> {
+    wall_mm: f64,
+    o: &fem::judge::JudgeOptions,
+) -> Result<fem::judge::Verdict, OctetError> {
+    use fem::judge::{JudgeOptions, Loading, Solid, judge};
     let b = surface.mesh().bounds();
-    let (origin, h, dims) =
-        geom::grid::cell_centres(b, (b.size().max_element() / voxel).ceil() as usize, 1);
-    let inside = geom::grid::voxelize(surface, origin, h, dims);
-    let n = samples.max(1);
-    let share: Vec<f64> = {
-        use rayon::prelude::*;
-        let (nx, ny) = (dims[0], dims[1]);
-        (0..inside.data.len())
-            .into_par_iter()
-            .map(|e| {
-                let (i, j, k) = (e % nx, e / nx % ny, e / (nx * ny));
-                let c = origin + Vec3::new(i as f32, j as f32, k as f32) * h;
-                let mut hits = 0usize;
-                for s in 0..n * n * n {
-                    let d = Vec3::new((s % n) as f32, (s / n % n) as f32, (s / (n * n)) as f32);
-                    let p = c + ((d + 0.5) / n as f32 - 0.5) * h;
-                    if surface.inside(p) && solid.eval(p) < 0.0 {
-                        hits += 1;
-                    }
-                }
-                hits as f64 / (n * n * n) as f64
-            })
-            .collect()
+    let in_solid = |p: [f64; 3]| {
+        let q = Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32);
+        (surface.inside(q) && solid.eval(q) < 0.0) as u8
     };
-    let mut mask = inside.clone();
-    mask.data = share.iter().map(|&s| s > 0.0).collect();
-    let mut m = VoxelModel::from_mask(&mask, material.clone());
-    load.apply(&mut m)?;
-    // Pieces the supports do not reach carry nothing and would make K singular.
-    m.drop_unheld();
-    mask.data = m.material.iter().map(|&x| x != 0).collect();
-    let mut m = VoxelModel::from_mask(&mask, material);
-    m.stiffness_scale = share
-        .iter()
-        .map(|&s| if s > 0.0 { s } else { 1.0 })
-        .collect();
-    load.apply(&mut m)?;
-    let sol = fem::solve(&m, &SolveOptions::default())?;
-    let max_von_mises = {
-        use rayon::prelude::*;
-        (0..m.material.len())
-            .into_par_iter()
-            .map(|e| sol.von_mises(&m, e))
-            .reduce(|| 0.0, f64::max)
+    let s = Solid {
+        bounds: (b.min.as_dvec3().to_array(), b.max.as_dvec3().to_array()),
+        material_at: &in_solid,
+        materials: vec![Material::pla()],
+        voxels: None,
     };
-    let v = (h as f64).powi(3);
-    Ok(FullResolution {
-        compliance: sol.compliance,
-        max_von_mises,
-        voxels: m.material.iter().filter(|&&x| x != 0).count(),
-        solid_mm3: (0..share.len())
-            .filter(|&e| m.material[e] != 0)
-            .map(|e| share[e] * v)
-            .sum(),
-    })
+    let o = JudgeOptions {
+        wall_mm: Some(wall_mm),
+        ..o.clone()
+    };
+    judge(&s, &Loading::Case(load), &o).map_err(OctetError::from)
 }
 
 impl OctetInfill {

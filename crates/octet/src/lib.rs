@@ -79,6 +79,9 @@ pub enum OctetError {
     /// The super-element solve failed.
     #[error("the super-element solve: {0}")]
     Fem(#[from] fem::FemError),
+    /// The judge's voxel FEM of a printed solid failed.
+    #[error("the judge: {0}")]
+    Judge(#[from] fem::judge::JudgeError),
     /// No cell lies in the part.
     #[error("the part holds no lattice cell (is it smaller than one cell?)")]
     Empty,

@@ -6,7 +6,7 @@ use fem::loadcase::LoadCase;
 use geom::bvh::MeshBvh;
 use geom::field::Field;
 use octet::OctetError;
-use octet::infill::{OctetInfill, OctetOptions, full_resolution};
+use octet::infill::{OctetInfill, OctetOptions, judged};
 use octet::lattice::LatticeOptions;
 use std::sync::Arc;
 
@@ -86,45 +86,67 @@ fn the_optimised_infill_is_stiffer_than_the_uniform_one() {
     );
 }
 
-/// Full resolution: both extracted solids voxelised (`OCTET_VOXEL_MM`, default 0.4 mm; each
-/// voxel's share of solid from 4³ samples scales its stiffness) and solved under the same
-/// load: the optimised one uses no more material (within 1 %) and has both the lower
-/// compliance and the lower largest von Mises stress.
+/// The claim through the judge (`fem::judge`, the FEM every method's comparison goes
+/// through): the optimised and the uniform solids of the 20 mm cube cantilever, each
+/// voxelised at the h the judge picks from T_min (2 elements across the 0.4 mm walls, h =
+/// 0.2 mm), solved at h and 2h: the optimised one uses no more material (within 1 %) and has
+/// the lower compliance and the lower largest PLA von Mises stress off the supports and
+/// loads, at h and again at 2h.
 ///
 /// At a target of 0.6, not 0.45: with 0.4 mm walls normal to the faces this 4 mm lattice
 /// prints no less than 0.418 of its volume (`least_volume_fraction`), so at 0.45 nearly
 /// every cell sits at its thinnest and merged, there is little left to optimise, and the
 /// uniform reference (one x in every cell, its finest tetrahedra's walls thinner than
-/// T_min) is the stiffer one: 1.043 vs 0.974 N·mm, 2.00 vs 1.57 MPa (measured at 0.4 mm).
-/// At 0.6: 0.709 vs 0.778 N·mm, 1.24 vs 1.31 MPa.
+/// T_min) is the stiffer one.
 #[test]
-fn a_full_resolution_fem_of_both_solids_confirms_it() {
+fn the_judge_confirms_it_at_both_resolutions() {
     let bvh = cube();
     let load = cantilever();
     let mut o = options();
     o.beso.target = 0.6;
     let inf = OctetInfill::new(bvh.clone(), &load, &o, None, &|_| {}).unwrap();
-    let voxel: f32 = std::env::var("OCTET_VOXEL_MM")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0.4);
     let t = std::time::Instant::now();
     let sdf = inf.distance();
     let opt = |p| inf.solid().eval(p).max(sdf.eval(p));
     let uni = |p| inf.uniform_solid().eval(p).max(sdf.eval(p));
-    let mat = fem::Material::pla();
-    let fo = full_resolution(&bvh, &opt, &load, mat.clone(), voxel, 4).unwrap();
-    let fu = full_resolution(&bvh, &uni, &load, mat, voxel, 4).unwrap();
+    let jo = fem::judge::JudgeOptions {
+        elements_across: 2.0,
+        ..Default::default()
+    };
+    let vo = judged(&bvh, &opt, &load, o.t_min_mm, &jo).unwrap();
+    let vu = judged(&bvh, &uni, &load, o.t_min_mm, &jo).unwrap();
     eprintln!(
-        "full resolution at {voxel} mm: optimised {fo:?}, uniform {fu:?} ({:.2} s)",
+        "judge at h = {} mm: optimised {:?} {:?} ({} elements), uniform {:?} {:?} ({} elements); {:.1} s",
+        vo.fine.h_mm,
+        vo.compliance,
+        vo.max_von_mises[0],
+        vo.fine.elements,
+        vu.compliance,
+        vu.max_von_mises[0],
+        vu.fine.elements,
         t.elapsed().as_secs_f64()
     );
     assert!(
-        fo.voxels as f64 <= 1.01 * fu.voxels as f64,
-        "solid voxels {fo:?} vs {fu:?}"
+        vo.pick.resolved && (vo.fine.h_mm - 0.2).abs() < 1e-9,
+        "{:?}",
+        vo.pick
     );
-    assert!(fo.compliance < fu.compliance, "{fo:?} vs {fu:?}");
-    assert!(fo.max_von_mises < fu.max_von_mises, "{fo:?} vs {fu:?}");
+    assert!(
+        vo.fine.volume_mm3 <= 1.01 * vu.fine.volume_mm3,
+        "{} vs {} mm³",
+        vo.fine.volume_mm3,
+        vu.fine.volume_mm3
+    );
+    let (co, cu) = (vo.compliance, vu.compliance);
+    let (so, su) = (vo.max_von_mises[0], vu.max_von_mises[0]);
+    assert!(
+        co.fine < cu.fine && co.coarse < cu.coarse,
+        "{co:?} vs {cu:?}"
+    );
+    assert!(
+        so.fine < su.fine && so.coarse < su.coarse,
+        "{so:?} vs {su:?}"
+    );
 }
 
 #[test]
