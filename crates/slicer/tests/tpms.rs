@@ -139,11 +139,16 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
     let oh = &report["print_overhang"];
     assert!(oh["downward_mm2"].as_f64().unwrap() > 0.0, "{oh}");
     assert!(num("injection_s") >= 0.0 && num("overhang_s") >= 0.0);
-    // Everything the paper does is built.
-    assert!(
-        report["not_built"].as_array().unwrap().is_empty(),
-        "{report}"
-    );
+    // What the paper has and this does not is said: its print times and stress read in
+    // walls the FEM resolves.
+    let not_built: Vec<&str> = report["not_built"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(not_built, tpms::infill::NOT_BUILT, "{report}");
+    assert!(not_built.iter().any(|s| s.contains("AllPrintT")));
     // --export-injected: the injected volume, closed and manifold, holding the report's
     // fluid volume.
     let (mesh, _) = geom::validate::load_valid(&injected, &Default::default(), &Default::default())

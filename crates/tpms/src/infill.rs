@@ -147,8 +147,16 @@ impl TpmsOptions {
     }
 }
 
+/// What the paper has that this does not: `report.json`'s `not_built`.
+pub const NOT_BUILT: &[&str] = &[
+    "Table 2's print times (AllPrintT, PrintInjectT, SavedT): no time model of the FDM print",
+    "the rounds' stress in the walls: a design-grid voxel FEM whose voxels mix print, epoxy \
+     and void (Voigt) steers them, not fem::judge at a resolution that resolves the shell, \
+     and one limit (the print's χ) is applied, not the epoxy's own",
+];
+
 /// `report.json`: the paper's Table 2 columns, the stresses, the channel's components and each
-/// stage's seconds. What is not built is null and listed in `not_built`.
+/// stage's seconds. What is not built is listed in `not_built` ([`NOT_BUILT`]).
 #[derive(Clone, Debug, Serialize)]
 pub struct TpmsReport {
     /// The surface.
@@ -671,7 +679,7 @@ impl TpmsInfill {
             connectivity_s,
             injection_s,
             overhang_s,
-            not_built: vec![],
+            not_built: NOT_BUILT.to_vec(),
         };
         let params = serde_json::json!({
             "surface": o.surface,

@@ -14,7 +14,10 @@
 //!   enters that component within one wall below the printed shell ("reaches the channel");
 //!   ties (a convex part is equally visible everywhere) go to the lowest sample, the underside
 //!   that hides the hole when the part stands as printed. Its bore runs from 1 mm outside the
-//!   surface to the middle of the channel.
+//!   surface to the middle of the channel. A component no inward axis reaches (deep inside,
+//!   or walled off by the others) gets an entry bored straight from the surface point
+//!   nearest to it to its voxel nearest the surface (`deep_entries` counts them), so every
+//!   component but the specks is injected.
 //! - **Injection orientation**: the largest component's entry facing up (gravity along its
 //!   inward normal): the resin is poured in from the top, as the moulds of the paper's
 //!   reference 51 (FlexMolds) are, and air must leave through the entry or a vent.
@@ -91,15 +94,16 @@ pub struct Opening {
 pub struct Injection {
     /// Up while injecting, unit (gravity is −up).
     pub up: Vec3,
-    /// One entry per component that one reaches, largest component first.
+    /// One entry per component (specks aside), largest component first, then the deep ones.
     pub entries: Vec<Opening>,
     /// The vents.
     pub vents: Vec<Opening>,
     /// The local maxima along `up` of the injected components, mm.
     pub maxima: Vec<Vec3>,
-    /// Components (specks aside) no surface sample reaches: they get no entry (their voxel
-    /// counts).
-    pub unreached: Vec<usize>,
+    /// Of the entries, those bored from the nearest surface point to a component that no
+    /// inward axis within a wall below the shell reaches (the last ones): every component
+    /// but the specks has an entry.
+    pub deep_entries: usize,
     /// Specks left sealed: components under `min_component_voxels`.
     pub sealed: usize,
 }
@@ -352,7 +356,7 @@ pub fn plan(
     let injected = |c: usize| labels.voxels[c] >= o.min_component_voxels;
     let mut entries = Vec::new();
     let mut unreached = Vec::new();
-    for (c, &size) in labels.voxels.iter().enumerate() {
+    for c in 0..labels.voxels.len() {
         if !injected(c) {
             continue;
         }
@@ -379,8 +383,37 @@ pub fn plan(
                     visibility: Some(region[i]),
                 });
             }
-            None => unreached.push(size),
+            None => unreached.push(c),
         }
+    }
+    // A component no inward axis reaches (deeper than a wall below the shell, or walled off
+    // from the surface by the other components) gets its own entry: bored straight from the
+    // surface point nearest to it to its voxel nearest the surface, so none is left dry.
+    let deep_entries = unreached.len();
+    for c in unreached {
+        let Some((m, s)) = (0..labels.label.len())
+            .into_par_iter()
+            .filter(|&v| labels.label[v] == c as u32 + 1)
+            .filter_map(|v| {
+                let m = grid.centre(v);
+                surface.closest(m, f32::INFINITY).map(|s| (m, s, v))
+            })
+            .min_by(|a, b| a.1.distance.total_cmp(&b.1.distance).then(a.2.cmp(&b.2)))
+            .map(|(m, s, _)| (m, s))
+        else {
+            continue;
+        };
+        let out = (s.point - m).normalize_or(Vec3::Z);
+        entries.push(Opening {
+            hole: Hole {
+                a: s.point + out,
+                b: m,
+                radius: 0.5 * o.entry_mm,
+            },
+            inner: m,
+            component: c,
+            visibility: Some(visibility(surface, s.point, out, &views)),
+        });
     }
     let up = match entries.first() {
         Some(e) => (e.hole.a - e.hole.b).normalize_or(Vec3::Z),
@@ -446,7 +479,7 @@ pub fn plan(
         entries,
         vents,
         maxima: found.iter().map(|&(v, _)| grid.centre(v)).collect(),
-        unreached,
+        deep_entries,
         sealed: (0..labels.voxels.len()).filter(|&c| !injected(c)).count(),
     }
 }

@@ -7,15 +7,47 @@
 use geom::bvh::MeshBvh;
 use geom::field::Field;
 use geom::glam::Vec3;
+use geom::grid::Grid3;
 use tpms::connect::{LabelGrid, label, speck_voxels};
 use tpms::field::{Design, Surface};
-use tpms::injection::{InjectionOptions, Opening, covers, maxima, plan, voxel_of};
+use tpms::injection::{Injection, InjectionOptions, Opening, covers, maxima, plan, voxel_of};
 
 #[test]
 fn the_entry_fills_its_component_and_every_maximum_is_vented() {
     for period in [8.0, 16.0] {
-        check(period, None);
+        check(uniform(period), None);
     }
+}
+
+fn uniform(period: f32) -> Design {
+    Design::uniform(Vec3::splat(-1.0), Vec3::splat(21.0), period, 2.0)
+}
+
+/// A channel only within 5 mm of the cube's centre (widths 0 elsewhere): no inward axis
+/// reaches it within a wall below the 0.8 mm shell, and still every component gets an entry
+/// (bored from the nearest surface point) that fills it, and its maxima are vented.
+#[test]
+fn a_component_deep_inside_gets_its_own_entry() {
+    let dims = [23; 3];
+    let period = Grid3::filled(Vec3::splat(-1.0), 1.0, dims, 8.0f32);
+    let n = period.data.len();
+    let width = (0..n)
+        .map(|e| {
+            let p = period.point(e % 23, e / 23 % 23, e / (23 * 23));
+            if p.distance(Vec3::splat(10.0)) < 5.0 {
+                2.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let d = Design {
+        period,
+        gamma: vec![1.0; n],
+        width,
+    };
+    let inj = check(d, None);
+    assert!(inj.deep_entries > 0, "{inj:?}");
 }
 
 /// The cube's channels have no specks at these periods, so the sealing is shown by counting
@@ -23,15 +55,15 @@ fn the_entry_fills_its_component_and_every_maximum_is_vented() {
 /// filled and vented.
 #[test]
 fn specks_are_sealed_and_the_rest_still_filled_and_vented() {
-    check(16.0, Some(|l: &tpms::connect::Labels| l.voxels[0]));
+    check(uniform(16.0), Some(|l: &tpms::connect::Labels| l.voxels[0]));
 }
 
-/// `speck_rule` replaces the infill's speck rule (a ball of W₀) when given.
-fn check(period: f32, speck_rule: Option<fn(&tpms::connect::Labels) -> usize>) {
+/// `speck_rule` replaces the infill's speck rule (a ball of W₀) when given. Every component
+/// but the specks has an entry.
+fn check(d: Design, speck_rule: Option<fn(&tpms::connect::Labels) -> usize>) -> Injection {
     let bvh = MeshBvh::new(geom::Mesh::cube(20.0));
     let (shell, wall) = (0.8, 0.8);
     let sdf = tpms::infill::distance_grid(&bvh, 0.4, shell + 1.6);
-    let d = Design::uniform(Vec3::splat(-1.0), Vec3::splat(21.0), period, 2.0);
     let (channel, _) = tpms::design::fields(Surface::SchwarzP, &d, &sdf, shell, wall);
     let grid = LabelGrid::new(&bvh, 0.5);
     let labels = label(&grid, &channel);
@@ -60,6 +92,10 @@ fn check(period: f32, speck_rule: Option<fn(&tpms::connect::Labels) -> usize>) {
         inj.openings().all(|op| !speck(op.component)),
         "a speck bored"
     );
+    let mut entered: Vec<usize> = inj.entries.iter().map(|e| e.component).collect();
+    entered.sort_unstable();
+    let want: Vec<usize> = (0..labels.voxels.len()).filter(|&c| !speck(c)).collect();
+    assert_eq!(entered, want, "components without an entry");
     let bored = channel.with_holes(&inj.holes());
     let [nx, ny, _] = grid.dims;
     let wet: Vec<bool> = (0..grid.inside.len())
@@ -143,13 +179,15 @@ fn check(period: f32, speck_rule: Option<fn(&tpms::connect::Labels) -> usize>) {
         );
     }
     eprintln!(
-        "P = {period} mm: {} components ({} sealed specks), {} entries, up {}, {} maxima before the bores, {} vents, {} maxima after",
+        "{} components ({} sealed specks), {} entries ({} deep), up {}, {} maxima before the bores, {} vents, {} maxima after",
         labels.voxels.len(),
         inj.sealed,
         inj.entries.len(),
+        inj.deep_entries,
         inj.up,
         inj.maxima.len(),
         inj.vents.len(),
         found.len()
     );
+    inj
 }
