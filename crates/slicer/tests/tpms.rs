@@ -106,19 +106,44 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
     assert!(rounds <= 2, "{report}");
     let csv = std::fs::read_to_string(dir.join("history.csv")).unwrap();
     assert_eq!(csv.lines().count(), rounds + 2, "{csv}");
-    let stresses: Vec<f64> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
-        .collect();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let column = |name: &str| -> Vec<String> {
+        let c = header.iter().position(|&h| h == name).expect(name);
+        csv.lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(c).unwrap().to_string())
+            .collect()
+    };
+    let number =
+        |name: &str| -> Vec<f64> { column(name).iter().map(|v| v.parse().unwrap()).collect() };
+    let (stresses, off) = (
+        number("max_von_mises_mpa"),
+        number("max_off_bc_von_mises_mpa"),
+    );
+    let kept: Vec<bool> = column("kept").iter().map(|v| v == "true").collect();
     let out = num("output_round") as usize;
     assert_eq!(stresses[out], num("max_von_mises_MPa"), "{csv}");
+    assert!(kept[0] && kept[out], "{csv}");
     let stopped = report["stopped"].as_str().unwrap();
     if stopped != "below yield" {
-        assert!(stresses.iter().all(|&m| m >= stresses[out]), "{csv}");
+        // Above χ the output is the least stressed round off the supports and loads, and
+        // the stress falls across the kept rounds.
+        assert!(off.iter().all(|&m| m >= off[out]), "{csv}");
+        let kept_off: Vec<f64> = (0..off.len())
+            .filter(|&r| kept[r])
+            .map(|r| off[r])
+            .collect();
+        assert!(kept_off.windows(2).all(|w| w[1] < w[0]), "{csv}");
     }
     assert!(
-        ["below yield", "channel full", "round limit"].contains(&stopped),
+        [
+            "below yield",
+            "channel full",
+            "round limit",
+            "no lower stress",
+            "yield unreachable"
+        ]
+        .contains(&stopped),
         "{report}"
     );
     let png = image::open(dir.join("history.png")).unwrap();

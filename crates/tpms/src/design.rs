@@ -47,6 +47,8 @@ pub struct StressField {
     pub von_mises: Grid3<f32>,
     /// The largest of them, MPa.
     pub max_mpa: f64,
+    /// The largest off the supports and loads, MPa.
+    pub max_off_bc_mpa: f64,
     /// PCG iterations of the solve.
     pub pcg_iterations: usize,
 }
@@ -60,6 +62,30 @@ pub fn check_load_case(load: &LoadCase) -> Result<(), TpmsError> {
         return Err(TpmsError::NoLoads);
     }
     Ok(())
+}
+
+/// Per element: whether it has a held or loaded node (the supports' and loads' edges, where
+/// the voxel stress is singular: it grows without bound as the voxels shrink).
+fn at_bc(m: &VoxelModel) -> Vec<bool> {
+    let [ex, ey, _] = m.dims;
+    (0..m.material.len())
+        .into_par_iter()
+        .map(|e| {
+            let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
+            (0..8).any(|c| {
+                let nd = m.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
+                (0..3).any(|a| m.fixed[3 * nd + a] || m.force[3 * nd + a] != 0.0)
+            })
+        })
+        .collect()
+}
+
+/// The largest of `vm` off the elements `at_bc` flags, MPa.
+fn max_off(vm: &[f32], at_bc: &[bool]) -> f64 {
+    vm.iter()
+        .zip(at_bc)
+        .filter(|&(_, &b)| !b)
+        .fold(0.0f32, |a, (&v, _)| a.max(v)) as f64
 }
 
 /// The von Mises stress of the solid part (one material) under `load`.
@@ -85,6 +111,7 @@ pub fn solid_stress(
         })
         .collect();
     let max_mpa = vm.iter().fold(0.0f32, |a, &b| a.max(b)) as f64;
+    let max_off_bc_mpa = max_off(&vm, &at_bc(&m));
     Ok(StressField {
         von_mises: Grid3 {
             origin: grid.origin,
@@ -93,6 +120,7 @@ pub fn solid_stress(
             data: vm,
         },
         max_mpa,
+        max_off_bc_mpa,
         pcg_iterations: sol.stats.iterations,
     })
 }
@@ -266,24 +294,8 @@ pub fn injected_stress(
             }
         })
         .collect();
-    // Elements with a held or loaded node: the supports' and loads' edges, where the voxel
-    // stress is singular (it grows without bound as the voxels shrink).
-    let [ex, ey, _] = m.dims;
-    let at_bc: Vec<bool> = (0..m.material.len())
-        .into_par_iter()
-        .map(|e| {
-            let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
-            (0..8).any(|c| {
-                let nd = m.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
-                (0..3).any(|a| m.fixed[3 * nd + a] || m.force[3 * nd + a] != 0.0)
-            })
-        })
-        .collect();
-    let max_off_bc = vm
-        .iter()
-        .zip(&at_bc)
-        .filter(|&(_, &b)| !b)
-        .fold(0.0f32, |a, (&v, _)| a.max(v)) as f64;
+    let at_bc = at_bc(&m);
+    let max_off_bc = max_off(&vm, &at_bc);
     let mut sorted: Vec<f32> = vm.iter().copied().filter(|&v| v > 0.0).collect();
     sorted.sort_by(|a, b| b.total_cmp(a));
     let top = (sorted.len() / 100).max(1).min(sorted.len());

@@ -190,10 +190,13 @@ pub struct TpmsReport {
     /// The largest von Mises stress of the solid part (print material only), MPa.
     #[serde(rename = "max_von_mises_solid_MPa")]
     pub max_von_mises_solid_mpa: f64,
+    /// The same off the supports and loads, MPa: above χ, no channel can bring the part
+    /// below it ("yield unreachable").
+    pub max_von_mises_solid_off_bc_mpa: f64,
     /// χ, the printed material's yield stress, MPa.
     #[serde(rename = "yield_MPa")]
     pub yield_mpa: f64,
-    /// Whether the injected part's max stress is below χ.
+    /// Whether the injected part's max stress off the supports and loads is at most χ.
     pub below_yield: bool,
     /// The uniform channel's period, mm (found by bisection on the injected volume).
     pub uniform_period_mm: f64,
@@ -206,9 +209,12 @@ pub struct TpmsReport {
     /// Rounds of Algorithm 1 done after the initial design (each one FEM: the widths and the
     /// periods of eq. 10 stepped from the previous round's stress, self-support re-checked).
     pub iterations: usize,
-    /// Why the loop stopped: "below yield" (a round is below χ and the period steps of the
-    /// strong regions saved no more volume, or went above χ), "channel full" (no width can
-    /// rise, no period step keeps the channel connected, nothing overhangs), or "round limit".
+    /// Why the loop stopped: "below yield" (a round is below χ off the supports and loads and
+    /// the period steps of the strong regions saved no more volume, or went above χ),
+    /// "channel full" (no width can rise, no period step keeps the channel connected,
+    /// nothing overhangs), "no lower stress" (rounds not kept until δ and k were too small
+    /// to matter), "yield unreachable" (the round limit, with the solid part itself above
+    /// χ: the output is the least stressed round), or "round limit".
     pub stopped: &'static str,
     /// The round whose design is the output: the least injected volume below χ, else the
     /// least stressed.
@@ -280,7 +286,7 @@ pub struct TpmsReport {
 pub struct Round {
     /// 0 the initial design, then the width rounds of Algorithm 1.
     pub iteration: usize,
-    /// Which design.
+    /// Which design (no comma: a plain `history.csv` field).
     pub stage: &'static str,
     /// The injected volume, mm³.
     pub fluid_volume_mm3: f64,
@@ -290,8 +296,15 @@ pub struct Round {
     pub channel_components: usize,
     /// k of eq. 10 at this round.
     pub period_k: f64,
+    /// δ of §4.2.1 at this round, mm (halved after each round not kept).
+    pub width_step_mm: f64,
     /// The largest von Mises stress, MPa.
     pub max_von_mises_mpa: f64,
+    /// The largest off the supports and loads, MPa: what the rounds steer by.
+    pub max_off_bc_von_mises_mpa: f64,
+    /// Whether the round was kept: it lowered that stress (or, below χ, saved volume and
+    /// stayed below). The next round steps from the best kept one.
+    pub kept: bool,
 }
 
 /// The TPMS injection channel of a part.
@@ -439,10 +452,16 @@ impl TpmsInfill {
         let mut best: Option<Best> = None;
         let mut stage = "initial (eq. 2; W0; eq. 4; eq. 6)";
         let mut k = o.period.k;
+        let mut delta = o.width.delta_mm;
         let mut components_now = repair.after.len() - repair.specks;
         let mut support_steps = first_support.steps;
         // Each round's FEM starts from the last one's displacement.
         let mut last_u: Option<Vec<f64>> = None;
+        // The rounds steer by the largest stress off the supports and loads (their edges are
+        // singular in a voxel FEM). A round is kept when it lowers that (or, once below χ,
+        // saves injected volume and stays below); each next step starts from the best kept
+        // round, and a round that is not kept halves δ and k before the next try.
+        let off_bc = |b: &Best| b.injected.max_off_bc_von_mises_mpa;
         loop {
             let round = history.len();
             let (channel, print) = design::fields(o.surface, &dsn, &sdf, o.shell_mm, o.wall_mm);
@@ -459,10 +478,23 @@ impl TpmsInfill {
                 last_u.as_deref(),
             )?;
             last_u = Some(std::mem::take(&mut injected.displacement));
-            let max = injected.max_von_mises_mpa;
+            let (max, max_off) = (
+                injected.max_von_mises_mpa,
+                injected.max_off_bc_von_mises_mpa,
+            );
+            let below = max_off <= yield_mpa;
+            let best_below = best.as_ref().is_some_and(|b| off_bc(b) <= yield_mpa);
+            let kept = best.as_ref().is_none_or(|b| {
+                if below {
+                    !best_below || fluid < b.fluid
+                } else {
+                    !best_below && max_off < off_bc(b)
+                }
+            });
             progress(&format!(
-                "  round {round} ({stage}): injected {fluid:.1} mm³, printed {printed:.1} mm³, von Mises max {max:.3} MPa, off the supports and loads {:.3} MPa, top 1 % {:.3} MPa, {components_now} components",
-                injected.max_off_bc_von_mises_mpa, injected.top1_mean_von_mises_mpa
+                "  round {round} ({stage}): injected {fluid:.1} mm³, printed {printed:.1} mm³, von Mises max {max:.3} MPa, off the supports and loads {max_off:.3} MPa, top 1 % {:.3} MPa, {components_now} components, {}",
+                injected.top1_mean_von_mises_mpa,
+                if kept { "kept" } else { "not kept" }
             ))?;
             history.push(Round {
                 iteration: round,
@@ -471,38 +503,46 @@ impl TpmsInfill {
                 print_volume_mm3: printed,
                 channel_components: components_now,
                 period_k: k as f64,
+                width_step_mm: delta as f64,
                 max_von_mises_mpa: max,
+                max_off_bc_von_mises_mpa: max_off,
+                kept,
             });
-            let below = max <= yield_mpa;
-            let best_below = best
-                .as_ref()
-                .is_some_and(|b| b.injected.max_von_mises_mpa <= yield_mpa);
             // Once a round is below χ the rounds only lengthen strong regions' periods to save
             // volume; the first that goes above χ, or saves nothing, ends the loop.
-            if best_below && !(below && best.as_ref().is_some_and(|b| fluid < b.fluid)) {
+            if best_below && !kept {
                 stopped = "below yield";
                 break;
             }
-            // The output: the least injected volume below χ; while none is, the least stressed.
-            let better = best.as_ref().is_none_or(|b| {
-                if below {
-                    !best_below || fluid < b.fluid
-                } else {
-                    max < b.injected.max_von_mises_mpa
-                }
-            });
-            let mut next = dsn.clone();
+            if kept {
+                best = Some(Best {
+                    round,
+                    channel,
+                    print,
+                    fluid,
+                    injected,
+                    design: dsn.clone(),
+                });
+            } else {
+                delta *= 0.5;
+                k *= 0.5;
+            }
+            let b = best.as_ref().expect("round 0 is kept");
+            let below = off_bc(b) <= yield_mpa;
+            // The next step, from the best round and its stress.
+            let mut next = b.design.clone();
             let raised = if below {
                 0
             } else {
-                // Eq. 8–9's w̄ of this round's periods, less one wall between the sheets.
-                let weak = crate::optimize::weak_nodes(&dsn, &injected.von_mises, yield_mpa as f32);
+                // Eq. 8–9's w̄ of that round's periods, less one wall between the sheets.
+                let weak =
+                    crate::optimize::weak_nodes(&next, &b.injected.von_mises, yield_mpa as f32);
                 let bound: Vec<f32> =
-                    crate::medial::width_bound_at(&channel, &dsn, &o.medial, &weak)
+                    crate::medial::width_bound_at(&b.channel, &next, &o.medial, &weak)
                         .into_iter()
-                        .map(|b| b - o.wall_mm)
+                        .map(|w| w - o.wall_mm)
                         .collect();
-                crate::optimize::raise_widths(&mut next, &weak, o.width.delta_mm, &bound)
+                crate::optimize::raise_widths(&mut next, &weak, delta, &bound)
             };
             // Eq. 10 on the weak and the strong regions (only the strong ones once below χ),
             // k halved while a step would split the channel.
@@ -511,7 +551,7 @@ impl TpmsInfill {
                 &next,
                 &on,
                 &grid.inside.data,
-                &injected.von_mises,
+                &b.injected.von_mises,
                 yield_mpa as f32,
                 o.period.strong_mpa,
                 !below,
@@ -541,26 +581,31 @@ impl TpmsInfill {
                 SupportFix::default()
             };
             support_steps += fix.steps;
-            if better {
-                best = Some(Best {
-                    round,
-                    channel,
-                    print,
-                    fluid,
-                    injected,
-                    design: dsn.clone(),
-                });
-            }
+            // Why the rounds end when they do not reach χ: the solid part itself above it,
+            // the round limit, nothing left to change, or steps too small to matter.
+            let short = if stress.max_off_bc_mpa > yield_mpa {
+                "yield unreachable"
+            } else {
+                "round limit"
+            };
             if round >= o.width.max_rounds {
-                stopped = if below { "below yield" } else { "round limit" };
+                stopped = if below { "below yield" } else { short };
                 break;
             }
             if raised == 0 && !lengthened && fix.steps == 0 {
                 stopped = if below { "below yield" } else { "channel full" };
                 break;
             }
+            if delta < o.width.delta_mm / 16.0 && k < o.period.k_min {
+                stopped = if below {
+                    "below yield"
+                } else {
+                    "no lower stress"
+                };
+                break;
+            }
             stage = if below {
-                "period (eq. 10, strong regions)"
+                "period (eq. 10: strong regions)"
             } else {
                 "width and period (§4.2.1; eq. 10)"
             };
@@ -643,8 +688,9 @@ impl TpmsInfill {
             top1_von_mises_mpa: injected.top1_mean_von_mises_mpa,
             top1_von_mises_uniform_mpa: uniform.top1_mean_von_mises_mpa,
             max_von_mises_solid_mpa: stress.max_mpa,
+            max_von_mises_solid_off_bc_mpa: stress.max_off_bc_mpa,
             yield_mpa,
-            below_yield: injected.max_von_mises_mpa < yield_mpa,
+            below_yield: injected.max_off_bc_von_mises_mpa <= yield_mpa,
             uniform_period_mm: uniform_period as f64,
             uniform_fluid_volume_mm3: uniform_fluid,
             period_range_mm: period_range,
@@ -809,22 +855,29 @@ impl TpmsInfill {
     pub fn files(&self) -> Vec<(String, Vec<u8>)> {
         let report = serde_json::to_string_pretty(&self.report).expect("plain numbers") + "\n";
         let mut csv = String::from(
-            "iteration,stage,fluid_volume_mm3,print_volume_mm3,channel_components,period_k,max_von_mises_mpa\n",
+            "iteration,stage,fluid_volume_mm3,print_volume_mm3,channel_components,period_k,width_step_mm,max_von_mises_mpa,max_off_bc_von_mises_mpa,kept\n",
         );
         for r in &self.history {
             csv += &format!(
-                "{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{}\n",
                 r.iteration,
                 r.stage,
                 r.fluid_volume_mm3,
                 r.print_volume_mm3,
                 r.channel_components,
                 r.period_k,
-                r.max_von_mises_mpa
+                r.width_step_mm,
+                r.max_von_mises_mpa,
+                r.max_off_bc_von_mises_mpa,
+                r.kept
             );
         }
         let v: Vec<f64> = self.history.iter().map(|r| r.fluid_volume_mm3).collect();
-        let m: Vec<f64> = self.history.iter().map(|r| r.max_von_mises_mpa).collect();
+        let m: Vec<f64> = self
+            .history
+            .iter()
+            .map(|r| r.max_off_bc_von_mises_mpa)
+            .collect();
         // `stress.json` and its data `stress.f32`: the viewer colours the model by it.
         let [stress, stress_data] = self.stress.files("stress");
         vec![

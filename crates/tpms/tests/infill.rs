@@ -74,7 +74,9 @@ fn graded_against_uniform(model: &str, force: f64) -> (f64, f64) {
     let r = t.report();
     match r.stopped {
         "below yield" => assert!(r.below_yield, "{r:?}"),
-        "channel full" | "round limit" => assert!(!r.below_yield, "{r:?}"),
+        "channel full" | "round limit" | "no lower stress" | "yield unreachable" => {
+            assert!(!r.below_yield, "{r:?}")
+        }
         other => panic!("{other}"),
     }
     let sdf = tpms::infill::distance_grid(&bvh, 0.4, 0.8 + 1.6);
@@ -226,4 +228,65 @@ fn a_cancel_asked_during_the_rounds_stops_the_design_at_the_next_one() {
     let (err, seen) = run(false);
     assert!(err.is_none(), "{err:?}");
     assert!(after(&seen) >= 3, "{seen:?}");
+}
+
+/// Issue 22's case at test scale: spot under the load that puts its solid part just above χ
+/// off the supports and loads (21 MPa; stress is linear in the force). The rounds keep only
+/// what lowers that stress, so the kept rounds' stress falls and the output is below round
+/// 0's (20.37 → 20.14 MPa at 40 voxels, 2 of 6 rounds not kept). Not claimed: that it is
+/// below the uniform channel's of the same injected volume. It is not (19.10 MPa) in this
+/// design-grid FEM, which cannot see the walls (issue 22, item 1).
+#[test]
+fn just_above_yield_the_kept_rounds_lower_the_stress_they_measure() {
+    use tpms::design;
+    let bvh = model("spot.obj");
+    let o = TpmsOptions {
+        fem_voxels: 40,
+        volume_samples: 100_000,
+        width: tpms::optimize::WidthOptions {
+            max_rounds: 6,
+            ..Default::default()
+        },
+        ..TpmsOptions::default()
+    };
+    let grid = design::FemGrid::new(&bvh, o.fem_voxels);
+    let unit = design::solid_stress(&grid, &load_case(&bvh, 1.0), &o.print).unwrap();
+    let force = 21.0 / unit.max_off_bc_mpa;
+    let load = load_case(&bvh, force);
+    let t = TpmsInfill::new(bvh.clone(), &load, &o, None, &|s| eprintln!("{s}")).unwrap();
+    let r = t.report();
+    let csv = String::from_utf8(
+        t.files()
+            .into_iter()
+            .find(|(n, _)| n == "history.csv")
+            .unwrap()
+            .1,
+    )
+    .unwrap();
+    eprintln!(
+        "{force:.1} N: {csv}output {} MPa, uniform channel {} MPa",
+        r.max_von_mises_mpa, r.max_von_mises_uniform_mpa
+    );
+    assert!(
+        (r.max_von_mises_solid_off_bc_mpa - 21.0).abs() < 0.05,
+        "{r:?}"
+    );
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    let off: Vec<f64> = rows.iter().map(|c| c[8].parse().unwrap()).collect();
+    let kept: Vec<bool> = rows.iter().map(|c| c[9] == "true").collect();
+    let kept_off: Vec<f64> = (0..off.len())
+        .filter(|&i| kept[i])
+        .map(|i| off[i])
+        .collect();
+    assert!(kept_off.len() >= 2, "no round kept: {csv}");
+    assert!(kept_off.windows(2).all(|w| w[1] < w[0]), "{csv}");
+    assert!(r.max_von_mises_off_bc_mpa < off[0], "{csv}");
+    assert!(
+        kept.contains(&false),
+        "every round kept: the rule is not shown: {csv}"
+    );
 }
