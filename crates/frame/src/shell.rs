@@ -77,11 +77,13 @@ impl ShellMap {
         let at = vertices
             .iter()
             .map(|&v| {
-                let c = outer
+                // No closest face (every E_S face degenerate): no shell there, not a panic.
+                outer
                     .closest(v, f32::INFINITY)
-                    .expect("a mesh of faces has a closest point");
-                let f = faces[c.triangle as usize];
-                (f, barycentric_closest(v.as_dvec3(), f.map(node)))
+                    .map_or(([0; 3], [0.0; 3]), |c| {
+                        let f = faces[c.triangle as usize];
+                        (f, barycentric_closest(v.as_dvec3(), f.map(node)))
+                    })
             })
             .collect();
         ShellMap { surface, at }
