@@ -110,7 +110,13 @@ fn rebuild(m: &FrameModel, merge: Option<(u32, u32, DVec3)>, drop: &[bool]) -> F
         out.lower.push(m.lower[j]);
         out.area.push(m.area[j]);
     }
-    out.faces = m.faces.iter().map(|f| f.map(to)).collect();
+    // A merge collapses the faces it shared between its two nodes: they are dropped.
+    out.faces = m
+        .faces
+        .iter()
+        .map(|f| f.map(to))
+        .filter(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2])
+        .collect();
     out
 }
 

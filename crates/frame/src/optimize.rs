@@ -142,7 +142,8 @@ pub fn rayleigh(m: &FrameModel, material: BeamMaterial, u: &[f64]) -> Result<f64
     Ok(dot(&ku, u) / dot(u, u))
 }
 
-/// ∂Q/∂r per beam and ∂Q/∂v per node (u fixed).
+/// ∂Q/∂r per beam and ∂Q/∂v per node (u fixed). ∂Q/∂v leaves out how a surface beam's
+/// section radius follows its length: only interior nodes move, so it is never read there.
 pub fn rayleigh_gradient(
     m: &FrameModel,
     material: BeamMaterial,

@@ -54,6 +54,8 @@ impl ShellMap {
             .iter()
             .copied()
             .filter(|f| f.iter().all(|&i| count[i as usize] > 0))
+            // A face a merge collapsed (two corners one node) has no barycentric weights.
+            .filter(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2])
             .collect();
         let node = |i: u32| DVec3::from(m.nodes[i as usize]);
         let mut lengths: Vec<f64> = (0..m.beams.len())

@@ -157,10 +157,13 @@ impl Mesh {
     /// orientation: the same surface (area and enclosed volume to rounding) with shared edges
     /// still shared, so a value per vertex interpolated over it stays continuous. Use it where
     /// values at vertices must sample the surface finely (a CAD part's long facets).
-    /// A `max_edge` that is not positive leaves the mesh as it is.
+    /// A `max_edge` that is not positive, or a position that is not finite, leaves the mesh
+    /// as it is.
     pub fn refined(&self, max_edge: f32) -> Mesh {
         let mut m = self.clone();
-        if max_edge.is_nan() || max_edge <= 0.0 {
+        // Not finite, an edge never gets short: nothing to refine towards.
+        let finite = m.positions.iter().all(|p| p.is_finite());
+        if max_edge.is_nan() || max_edge <= 0.0 || !finite {
             return m;
         }
         let long = |m: &Mesh, a: u32, b: u32| {
@@ -310,6 +313,9 @@ mod tests {
         let c = Mesh::cube(20.0);
         assert_eq!(c.refined(30.0), c);
         assert_eq!(c.refined(f32::NAN), c);
+        let mut far = c.clone();
+        far.positions[0].x = f32::INFINITY;
+        assert_eq!(far.refined(3.0), far);
         let r = c.refined(3.0);
         assert!(
             r.triangles.len() > 12 * 16,

@@ -140,8 +140,7 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
             "below yield",
             "channel full",
             "round limit",
-            "no lower stress",
-            "yield unreachable"
+            "no lower stress"
         ]
         .contains(&stopped),
         "{report}"

@@ -190,8 +190,8 @@ pub struct TpmsReport {
     /// The largest von Mises stress of the solid part (print material only), MPa.
     #[serde(rename = "max_von_mises_solid_MPa")]
     pub max_von_mises_solid_mpa: f64,
-    /// The same off the supports and loads, MPa: above χ, no channel can bring the part
-    /// below it ("yield unreachable").
+    /// The same off the supports and loads, MPa (a channel redistributes the stress, so a
+    /// solid part above χ does not prove the injected one cannot be below it).
     pub max_von_mises_solid_off_bc_mpa: f64,
     /// χ, the printed material's yield stress, MPa.
     #[serde(rename = "yield_MPa")]
@@ -213,8 +213,7 @@ pub struct TpmsReport {
     /// the period steps of the strong regions saved no more volume, or went above χ),
     /// "channel full" (no width can rise, no period step keeps the channel connected,
     /// nothing overhangs), "no lower stress" (rounds not kept until δ and k were too small
-    /// to matter), "yield unreachable" (the round limit, with the solid part itself above
-    /// χ: the output is the least stressed round), or "round limit".
+    /// to matter), or "round limit".
     pub stopped: &'static str,
     /// The round whose design is the output: the least injected volume below χ, else the
     /// least stressed.
@@ -320,6 +319,8 @@ pub struct TpmsInfill {
 
 /// A round's design and what it gave.
 struct Best {
+    /// Its channel's components, specks aside.
+    components: usize,
     round: usize,
     channel: TpmsField,
     print: TpmsField,
@@ -522,12 +523,15 @@ impl TpmsInfill {
                     fluid,
                     injected,
                     design: dsn.clone(),
+                    components: components_now,
                 });
             } else {
                 delta *= 0.5;
                 k *= 0.5;
             }
             let b = best.as_ref().expect("round 0 is kept");
+            // The next step is the best round's, so are its components.
+            components_now = b.components;
             let below = off_bc(b) <= yield_mpa;
             // The next step, from the best round and its stress.
             let mut next = b.design.clone();
@@ -581,15 +585,8 @@ impl TpmsInfill {
                 SupportFix::default()
             };
             support_steps += fix.steps;
-            // Why the rounds end when they do not reach χ: the solid part itself above it,
-            // the round limit, nothing left to change, or steps too small to matter.
-            let short = if stress.max_off_bc_mpa > yield_mpa {
-                "yield unreachable"
-            } else {
-                "round limit"
-            };
             if round >= o.width.max_rounds {
-                stopped = if below { "below yield" } else { short };
+                stopped = if below { "below yield" } else { "round limit" };
                 break;
             }
             if raised == 0 && !lengthened && fix.steps == 0 {
@@ -618,6 +615,7 @@ impl TpmsInfill {
             fluid: channel_fluid,
             injected,
             design: dsn,
+            ..
         } = best.expect("one round at least");
         let evaluate_s = t.elapsed().as_secs_f64();
         progress("the entry holes and air vents (§4.3)")?;

@@ -94,15 +94,15 @@ pub struct Opening {
 pub struct Injection {
     /// Up while injecting, unit (gravity is −up).
     pub up: Vec3,
-    /// One entry per component (specks aside), largest component first, then the deep ones.
+    /// One entry per component (specks aside), largest component first.
     pub entries: Vec<Opening>,
     /// The vents.
     pub vents: Vec<Opening>,
     /// The local maxima along `up` of the injected components, mm.
     pub maxima: Vec<Vec3>,
     /// Of the entries, those bored from the nearest surface point to a component that no
-    /// inward axis within a wall below the shell reaches (the last ones): every component
-    /// but the specks has an entry.
+    /// inward axis within a wall below the shell reaches: every component but the specks
+    /// has an entry.
     pub deep_entries: usize,
     /// Specks left sealed: components under `min_component_voxels`.
     pub sealed: usize,
@@ -389,7 +389,7 @@ pub fn plan(
     // A component no inward axis reaches (deeper than a wall below the shell, or walled off
     // from the surface by the other components) gets its own entry: bored straight from the
     // surface point nearest to it to its voxel nearest the surface, so none is left dry.
-    let deep_entries = unreached.len();
+    let mut deep_entries = 0;
     for c in unreached {
         let Some((m, s)) = (0..labels.label.len())
             .into_par_iter()
@@ -414,7 +414,10 @@ pub fn plan(
             component: c,
             visibility: Some(visibility(surface, s.point, out, &views)),
         });
+        deep_entries += 1;
     }
+    // Largest component first (its entry sets the injection orientation), deep or not.
+    entries.sort_by_key(|e| e.component);
     let up = match entries.first() {
         Some(e) => (e.hole.a - e.hole.b).normalize_or(Vec3::Z),
         None => Vec3::Z,

@@ -1,5 +1,6 @@
 //! `history.png`: the curves of Fig. 9 drawn with the `image` crate: the injected volume
-//! (blue, scaled to its largest value) and the largest von Mises stress (grey, scaled to the
+//! (blue, scaled to its largest value) and the largest von Mises stress off the supports and
+//! loads (grey, what the rounds steer by, scaled to the
 //! larger of its largest value and χ) per round, with χ as a red line, on a light grid of
 //! tenths. No text: the numbers are in `history.csv`.
 

@@ -74,7 +74,7 @@ fn graded_against_uniform(model: &str, force: f64) -> (f64, f64) {
     let r = t.report();
     match r.stopped {
         "below yield" => assert!(r.below_yield, "{r:?}"),
-        "channel full" | "round limit" | "no lower stress" | "yield unreachable" => {
+        "channel full" | "round limit" | "no lower stress" => {
             assert!(!r.below_yield, "{r:?}")
         }
         other => panic!("{other}"),
