@@ -115,6 +115,22 @@ pub struct Solid<'a> {
     pub voxels: Option<Voxels<'a>>,
 }
 
+/// The box of a part and its printed material inside it: `field` < 0 within the part of
+/// `surface` is material 1, the rest void. What a method hands the judge for its printed
+/// solid (`Solid { bounds, material_at: &material, .. }`).
+pub fn printed_in_part<'a>(
+    surface: &'a geom::bvh::MeshBvh,
+    field: &'a dyn geom::field::Field,
+) -> (([f64; 3], [f64; 3]), impl Fn([f64; 3]) -> u8 + Sync + 'a) {
+    let b = surface.mesh().bounds();
+    let bounds = (b.min.as_dvec3().to_array(), b.max.as_dvec3().to_array());
+    let material = move |p: [f64; 3]| {
+        let q = geom::glam::Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32);
+        (surface.inside(q) && field.eval(q) < 0.0) as u8
+    };
+    (bounds, material)
+}
+
 /// A solid's voxels on the judge's grid at edge `h` ([`grid_of`]'s layout, x fastest).
 #[derive(Clone, Copy)]
 pub struct Voxels<'a> {

@@ -167,15 +167,10 @@ pub fn compare(
     o: &SolidFemOptions,
 ) -> Result<(SolidComparison, Image), SolidFemError> {
     let t = std::time::Instant::now();
-    let b = surface.mesh().bounds();
-    let bounds = (b.min.as_dvec3().to_array(), b.max.as_dvec3().to_array());
     let nu = material.e / (2.0 * material.g) - 1.0;
     let materials = vec![fem::Material::new("print", material.e, nu)];
     let v3 = |p: [f64; 3]| Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32);
-    let in_frame = |p: [f64; 3]| {
-        let q = v3(p);
-        (surface.inside(q) && solid.eval(q) < 0.0) as u8
-    };
+    let (bounds, in_frame) = fem::judge::printed_in_part(surface, solid);
     let frame_solid = Solid {
         bounds,
         material_at: &in_frame,

@@ -287,14 +287,10 @@ pub fn judged(
     wall_mm: f64,
     o: &fem::judge::JudgeOptions,
 ) -> Result<fem::judge::Verdict, OctetError> {
-    use fem::judge::{JudgeOptions, Loading, Solid, judge};
-    let b = surface.mesh().bounds();
-    let in_solid = |p: [f64; 3]| {
-        let q = Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32);
-        (surface.inside(q) && solid.eval(q) < 0.0) as u8
-    };
+    use fem::judge::{JudgeOptions, Loading, Solid, judge, printed_in_part};
+    let (bounds, in_solid) = printed_in_part(surface, solid);
     let s = Solid {
-        bounds: (b.min.as_dvec3().to_array(), b.max.as_dvec3().to_array()),
+        bounds,
         material_at: &in_solid,
         materials: vec![Material::pla()],
         voxels: None,
