@@ -115,13 +115,16 @@ pub struct Solid<'a> {
     pub voxels: Option<Voxels<'a>>,
 }
 
+/// A box, mm: (min, max).
+pub type Bounds = ([f64; 3], [f64; 3]);
+
 /// The box of a part and its printed material inside it: `field` < 0 within the part of
 /// `surface` is material 1, the rest void. What a method hands the judge for its printed
 /// solid (`Solid { bounds, material_at: &material, .. }`).
 pub fn printed_in_part<'a>(
     surface: &'a geom::bvh::MeshBvh,
     field: &'a dyn geom::field::Field,
-) -> (([f64; 3], [f64; 3]), impl Fn([f64; 3]) -> u8 + Sync + 'a) {
+) -> (Bounds, impl Fn([f64; 3]) -> u8 + Sync + 'a) {
     let b = surface.mesh().bounds();
     let bounds = (b.min.as_dvec3().to_array(), b.max.as_dvec3().to_array());
     let material = move |p: [f64; 3]| {
