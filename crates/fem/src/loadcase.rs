@@ -27,6 +27,14 @@
 //! four nodes; `pressure_MPa` pushes on each face along its inward normal. A region that
 //! selects nothing is an error naming it. `materials` replaces the model's material table
 //! (voxel material m is the m-th entry, 1-based).
+//!
+//! A file is checked when it is read ([`LoadCase::check`]): every number finite, a material's
+//! E within [`E_RANGE_MPA`] and ν within (−1, ½), a sphere's radius and a facing's direction
+//! not zero, and something loaded: a load case whose forces and pressures are all nothing
+//! (below [`MIN_FORCE_N`]) and without gravity is refused, for it would give a design of a
+//! part that carries nothing (compliance 0, "below yield"). Forces above [`MAX_FORCE_N`] are
+//! refused too: their stresses are beyond any printed material and their squares overflow
+//! the solvers' norms.
 
 use crate::voxel::{Material, VoxelModel};
 use serde::{Deserialize, Serialize};
@@ -179,10 +187,19 @@ pub enum LoadCaseError {
         /// Its name.
         name: String,
     },
-    /// A support or load is malformed.
+    /// Nothing is loaded: no load of at least [`MIN_FORCE_N`] (or a pressure of at least
+    /// 1 Pa) and no gravity.
+    #[error(
+        "the load case loads nothing: its {loads} load(s) are below 1e-6 N (or 1 Pa) and it has no gravity; a design for no load is no design"
+    )]
+    Unloaded {
+        /// How many loads it lists.
+        loads: usize,
+    },
+    /// A support, load or material is malformed.
     #[error("{what} {name:?}: {why}")]
     Invalid {
-        /// `"support"` or `"load"`.
+        /// `"support"`, `"load"`, `"material"` or `"gravity"`.
         what: &'static str,
         /// Its name.
         name: String,
@@ -200,13 +217,175 @@ pub struct Applied {
     pub loaded_faces: Vec<(String, usize, [f64; 3])>,
 }
 
+/// The Young's moduli a material may have, MPa: from a soft silicone's to above diamond's
+/// (1.2·10⁶). Beyond them the stiffness matrix's entries leave the range where the solvers'
+/// sums keep their digits.
+pub const E_RANGE_MPA: (f64, f64) = (1e-3, 1e7);
+/// The least force a load may have, N (1 µN): below it the load loads nothing.
+pub const MIN_FORCE_N: f64 = 1e-6;
+/// The largest force a load may have, N (a hundred thousand tonnes).
+pub const MAX_FORCE_N: f64 = 1e9;
+/// The pressures a load may have, MPa: 1 Pa to 100 GPa.
+pub const PRESSURE_RANGE_MPA: (f64, f64) = (1e-6, 1e5);
+/// The largest acceleration of self-weight, m/s² (a centrifuge's 10⁵ g).
+pub const MAX_GRAVITY_M_S2: f64 = 1e6;
+
+impl Region {
+    /// Why the region is malformed, if it is.
+    fn fault(&self) -> Option<String> {
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        match self {
+            Region::Box { min, max } => {
+                if !finite(min) || !finite(max) {
+                    Some("the box's corners are not finite numbers".into())
+                } else if (0..3).any(|a| min[a] > max[a]) {
+                    Some(format!("the box's min {min:?} lies above its max {max:?}"))
+                } else {
+                    None
+                }
+            }
+            Region::Halfspace { point, normal } => {
+                if !finite(point) || !finite(normal) {
+                    Some("the halfspace's point or normal is not finite".into())
+                } else if normal.iter().all(|&x| x == 0.0) {
+                    Some("the halfspace's normal is zero".into())
+                } else {
+                    None
+                }
+            }
+            Region::Sphere { center, radius } => {
+                if !finite(center) || !radius.is_finite() {
+                    Some("the sphere's centre or radius is not finite".into())
+                } else if *radius <= 0.0 {
+                    Some(format!("the sphere's radius is {radius} mm: it must be positive"))
+                } else {
+                    None
+                }
+            }
+            Region::All => None,
+        }
+    }
+}
+
 impl LoadCase {
-    /// Parses the JSON `text`; `path` names it in errors.
+    /// Parses the JSON `text` and checks it ([`LoadCase::check`]); `path` names it in
+    /// errors.
     pub fn from_json(text: &str, path: &str) -> Result<LoadCase, LoadCaseError> {
-        serde_json::from_str(text).map_err(|e| LoadCaseError::Parse {
+        let case: LoadCase = serde_json::from_str(text).map_err(|e| LoadCaseError::Parse {
             path: path.into(),
             why: e.to_string(),
-        })
+        })?;
+        case.check()?;
+        Ok(case)
+    }
+
+    /// Refuses values no part can carry (see the module docs): non-finite numbers, a modulus
+    /// or Poisson's ratio no material has, a region that is no region, a force below a µN or
+    /// above [`MAX_FORCE_N`], and a case that loads nothing.
+    pub fn check(&self) -> Result<(), LoadCaseError> {
+        let invalid = |what: &'static str, name: &str, why: String| LoadCaseError::Invalid {
+            what,
+            name: name.into(),
+            why,
+        };
+        for m in &self.materials {
+            let (lo, hi) = E_RANGE_MPA;
+            if !(m.e >= lo && m.e <= hi) {
+                return Err(invalid(
+                    "material",
+                    &m.name,
+                    format!("E = {:e} MPa: a material's E lies within [{lo}, {hi}] MPa (diamond's is 1.2e6)", m.e),
+                ));
+            }
+            if !(m.nu > -1.0 && m.nu < 0.5) {
+                return Err(invalid(
+                    "material",
+                    &m.name,
+                    format!("nu = {}: Poisson's ratio lies within (-1, 0.5)", m.nu),
+                ));
+            }
+            if !(m.density > 0.0 && m.density <= 100.0) {
+                return Err(invalid(
+                    "material",
+                    &m.name,
+                    format!("density = {} g/cm³: it lies within (0, 100]", m.density),
+                ));
+            }
+            if m.r#yield.is_some_and(|y| !(y > 0.0 && y.is_finite())) {
+                return Err(invalid(
+                    "material",
+                    &m.name,
+                    format!("yield = {:?} MPa: it must be a positive number", m.r#yield),
+                ));
+            }
+        }
+        for s in &self.supports {
+            if let Some(why) = s.region.fault() {
+                return Err(invalid("support", &s.name, why));
+            }
+        }
+        let mut loaded = false;
+        for l in &self.loads {
+            if let Some(why) = l.region.fault() {
+                return Err(invalid("load", &l.name, why));
+            }
+            if let Some(f) = &l.facing
+                && !(f.direction.iter().all(|x| x.is_finite())
+                    && f.direction.iter().any(|&x| x != 0.0)
+                    && (0.0..=180.0).contains(&f.angle_deg))
+            {
+                return Err(invalid(
+                    "load",
+                    &l.name,
+                    "facing: the direction must be a finite non-zero vector and angle_deg within [0, 180]".into(),
+                ));
+            }
+            let too_big = |what: String| invalid("load", &l.name, what);
+            match (l.force_n, l.pressure_mpa) {
+                (Some(f), None) => {
+                    let n = f.iter().map(|x| x * x).sum::<f64>().sqrt();
+                    if !f.iter().all(|x| x.is_finite()) || n > MAX_FORCE_N {
+                        return Err(too_big(format!(
+                            "force_N {f:?}: at most {MAX_FORCE_N:e} N, in finite numbers"
+                        )));
+                    }
+                    loaded |= n >= MIN_FORCE_N;
+                }
+                (None, Some(p)) => {
+                    let (lo, hi) = PRESSURE_RANGE_MPA;
+                    if !p.is_finite() || p.abs() > hi {
+                        return Err(too_big(format!(
+                            "pressure_MPa {p}: at most {hi:e} MPa, a finite number"
+                        )));
+                    }
+                    loaded |= p.abs() >= lo;
+                }
+                _ => {
+                    return Err(invalid(
+                        "load",
+                        &l.name,
+                        "give exactly one of force_N and pressure_MPa".into(),
+                    ));
+                }
+            }
+        }
+        if let Some(g) = self.gravity_m_s2 {
+            let n = g.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if !g.iter().all(|x| x.is_finite()) || n > MAX_GRAVITY_M_S2 {
+                return Err(invalid(
+                    "gravity",
+                    "gravity_m_s2",
+                    format!("{g:?}: at most {MAX_GRAVITY_M_S2:e} m/s², in finite numbers"),
+                ));
+            }
+            loaded |= n > 0.0;
+        }
+        if !loaded {
+            return Err(LoadCaseError::Unloaded {
+                loads: self.loads.len(),
+            });
+        }
+        Ok(())
     }
 
     /// Reads and parses the load case file at `path`.
@@ -221,6 +400,7 @@ impl LoadCase {
 
     /// Puts the supports, loads, gravity and materials on `model`.
     pub fn apply(&self, model: &mut VoxelModel) -> Result<Applied, LoadCaseError> {
+        self.check()?;
         let mut out = Applied::default();
         if !self.materials.is_empty() {
             model.materials = self
@@ -302,29 +482,11 @@ impl LoadCase {
         }
         let h = model.h;
         for l in &self.loads {
-            let invalid = |why: &str| LoadCaseError::Invalid {
-                what: "load",
-                name: l.name.clone(),
-                why: why.into(),
-            };
-            if l.force_n.is_some() == l.pressure_mpa.is_some() {
-                return Err(invalid("give exactly one of force_N and pressure_MPa"));
-            }
-            if l.force_n.is_some_and(|f| f.iter().any(|x| !x.is_finite()))
-                || l.pressure_mpa.is_some_and(|p| !p.is_finite())
-            {
-                return Err(invalid("the load is not a finite number"));
-            }
-            let cos_max = match &l.facing {
-                Some(f) => {
-                    let n = f.direction.iter().map(|x| x * x).sum::<f64>().sqrt();
-                    if n.is_nan() || n <= 0.0 {
-                        return Err(invalid("facing direction is zero"));
-                    }
-                    Some((f.direction.map(|x| x / n), f.angle_deg.to_radians().cos()))
-                }
-                None => None,
-            };
+            // Checked above: a finite non-zero direction.
+            let cos_max = l.facing.as_ref().map(|f| {
+                let n = f.direction.iter().map(|x| x * x).sum::<f64>().sqrt();
+                (f.direction.map(|x| x / n), f.angle_deg.to_radians().cos())
+            });
             let selected: Vec<&([usize; 3], usize, i64)> = faces
                 .iter()
                 .filter(|(e, axis, side)| {

@@ -64,9 +64,10 @@ fn pressure_totals_pressure_times_area_and_gravity_the_weight() {
 
 #[test]
 fn bad_load_cases_are_errors_that_name_the_region() {
-    let mut m = VoxelModel::solid([4, 4, 4], 1.0, Material::new("x", 1.0, 0.1));
+    let m = VoxelModel::solid([4, 4, 4], 1.0, Material::new("x", 1.0, 0.1));
     let empty = LoadCase::from_json(
-        r#"{ "supports": [{ "name": "nowhere", "region": { "sphere": { "center": [50, 50, 50], "radius": 1 } }, "fix": ["x"] }] }"#,
+        r#"{ "supports": [{ "name": "nowhere", "region": { "sphere": { "center": [50, 50, 50], "radius": 1 } }, "fix": ["x"] }],
+             "loads": [{ "name": "l", "region": "all", "force_N": [1, 0, 0] }] }"#,
         "t",
     )
     .unwrap();
@@ -77,11 +78,8 @@ fn bad_load_cases_are_errors_that_name_the_region() {
             name: "nowhere".into()
         })
     );
-    let both = LoadCase::from_json(r#"{ "loads": [{ "name": "l", "region": "all", "force_N": [1, 0, 0], "pressure_MPa": 1 }] }"#, "t").unwrap();
-    assert!(matches!(
-        both.apply(&mut m),
-        Err(LoadCaseError::Invalid { .. })
-    ));
+    let both = LoadCase::from_json(r#"{ "loads": [{ "name": "l", "region": "all", "force_N": [1, 0, 0], "pressure_MPa": 1 }] }"#, "t").unwrap_err();
+    assert!(matches!(both, LoadCaseError::Invalid { .. }), "{both}");
     let typo = LoadCase::from_json(r#"{ "suports": [] }"#, "case.json").unwrap_err();
     assert!(
         typo.to_string().contains("case.json") && typo.to_string().contains("suports"),
@@ -105,5 +103,71 @@ fn the_documented_example_parses() {
     assert_eq!(
         (lc.supports.len(), lc.loads.len(), lc.materials.len()),
         (1, 2, 1)
+    );
+}
+
+/// What a load case says that no part can carry is refused when it is read, naming the fault
+/// (issue 23's rows: a case that loads nothing, E = 1e308, a force of 1e308 N, a sphere of
+/// radius −5); a case built in code is checked again when applied.
+#[test]
+fn a_load_case_that_loads_nothing_or_nothing_physical_is_refused_naming_why() {
+    let held = r#"{ "name": "wall", "region": { "halfspace": { "point": [0, 0, 0], "normal": [-1, 0, 0] } }, "fix": ["x", "y", "z"] }"#;
+    let case = |materials: &str, loads: &str| {
+        format!(r#"{{ "materials": [{materials}], "supports": [{held}], "loads": [{loads}] }}"#)
+    };
+    let pla = r#"{ "name": "PLA", "E": 1200, "nu": 0.35 }"#;
+    let load = |f: &str| format!(r#"{{ "name": "tip", "region": "all", "force_N": {f} }}"#);
+    let refused = |text: String, says: &str| {
+        let e = LoadCase::from_json(&text, "case.json").unwrap_err().to_string();
+        assert!(e.contains(says), "{text}: {e}");
+    };
+    refused(case(pla, ""), "loads nothing");
+    refused(case(pla, &load("[0, 0, 0]")), "loads nothing");
+    refused(case(pla, &load("[0, 0, -1e-300]")), "loads nothing");
+    refused(
+        case(pla, r#"{ "name": "p", "region": "all", "pressure_MPa": 0 }"#),
+        "loads nothing",
+    );
+    refused(case(pla, &load("[0, 0, -1e308]")), "at most 1e9 N");
+    refused(
+        case(r#"{ "name": "PLA", "E": 1e308, "nu": 0.35 }"#, &load("[0, 0, -1]")),
+        "E = 1e308 MPa",
+    );
+    refused(
+        case(r#"{ "name": "PLA", "E": 1200, "nu": 0.5 }"#, &load("[0, 0, -1]")),
+        "Poisson",
+    );
+    refused(
+        case(
+            pla,
+            r#"{ "name": "ball", "region": { "sphere": { "center": [0, 0, 0], "radius": -5 } }, "force_N": [1, 0, 0] }"#,
+        ),
+        "radius is -5 mm",
+    );
+    refused(
+        case(
+            pla,
+            r#"{ "name": "cut", "region": { "halfspace": { "point": [0, 0, 0], "normal": [0, 0, 0] } }, "force_N": [1, 0, 0] }"#,
+        ),
+        "normal is zero",
+    );
+    refused(
+        case(
+            pla,
+            r#"{ "name": "box", "region": { "box": { "min": [1, 0, 0], "max": [0, 1, 1] } }, "force_N": [1, 0, 0] }"#,
+        ),
+        "lies above its max",
+    );
+    // Gravity alone loads the part; a µN load does too.
+    let weight = format!(r#"{{ "supports": [{held}], "gravity_m_s2": [0, 0, -9.81] }}"#);
+    assert!(LoadCase::from_json(&weight, "t").is_ok());
+    assert!(LoadCase::from_json(&case(pla, &load("[0, 0, -1e-6]")), "t").is_ok());
+    // Built in code, the same check when applied.
+    let mut lc = LoadCase::from_json(&case(pla, &load("[0, 0, -1]")), "t").unwrap();
+    lc.loads[0].force_n = Some([0.0; 3]);
+    let mut m = VoxelModel::solid([2, 2, 2], 1.0, Material::new("x", 1.0, 0.1));
+    assert_eq!(
+        lc.apply(&mut m),
+        Err(LoadCaseError::Unloaded { loads: 1 })
     );
 }

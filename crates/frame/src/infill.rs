@@ -64,9 +64,40 @@ pub enum FrameInfillError {
     /// The voxel FEM of the printed solids.
     #[error(transparent)]
     SolidFem(SolidFemError),
+    /// The design would allocate more than its bound ([`geom::budget`]).
+    #[error(transparent)]
+    Budget(#[from] geom::budget::OverBudget),
     /// Its cancel was asked; nothing was made.
     #[error("cancelled")]
     Cancelled,
+}
+
+/// The most sites a frame may have: 20 000. The optimisation's cost grows faster than the
+/// nodes (5 000 take 7 minutes on 2 cores, BENCHMARKS.md).
+pub const MAX_SITES: f64 = 20_000.0;
+
+/// What the design would allocate ([`geom::budget`]): the sites and their CVT samples, and
+/// the judge's elements of the printed solid.
+pub fn needs(o: &FrameOptions) -> Vec<geom::budget::Need> {
+    use geom::budget::Need;
+    let sites = o.initial.sites as f64;
+    vec![
+        Need::new("the frame's sites", sites, MAX_SITES, 4000.0, "use fewer --frame-sites"),
+        Need::new(
+            "the frame's CVT samples",
+            sites * o.initial.samples_per_site as f64,
+            1e9,
+            24.0,
+            "use fewer --frame-sites",
+        ),
+        Need::new(
+            "the judge's elements of the printed frame",
+            o.solid_fem.judge.max_elements as f64,
+            2e8,
+            500.0,
+            "use fewer --frame-fem-elements",
+        ),
+    ]
 }
 
 impl From<OptimizeError> for FrameInfillError {
@@ -165,6 +196,7 @@ impl FrameInfill {
         gpu: Option<&'static geom::gpu::Gpu>,
         told: &dyn Fn(&str),
     ) -> Result<FrameInfill, FrameInfillError> {
+        geom::budget::check(&needs(o))?;
         let progress = o.cancel.polled(told, || FrameInfillError::Cancelled);
         let f = o.material_fraction;
         if !(f > 0.0 && f < 1.0) {

@@ -34,6 +34,7 @@
 //! ```
 
 pub mod bins;
+pub mod budget;
 pub mod bvh;
 pub mod error;
 pub mod field;

@@ -65,6 +65,54 @@ impl Default for OctetOptions {
     }
 }
 
+/// The most cells the lattice may have over the part's box: 5·10⁷ (about 10 GB of tree and
+/// cavities; a 300 mm part at the default 2 × 4 mm cells has 2·10⁷).
+pub const MAX_CELLS: f64 = 5e7;
+
+/// What the design of a part of box `b` would allocate ([`geom::budget`]): the lattice's
+/// cells (12 per w²h of the box: an octahedron of w²h/6 and two tetrahedra of a quarter of it
+/// tile w²h/4), the distance grid (its spacing and margin as [`OctetInfill::new`] picks them)
+/// and the super elements (one per e³ of the box, e = w · `edge_per_w`).
+pub fn needs(b: geom::Aabb, o: &OctetOptions) -> Vec<geom::budget::Need> {
+    use geom::budget::{Need, box_size, grid_points};
+    let size = box_size(b);
+    let (w, h) = (o.lattice.w, o.lattice.h);
+    let (spacing, margin, _) = distance_grid_of(o);
+    let e = w * o.super_elements.edge_per_w;
+    let smaller = "use larger cells (--octet-cell W,H)";
+    vec![
+        Need::new(
+            "the octet lattice's cells",
+            12.0 * size.iter().product::<f64>() / (w * w * h),
+            MAX_CELLS,
+            200.0,
+            smaller,
+        ),
+        Need::new(
+            "the octet's distance grid",
+            grid_points(size.map(|s| s + 2.0 * margin), spacing),
+            1e9,
+            8.0,
+            "use smaller cells or a thicker shell (--octet-cell, --octet-shell): the grid's margin is one cell",
+        ),
+        Need::new(
+            "the octet's super elements",
+            grid_points(size, e) * (o.super_elements.samples as f64).powi(3),
+            2e9,
+            16.0,
+            smaller,
+        ),
+    ]
+}
+
+/// The distance grid's spacing, margin and band, mm: half the shell, within [0.05, w/4]; one
+/// cell beyond the box; the shell and 4 spacings within it.
+fn distance_grid_of(o: &OctetOptions) -> (f64, f64, f64) {
+    let w = o.lattice.w;
+    let spacing = (0.5 * o.shell_mm).max(0.05).min(0.25 * w);
+    (spacing, w.max(2.0 * spacing), (o.shell_mm + 4.0 * spacing).max(2.0 * spacing))
+}
+
 impl OctetOptions {
     /// Refuses values out of range, naming them.
     pub fn check(&self) -> Result<(), OctetError> {
@@ -121,6 +169,13 @@ impl OctetOptions {
         }
         if !(self.eps_max_mm > 0.0 && self.eps_max_mm.is_finite()) {
             return bad("the longest bridge ε_max (mm)", "positive", self.eps_max_mm);
+        }
+        if w < 2.0 * self.t_min_mm {
+            return bad(
+                "the cell width w (mm)",
+                "at least two minimum walls T_min (a narrower cell has no cavity)",
+                w,
+            );
         }
         Ok(())
     }
@@ -314,6 +369,16 @@ impl OctetInfill {
         progress: &dyn Fn(&str),
     ) -> Result<OctetInfill, OctetError> {
         o.check()?;
+        let bounds = surface.mesh().bounds();
+        let longest = bounds.size().max_element() as f64;
+        if o.lattice.w.min(o.lattice.h) > longest {
+            return Err(OctetError::Option {
+                what: "the cell's smaller side (mm)",
+                why: "at most the part's longest side (no cell fits otherwise)",
+                value: o.lattice.w.min(o.lattice.h),
+            });
+        }
+        geom::budget::check(&needs(bounds, o))?;
         // Each stage starts here: a cancel asked for stops the design.
         let told = progress;
         let progress = o.cancel.polled(told, || OctetError::Cancelled);
@@ -335,13 +400,8 @@ impl OctetInfill {
             return Err(OctetError::Empty);
         }
         let w = o.lattice.w;
-        let spacing = (0.5 * o.shell_mm).clamp(0.05, 0.25 * w) as f32;
-        let sdf = distance_grid(
-            &surface,
-            spacing,
-            (w as f32).max(2.0 * spacing),
-            (o.shell_mm as f32 + 4.0 * spacing).max(2.0 * spacing),
-        );
+        let (spacing, margin, band) = distance_grid_of(o);
+        let sdf = distance_grid(&surface, spacing as f32, margin as f32, band as f32);
         let mut sm0 = SuperModel::new(&lattice, &sdf, load, material.clone(), &o.super_elements)?;
         let support = shell_support(&lattice, &surface, alpha, o.shell_mm);
         let xs = cavity::levels(o.beso.levels, o.beso.x_lo);

@@ -73,6 +73,9 @@ pub enum OctetError {
         /// The value given.
         value: f64,
     },
+    /// The design would allocate more than its bound ([`geom::budget`]).
+    #[error(transparent)]
+    Budget(#[from] geom::budget::OverBudget),
     /// The load case does not apply to the part.
     #[error("the load case: {0}")]
     Loads(#[from] fem::loadcase::LoadCaseError),

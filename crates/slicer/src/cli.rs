@@ -577,6 +577,14 @@ impl Args {
                 )));
             }
         }
+        if self.loads.is_some() && !matches!(self.infill, Infill::Tpms | Infill::Octet) {
+            return Err(SliceError::Option(format!(
+                "--loads is read by --infill tpms and --infill octet only; --infill {} would ignore it (the frame designs for unknown loads, the foam for --foam-modulus or --foam-field)",
+                self.infill
+                    .to_possible_value()
+                    .map_or(String::new(), |v| v.get_name().to_string())
+            )));
+        }
         if self.infill == Infill::Tpms && self.loads.is_none() {
             return Err(SliceError::Option(
                 "--infill tpms needs --loads FILE (the load case the channel is designed for)"

@@ -51,21 +51,21 @@ pub fn build(
     })
 }
 
-/// The TPMS injection channel of the flags, designed for --loads (the stages named on
-/// stderr).
-fn tpms(
-    args: &Args,
-    bvh: &Arc<MeshBvh>,
-    gpu: Option<&'static geom::gpu::Gpu>,
-    cancel: &geom::process::Cancel,
-) -> Result<tpms::TpmsInfill, SliceError> {
-    let path = args
-        .loads
-        .as_ref()
-        .ok_or_else(|| SliceError::Option("--infill tpms needs --loads FILE".into()))?;
-    let load = fem::loadcase::LoadCase::load(path)
-        .map_err(|e| SliceError::Option(format!("--loads: {e}")))?;
-    let o = tpms::TpmsOptions {
+/// What the infill of `args` would allocate for a part of box `b` ([`geom::budget`]),
+/// counted before any work: the optimising methods' grids, lattices and nodes.
+pub fn needs(args: &Args, b: geom::Aabb) -> Vec<geom::budget::Need> {
+    let never = geom::process::Cancel::default();
+    match args.infill {
+        Infill::Octet => octet::infill::needs(b, &octet_options(args, &never)),
+        Infill::Tpms => tpms::infill::needs(b, &tpms_options(args, &never)),
+        Infill::Frame => frame::infill::needs(&frame_options(args, &never)),
+        Infill::Solid | Infill::SchwarzP | Infill::Foam => Vec::new(),
+    }
+}
+
+/// The TPMS options of the flags.
+fn tpms_options(args: &Args, cancel: &geom::process::Cancel) -> tpms::TpmsOptions {
+    tpms::TpmsOptions {
         surface: match args.tpms_surface {
             TpmsSurface::SchwarzP => tpms::Surface::SchwarzP,
             TpmsSurface::Gyroid => tpms::Surface::Gyroid,
@@ -80,7 +80,64 @@ fn tpms(
         },
         cancel: cancel.clone(),
         ..Default::default()
+    }
+}
+
+/// The octet options of the flags.
+fn octet_options(args: &Args, cancel: &geom::process::Cancel) -> octet::infill::OctetOptions {
+    let mut o = octet::infill::OctetOptions {
+        lattice: octet::lattice::LatticeOptions {
+            w: args.octet_cell[0],
+            h: args.octet_cell[1],
+        },
+        ..Default::default()
     };
+    o.beso.target = args.volume_fraction;
+    o.beso.levels = args.octet_levels;
+    o.t_min_mm = args.octet_min_wall;
+    o.eps_max_mm = args.octet_bridge;
+    o.shell_mm = args.octet_shell;
+    o.cancel = cancel.clone();
+    o
+}
+
+/// The frame options of the flags.
+fn frame_options(args: &Args, cancel: &geom::process::Cancel) -> frame::infill::FrameOptions {
+    frame::infill::FrameOptions {
+        material_fraction: args.material_fraction,
+        initial: frame::initial::InitialOptions {
+            sites: args.frame_sites,
+            seed: u64::from(args.seed),
+            ..Default::default()
+        },
+        solid_fem: {
+            let mut f = frame::solid_fem::SolidFemOptions {
+                loads: args.frame_fem_loads,
+                ..Default::default()
+            };
+            f.judge.max_elements = args.frame_fem_elements;
+            f
+        },
+        cancel: cancel.clone(),
+        ..Default::default()
+    }
+}
+
+/// The TPMS injection channel of the flags, designed for --loads (the stages named on
+/// stderr).
+fn tpms(
+    args: &Args,
+    bvh: &Arc<MeshBvh>,
+    gpu: Option<&'static geom::gpu::Gpu>,
+    cancel: &geom::process::Cancel,
+) -> Result<tpms::TpmsInfill, SliceError> {
+    let path = args
+        .loads
+        .as_ref()
+        .ok_or_else(|| SliceError::Option("--infill tpms needs --loads FILE".into()))?;
+    let load = fem::loadcase::LoadCase::load(path)
+        .map_err(|e| SliceError::Option(format!("--loads: {e}")))?;
+    let o = tpms_options(args, cancel);
     let quiet = args.quiet;
     let say = move |stage: &str| {
         if !quiet {
@@ -92,7 +149,7 @@ fn tpms(
             return SliceError::Interrupted;
         }
         let flag = match e {
-            tpms::TpmsError::Option { .. } => "--infill tpms",
+            tpms::TpmsError::Option { .. } | tpms::TpmsError::Budget(_) => "--infill tpms",
             tpms::TpmsError::Empty => "the model",
             _ => "--loads",
         };
@@ -138,19 +195,7 @@ fn octet(
         .ok_or_else(|| SliceError::Option("--infill octet needs --loads FILE".into()))?;
     let load = fem::loadcase::LoadCase::load(path)
         .map_err(|e| SliceError::Option(format!("--loads: {e}")))?;
-    let mut o = octet::infill::OctetOptions {
-        lattice: octet::lattice::LatticeOptions {
-            w: args.octet_cell[0],
-            h: args.octet_cell[1],
-        },
-        ..Default::default()
-    };
-    o.beso.target = args.volume_fraction;
-    o.beso.levels = args.octet_levels;
-    o.t_min_mm = args.octet_min_wall;
-    o.eps_max_mm = args.octet_bridge;
-    o.shell_mm = args.octet_shell;
-    o.cancel = cancel.clone();
+    let o = octet_options(args, cancel);
     let quiet = args.quiet;
     let say = move |stage: &str| {
         if !quiet {
@@ -166,6 +211,9 @@ fn octet(
                 "--volume-fraction"
             }
             octet::OctetError::Aspect { .. } => "--octet-cell",
+            octet::OctetError::Option { what, .. } if what.starts_with("the cell") => {
+                "--octet-cell"
+            }
             octet::OctetError::Loads(_) => "--loads",
             octet::OctetError::Option { what, .. } if what.starts_with("the minimum wall") => {
                 "--octet-min-wall"
@@ -189,24 +237,7 @@ fn frame(
     gpu: Option<&'static geom::gpu::Gpu>,
     cancel: &geom::process::Cancel,
 ) -> Result<frame::infill::FrameInfill, SliceError> {
-    let o = frame::infill::FrameOptions {
-        material_fraction: args.material_fraction,
-        initial: frame::initial::InitialOptions {
-            sites: args.frame_sites,
-            seed: u64::from(args.seed),
-            ..Default::default()
-        },
-        solid_fem: {
-            let mut f = frame::solid_fem::SolidFemOptions {
-                loads: args.frame_fem_loads,
-                ..Default::default()
-            };
-            f.judge.max_elements = args.frame_fem_elements;
-            f
-        },
-        cancel: cancel.clone(),
-        ..Default::default()
-    };
+    let o = frame_options(args, cancel);
     let quiet = args.quiet;
     let say = move |stage: &str| {
         if !quiet {

@@ -270,6 +270,15 @@ fn check_printable(args: &Args, b: geom::mesh::Aabb) -> Result<(), SliceError> {
             "the layer ({} mm) is taller than the part ({:.4} mm): its one slice would sample above it (--layer-height)",
             args.layer_height, size.z
         ))
+    } else if args.infill == Infill::SchwarzP
+        && !(2.0 * pixel..=size.max_element()).contains(&(args.schwarz_period as f64))
+    {
+        Some(format!(
+            "--schwarz-period {} mm is outside [{:.4}, {:.4}] mm: below two pixels of {pixel} mm its surface aliases into noise, above the part's longest side not one period fits",
+            args.schwarz_period,
+            2.0 * pixel,
+            size.max_element()
+        ))
     } else if args.infill == Infill::Foam
         && args.skin == Skin::Solid
         && args.drain_holes > 0
@@ -290,6 +299,67 @@ fn check_printable(args: &Args, b: geom::mesh::Aabb) -> Result<(), SliceError> {
         ))),
         None => Ok(()),
     }
+}
+
+/// The most pixels a slice may have (a 20 000 × 20 000 image).
+const MAX_SLICE_PIXELS: f64 = 4e8;
+/// The most slices a stack may have.
+const MAX_SLICES: f64 = 1e7;
+/// The most pixels a stack may have: 2·10¹² (a day and a half of slicing at the foam's
+/// 14 Mpx/s on 2 cores).
+const MAX_STACK_PIXELS: f64 = 2e12;
+
+/// Counts, before any work, what the run would allocate or stream: the pixels of a slice,
+/// the slices, their product, and the infill's own grids ([`infills::needs`]), all in f64
+/// ([`geom::budget`]), so a huge coordinate or option is refused with the size it would need.
+fn check_budget(args: &Args, b: geom::mesh::Aabb) -> Result<(), SliceError> {
+    use geom::budget::{Need, box_size};
+    let size = box_size(b);
+    let across = match &args.sl1 {
+        Some(_) => args.printer.profile().pixels.map(|n| n as f64),
+        None => {
+            // The grid's margin and the pad's brim around the part, as `plan_run` lays them.
+            let s = supports::SupportOptions::default();
+            let margin = 2.0 * (2.0 + ((s.pad_brim + s.pillar_radius) / args.pixel_size).ceil());
+            let across = |s: f64| (s / args.pixel_size).ceil() + margin;
+            [across(size[0]), across(size[1])]
+        }
+    };
+    let px = across[0] * across[1];
+    let slices = (size[2] + args.support_lift.max(0.0)) / args.layer_height + 1.0;
+    let mut needs = vec![
+        Need::new(
+            "a slice's pixels",
+            px,
+            MAX_SLICE_PIXELS,
+            2.0 * (args.supersample * args.supersample) as f64,
+            "use a larger --pixel-size (or check the model's units and coordinates: --units)",
+        ),
+        Need::new(
+            "the slices",
+            slices,
+            MAX_SLICES,
+            0.0,
+            "use a larger --layer-height (or check the model's units: --units)",
+        ),
+        Need::new(
+            "the stack's pixels (slices × pixels)",
+            px * slices,
+            MAX_STACK_PIXELS,
+            1.0,
+            "use a larger --pixel-size or --layer-height",
+        ),
+    ];
+    needs.extend(infills::needs(args, b));
+    geom::budget::check(&needs).map_err(|e| {
+        SliceError::Option(format!(
+            "{} ({:.4} × {:.4} × {:.4} mm): refused before any work: {e}",
+            args.model.display(),
+            size[0],
+            size[1],
+            size[2]
+        ))
+    })
 }
 
 static CANCEL: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
@@ -522,6 +592,7 @@ fn plan_run(args: &Args, cancel: &geom::process::Cancel) -> Result<Planned, Slic
     orient(&mut mesh, args.rotate);
     let bounds = mesh.bounds();
     check_printable(args, bounds)?;
+    check_budget(args, bounds)?;
 
     // Supports: wanted (auto) where the part needs them, the part then lifted whole layers.
     let support_opts = supports::SupportOptions {
@@ -588,13 +659,6 @@ fn plan_run(args: &Args, cancel: &geom::process::Cancel) -> Result<Planned, Slic
             PixelGrid::covering(bounds, args.pixel_size, margin, args.supersample)
         }
     };
-    let pixels = grid.width as u64 * grid.height as u64;
-    if pixels > 400_000_000 || plan.count > 10_000_000 {
-        return Err(SliceError::Option(format!(
-            "{} slices of {} × {} pixels is beyond what this slicer handles (at most 400 M pixels a slice); use a larger --pixel-size or --layer-height",
-            plan.count, grid.width, grid.height
-        )));
-    }
     // The pad: whole layers at the bottom of the lift.
     let pad_layers =
         ((support_opts.pad_thickness / args.layer_height - 1e-9).ceil() as usize).min(lift_layers);

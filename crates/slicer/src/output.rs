@@ -169,6 +169,51 @@ pub fn remove_partials() {
     }
 }
 
+/// Whether process `pid` runs (None where this system cannot say: no `/proc`).
+fn alive(pid: u32) -> Option<bool> {
+    let proc = Path::new("/proc");
+    proc.join("self")
+        .exists()
+        .then(|| proc.join(pid.to_string()).exists())
+}
+
+/// Removes what earlier runs staged beside `target` and could not remove themselves (a
+/// SIGKILL, a power cut): the entries named `{prefix}partial-PID` (or `….old`, a commit's
+/// backup) for a prefix of `prefixes` whose process no longer runs, saying so on stderr.
+/// An entry whose process runs, or where that cannot be told, is left alone.
+pub(crate) fn remove_stale(target: &Path, prefixes: &[String]) {
+    let parent = match target.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let pid = prefixes.iter().find_map(|pre| {
+            let rest = name.strip_prefix(pre.as_str())?.strip_prefix("partial-")?;
+            rest.strip_suffix(".old").unwrap_or(rest).parse::<u32>().ok()
+        });
+        let Some(pid) = pid else { continue };
+        if pid == std::process::id() || alive(pid) != Some(false) {
+            continue;
+        }
+        let p = e.path();
+        let gone = if p.is_dir() {
+            std::fs::remove_dir_all(&p)
+        } else {
+            std::fs::remove_file(&p)
+        };
+        if gone.is_ok() {
+            eprintln!(
+                "removed {}: staged by an earlier run (process {pid}) that was killed before it could finish",
+                p.display()
+            );
+        }
+    }
+}
+
 /// 8-bit greyscale PNG, fast deflate (deterministic).
 pub fn png(grey: &[u8], width: usize, height: usize) -> Vec<u8> {
     use image::ImageEncoder;
@@ -229,6 +274,7 @@ impl Stage {
             ));
         };
         check_only_slices(target)?;
+        remove_stale(target, &[format!(".{name}.")]);
         let dir = target.with_file_name(format!(".{name}.partial-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).map_err(|e| err(&dir, e.to_string()))?;

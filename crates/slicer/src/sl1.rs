@@ -521,6 +521,13 @@ impl Writer {
         let ext = path
             .extension()
             .map_or("sl1".into(), |e| e.to_string_lossy().into_owned());
+        if let Some(stem) = path.file_stem() {
+            let stem = stem.to_string_lossy();
+            crate::output::remove_stale(
+                path,
+                &[format!("{stem}.{ext}."), format!("{stem}.{ext}.layers.")],
+            );
+        }
         let tmp = path.with_extension(format!("{ext}.partial-{pid}"));
         let layers_tmp = path.with_extension(format!("{ext}.layers.partial-{pid}"));
         let err = |e: std::io::Error| SliceError::Output {

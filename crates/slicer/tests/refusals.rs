@@ -282,3 +282,207 @@ fn a_3mf_from_another_tool_slices_to_the_part_it_describes() {
     std::fs::write(&path, package(cut)).unwrap();
     refused(&dir, &path, &["--infill", "solid"], "3D/part.model");
 }
+
+/// cube20 with its first vertex's x set to `x` (the welded vertex: the surface stays
+/// closed): what the fuzzer's one huge coordinate made of cube20.
+fn cube_with_corner_at(dir: &Path, x: f32) -> std::path::PathBuf {
+    let mut m = geom::io::load(&assets().join("cube20.stl"), &Default::default()).unwrap();
+    let first = m.triangles[0][0] as usize;
+    m.positions[first].x = x;
+    let p = dir.join(format!("cube_{x:e}.stl"));
+    geom::io::save(&m, &p).unwrap();
+    p
+}
+
+/// A cantilever load case for cube20 with the force `force` and, when given, a material.
+fn case(dir: &Path, name: &str, material: &str, load: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(
+        &p,
+        format!(
+            r#"{{ "materials": [{material}],
+                 "supports": [{{ "name": "wall", "region": {{ "halfspace": {{ "point": [-9.7, 0, 0], "normal": [-1, 0, 0] }} }}, "fix": ["x", "y", "z"] }}],
+                 "loads": [{load}] }}"#
+        ),
+    )
+    .unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+/// Issue 23's panics, aborts and hangs: every size is counted before any work (in f64, which
+/// cannot wrap) and refused with what it would need and the option that lowers it.
+#[test]
+fn sizes_beyond_the_machine_are_refused_before_any_work_saying_what_they_need() {
+    let dir = tmp("refusals-sizes");
+    let aux = tmp("refusals-sizes-aux");
+    let cube = assets().join("cube20.stl");
+    let pla = r#"{ "name": "PLA", "E": 1200, "nu": 0.35 }"#;
+    let tip = r#"{ "name": "tip", "region": { "box": { "min": [6, -11, 7], "max": [11, 11, 11] } }, "force_N": [0, 0, -40] }"#;
+    let loads = case(&aux, "case.json", pla, tip);
+    let octet = ["--infill", "octet", "--loads", &loads];
+    for (cell, says) in [
+        ("1e6,1e6", "the octet's distance grid would be 1.25e20 items"),
+        ("1e4,1e4", "the octet's distance grid would be 1.25e14 items (about 1 PB)"),
+        ("0.01,0.02", "the octet lattice's cells would be 4.80e10 items"),
+    ] {
+        refused(
+            &dir,
+            &cube,
+            &[&octet[..], &["--octet-cell", cell]].concat(),
+            says,
+        );
+    }
+    // Below two minimum walls, but small enough for the budget.
+    refused(
+        &dir,
+        &cube,
+        &[&octet[..], &["--octet-cell", "0.5,1"]].concat(),
+        "--octet-cell: the cell width w (mm) must be at least two minimum walls",
+    );
+    // One huge coordinate: support planning, then slicing, would hang or ask for petabytes.
+    for (x, extra) in [(1e19, &[][..]), (1e20, &[][..]), (1.8e19, &["--supports", "none"][..])] {
+        let m = cube_with_corner_at(&aux, x);
+        refused(&dir, &m, extra, "refused before any work: a slice's pixels would be");
+    }
+    refused(
+        &dir,
+        &cube,
+        &["--infill", "tpms", "--loads", &loads, "--tpms-width", "1e9"],
+        "--tpms-width) must be at most the part's narrowest side",
+    );
+    refused(
+        &dir,
+        &cube,
+        &["--infill", "frame", "--frame-sites", "1000000"],
+        "the frame's sites would be 1.00e6 items",
+    );
+    refused(
+        &dir,
+        &cube,
+        &["--layer-height", "1e-4", "--pixel-size", "0.005"],
+        "the stack's pixels (slices × pixels) would be 5.87e12 items",
+    );
+    let _ = std::fs::remove_dir_all(&aux);
+}
+
+/// Issue 23's silent wrong answers and misleading messages: each refused, naming the fault.
+#[test]
+fn inputs_that_would_mislead_are_refused_naming_the_real_fault() {
+    let dir = tmp("refusals-mislead");
+    let aux = tmp("refusals-mislead-aux");
+    let cube = assets().join("cube20.stl");
+    let pla = r#"{ "name": "PLA", "E": 1200, "nu": 0.35 }"#;
+    let force = |f: &str| {
+        format!(
+            r#"{{ "name": "tip", "region": {{ "box": {{ "min": [6, -11, 7], "max": [11, 11, 11] }} }}, "force_N": {f} }}"#
+        )
+    };
+    let good = case(&aux, "good.json", pla, &force("[0, 0, -40]"));
+    for (name, material, load, says) in [
+        ("none.json", pla, String::new(), "loads nothing"),
+        ("zero.json", pla, force("[0, 0, 0]"), "loads nothing"),
+        ("tiny.json", pla, force("[0, 0, -1e-300]"), "loads nothing"),
+        ("huge.json", pla, force("[0, 0, -1e308]"), "at most 1e9 N"),
+        (
+            "stiff.json",
+            r#"{ "name": "PLA", "E": 1e308, "nu": 0.35 }"#,
+            force("[0, 0, -40]"),
+            "E = 1e308 MPa",
+        ),
+        (
+            "ball.json",
+            pla,
+            r#"{ "name": "ball", "region": { "sphere": { "center": [10, 0, 10], "radius": -5 } }, "force_N": [0, 0, -1] }"#.into(),
+            "the sphere's radius is -5 mm",
+        ),
+    ] {
+        let l = case(&aux, name, material, &load);
+        for infill in ["octet", "tpms"] {
+            refused(&dir, &cube, &["--infill", infill, "--loads", &l], says);
+        }
+    }
+    let tpms = ["--infill", "tpms", "--loads", &good];
+    refused(
+        &dir,
+        &cube,
+        &[&tpms[..], &["--tpms-alpha", "1e-9"]].concat(),
+        "the smallest period α (mm, --tpms-alpha) must be at least 4 voxels",
+    );
+    refused(
+        &dir,
+        &cube,
+        &["--infill", "schwarz-p", "--schwarz-period", "1e-9"],
+        "below two pixels",
+    );
+    refused(
+        &dir,
+        &cube,
+        &["--infill", "schwarz-p", "--schwarz-period", "1e4"],
+        "not one period fits",
+    );
+    refused(
+        &dir,
+        &cube,
+        &["--loads", &good],
+        "--infill foam would ignore it",
+    );
+    // A binary STL longer than its header says, a GLB with bytes past its stated length.
+    let mut stl = std::fs::read(&cube).unwrap();
+    stl.extend([0u8; 100]);
+    let long_stl = aux.join("long.stl");
+    std::fs::write(&long_stl, &stl).unwrap();
+    refused(&dir, &long_stl, &[], "100 bytes past its last triangle");
+    let mut glb = std::fs::read(assets().join("spot.glb")).unwrap();
+    glb.extend([0u8; 8]);
+    let long_glb = aux.join("long.glb");
+    std::fs::write(&long_glb, &glb).unwrap();
+    refused(&dir, &long_glb, &[], "bytes past its stated end");
+    let _ = std::fs::remove_dir_all(&aux);
+}
+
+/// A run killed with SIGKILL cannot remove what it staged: the next run into the same place
+/// removes staging whose process is gone, says so, and leaves a running process's alone.
+#[test]
+fn the_next_run_removes_what_a_killed_run_staged() {
+    let dir = tmp("refusals-stale");
+    let model = dir.join("cube.obj");
+    geom::io::save(&geom::Mesh::cube(10.0), &model).unwrap();
+    // A process that has ended: its pid names the killed run's staging.
+    let mut child = Command::new("true").spawn().unwrap();
+    let dead = child.id();
+    child.wait().unwrap();
+    let stale_dir = dir.join(format!(".s.partial-{dead}"));
+    std::fs::create_dir_all(&stale_dir).unwrap();
+    std::fs::write(stale_dir.join("slice_00000.png"), b"x").unwrap();
+    let stale_backup = dir.join(format!(".s.partial-{dead}.old"));
+    std::fs::create_dir_all(&stale_backup).unwrap();
+    let stale_layers = dir.join(format!("cube.sl1.layers.partial-{dead}"));
+    std::fs::write(&stale_layers, b"x").unwrap();
+    let stale_zip = dir.join(format!("cube.sl1.partial-{dead}"));
+    std::fs::write(&stale_zip, b"x").unwrap();
+    // A running process's (this test's own): kept.
+    let live = dir.join(format!(".s.partial-{}", std::process::id()));
+    std::fs::create_dir_all(&live).unwrap();
+    let o = slicer(&[
+        model.to_str().unwrap(),
+        "-q",
+        "-o",
+        dir.join("s").to_str().unwrap(),
+        "--infill",
+        "solid",
+        "--layer-height",
+        "2",
+        "--sl1",
+        dir.join("cube.sl1").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    for p in [&stale_dir, &stale_backup, &stale_layers, &stale_zip] {
+        assert!(!p.exists(), "{} left", p.display());
+        assert!(err.contains(&p.display().to_string()), "not said: {err}");
+    }
+    assert!(err.contains(&format!("process {dead}")), "{err}");
+    assert!(live.exists(), "a live run's staging was removed");
+    std::fs::remove_dir_all(&live).unwrap();
+    assert_eq!(listing(&dir), ["cube.obj", "cube.sl1", "s"]);
+}

@@ -147,6 +147,96 @@ impl TpmsOptions {
     }
 }
 
+/// What the design of a part of box `b` would allocate ([`geom::budget`]): the FEM's
+/// elements and their sub-samples, the labelling grid, the distance grid and the volume
+/// samples, sized as [`TpmsInfill::new`] sizes them.
+pub fn needs(b: geom::Aabb, o: &TpmsOptions) -> Vec<geom::budget::Need> {
+    use geom::budget::{Need, box_size, grid_points};
+    let size = box_size(b);
+    let longest = size.iter().fold(0.0f64, |a, &s| a.max(s));
+    let fem_h = longest / o.fem_voxels as f64;
+    let label = (o.label_voxel_mm as f64).max(longest / 200.0);
+    let sdf = o.sdf_spacing_mm as f64;
+    vec![
+        Need::new(
+            "the TPMS design's FEM elements",
+            grid_points(size, fem_h) * (o.fem_samples as f64).powi(3),
+            2e8,
+            400.0,
+            "use fewer --tpms-fem-voxels",
+        ),
+        Need::new(
+            "the TPMS channel's labelling grid",
+            grid_points(size, label),
+            1e9,
+            8.0,
+            "a coarser labelling voxel",
+        ),
+        Need::new(
+            "the TPMS distance grid",
+            grid_points(size.map(|s| s + 4.0 * sdf), sdf),
+            1e9,
+            8.0,
+            "a coarser distance grid (TpmsOptions::sdf_spacing_mm), or check the model's units (--units)",
+        ),
+        Need::new(
+            "the TPMS volume samples",
+            o.volume_samples as f64,
+            1e9,
+            16.0,
+            "fewer volume samples",
+        ),
+    ]
+}
+
+/// Refuses a channel the part cannot hold: wider than the part's narrowest side, or a
+/// smallest period α longer than its longest side (not one cell of channel would fit), or
+/// periods or widths the labelling grid (of `label_mm` voxels) cannot see: a channel
+/// narrower than a voxel, or α under four voxels (a period holds a channel and a wall, each
+/// at least a voxel either side).
+pub fn check_fits(b: geom::Aabb, o: &TpmsOptions) -> Result<(), TpmsError> {
+    let size = geom::budget::box_size(b);
+    let narrowest = size.iter().fold(f64::INFINITY, |a, &s| a.min(s));
+    let longest = size.iter().fold(0.0f64, |a, &s| a.max(s));
+    let label = (o.label_voxel_mm as f64).max(longest / 200.0);
+    let bad = |what, why, value: f32| {
+        Err(TpmsError::Option {
+            what,
+            why,
+            value: value as f64,
+        })
+    };
+    if o.width_mm as f64 > narrowest {
+        return bad(
+            "the channel width W₀ (mm, --tpms-width)",
+            "at most the part's narrowest side",
+            o.width_mm,
+        );
+    }
+    if o.width_mm as f64 <= label {
+        return bad(
+            "the channel width W₀ (mm, --tpms-width)",
+            "wider than one voxel of the channel's labelling grid (0.5 mm, or the part's longest side / 200)",
+            o.width_mm,
+        );
+    }
+    if o.alpha_mm as f64 > longest {
+        return bad(
+            "the smallest period α (mm, --tpms-alpha)",
+            "at most the part's longest side (not one period fits otherwise)",
+            o.alpha_mm,
+        );
+    }
+    if (o.alpha_mm as f64) < 4.0 * label {
+        return bad(
+            "the smallest period α (mm, --tpms-alpha)",
+            "at least 4 voxels of the channel's labelling grid (a channel and a wall, each resolved)",
+            o.alpha_mm,
+        );
+    }
+    Ok(())
+}
+
 /// What the paper has that this does not: `report.json`'s `not_built`.
 pub const NOT_BUILT: &[&str] = &[
     "Table 2's print times (AllPrintT, PrintInjectT, SavedT): no time model of the FDM print",
@@ -360,6 +450,9 @@ impl TpmsInfill {
         progress: &dyn Fn(&str),
     ) -> Result<TpmsInfill, TpmsError> {
         o.check()?;
+        let bounds = surface.mesh().bounds();
+        geom::budget::check(&needs(bounds, o))?;
+        check_fits(bounds, o)?;
         // Each stage and round starts here: a cancel asked for stops the design.
         let progress = o.cancel.polled(progress, || TpmsError::Cancelled);
         design::check_load_case(load)?;

@@ -61,6 +61,9 @@ pub enum TpmsError {
     /// The FEM refused or failed (e.g. the supports leave the part free to move).
     #[error("the FEM: {0}")]
     Fem(#[from] fem::FemError),
+    /// The design would allocate more than its bound ([`geom::budget`]).
+    #[error(transparent)]
+    Budget(#[from] geom::budget::OverBudget),
     /// The caller asked the design to stop ([`TpmsOptions::cancel`](crate::TpmsOptions)).
     #[error("cancelled")]
     Cancelled,

@@ -38,23 +38,18 @@ impl Default for WidthOptions {
 fn neighbourhood_max(g: &Grid3<f32>, von_mises: &[f32], [i, j, k]: [usize; 3], r: f32) -> f32 {
     let [nx, ny, nz] = g.dims;
     let h = g.spacing;
-    let q = (r / h).floor() as isize;
+    // The reach, clamped to the grid: a width far beyond the part must not loop over void.
+    let q = (r / h).floor().min(nx.max(ny).max(nz) as f32) as isize;
+    let span = |c: usize, n: usize| (-q.min(c as isize))..=q.min(n as isize - 1 - c as isize);
     let mut top = 0.0f32;
-    for dk in -q..=q {
-        for dj in -q..=q {
-            for di in -q..=q {
+    for dk in span(k, nz) {
+        for dj in span(j, ny) {
+            for di in span(i, nx) {
                 let d2 = (di * di + dj * dj + dk * dk) as f32 * h * h;
-                let (a, b, c) = (i as isize + di, j as isize + dj, k as isize + dk);
-                if d2 > r * r
-                    || a < 0
-                    || b < 0
-                    || c < 0
-                    || a >= nx as isize
-                    || b >= ny as isize
-                    || c >= nz as isize
-                {
+                if d2 > r * r {
                     continue;
                 }
+                let (a, b, c) = (i as isize + di, j as isize + dj, k as isize + dk);
                 top = top.max(von_mises[(c as usize * ny + b as usize) * nx + a as usize]);
             }
         }

@@ -148,9 +148,17 @@ fn split_glb(bytes: &[u8]) -> Result<(&[u8], Option<&[u8]>), String> {
         return Err(format!("GLB version {version}; only glTF 2.0 is read"));
     }
     let length = length as usize;
-    if length > bytes.len() || length < 20 {
+    // The spec: `length` is the total length of the GLB, header and chunks.
+    if length != bytes.len() || length < 20 {
+        let why = if length > bytes.len() {
+            "truncated"
+        } else if length < 20 {
+            "too short for a header and a chunk"
+        } else {
+            "bytes past its stated end (a GLB's length is the file's)"
+        };
         return Err(format!(
-            "GLB header says {length} bytes, the file has {}",
+            "GLB header says {length} bytes, the file has {}: {why}",
             bytes.len()
         ));
     }

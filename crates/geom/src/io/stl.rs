@@ -25,11 +25,18 @@ pub(super) fn read(bytes: &[u8]) -> Result<Mesh, String> {
         ));
     }
     let n = u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as u64;
-    Err(format!(
-        "binary STL header says {n} triangles ({} bytes) but the file has {} bytes (truncated?)",
-        84 + 50 * n,
-        bytes.len()
-    ))
+    let (stated, have) = (84 + 50 * n, bytes.len() as u64);
+    Err(if have < stated {
+        format!(
+            "binary STL header says {n} triangles ({stated} bytes) but the file has {have} bytes: truncated, {} bytes missing",
+            stated - have
+        )
+    } else {
+        format!(
+            "binary STL header says {n} triangles ({stated} bytes) but the file has {have} bytes: {} bytes past its last triangle (trailing data, or a wrong count in the header)",
+            have - stated
+        )
+    })
 }
 
 fn read_binary(body: &[u8], n: usize) -> Mesh {
