@@ -28,13 +28,15 @@
 //! selects nothing is an error naming it. `materials` replaces the model's material table
 //! (voxel material m is the m-th entry, 1-based).
 //!
-//! A file is checked when it is read ([`LoadCase::check`]): every number finite, a material's
-//! E within [`E_RANGE_MPA`] and ν within (−1, ½), a sphere's radius and a facing's direction
-//! not zero, and something loaded: a load case whose forces and pressures are all nothing
-//! (below [`MIN_FORCE_N`]) and without gravity is refused, for it would give a design of a
-//! part that carries nothing (compliance 0, "below yield"). Forces above [`MAX_FORCE_N`] are
-//! refused too: their stresses are beyond any printed material and their squares overflow
-//! the solvers' norms.
+//! A file's values are checked when it is read ([`LoadCase::check_values`]): every number
+//! finite, a material's E within [`E_RANGE_MPA`] and ν within (−1, ½), a sphere's radius and a
+//! facing's direction not zero, forces at most [`MAX_FORCE_N`] (beyond, their stresses pass any
+//! printed material's and their squares overflow the solvers' norms). When it is used
+//! ([`LoadCase::check`], by [`LoadCase::apply`] and the methods before their work) it must
+//! also load something: a case whose forces and pressures are all nothing (below
+//! [`MIN_FORCE_N`]) and without gravity is refused, for it would give a design of a part that
+//! carries nothing (compliance 0, "below yield"). A file of supports alone is read (the
+//! viewer adds the loads picked on the model to it).
 
 use crate::voxel::{Material, VoxelModel};
 use serde::{Deserialize, Serialize};
@@ -257,7 +259,9 @@ impl Region {
                 if !finite(center) || !radius.is_finite() {
                     Some("the sphere's centre or radius is not finite".into())
                 } else if *radius <= 0.0 {
-                    Some(format!("the sphere's radius is {radius} mm: it must be positive"))
+                    Some(format!(
+                        "the sphere's radius is {radius} mm: it must be positive"
+                    ))
                 } else {
                     None
                 }
@@ -275,14 +279,26 @@ impl LoadCase {
             path: path.into(),
             why: e.to_string(),
         })?;
-        case.check()?;
+        case.check_values()?;
         Ok(case)
     }
 
-    /// Refuses values no part can carry (see the module docs): non-finite numbers, a modulus
-    /// or Poisson's ratio no material has, a region that is no region, a force below a µN or
-    /// above [`MAX_FORCE_N`], and a case that loads nothing.
+    /// [`LoadCase::check_values`], and that it loads something: what a method checks before
+    /// its work.
     pub fn check(&self) -> Result<(), LoadCaseError> {
+        if !self.check_values()? {
+            return Err(LoadCaseError::Unloaded {
+                loads: self.loads.len(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Refuses values no part can carry (see the module docs): non-finite numbers, a modulus
+    /// or Poisson's ratio no material has, a region that is no region, a force above
+    /// [`MAX_FORCE_N`]. Says whether it loads anything (a force of at least [`MIN_FORCE_N`],
+    /// a pressure of at least 1 Pa, or gravity).
+    pub fn check_values(&self) -> Result<bool, LoadCaseError> {
         let invalid = |what: &'static str, name: &str, why: String| LoadCaseError::Invalid {
             what,
             name: name.into(),
@@ -294,7 +310,10 @@ impl LoadCase {
                 return Err(invalid(
                     "material",
                     &m.name,
-                    format!("E = {:e} MPa: a material's E lies within [{lo}, {hi}] MPa (diamond's is 1.2e6)", m.e),
+                    format!(
+                        "E = {:e} MPa: a material's E lies within [{lo}, {hi}] MPa (diamond's is 1.2e6)",
+                        m.e
+                    ),
                 ));
             }
             if !(m.nu > -1.0 && m.nu < 0.5) {
@@ -380,21 +399,19 @@ impl LoadCase {
             }
             loaded |= n > 0.0;
         }
-        if !loaded {
-            return Err(LoadCaseError::Unloaded {
-                loads: self.loads.len(),
-            });
-        }
-        Ok(())
+        Ok(loaded)
     }
 
     /// Reads and parses the load case file at `path`.
     pub fn load(path: &std::path::Path) -> Result<LoadCase, LoadCaseError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| LoadCaseError::Parse {
-            path: p.clone(),
-            why: e.to_string(),
-        })?;
+        // A load case is a few kB: 64 MB bounds a wrong path (a device, a mesh).
+        let text = geom::io::read_file(path, 64 << 20)
+            .and_then(|b| String::from_utf8(b).map_err(std::io::Error::other))
+            .map_err(|e| LoadCaseError::Parse {
+                path: p.clone(),
+                why: e.to_string(),
+            })?;
         LoadCase::from_json(&text, &p)
     }
 

@@ -117,24 +117,37 @@ fn a_load_case_that_loads_nothing_or_nothing_physical_is_refused_naming_why() {
     };
     let pla = r#"{ "name": "PLA", "E": 1200, "nu": 0.35 }"#;
     let load = |f: &str| format!(r#"{{ "name": "tip", "region": "all", "force_N": {f} }}"#);
+    // Refused when read, or (loading nothing) when used.
     let refused = |text: String, says: &str| {
-        let e = LoadCase::from_json(&text, "case.json").unwrap_err().to_string();
+        let e = LoadCase::from_json(&text, "case.json")
+            .and_then(|l| l.check())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains(says), "{text}: {e}");
     };
     refused(case(pla, ""), "loads nothing");
     refused(case(pla, &load("[0, 0, 0]")), "loads nothing");
     refused(case(pla, &load("[0, 0, -1e-300]")), "loads nothing");
     refused(
-        case(pla, r#"{ "name": "p", "region": "all", "pressure_MPa": 0 }"#),
+        case(
+            pla,
+            r#"{ "name": "p", "region": "all", "pressure_MPa": 0 }"#,
+        ),
         "loads nothing",
     );
     refused(case(pla, &load("[0, 0, -1e308]")), "at most 1e9 N");
     refused(
-        case(r#"{ "name": "PLA", "E": 1e308, "nu": 0.35 }"#, &load("[0, 0, -1]")),
+        case(
+            r#"{ "name": "PLA", "E": 1e308, "nu": 0.35 }"#,
+            &load("[0, 0, -1]"),
+        ),
         "E = 1e308 MPa",
     );
     refused(
-        case(r#"{ "name": "PLA", "E": 1200, "nu": 0.5 }"#, &load("[0, 0, -1]")),
+        case(
+            r#"{ "name": "PLA", "E": 1200, "nu": 0.5 }"#,
+            &load("[0, 0, -1]"),
+        ),
         "Poisson",
     );
     refused(
@@ -158,16 +171,16 @@ fn a_load_case_that_loads_nothing_or_nothing_physical_is_refused_naming_why() {
         ),
         "lies above its max",
     );
-    // Gravity alone loads the part; a µN load does too.
+    // Gravity alone loads the part; a µN load does too; supports alone are read (the viewer
+    // adds picked loads), not used.
     let weight = format!(r#"{{ "supports": [{held}], "gravity_m_s2": [0, 0, -9.81] }}"#);
-    assert!(LoadCase::from_json(&weight, "t").is_ok());
-    assert!(LoadCase::from_json(&case(pla, &load("[0, 0, -1e-6]")), "t").is_ok());
+    assert!(LoadCase::from_json(&weight, "t").unwrap().check().is_ok());
+    let tiny = LoadCase::from_json(&case(pla, &load("[0, 0, -1e-6]")), "t").unwrap();
+    assert!(tiny.check().is_ok());
+    assert!(LoadCase::from_json(&case(pla, ""), "t").is_ok());
     // Built in code, the same check when applied.
     let mut lc = LoadCase::from_json(&case(pla, &load("[0, 0, -1]")), "t").unwrap();
     lc.loads[0].force_n = Some([0.0; 3]);
     let mut m = VoxelModel::solid([2, 2, 2], 1.0, Material::new("x", 1.0, 0.1));
-    assert_eq!(
-        lc.apply(&mut m),
-        Err(LoadCaseError::Unloaded { loads: 1 })
-    );
+    assert_eq!(lc.apply(&mut m), Err(LoadCaseError::Unloaded { loads: 1 }));
 }

@@ -66,7 +66,9 @@ impl ModulusGrid {
             let path = path.to_path_buf();
             move |source| FieldError::Io { path, source }
         };
-        let text = std::fs::read_to_string(header).map_err(io(header))?;
+        let text = geom::io::read_file(header, 1 << 20)
+            .and_then(|b| String::from_utf8(b).map_err(std::io::Error::other))
+            .map_err(io(header))?;
         let bad = |reason: String| FieldError::Format {
             path: header.to_path_buf(),
             reason,
@@ -111,21 +113,21 @@ impl ModulusGrid {
             .as_str()
             .ok_or_else(|| bad("`data` must name the raw f32 file".into()))?;
         let data_path = header.parent().unwrap_or(Path::new(".")).join(data);
-        let bytes = std::fs::read(&data_path).map_err(io(&data_path))?;
         let n = dims[0]
             .checked_mul(dims[1])
             .and_then(|n| n.checked_mul(dims[2]))
             .filter(|&n| n <= usize::MAX / 4)
             .ok_or_else(|| bad(format!("dims {dims:?} are too large")))?;
-        if bytes.len() != 4 * n {
+        // Read only a file of the size the dims need: a wrong one is refused unread.
+        let len = std::fs::metadata(&data_path).map_err(io(&data_path))?.len();
+        if len != 4 * n as u64 {
             return Err(bad(format!(
-                "{} holds {} bytes; dims {:?} need {} (little-endian f32)",
+                "{} holds {len} bytes; dims {dims:?} need {} (little-endian f32)",
                 data_path.display(),
-                bytes.len(),
-                dims,
                 4 * n
             )));
         }
+        let bytes = geom::io::read_file(&data_path, len).map_err(io(&data_path))?;
         let values: Vec<f32> = bytes
             .chunks_exact(4)
             .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))

@@ -82,7 +82,13 @@ pub fn needs(o: &FrameOptions) -> Vec<geom::budget::Need> {
     use geom::budget::Need;
     let sites = o.initial.sites as f64;
     vec![
-        Need::new("the frame's sites", sites, MAX_SITES, 4000.0, "use fewer --frame-sites"),
+        Need::new(
+            "the frame's sites",
+            sites,
+            MAX_SITES,
+            4000.0,
+            "use fewer --frame-sites",
+        ),
         Need::new(
             "the frame's CVT samples",
             sites * o.initial.samples_per_site as f64,

@@ -110,7 +110,11 @@ pub fn needs(b: geom::Aabb, o: &OctetOptions) -> Vec<geom::budget::Need> {
 fn distance_grid_of(o: &OctetOptions) -> (f64, f64, f64) {
     let w = o.lattice.w;
     let spacing = (0.5 * o.shell_mm).max(0.05).min(0.25 * w);
-    (spacing, w.max(2.0 * spacing), (o.shell_mm + 4.0 * spacing).max(2.0 * spacing))
+    (
+        spacing,
+        w.max(2.0 * spacing),
+        (o.shell_mm + 4.0 * spacing).max(2.0 * spacing),
+    )
 }
 
 impl OctetOptions {

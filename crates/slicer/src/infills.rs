@@ -63,6 +63,13 @@ pub fn needs(args: &Args, b: geom::Aabb) -> Vec<geom::budget::Need> {
     }
 }
 
+/// The load case of --loads, read and checked whole (it loads something) before any work.
+fn load_case(path: &std::path::Path) -> Result<fem::loadcase::LoadCase, SliceError> {
+    fem::loadcase::LoadCase::load(path)
+        .and_then(|l| l.check().map(|()| l))
+        .map_err(|e| SliceError::Option(format!("--loads: {e}")))
+}
+
 /// The TPMS options of the flags.
 fn tpms_options(args: &Args, cancel: &geom::process::Cancel) -> tpms::TpmsOptions {
     tpms::TpmsOptions {
@@ -135,8 +142,7 @@ fn tpms(
         .loads
         .as_ref()
         .ok_or_else(|| SliceError::Option("--infill tpms needs --loads FILE".into()))?;
-    let load = fem::loadcase::LoadCase::load(path)
-        .map_err(|e| SliceError::Option(format!("--loads: {e}")))?;
+    let load = load_case(path)?;
     let o = tpms_options(args, cancel);
     let quiet = args.quiet;
     let say = move |stage: &str| {
@@ -193,8 +199,7 @@ fn octet(
         .loads
         .as_ref()
         .ok_or_else(|| SliceError::Option("--infill octet needs --loads FILE".into()))?;
-    let load = fem::loadcase::LoadCase::load(path)
-        .map_err(|e| SliceError::Option(format!("--loads: {e}")))?;
+    let load = load_case(path)?;
     let o = octet_options(args, cancel);
     let quiet = args.quiet;
     let say = move |stage: &str| {

@@ -193,7 +193,10 @@ pub(crate) fn remove_stale(target: &Path, prefixes: &[String]) {
         let name = e.file_name().to_string_lossy().into_owned();
         let pid = prefixes.iter().find_map(|pre| {
             let rest = name.strip_prefix(pre.as_str())?.strip_prefix("partial-")?;
-            rest.strip_suffix(".old").unwrap_or(rest).parse::<u32>().ok()
+            rest.strip_suffix(".old")
+                .unwrap_or(rest)
+                .parse::<u32>()
+                .ok()
         });
         let Some(pid) = pid else { continue };
         if pid == std::process::id() || alive(pid) != Some(false) {

@@ -321,9 +321,18 @@ fn sizes_beyond_the_machine_are_refused_before_any_work_saying_what_they_need() 
     let loads = case(&aux, "case.json", pla, tip);
     let octet = ["--infill", "octet", "--loads", &loads];
     for (cell, says) in [
-        ("1e6,1e6", "the octet's distance grid would be 1.25e20 items"),
-        ("1e4,1e4", "the octet's distance grid would be 1.25e14 items (about 1 PB)"),
-        ("0.01,0.02", "the octet lattice's cells would be 4.80e10 items"),
+        (
+            "1e6,1e6",
+            "the octet's distance grid would be 1.25e20 items",
+        ),
+        (
+            "1e4,1e4",
+            "the octet's distance grid would be 1.25e14 items (about 1 PB)",
+        ),
+        (
+            "0.01,0.02",
+            "the octet lattice's cells would be 4.80e10 items",
+        ),
     ] {
         refused(
             &dir,
@@ -340,9 +349,18 @@ fn sizes_beyond_the_machine_are_refused_before_any_work_saying_what_they_need() 
         "--octet-cell: the cell width w (mm) must be at least two minimum walls",
     );
     // One huge coordinate: support planning, then slicing, would hang or ask for petabytes.
-    for (x, extra) in [(1e19, &[][..]), (1e20, &[][..]), (1.8e19, &["--supports", "none"][..])] {
+    for (x, extra) in [
+        (1e19, &[][..]),
+        (1e20, &[][..]),
+        (1.8e19, &["--supports", "none"][..]),
+    ] {
         let m = cube_with_corner_at(&aux, x);
-        refused(&dir, &m, extra, "refused before any work: a slice's pixels would be");
+        refused(
+            &dir,
+            &m,
+            extra,
+            "refused before any work: a slice's pixels would be",
+        );
     }
     refused(
         &dir,

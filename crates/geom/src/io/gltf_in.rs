@@ -64,7 +64,8 @@ pub(super) fn read(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
             }
             Some(uri) => {
                 let p = path.parent().unwrap_or(Path::new(".")).join(uri);
-                std::fs::read(&p).map_err(|e| format!("buffer {i} ({}): {e}", p.display()))?
+                super::read_file(&p, super::MAX_FILE_BYTES)
+                    .map_err(|e| format!("buffer {i} ({}): {e}", p.display()))?
             }
         };
         if (data.len() as u64) < declared {

@@ -26,6 +26,29 @@ pub use threemf::write_3mf;
 /// Larger models are refused with an error, before their triangles are made.
 const MAX_TRIANGLES: usize = 1 << 28;
 
+/// The largest input file read, bytes: 16 GiB (a binary STL of `MAX_TRIANGLES` is 13.4 GB).
+pub const MAX_FILE_BYTES: u64 = 16 << 30;
+
+/// Reads a whole input file of at most `max` bytes, refusing anything but a regular file
+/// first: a path that names `/dev/zero`, a FIFO or a directory (a mesh's, a glTF buffer's,
+/// a field's data) would otherwise read forever or fill the memory.
+pub fn read_file(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file",
+        ));
+    }
+    if meta.len() > max {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::FileTooLarge,
+            format!("{} bytes, more than the {max} read", meta.len()),
+        ));
+    }
+    std::fs::read(path)
+}
+
 /// Mesh file formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {
@@ -119,7 +142,7 @@ pub struct LoadOptions {
 pub fn load(path: &Path, opts: &LoadOptions) -> Result<Mesh, MeshError> {
     let format =
         Format::from_path(path).ok_or_else(|| MeshError::UnknownFormat { path: path.into() })?;
-    let bytes = std::fs::read(path).map_err(|source| MeshError::Io {
+    let bytes = read_file(path, MAX_FILE_BYTES).map_err(|source| MeshError::Io {
         path: path.into(),
         source,
     })?;
