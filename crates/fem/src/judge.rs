@@ -365,7 +365,10 @@ pub fn pick(solid: &Solid, o: &JudgeOptions) -> Result<Pick, JudgeError> {
     let (wall, measured) = match o.wall_mm {
         Some(w) if w > 0.0 && w.is_finite() => (w, false),
         Some(w) => return Err(JudgeError::Input(format!("a wall of {w} mm"))),
-        None => (thinnest_wall(solid, h_budget, o.wall_quantile)?, true),
+        None => (
+            thinnest_wall(solid, h_budget, o.wall_quantile, &o.cancel)?,
+            true,
+        ),
     };
     let want = wall / o.elements_across;
     let h = match o.h_mm {
@@ -454,6 +457,17 @@ pub fn judge(solid: &Solid, loading: &Loading, o: &JudgeOptions) -> Result<Verdi
 
 /// The voxel model of `solid` at edge `h`: element centres sampled, one voxel of margin.
 pub fn voxelize(solid: &Solid, h: f64, element: Element) -> Result<VoxelModel, JudgeError> {
+    voxelize_polled(solid, h, element, &Default::default())
+}
+
+/// [`voxelize`], polling `cancel` at each layer of elements: a printed solid's field (a
+/// frame's beams, a lattice's cells) at 10⁶ element centres takes seconds to sample.
+fn voxelize_polled(
+    solid: &Solid,
+    h: f64,
+    element: Element,
+    cancel: &geom::process::Cancel,
+) -> Result<VoxelModel, JudgeError> {
     let (origin, dims) = grid_of(solid.bounds, h);
     let mut m = VoxelModel::solid(
         dims,
@@ -466,16 +480,25 @@ pub fn voxelize(solid: &Solid, h: f64, element: Element) -> Result<VoxelModel, J
     let [nx, ny, _] = dims;
     m.material = match solid.voxels {
         Some(v) if v.h == h && v.material.len() == m.material.len() => v.material.to_vec(),
-        _ => (0..dims.iter().product::<usize>())
-            .into_par_iter()
-            .with_min_len(256)
-            .map(|e| {
-                let ijk = [e % nx, e / nx % ny, e / (nx * ny)];
-                (solid.material_at)(std::array::from_fn(|a| {
-                    origin[a] + h * (ijk[a] as f64 + 0.5)
-                }))
-            })
-            .collect(),
+        _ => {
+            let layers: Option<Vec<Vec<u8>>> = (0..dims[2])
+                .into_par_iter()
+                .map(|k| {
+                    if cancel.requested() {
+                        return None;
+                    }
+                    let at = |i: usize, j: usize| {
+                        (solid.material_at)([
+                            origin[0] + h * (i as f64 + 0.5),
+                            origin[1] + h * (j as f64 + 0.5),
+                            origin[2] + h * (k as f64 + 0.5),
+                        ])
+                    };
+                    Some((0..nx * ny).map(|e| at(e % nx, e / nx)).collect())
+                })
+                .collect();
+            layers.ok_or(JudgeError::Cancelled)?.concat()
+        }
     };
     if m.material.iter().all(|&v| v == 0) {
         return Err(JudgeError::Empty { h_mm: h });
@@ -484,8 +507,13 @@ pub fn voxelize(solid: &Solid, h: f64, element: Element) -> Result<VoxelModel, J
 }
 
 /// The thinnest wall of `solid`, mm, on a probe grid of edge `h` (see the module docs).
-fn thinnest_wall(solid: &Solid, h: f64, quantile: f64) -> Result<f64, JudgeError> {
-    let m = voxelize(solid, h, Element::Trilinear)?;
+fn thinnest_wall(
+    solid: &Solid,
+    h: f64,
+    quantile: f64,
+    cancel: &geom::process::Cancel,
+) -> Result<f64, JudgeError> {
+    let m = voxelize_polled(solid, h, Element::Trilinear, cancel)?;
     let occupied: Vec<bool> = m.material.iter().map(|&v| v != 0).collect();
     let d2 = distance_to_void(&occupied, m.dims);
     let [nx, ny, nz] = m.dims;
@@ -696,8 +724,11 @@ fn resolution(
     keep_field: bool,
 ) -> Result<Resolution, JudgeError> {
     let t = std::time::Instant::now();
-    let mut m = voxelize(solid, h, o.element)?;
-    let fem = |source| JudgeError::Fem { h_mm: h, source };
+    let mut m = voxelize_polled(solid, h, o.element, &o.cancel)?;
+    let fem = |source| match source {
+        FemError::Cancelled => JudgeError::Cancelled,
+        source => JudgeError::Fem { h_mm: h, source },
+    };
     let dropped = match loading {
         Loading::Case(case) => {
             case.apply(&mut m)?;
@@ -775,10 +806,15 @@ fn resolution(
             (f, Some((nodes, basis)))
         }
     };
+    // Its solves poll the judge's cancel.
+    let solve = SolveOptions {
+        cancel: o.cancel.clone(),
+        ..o.solve.clone()
+    };
     let prepared = if o.direct_max_factor > 0 {
-        Prepared::direct(&m, &o.solve, o.direct_max_factor)
+        Prepared::direct(&m, &solve, o.direct_max_factor)
     } else {
-        Prepared::new(&m, &o.solve)
+        Prepared::new(&m, &solve)
     }
     .map_err(fem)?;
     // Elements off the supports and loads: none of their nodes held or loaded.

@@ -18,7 +18,7 @@ pub enum Preconditioner {
 
 /// How [`crate::solve`] iterates (default: tol 1e-6, 2000 iterations, multigrid, 2 smoothing
 /// steps).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct SolveOptions {
     /// Stop when ‖f − K u‖ ≤ tol·‖f‖.
     pub tol: f64,
@@ -28,7 +28,15 @@ pub struct SolveOptions {
     pub preconditioner: Preconditioner,
     /// Chebyshev smoothing steps before and after each coarse correction.
     pub smoothing: usize,
+    /// Polled every [`CANCEL_EVERY`] PCG iterations: a solve of a large model runs for
+    /// seconds, so a stop asked of the method around it ends it within one poll
+    /// ([`crate::FemError::Cancelled`]). Default value: never.
+    pub cancel: geom::process::Cancel,
 }
+
+/// PCG iterations between polls of [`SolveOptions::cancel`] (an iteration of a 10⁶-element
+/// model takes tens of milliseconds on 2 cores).
+pub const CANCEL_EVERY: usize = 8;
 
 impl Default for SolveOptions {
     fn default() -> Self {
@@ -37,6 +45,7 @@ impl Default for SolveOptions {
             max_iter: 2000,
             preconditioner: Preconditioner::Multigrid,
             smoothing: 2,
+            cancel: Default::default(),
         }
     }
 }
@@ -57,6 +66,8 @@ pub struct SolveStats {
     pub setup_s: f64,
     /// PCG time, seconds.
     pub solve_s: f64,
+    /// Whether it stopped at a poll of [`SolveOptions::cancel`].
+    pub cancelled: bool,
 }
 
 struct MgLevel {
@@ -315,6 +326,10 @@ pub(crate) fn pcg_from(
     let mut p = z.clone();
     let mut rz = dot(&r, &z);
     for it in 1..=opts.max_iter {
+        if it % CANCEL_EVERY == 0 && opts.cancel.requested() {
+            stats.cancelled = true;
+            break;
+        }
         op.apply(&p, &mut q, true);
         let alpha = rz / dot(&p, &q);
         u.par_iter_mut().zip(&p).for_each(|(u, p)| *u += alpha * p);

@@ -121,6 +121,9 @@ pub enum FemError {
         /// The final relative residual ‖f − K u‖ / ‖f‖.
         rel_residual: f64,
     },
+    /// Its [`crate::SolveOptions::cancel`] asked it to stop.
+    #[error("cancelled")]
+    Cancelled,
     /// Array lengths do not match the grid (or a cell has a zero size), or a voxel names a
     /// missing material; what is wrong.
     #[error("grid sizes do not match: {0}")]
@@ -595,7 +598,7 @@ impl<'m> Prepared<'m> {
             op,
             mg,
             direct: None,
-            opts: *opts,
+            opts: opts.clone(),
             setup_s: t.elapsed().as_secs_f64(),
         })
     }
@@ -616,17 +619,24 @@ impl<'m> Prepared<'m> {
         let op = model.level();
         if let Some(b) = op.free_block() {
             let n = b.col_ptr.len() - 1;
-            let chol = crate::sparse::SparseCholesky::lower_csc_within(
-                n, b.col_ptr, b.row_idx, b.values, max_factor,
-            )
-            .map_err(|e| FemError::Singular(format!("the direct factor: {e}")))?;
+            // The factorisation (seconds on a fine model) cannot poll: it is waited for.
+            let (col_ptr, row_idx, values) = (b.col_ptr, b.row_idx, b.values);
+            let chol = opts
+                .cancel
+                .run_polled(move || {
+                    crate::sparse::SparseCholesky::lower_csc_within(
+                        n, col_ptr, row_idx, values, max_factor,
+                    )
+                })
+                .ok_or(FemError::Cancelled)?
+                .map_err(|e| FemError::Singular(format!("the direct factor: {e}")))?;
             if let Some(chol) = chol {
                 return Ok(Prepared {
                     model,
                     op,
                     mg: None,
                     direct: Some((chol, b.index)),
-                    opts: *opts,
+                    opts: opts.clone(),
                     setup_s: t.elapsed().as_secs_f64(),
                 });
             }
@@ -722,6 +732,9 @@ impl<'m> Prepared<'m> {
             None => pcg_from(op, self.mg.as_ref(), &b, &mut u, &self.opts),
         };
         stats.setup_s = self.setup_s;
+        if stats.cancelled {
+            return Err(FemError::Cancelled);
+        }
         if !stats.converged || !stats.rel_residual.is_finite() {
             return Err(FemError::NotConverged {
                 iterations: stats.iterations,

@@ -270,7 +270,8 @@ impl FrameInfill {
         let evaluation_s = t.elapsed().as_secs_f64();
         progress("voxel FEM of the solid against a uniform hollowing (fem's judge)")?;
         let t = Instant::now();
-        let solid_field = FrameSolid::new(&r.model, &surface);
+        let solid_field = FrameSolid::new_polled(&r.model, &surface, &o.cancel)
+            .ok_or(FrameInfillError::Cancelled)?;
         let solid_s = t.elapsed().as_secs_f64();
         let (solid_volume_mm3, shell_share) = solid_volume(&surface, &solid_field, 200_000);
         let t = Instant::now();

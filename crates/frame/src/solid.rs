@@ -303,7 +303,14 @@ impl Lists {
 /// half-diagonal), the ones within d_c + 2h, d_c the distance from c to S. A point p of the cell whose closest
 /// triangle T lies within ζ_max has |cT| ≤ |pT| + h ≤ ζ_max + h, and |pT| ≤ |pS| ≤ d_c + h,
 /// so T is listed; a point farther than ζ_max from S is outside the shell whatever is listed.
-fn list_triangles(mesh: &geom::Mesh, zeta_max: f32, lo: Vec3, cell: f32, dims: [u32; 3]) -> Lists {
+///
+/// `cancel` is polled at each triangle (a fine S lists for seconds): `None` when it asked.
+fn list_triangles(
+    mesh: &geom::Mesh,
+    zeta_max: f32,
+    (lo, cell, dims): (Vec3, f32, [u32; 3]),
+    cancel: &geom::process::Cancel,
+) -> Option<Lists> {
     use rayon::prelude::*;
     let half_diag = half_diagonal(cell);
     let reach = (zeta_max + half_diag) as f64 * 1.0001 + 1e-6;
@@ -315,7 +322,12 @@ fn list_triangles(mesh: &geom::Mesh, zeta_max: f32, lo: Vec3, cell: f32, dims: [
             let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
             let r = Vec3::splat(zeta_max + half_diag);
             let [ad, bd, cd] = [a, b, c].map(|v| v.as_dvec3().to_array());
-            cell_box(a.min(b).min(c) - r, a.max(b).max(c) + r, lo, cell, dims)
+            let cells = if cancel.requested() {
+                Vec::new()
+            } else {
+                cell_box(a.min(b).min(c) - r, a.max(b).max(c) + r, lo, cell, dims)
+            };
+            cells
                 .into_iter()
                 .flat_map(move |(first, n)| first..first + n)
                 .filter_map(move |id| {
@@ -325,24 +337,44 @@ fn list_triangles(mesh: &geom::Mesh, zeta_max: f32, lo: Vec3, cell: f32, dims: [
                 })
         })
         .collect();
+    if cancel.requested() {
+        return None;
+    }
     pairs.par_sort_unstable_by(|x, y| (x.0, x.2).cmp(&(y.0, y.2)));
     let slack = 2.0 * half_diag as f64 * 1.0001 + 1e-6;
     let kept: Vec<(u32, u32)> = pairs
-        .chunk_by(|x, y| x.0 == y.0)
-        .flat_map(|run| {
+        .par_chunk_by(|x, y| x.0 == y.0)
+        .flat_map_iter(|run| {
             let near = run.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
             // Nearest first, so that the plane test skips most of the rest.
-            let mut kept: Vec<_> = run.iter().filter(|x| x.1 <= near + slack).collect();
+            let mut kept: Vec<_> = if cancel.requested() {
+                Vec::new()
+            } else {
+                run.iter().filter(|x| x.1 <= near + slack).collect()
+            };
             kept.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.2.cmp(&y.2)));
             kept.into_iter().map(|x| (x.0, x.2))
         })
         .collect();
-    Lists::of((dims[0] * dims[1] * dims[2]) as usize, &kept)
+    if cancel.requested() {
+        return None;
+    }
+    Some(Lists::of((dims[0] * dims[1] * dims[2]) as usize, &kept))
 }
 
 impl FrameSolid {
     /// The solid of frame `m` in the part of `surface`.
     pub fn new(m: &FrameModel, surface: &MeshBvh) -> FrameSolid {
+        Self::new_polled(m, surface, &Default::default()).unwrap_or_else(|| unreachable!())
+    }
+
+    /// [`FrameSolid::new`], polling `cancel` while it lists the shell's triangles per cell
+    /// (seconds on a fine S): `None` when it asked.
+    pub fn new_polled(
+        m: &FrameModel,
+        surface: &MeshBvh,
+        cancel: &geom::process::Cancel,
+    ) -> Option<FrameSolid> {
         let node = |i: u32| {
             let p = m.nodes[i as usize];
             Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32)
@@ -372,7 +404,7 @@ impl FrameSolid {
         }
         let (lo, cell, dims) = solid_grid(mesh, &struts, zeta_max);
         let strut_lists = list_struts(&struts, lo, cell, dims);
-        let tri_lists = list_triangles(mesh, zeta_max, lo, cell, dims);
+        let tri_lists = list_triangles(mesh, zeta_max, (lo, cell, dims), cancel)?;
         let cells = strut_lists.starts.len() - 1;
         // One index buffer: strut starts, triangle starts, strut items, triangle items.
         let strut_items = 2 * (cells as u32 + 1);
@@ -391,12 +423,12 @@ impl FrameSolid {
             strut_items,
             tri_items,
         };
-        FrameSolid {
+        Some(FrameSolid {
             params,
             index,
             struts,
             tris,
-        }
+        })
     }
 
     /// The cell of p, if it lies in the grid (its f32 arithmetic the kernel's).

@@ -27,6 +27,38 @@ impl Cancel {
         self.0.as_ref().is_some_and(|asked| asked())
     }
 
+    /// Whether it can ever ask (false for the default, which never does).
+    pub fn can_ask(&self) -> bool {
+        self.0.is_some()
+    }
+
+    /// Runs `work` on its own thread and waits for it, polling every 20 ms: `None` as soon as
+    /// a stop is asked. For a call that cannot poll itself (a library's sparse factorisation,
+    /// seconds long): the caller returns at once and the abandoned work finishes in the
+    /// background, its result dropped. Without a cancel that can ask, `work` runs here.
+    pub fn run_polled<T: Send + 'static>(
+        &self,
+        work: impl FnOnce() -> T + Send + 'static,
+    ) -> Option<T> {
+        if !self.can_ask() {
+            return Some(work());
+        }
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(work());
+        });
+        loop {
+            match rx.recv_timeout(std::time::Duration::from_millis(20)) {
+                Ok(t) => return Some(t),
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return None,
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) if self.requested() => {
+                    return None;
+                }
+                Err(_) => {}
+            }
+        }
+    }
+
     /// `told` (a design's progress line) behind the poll: each stage a design announces is a
     /// point where it stops, the announcement becoming the method's `cancelled` error.
     pub fn polled<'a, E>(

@@ -462,11 +462,14 @@ impl OctetInfill {
                 t_min: o.t_min_mm,
             });
         }
+        // Its solves poll the design's cancel.
+        let mut beso = o.beso.clone();
+        beso.solve.cancel = o.cancel.clone();
         let opt = optimize(
             &mut sm0,
             &thinnest,
             &mut printed_in_loop,
-            &o.beso,
+            &beso,
             &mut |it| {
                 let k = count.replace(count.get() + 1);
                 told(&format!(

@@ -81,14 +81,34 @@ pub enum OctetError {
     Loads(#[from] fem::loadcase::LoadCaseError),
     /// The super-element solve failed.
     #[error("the super-element solve: {0}")]
-    Fem(#[from] fem::FemError),
+    Fem(fem::FemError),
     /// The judge's voxel FEM of a printed solid failed.
     #[error("the judge: {0}")]
-    Judge(#[from] fem::judge::JudgeError),
+    Judge(fem::judge::JudgeError),
     /// No cell lies in the part.
     #[error("the part holds no lattice cell (is it smaller than one cell?)")]
     Empty,
     /// The caller asked the design to stop ([`OctetOptions::cancel`](crate::infill::OctetOptions)).
     #[error("cancelled")]
     Cancelled,
+}
+
+/// A solve stopped by the design's cancel is the design's [`OctetError::Cancelled`].
+impl From<fem::FemError> for OctetError {
+    fn from(e: fem::FemError) -> OctetError {
+        match e {
+            fem::FemError::Cancelled => OctetError::Cancelled,
+            e => OctetError::Fem(e),
+        }
+    }
+}
+
+/// So is the judge's.
+impl From<fem::judge::JudgeError> for OctetError {
+    fn from(e: fem::judge::JudgeError) -> OctetError {
+        match e {
+            fem::judge::JudgeError::Cancelled => OctetError::Cancelled,
+            e => OctetError::Judge(e),
+        }
+    }
 }

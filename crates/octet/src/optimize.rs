@@ -45,7 +45,7 @@ use fem::SolveOptions;
 use serde::Serialize;
 
 /// The optimisation's options.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct BesoOptions {
     /// Discrete thickness levels, solid included. Default value: 6 (§5.2).
     pub levels: usize,
@@ -227,7 +227,7 @@ pub fn optimize(
             } else {
                 o.solve.tol
             },
-            ..o.solve
+            ..o.solve.clone()
         };
         let sol = sm.solve(&xp, &solve, last.as_ref().map(|l| &l.solution.u[..]))?;
         let raw = sm.cell_sensitivity(&sol.unit_energy);

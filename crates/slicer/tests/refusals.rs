@@ -504,3 +504,64 @@ fn the_next_run_removes_what_a_killed_run_staged() {
     std::fs::remove_dir_all(&live).unwrap();
     assert_eq!(listing(&dir), ["cube.obj", "cube.sl1", "s"]);
 }
+
+/// Issue 23: a cancel asked at a seeded random moment (two per method, within the first
+/// 2.5 s: its design, the judge's solves, or its slicing) ends the run within a second, as
+/// `Interrupted`, with nothing written. The runs are each many seconds long uncancelled, so
+/// every cancel lands inside one.
+#[test]
+fn a_cancel_at_a_random_moment_ends_each_method_within_a_second() {
+    use std::sync::atomic::Ordering;
+    use std::time::{Duration, Instant};
+    let dir = tmp("refusals-cancel");
+    let pla = r#"{ "name": "PLA", "E": 1200, "nu": 0.35 }"#;
+    let tip = r#"{ "name": "tip", "region": { "box": { "min": [6, -11, 7], "max": [11, 11, 11] } }, "force_N": [0, 0, -40] }"#;
+    let loads = case(&dir, "case.json", pla, tip);
+    let (cube, spot) = (assets().join("cube20.stl"), assets().join("spot.obj"));
+    let jobs: [(&Path, &[&str]); 5] = [
+        (&spot, &["--infill", "foam"]),
+        (&spot, &["--infill", "schwarz-p"]),
+        (
+            &cube,
+            &[
+                "--infill",
+                "frame",
+                "--frame-sites",
+                "60",
+                "--material-fraction",
+                "0.45",
+            ],
+        ),
+        (&cube, &["--infill", "octet", "--loads", &loads]),
+        (&cube, &["--infill", "tpms", "--loads", &loads]),
+    ];
+    let mut rng = geom::rand::Xorshift64::new(23);
+    for &(model, extra) in jobs.iter().flat_map(|j| [j, j]) {
+        let out = dir.join("s");
+        let mut a = vec![model.to_str().unwrap(), "-q", "-o", out.to_str().unwrap()];
+        a.extend(extra);
+        let args = slicer::Args::from_args(a).unwrap();
+        let control = slicer::Control::default();
+        let c = control.clone();
+        let job = std::thread::spawn(move || {
+            let r = slicer::run_with(&args, &c);
+            (r, Instant::now())
+        });
+        let delay = Duration::from_secs_f64(0.2 + 2.3 * rng.f64());
+        std::thread::sleep(delay);
+        let asked = Instant::now();
+        control.cancel.store(true, Ordering::SeqCst);
+        let (r, ended) = job.join().unwrap();
+        assert!(
+            matches!(r, Err(slicer::SliceError::Interrupted)),
+            "{extra:?}: not interrupted after {delay:?}: {:?}",
+            r.map(|s| s.output)
+        );
+        let took = ended.saturating_duration_since(asked);
+        assert!(
+            took < Duration::from_secs(1),
+            "{extra:?}: cancelled after {delay:?}, ended {took:?} later"
+        );
+        assert!(!out.exists(), "{extra:?} left its output");
+    }
+}

@@ -24,6 +24,9 @@ pub struct FemGrid {
     pub dims: [usize; 3],
     /// Element centres inside the part.
     pub inside: Grid3<bool>,
+    /// How its solves iterate (default; the design puts its cancel here, so a long solve
+    /// stops within a poll).
+    pub solve: SolveOptions,
 }
 
 impl FemGrid {
@@ -37,6 +40,7 @@ impl FemGrid {
             h,
             dims,
             inside,
+            solve: SolveOptions::default(),
         }
     }
 }
@@ -99,7 +103,7 @@ pub fn solid_stress(
     }
     let mut m = VoxelModel::from_mask(&grid.inside, material.clone());
     load.apply(&mut m)?;
-    let sol = fem::solve(&m, &SolveOptions::default())?;
+    let sol = fem::solve(&m, &grid.solve)?;
     let vm: Vec<f32> = (0..m.material.len())
         .into_par_iter()
         .map(|e| {
@@ -283,7 +287,7 @@ pub fn injected_stress(
         })
         .collect();
     load.apply(&mut m)?;
-    let sol = fem::solve_from(&m, &SolveOptions::default(), guess)?;
+    let sol = fem::solve_from(&m, &grid.solve, guess)?;
     let vm: Vec<f32> = (0..m.material.len())
         .into_par_iter()
         .map(|e| {

@@ -472,7 +472,8 @@ impl TpmsInfill {
         }
         progress("the solid part's stress (FEM)")?;
         let t = Instant::now();
-        let grid = FemGrid::new(&surface, o.fem_voxels);
+        let mut grid = FemGrid::new(&surface, o.fem_voxels);
+        grid.solve.cancel = o.cancel.clone();
         let stress = design::solid_stress(&grid, load, &print_m)?;
         let stress_s = t.elapsed().as_secs_f64();
         progress("the initial period (eq. 2) and the channel")?;

@@ -60,7 +60,7 @@ pub enum TpmsError {
     Loads(#[from] fem::loadcase::LoadCaseError),
     /// The FEM refused or failed (e.g. the supports leave the part free to move).
     #[error("the FEM: {0}")]
-    Fem(#[from] fem::FemError),
+    Fem(fem::FemError),
     /// The design would allocate more than its bound ([`geom::budget`]).
     #[error(transparent)]
     Budget(#[from] geom::budget::OverBudget),
@@ -77,4 +77,14 @@ pub enum TpmsError {
         /// What it was.
         value: f64,
     },
+}
+
+/// A solve stopped by the design's cancel is the design's [`TpmsError::Cancelled`].
+impl From<fem::FemError> for TpmsError {
+    fn from(e: fem::FemError) -> TpmsError {
+        match e {
+            fem::FemError::Cancelled => TpmsError::Cancelled,
+            e => TpmsError::Fem(e),
+        }
+    }
 }
