@@ -50,8 +50,8 @@ pub struct TilesParams {
     pub sub: f32,
     /// The slice's height, mm.
     pub z: f32,
-    /// τ².
-    pub tau2: f32,
+    /// τ, the beams' radius, mm.
+    pub tau: f32,
     /// Samples per pixel along each axis (≤ 5).
     pub s: u32,
     /// Tiles in the data buffer.

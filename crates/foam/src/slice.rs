@@ -16,7 +16,7 @@
 use crate::cells::{Cell, Edge, EdgeCache, SliceFoam, VoronoiCell, candidates, closest_candidates};
 use crate::{EvalError, FoamError, FoamParams};
 use geom::raster::{PixelGrid, SampleRows};
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
 /// Tile side in pixels.
@@ -25,6 +25,86 @@ const TILE: usize = 8;
 const BLOCK: usize = 8;
 /// Slack for float rounding in the conservative tests, mm.
 const SLACK: f32 = 1e-4;
+
+/// The distance, mm, within which a sample's f32 decision of Algorithm 1 is doubted and taken
+/// again in f64: 16 ulps of its largest coordinate (1e-6 relative, with 1 µm at the origin).
+/// The GPU computes a sample's position and distances in f32 in its own order (fused or
+/// not); the CPU rounds them from f64: their results differ by a few ulps, so a sample
+/// farther than this from every boundary gets the same answer from both.
+#[inline]
+fn doubt_margin(q: Vec3) -> f32 {
+    1e-6 * (1.0 + q.abs().max_element())
+}
+
+/// Algorithm 1 at q in f32 over the candidate seeds `seed(i)`, i < n, and their edges
+/// `edges(i)`, or `None` when q lies within [`doubt_margin`] of a boundary it tests: the
+/// bisector of its two closest seeds, a beam's surface or an end of it.
+/// `shaders/foam_tiles.wgsl` makes the same test in the same order.
+#[inline]
+fn solid_or_doubt<'e>(
+    q: Vec3,
+    tau: f32,
+    n: usize,
+    seed: impl Fn(usize) -> Vec3,
+    edges: impl Fn(usize) -> &'e [Edge],
+) -> Option<bool> {
+    let m = doubt_margin(q);
+    let (mut best, mut second, mut bi) = (f32::INFINITY, f32::INFINITY, 0);
+    for i in 0..n {
+        let d = (seed(i) - q).length_squared();
+        if d < best {
+            (second, best, bi) = (best, d, i);
+        } else if d < second {
+            second = d;
+        }
+    }
+    if n > 1 && second - best <= 4.0 * m * second.sqrt() + 1e-6 * second {
+        return None;
+    }
+    let qr = q - seed(bi);
+    let (inner, outer) = (tau - m, tau + m);
+    let mut doubt = false;
+    for e in edges(bi) {
+        let t = (qr - e.c).dot(e.d);
+        if t < e.t0 - m || t > e.t1 + m {
+            continue;
+        }
+        let r2 = (qr - e.c - t * e.d).length_squared();
+        if r2 > outer * outer {
+            continue;
+        }
+        if t >= e.t0 + m && t <= e.t1 - m && inner > 0.0 && r2 <= inner * inner {
+            return Some(true);
+        }
+        doubt = true;
+    }
+    (!doubt).then_some(false)
+}
+
+/// Algorithm 1 at q in f64 (the candidates' f32 data taken as exact): the closest seed (the
+/// first of equals) and whether q is on one of its beams.
+fn solid_f64<'e>(
+    q: DVec3,
+    tau: f32,
+    n: usize,
+    seed: impl Fn(usize) -> Vec3,
+    edges: impl Fn(usize) -> &'e [Edge],
+) -> bool {
+    let (mut best, mut bi) = (f64::INFINITY, 0);
+    for i in 0..n {
+        let d = (seed(i).as_dvec3() - q).length_squared();
+        if d < best {
+            (best, bi) = (d, i);
+        }
+    }
+    let qr = q - seed(bi).as_dvec3();
+    let tau2 = (tau as f64).powi(2);
+    edges(bi).iter().any(|e| {
+        let (c, d) = (e.c.as_dvec3(), e.d.as_dvec3());
+        let t = (qr - c).dot(d);
+        t >= e.t0 as f64 && t <= e.t1 as f64 && (qr - c - t * d).length_squared() <= tau2
+    })
+}
 
 /// What holds the part's surface: the paper's object frame (§5.3).
 #[derive(Clone, Debug, PartialEq)]
@@ -194,6 +274,16 @@ impl<'a> TileCands<'a> {
         (i, on)
     }
 
+    /// Algorithm 1 at the sample q (exactly at `q64`), decided at the rounding tolerance: in
+    /// f32 unless doubted ([`solid_or_doubt`]), then in f64, so that the GPU's kernel, which
+    /// hands back the pixels it doubts, and the CPU decide every sample alike.
+    #[inline]
+    fn decide(&self, q: Vec3, q64: DVec3, tau: f32) -> bool {
+        let (n, seed) = (self.cells.len(), |i: usize| self.cells[i].seed);
+        solid_or_doubt(q, tau, n, seed, |i| self.edges_of(i))
+            .unwrap_or_else(|| solid_f64(q64, tau, n, seed, |i| self.edges_of(i)))
+    }
+
     /// The seed closest to every point within h of q, if one is.
     #[inline]
     fn sole_closest(&self, q: Vec3, h: f32) -> Option<usize> {
@@ -316,6 +406,61 @@ impl GpuTiles {
         self.masks.extend_from_slice(masks);
     }
 
+    /// Tile k's candidates, decoded: seeds and their edges.
+    fn candidates_of(&self, k: usize) -> (Vec<Vec3>, Vec<Vec<Edge>>) {
+        let f = |w: u32| f32::from_bits(w);
+        let v = |a: &[u32]| Vec3::new(f(a[0]), f(a[1]), f(a[2]));
+        let (c0, cn) = (
+            self.tiles[4 * k + 2] as usize,
+            self.tiles[4 * k + 3] as usize,
+        );
+        (c0..c0 + cn)
+            .map(|c| {
+                let cand = &self.cands[8 * c..8 * c + 8];
+                let (e0, en) = (cand[3] as usize, cand[4] as usize);
+                let edges = (e0..e0 + en)
+                    .map(|e| {
+                        let a = &self.edges[8 * e..8 * e + 8];
+                        Edge {
+                            c: v(&a[0..3]),
+                            t0: f(a[3]),
+                            d: v(&a[4..7]),
+                            t1: f(a[7]),
+                        }
+                    })
+                    .collect();
+                (v(&cand[0..3]), edges)
+            })
+            .unzip()
+    }
+
+    /// Pixel l of tile k counted on the CPU, sample by sample as [`TileCands::decide`]: for
+    /// the pixels the kernel doubts.
+    fn recount(&self, k: usize, l: usize, grid: &PixelGrid, z: f32, tau: f32) -> u16 {
+        let (seeds, edges) = self.candidates_of(k);
+        let s = grid.supersample;
+        let mask = self.masks[k * TILE * TILE + l];
+        let (px, py) = (
+            self.tiles[4 * k] as usize + l % TILE,
+            self.tiles[4 * k + 1] as usize + l / TILE,
+        );
+        let mut n = 0;
+        for sy in 0..s {
+            for sx in 0..s {
+                if mask & (1 << (sy * s + sx)) == 0 {
+                    continue;
+                }
+                let v = grid.sample_xy(px * s + sx, py * s + sy);
+                let q64 = DVec3::new(v.x, v.y, z as f64);
+                let (m, seed) = (seeds.len(), |i: usize| seeds[i]);
+                let solid = solid_or_doubt(q64.as_vec3(), tau, m, seed, |i| &edges[i])
+                    .unwrap_or_else(|| solid_f64(q64, tau, m, seed, |i| &edges[i]));
+                n += solid as u16;
+            }
+        }
+        n
+    }
+
     /// Appends another strip's tiles, shifting its indices.
     fn append(&mut self, o: GpuTiles) {
         let (dc, de) = ((self.cands.len() / 8) as u32, (self.edges.len() / 8) as u32);
@@ -358,7 +503,7 @@ impl GpuTiles {
             oy: grid.origin.y as f32,
             sub,
             z,
-            tau2: tau * tau,
+            tau,
             s: grid.supersample as u32,
             n_tiles: n,
             wg_x,
@@ -405,8 +550,8 @@ impl SliceFoam {
 
     /// As [`Self::coverage`], with the samples of tiles away from the skin counted by the
     /// GPU when one is given (`shaders/foam_tiles.wgsl`; up to 5×5 samples per pixel, more
-    /// stay on the CPU). The counts equal the CPU's except where a sample lies within float
-    /// rounding of a beam's boundary.
+    /// stay on the CPU). The counts equal the CPU's: a pixel with a sample the kernel's f32
+    /// cannot decide ([`doubt_margin`]) is counted again here, as the CPU counts it.
     pub fn coverage_on(
         &self,
         gpu: Option<&geom::gpu::Gpu>,
@@ -435,12 +580,23 @@ impl SliceFoam {
             tiles.append(s.gpu);
         }
         if let Some(gpu) = gpu {
-            let counts = tiles.run(gpu, grid, z as f32, self.params.radius)?;
-            for (t, c) in tiles.tiles.chunks(4).zip(counts.chunks(TILE * TILE)) {
+            let tau = self.params.radius;
+            let counts = tiles.run(gpu, grid, z as f32, tau)?;
+            for (k, (t, c)) in tiles
+                .tiles
+                .chunks(4)
+                .zip(counts.chunks(TILE * TILE))
+                .enumerate()
+            {
                 for (l, &n) in c.iter().enumerate() {
                     let (col, row) = (t[0] as usize + l % TILE, t[1] as usize + l / TILE);
                     if col < w && row < h {
-                        out.infill[row * w + col] = n as u16;
+                        // A pixel the kernel doubts (−1) is counted here, as the CPU does.
+                        out.infill[row * w + col] = if n < 0.0 {
+                            tiles.recount(k, l, grid, z as f32, tau)
+                        } else {
+                            n as u16
+                        };
                     }
                 }
             }
@@ -758,8 +914,9 @@ impl<'s> Strip<'s> {
         }
     }
 
-    /// Calls f at each of the pixel's samples inside the part.
-    fn each_sample(&self, px: &Pixel, mut f: impl FnMut(Vec3)) {
+    /// Calls f at each of the pixel's samples inside the part: its position in f32 and,
+    /// exactly, in f64.
+    fn each_sample(&self, px: &Pixel, mut f: impl FnMut(Vec3, DVec3)) {
         let s = self.grid.supersample;
         let full = (s * s) as u16;
         for sy in 0..s {
@@ -767,7 +924,8 @@ impl<'s> Strip<'s> {
                 let (c, r) = (px.col * s + sx, px.row * s + sy);
                 if px.icov == full || self.inside.inside(c, r) {
                     let v = self.grid.sample_xy(c, r);
-                    f(Vec3::new(v.x as f32, v.y as f32, self.z));
+                    let q64 = DVec3::new(v.x, v.y, self.z as f64);
+                    f(q64.as_vec3(), q64);
                 }
             }
         }
@@ -788,7 +946,7 @@ impl<'s> Strip<'s> {
             Some(false) => 0,
             None => {
                 let mut n = 0;
-                self.each_sample(px, |x| n += tile.solid(x, tau * tau).1 as u16);
+                self.each_sample(px, |x, x64| n += tile.decide(x, x64, tau) as u16);
                 n
             }
         }
@@ -808,8 +966,8 @@ impl<'s> Strip<'s> {
             (Some(false), Some(true)) => (0, px.icov),
             _ => {
                 let (mut nf, mut ns) = (0, 0);
-                self.each_sample(px, |x| {
-                    let f = foam_u.unwrap_or_else(|| tile.solid(x, tau * tau).1);
+                self.each_sample(px, |x, x64| {
+                    let f = foam_u.unwrap_or_else(|| tile.decide(x, x64, tau));
                     if f {
                         nf += 1;
                     } else if skin_u.unwrap_or_else(|| {
@@ -854,7 +1012,7 @@ impl<'s> Strip<'s> {
             return if v { px.icov } else { 0 };
         }
         let mut nf = 0;
-        self.each_sample(px, |x| {
+        self.each_sample(px, |x, _| {
             let (i, on) = tile.solid(x, tau * tau);
             let ds = d - n.dot(x - px.q);
             let c = tile.cells[i];

@@ -295,8 +295,8 @@ fn tiled_slice_coverage_counts_exactly_the_solid_samples() {
             }
             assert_eq!(diff, 0, "ρ={density}, {s}×{s}: {diff} pixels differ");
             assert!(pixels_decided > 0 && cov.skin.is_empty());
-            // The GPU fast path counts the same samples (but for float rounding at a beam's
-            // boundary: at most 0.01 % of the samples).
+            // The GPU fast path counts the same samples: the samples its f32 doubts (within
+            // rounding of a bisector or a beam's boundary) it hands back to the CPU's f64.
             if let Some(g) = gpu() {
                 let on_gpu = f
                     .coverage_on(
@@ -308,16 +308,9 @@ fn tiled_slice_coverage_counts_exactly_the_solid_samples() {
                         None,
                     )
                     .unwrap();
-                let off: u64 = on_gpu
-                    .infill
-                    .iter()
-                    .zip(&cov.infill)
-                    .map(|(a, b)| a.abs_diff(*b) as u64)
-                    .sum();
-                let samples = (nx * ny * s * s) as u64;
                 assert!(
-                    off * 10_000 <= samples,
-                    "ρ={density}, {s}×{s}: GPU differs in {off} of {samples} samples"
+                    on_gpu.infill == cov.infill,
+                    "ρ={density}, {s}×{s}: the GPU's counts differ from the CPU's"
                 );
                 assert!(on_gpu.infill.iter().any(|&c| c > 0));
             }
@@ -399,7 +392,7 @@ fn frames_add_material_only_under_the_surface() {
         .unwrap();
     assert_eq!(total(&deep.skin), 0, "skin below its thickness");
     // With a GPU, the tiles away from the frame go to it, the frame's stay on the CPU: the
-    // same coverage.
+    // same coverage, sample for sample.
     if let Some(g) = gpu() {
         for z in [-0.2f64, -3.0] {
             let cpu = f
@@ -408,16 +401,7 @@ fn frames_add_material_only_under_the_surface() {
             let on = f
                 .coverage_on(Some(g), &grid, z, &inside, &frame, Some(&Ceiling))
                 .unwrap();
-            let off: u64 = on
-                .infill
-                .iter()
-                .zip(&cpu.infill)
-                .map(|(a, b)| a.abs_diff(*b) as u64)
-                .sum();
-            assert!(
-                off * 10_000 <= (n * n * s * s) as u64,
-                "z={z}: GPU differs in {off} samples"
-            );
+            assert!(on.infill == cpu.infill, "z={z}: the GPU's counts differ");
         }
     }
 }

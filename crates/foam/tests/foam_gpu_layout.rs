@@ -32,7 +32,7 @@ fn tiles_params_match_the_wgsl() {
             oy,
             sub,
             z,
-            tau2,
+            tau,
             s,
             n_tiles,
             wg_x,

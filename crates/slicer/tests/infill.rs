@@ -21,16 +21,19 @@ fn stack_hash(dir: &Path, slices: usize) -> u64 {
 
 /// The stacks written by the slicer before the infill interface (commit 718257b, whose
 /// SHA-256 of the same PNGs matched this tree's before these fingerprints were taken):
-/// `--layer-height 0.5 --pixel-size 0.2`, supports as the default gives them.
+/// `--layer-height 0.5 --pixel-size 0.2`, supports as the default gives them. The foam's
+/// were taken again when samples within f32 rounding of a beam's boundary came to be decided
+/// in f64 (issue 23: the GPU's bytes equal the CPU's): 3, 3 and 2 pixels of spot, the torus
+/// and featuretype changed by one sample each.
 #[test]
 fn solid_and_foam_give_the_bytes_they_gave_before_the_interface() {
     let want: [(&str, &str, usize, u64); 8] = [
         ("spot.obj", "solid", 130, 0xf30b844fc10d1b99),
-        ("spot.obj", "foam", 130, 0x751b37169abb6590),
+        ("spot.obj", "foam", 130, 0x5c47e03a58b0ac77),
         ("torus.obj", "solid", 130, 0x0027ed479080f64c),
-        ("torus.obj", "foam", 130, 0x611c06d501f2777d),
+        ("torus.obj", "foam", 130, 0xbf2b030b043ecf5c),
         ("featuretype.stl", "solid", 43, 0x479b8208208501c1),
-        ("featuretype.stl", "foam", 43, 0x14834d37ea39b4b1),
+        ("featuretype.stl", "foam", 43, 0x077063a8e3730b82),
         ("cube20.stl", "solid", 50, 0x2ee81805c1f88adf),
         ("cube20.stl", "foam", 50, 0x0f172e236efcc393),
     ];
@@ -168,4 +171,17 @@ fn a_field_infill_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
         "none",
     ];
     assert_gpu_gives_cpu_bytes(&model, &dir, &args);
+}
+
+/// Issue 23: the foam on lavapipe gave other bytes than on the CPU in one pixel of three
+/// slices of spot at 0.5 mm layers and 0.2 mm pixels (a sample within f32 rounding of a beam's
+/// boundary). Both now decide such samples in f64: the same bytes.
+#[test]
+fn the_foam_gives_the_same_bytes_on_the_gpu_and_the_cpu() {
+    if !gpu_here() {
+        return;
+    }
+    let dir = tmp("foam-gpu");
+    let args = ["--layer-height", "0.5", "--pixel-size", "0.2"];
+    assert_gpu_gives_cpu_bytes(&assets().join("spot.obj"), &dir, &args);
 }
