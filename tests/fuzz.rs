@@ -43,9 +43,9 @@ impl Bounded {
             // No allocation here: the message from a stack buffer.
             let mut buf = [0u8; 96];
             let mut w = &mut buf[..];
-            let _ = write!(
+            let _ = writeln!(
                 w,
-                "fuzz: mutant {} asked for {n} bytes\n",
+                "fuzz: mutant {} asked for {n} bytes",
                 CURRENT.load(Ordering::Relaxed)
             );
             let used = 96 - w.len();
@@ -179,7 +179,7 @@ impl Mutator {
                 let junk: Vec<u8> = (0..n).map(|_| self.below(256) as u8).collect();
                 b.splice(at..at, junk);
             }
-            _ => b.extend_from_slice(&b[..at.min(64)].to_vec()),
+            _ => b.extend_from_within(..at.min(64)),
         }
     }
 
@@ -331,10 +331,10 @@ fn mesh_reader(
                 repair,
                 ..Default::default()
             };
-            if let Err(e) = geom::validate::validate(&mut m, path, &o) {
-                if repair {
-                    return Err(e.to_string());
-                }
+            if let Err(e) = geom::validate::validate(&mut m, path, &o)
+                && repair
+            {
+                return Err(e.to_string());
             }
         }
         Ok(())
@@ -520,7 +520,7 @@ fn glb_json(glb: &[u8]) -> (Vec<u8>, Vec<u8>) {
 
 fn reframe(json: &[u8], rest: &[u8]) -> Vec<u8> {
     let mut j = json.to_vec();
-    while j.len() % 4 != 0 {
+    while !j.len().is_multiple_of(4) {
         j.push(b' ');
     }
     let total = 12 + 8 + j.len() + rest.len();

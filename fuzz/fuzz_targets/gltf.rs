@@ -1,16 +1,6 @@
-//! A mesh file's bytes through `geom::io::load_bytes` and `geom::validate`, as `slicer`
-//! reads a model: any input must end in a mesh or an error, never a panic or a hang.
+//! A gltf file's bytes read as `slicer` reads a model (`trabecula_fuzz::read_mesh`).
 #![no_main]
 
 libfuzzer_sys::fuzz_target!(|data: &[u8]| {
-    let path = std::path::Path::new("fuzz.gltf");
-    if let Ok(mut mesh) =
-        geom::io::load_bytes(data, geom::io::Format::Gltf, path, &Default::default())
-    {
-        let repair = geom::validate::ValidateOptions {
-            repair: true,
-            ..Default::default()
-        };
-        let _ = geom::validate::validate(&mut mesh, path, &repair);
-    }
+    trabecula_fuzz::read_mesh(data, geom::io::Format::Gltf, "fuzz.gltf");
 });

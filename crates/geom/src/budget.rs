@@ -84,7 +84,7 @@ fn fmt_bytes(b: f64) -> String {
 
 /// The first need over its bound (a NaN count is over: it comes from a non-finite box).
 pub fn check(needs: &[Need]) -> Result<(), OverBudget> {
-    match needs.iter().find(|n| !(n.count <= n.limit)) {
+    match needs.iter().find(|n| n.count.is_nan() || n.count > n.limit) {
         Some(n) => Err(OverBudget {
             what: n.what.clone(),
             count: n.count,
