@@ -280,12 +280,15 @@ fn joined(old: &Labels, new: &Labels, c: u32) -> bool {
 /// one not yet given up has its frequency raised around it, P := P(1 − kM) with M the mask (eq. 3) of the
 /// design nodes nearest its voxels, a step at a time, until it joins another component;
 /// a component that has not joined after `max_steps` gets its design back and is left on
-/// its own. `channel` makes the channel field of a design.
+/// its own. `channel` makes the channel field of a design. `cancel` is polled before each
+/// labelling (a second or two on a 200³ grid): when it asks, the repair stops where it is,
+/// and the caller's next stage says so.
 pub fn repair(
     design: &mut Design,
     grid: &LabelGrid,
     channel: &dyn Fn(&Design) -> TpmsField,
     o: &RepairOptions,
+    cancel: &geom::process::Cancel,
 ) -> Repair {
     let mut labels = label(grid, &channel(design));
     let mut out = Repair {
@@ -294,7 +297,7 @@ pub fn repair(
         ..Default::default()
     };
     let mut given_up = vec![false; grid.inside.len()];
-    while labels.voxels.len() > 1 && out.labellings < o.max_labellings {
+    while labels.voxels.len() > 1 && out.labellings < o.max_labellings && !cancel.requested() {
         // Per component, how many of its voxels belong to one given up.
         let mut lost = vec![0usize; labels.voxels.len()];
         for (l, g) in labels.label.iter().zip(&given_up) {
@@ -328,7 +331,7 @@ pub fn repair(
         let old = labels.clone();
         let (mut done, mut taken) = (false, 0);
         for _ in 0..o.max_steps {
-            if out.labellings >= o.max_labellings {
+            if out.labellings >= o.max_labellings || cancel.requested() {
                 break;
             }
             let mut moved = vec![false; m.len()];

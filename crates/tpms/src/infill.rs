@@ -515,7 +515,12 @@ impl TpmsInfill {
                 min_voxels,
                 ..o.repair
             },
+            &o.cancel,
         );
+        // A cancel asked during the repair stops here.
+        if o.cancel.requested() {
+            return Err(TpmsError::Cancelled);
+        }
         progress(&format!(
             "  components {} → {} ({} under a ball of W₀, {} left on their own), {} steps of eq. 4",
             repair.before.len(),
@@ -635,11 +640,18 @@ impl TpmsInfill {
                 // Eq. 8–9's w̄ of that round's periods, less one wall between the sheets.
                 let weak =
                     crate::optimize::weak_nodes(&next, &b.injected.von_mises, yield_mpa as f32);
+                let medial = crate::medial::MedialOptions {
+                    cancel: o.cancel.clone(),
+                    ..o.medial.clone()
+                };
                 let bound: Vec<f32> =
-                    crate::medial::width_bound_at(&b.channel, &next, &o.medial, &weak)
+                    crate::medial::width_bound_at(&b.channel, &next, &medial, &weak)
                         .into_iter()
                         .map(|w| w - o.wall_mm)
                         .collect();
+                if o.cancel.requested() {
+                    return Err(TpmsError::Cancelled);
+                }
                 crate::optimize::raise_widths(&mut next, &weak, delta, &bound)
             };
             // Eq. 10 on the weak and the strong regions (only the strong ones once below χ),

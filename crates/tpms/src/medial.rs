@@ -28,13 +28,17 @@ use geom::glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
 /// How finely TP is sampled.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct MedialOptions {
     /// Sample grid steps per smallest period. Default value: 16.
     pub samples_per_period: f32,
     /// The sample grid's most nodes; a finer grid is coarsened to this. Default value:
     /// 16 000 000.
     pub max_nodes: usize,
+    /// Polled per layer of the sample grid (16 M nodes take seconds): when it asks, the
+    /// sampling stops and the bound is empty, for the caller, which polls it next, to
+    /// discard. Default value: never.
+    pub cancel: geom::process::Cancel,
 }
 
 impl Default for MedialOptions {
@@ -42,6 +46,7 @@ impl Default for MedialOptions {
         MedialOptions {
             samples_per_period: 16.0,
             max_nodes: 16_000_000,
+            cancel: Default::default(),
         }
     }
 }
@@ -59,8 +64,15 @@ pub struct ZeroSet {
 }
 
 impl ZeroSet {
-    /// TP of `field` (its raw F) sampled over `lo`..`hi` on a grid of step `spacing` mm.
-    pub fn sample(field: &TpmsField, lo: Vec3, hi: Vec3, spacing: f32) -> ZeroSet {
+    /// TP of `field` (its raw F) sampled over `lo`..`hi` on a grid of step `spacing` mm;
+    /// `cancel` is polled per layer (asked: an empty set).
+    pub fn sample(
+        field: &TpmsField,
+        lo: Vec3,
+        hi: Vec3,
+        spacing: f32,
+        cancel: &geom::process::Cancel,
+    ) -> ZeroSet {
         let raw = field.with_form(Form::Solid { level: 0.0 });
         let dims = ((hi - lo) / spacing)
             .ceil()
@@ -69,11 +81,28 @@ impl ZeroSet {
         let [nx, ny, nz] = dims;
         let at =
             |i: usize, j: usize, k: usize| lo + Vec3::new(i as f32, j as f32, k as f32) * spacing;
-        // −F at every node (the solid form at level 0).
-        let values: Vec<f32> = (0..nx * ny * nz)
+        // −F at every node (the solid form at level 0), a layer at a time.
+        let layers: Option<Vec<Vec<f32>>> = (0..nz)
             .into_par_iter()
-            .map(|e| raw.eval(at(e % nx, e / nx % ny, e / (nx * ny))))
+            .map(|k| {
+                (!cancel.requested()).then(|| {
+                    (0..nx * ny)
+                        .map(|e| raw.eval(at(e % nx, e / nx, k)))
+                        .collect()
+                })
+            })
             .collect();
+        let Some(layers) = layers else {
+            return ZeroSet {
+                spacing,
+                lo,
+                cell: 1.0,
+                dims: [1, 1, 1],
+                start: vec![0, 0],
+                points: Vec::new(),
+            };
+        };
+        let values = layers.concat();
         let points: Vec<DVec3> = (0..nx * ny * nz)
             .into_par_iter()
             .flat_map_iter(|e| {
@@ -331,7 +360,7 @@ pub fn width_bound_at(
     while count(spacing) > o.max_nodes as f32 {
         spacing *= 1.25;
     }
-    let zero = ZeroSet::sample(field, lo, hi, spacing);
+    let zero = ZeroSet::sample(field, lo, hi, spacing, &o.cancel);
     let bounds: Vec<f32> = nodes
         .par_iter()
         .map(|&e| {
