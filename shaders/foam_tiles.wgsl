@@ -63,9 +63,10 @@ fn tiles(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l: 
                 params.oy + (f32(py * s + sy) + 0.5) * params.sub,
                 params.z,
             );
-            // foam::slice::doubt_margin
+            // foam::slice::doubt_margin, with origin_mag
             let aq = abs(q);
-            let m = 1e-6 * (1.0 + max(aq.x, max(aq.y, aq.z)));
+            let om = max(abs(params.ox), abs(params.oy));
+            let m = 1e-6 * (1.0 + max(aq.x, max(aq.y, aq.z)) + om);
             var best = 3.4e38;
             var second = 3.4e38;
             var bi = 0u;

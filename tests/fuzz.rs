@@ -388,9 +388,10 @@ fn the_harness_reports_panics_hangs_contained_panics_and_refuses_huge_allocation
         );
     }
     assert!(accepted > 0 && failures.len() + accepted == 40);
-    let before = LIVE.load(Ordering::Relaxed);
+    // Refused, and not counted (the other tests' allocations move the count meanwhile, but
+    // never near the bound).
     assert!(!ALLOC.take(MAX_BYTES + 1));
-    assert_eq!(LIVE.load(Ordering::Relaxed), before);
+    assert!(LIVE.load(Ordering::Relaxed) < MAX_BYTES / 2);
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/fuzz-failures");
     for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
         if e.file_name().to_string_lossy().starts_with("harness-") {

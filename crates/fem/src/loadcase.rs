@@ -272,8 +272,8 @@ impl Region {
 }
 
 impl LoadCase {
-    /// Parses the JSON `text` and checks it ([`LoadCase::check`]); `path` names it in
-    /// errors.
+    /// Parses the JSON `text` and checks its values ([`LoadCase::check_values`]; whether it
+    /// loads anything is [`LoadCase::check`]'s, when it is used); `path` names it in errors.
     pub fn from_json(text: &str, path: &str) -> Result<LoadCase, LoadCaseError> {
         let case: LoadCase = serde_json::from_str(text).map_err(|e| LoadCaseError::Parse {
             path: path.into(),
@@ -348,9 +348,16 @@ impl LoadCase {
             if let Some(why) = l.region.fault() {
                 return Err(invalid("load", &l.name, why));
             }
+            // The direction's norm, as `apply` divides by it: positive and finite (a tiny
+            // direction's square underflows to 0).
             if let Some(f) = &l.facing
-                && !(f.direction.iter().all(|x| x.is_finite())
-                    && f.direction.iter().any(|&x| x != 0.0)
+                && !(f
+                    .direction
+                    .iter()
+                    .map(|x| x * x)
+                    .sum::<f64>()
+                    .sqrt()
+                    .is_normal()
                     && (0.0..=180.0).contains(&f.angle_deg))
             {
                 return Err(invalid(

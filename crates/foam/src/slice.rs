@@ -27,13 +27,24 @@ const BLOCK: usize = 8;
 const SLACK: f32 = 1e-4;
 
 /// The distance, mm, within which a sample's f32 decision of Algorithm 1 is doubted and taken
-/// again in f64: 16 ulps of its largest coordinate (1e-6 relative, with 1 µm at the origin).
-/// The GPU computes a sample's position and distances in f32 in its own order (fused or
-/// not); the CPU rounds them from f64: their results differ by a few ulps, so a sample
-/// farther than this from every boundary gets the same answer from both.
+/// again in f64: 1e-6 of the sample's largest coordinate plus the sample grid's origin's
+/// (`om`, its largest |x| or |y|), with 1 µm at the origin. The GPU computes a sample's
+/// position in f32 from the grid's origin and its offset (an error of a few ulps of both),
+/// and its distances in its own order (fused or not); the CPU rounds them from f64: their
+/// results differ by well under this, so a sample farther than this from every boundary gets
+/// the same answer from both.
 #[inline]
-fn doubt_margin(q: Vec3) -> f32 {
-    1e-6 * (1.0 + q.abs().max_element())
+fn doubt_margin(q: Vec3, om: f32) -> f32 {
+    1e-6 * (1.0 + q.abs().max_element() + om)
+}
+
+/// The sample grid's origin's largest |x| or |y|, mm: [`doubt_margin`]'s `om`, the kernel's
+/// `max(abs(ox), abs(oy))`.
+#[inline]
+fn origin_mag(grid: &PixelGrid) -> f32 {
+    (grid.origin.x as f32)
+        .abs()
+        .max((grid.origin.y as f32).abs())
 }
 
 /// Algorithm 1 at q in f32 over the candidate seeds `seed(i)`, i < n, and their edges
@@ -43,12 +54,13 @@ fn doubt_margin(q: Vec3) -> f32 {
 #[inline]
 fn solid_or_doubt<'e>(
     q: Vec3,
+    om: f32,
     tau: f32,
     n: usize,
     seed: impl Fn(usize) -> Vec3,
     edges: impl Fn(usize) -> &'e [Edge],
 ) -> Option<bool> {
-    let m = doubt_margin(q);
+    let m = doubt_margin(q, om);
     let (mut best, mut second, mut bi) = (f32::INFINITY, f32::INFINITY, 0);
     for i in 0..n {
         let d = (seed(i) - q).length_squared();
@@ -278,9 +290,9 @@ impl<'a> TileCands<'a> {
     /// f32 unless doubted ([`solid_or_doubt`]), then in f64, so that the GPU's kernel, which
     /// hands back the pixels it doubts, and the CPU decide every sample alike.
     #[inline]
-    fn decide(&self, q: Vec3, q64: DVec3, tau: f32) -> bool {
+    fn decide(&self, q: Vec3, q64: DVec3, om: f32, tau: f32) -> bool {
         let (n, seed) = (self.cells.len(), |i: usize| self.cells[i].seed);
-        solid_or_doubt(q, tau, n, seed, |i| self.edges_of(i))
+        solid_or_doubt(q, om, tau, n, seed, |i| self.edges_of(i))
             .unwrap_or_else(|| solid_f64(q64, tau, n, seed, |i| self.edges_of(i)))
     }
 
@@ -453,8 +465,9 @@ impl GpuTiles {
                 let v = grid.sample_xy(px * s + sx, py * s + sy);
                 let q64 = DVec3::new(v.x, v.y, z as f64);
                 let (m, seed) = (seeds.len(), |i: usize| seeds[i]);
-                let solid = solid_or_doubt(q64.as_vec3(), tau, m, seed, |i| &edges[i])
-                    .unwrap_or_else(|| solid_f64(q64, tau, m, seed, |i| &edges[i]));
+                let solid =
+                    solid_or_doubt(q64.as_vec3(), origin_mag(grid), tau, m, seed, |i| &edges[i])
+                        .unwrap_or_else(|| solid_f64(q64, tau, m, seed, |i| &edges[i]));
                 n += solid as u16;
             }
         }
@@ -946,7 +959,9 @@ impl<'s> Strip<'s> {
             Some(false) => 0,
             None => {
                 let mut n = 0;
-                self.each_sample(px, |x, x64| n += tile.decide(x, x64, tau) as u16);
+                self.each_sample(px, |x, x64| {
+                    n += tile.decide(x, x64, origin_mag(self.grid), tau) as u16
+                });
                 n
             }
         }
@@ -967,7 +982,8 @@ impl<'s> Strip<'s> {
             _ => {
                 let (mut nf, mut ns) = (0, 0);
                 self.each_sample(px, |x, x64| {
-                    let f = foam_u.unwrap_or_else(|| tile.decide(x, x64, tau));
+                    let f =
+                        foam_u.unwrap_or_else(|| tile.decide(x, x64, origin_mag(self.grid), tau));
                     if f {
                         nf += 1;
                     } else if skin_u.unwrap_or_else(|| {

@@ -44,13 +44,17 @@ impl Cancel {
             return Some(work());
         }
         let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
+        let worker = std::thread::spawn(move || {
             let _ = tx.send(work());
         });
         loop {
             match rx.recv_timeout(std::time::Duration::from_millis(20)) {
                 Ok(t) => return Some(t),
-                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return None,
+                // The work panicked: the panic goes on here, as it would have inline.
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => match worker.join() {
+                    Err(panic) => std::panic::resume_unwind(panic),
+                    Ok(()) => unreachable!("the worker ended without sending"),
+                },
                 Err(std::sync::mpsc::RecvTimeoutError::Timeout) if self.requested() => {
                     return None;
                 }

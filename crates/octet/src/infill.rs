@@ -93,7 +93,7 @@ pub fn needs(b: geom::Aabb, o: &OctetOptions) -> Vec<geom::budget::Need> {
             grid_points(size.map(|s| s + 2.0 * margin), spacing),
             1e9,
             8.0,
-            "use smaller cells or a thicker shell (--octet-cell, --octet-shell): the grid's margin is one cell",
+            "use a thicker --octet-shell (the grid's spacing is half the shell), or larger --octet-cell where the spacing is held to a quarter cell (or check the model's units: --units)",
         ),
         Need::new(
             "the octet's super elements",
@@ -174,10 +174,12 @@ impl OctetOptions {
         if !(self.eps_max_mm > 0.0 && self.eps_max_mm.is_finite()) {
             return bad("the longest bridge ε_max (mm)", "positive", self.eps_max_mm);
         }
-        if w < 2.0 * self.t_min_mm {
+        // The octahedron's inradius 1/√(8/w² + 4/h²) must leave a cavity inside walls of
+        // T_min/2 (eq. 17–18): else no cell of the lattice can have one.
+        if 2.0 / (8.0 / (w * w) + 4.0 / (h * h)).sqrt() <= self.t_min_mm {
             return bad(
                 "the cell width w (mm)",
-                "at least two minimum walls T_min (a narrower cell has no cavity)",
+                "large enough that its octahedra hold a cavity inside walls of T_min (twice the inradius 1/√(8/w² + 4/h²) above T_min)",
                 w,
             );
         }

@@ -177,10 +177,17 @@ fn alive(pid: u32) -> Option<bool> {
         .then(|| proc.join(pid.to_string()).exists())
 }
 
+/// How long staging must have been left untouched before a run may take it for a killed
+/// run's: a live run writes into its staging every window, and a run on another machine
+/// sharing the folder (whose process this one cannot see) is live by this test too.
+const STALE_AFTER: std::time::Duration = std::time::Duration::from_secs(60);
+
 /// Removes what earlier runs staged beside `target` and could not remove themselves (a
 /// SIGKILL, a power cut): the entries named `{prefix}partial-PID` (or `….old`, a commit's
-/// backup) for a prefix of `prefixes` whose process no longer runs, saying so on stderr.
-/// An entry whose process runs, or where that cannot be told, is left alone.
+/// backup of the previous output) for a prefix of `prefixes`, whose process no longer runs
+/// here and which nothing has touched for [`STALE_AFTER`], saying so on stderr. A backup
+/// whose target is gone (the run was killed between a commit's two renames) is put back, not
+/// removed. An entry whose process runs, or where that cannot be told, is left alone.
 pub(crate) fn remove_stale(target: &Path, prefixes: &[String]) {
     let parent = match target.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
@@ -189,20 +196,37 @@ pub(crate) fn remove_stale(target: &Path, prefixes: &[String]) {
     let Ok(entries) = std::fs::read_dir(parent) else {
         return;
     };
+    let mut stale: Vec<(PathBuf, u32, bool)> = Vec::new();
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        let pid = prefixes.iter().find_map(|pre| {
+        let found = prefixes.iter().find_map(|pre| {
             let rest = name.strip_prefix(pre.as_str())?.strip_prefix("partial-")?;
-            rest.strip_suffix(".old")
-                .unwrap_or(rest)
-                .parse::<u32>()
-                .ok()
+            let (pid, backup) = match rest.strip_suffix(".old") {
+                Some(pid) => (pid, true),
+                None => (rest, false),
+            };
+            Some((pid.parse::<u32>().ok()?, backup))
         });
-        let Some(pid) = pid else { continue };
-        if pid == std::process::id() || alive(pid) != Some(false) {
+        let Some((pid, backup)) = found else { continue };
+        let untouched = e
+            .metadata()
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| t.elapsed().is_ok_and(|age| age >= STALE_AFTER));
+        if pid != std::process::id() && alive(pid) == Some(false) && untouched {
+            stale.push((e.path(), pid, backup));
+        }
+    }
+    // Backups first: one whose target is gone goes back in place.
+    stale.sort_by_key(|s| !s.2);
+    for (p, pid, backup) in stale {
+        if backup && !target.exists() && p.is_dir() && std::fs::rename(&p, target).is_ok() {
+            eprintln!(
+                "restored {} from {}: an earlier run (process {pid}) was killed while replacing it",
+                target.display(),
+                p.display()
+            );
             continue;
         }
-        let p = e.path();
         let gone = if p.is_dir() {
             std::fs::remove_dir_all(&p)
         } else {

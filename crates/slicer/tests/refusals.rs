@@ -341,12 +341,12 @@ fn sizes_beyond_the_machine_are_refused_before_any_work_saying_what_they_need() 
             says,
         );
     }
-    // Below two minimum walls, but small enough for the budget.
+    // Octahedra too small for a cavity inside 0.4 mm walls, but small enough for the budget.
     refused(
         &dir,
         &cube,
         &[&octet[..], &["--octet-cell", "0.5,1"]].concat(),
-        "--octet-cell: the cell width w (mm) must be at least two minimum walls",
+        "--octet-cell: the cell width w (mm) must be large enough that its octahedra hold a cavity",
     );
     // One huge coordinate: support planning, then slicing, would hang or ask for petabytes.
     for (x, extra) in [
@@ -458,8 +458,17 @@ fn inputs_that_would_mislead_are_refused_naming_the_real_fault() {
     let _ = std::fs::remove_dir_all(&aux);
 }
 
+/// Sets a file's or a directory's modification time to `ago` in the past.
+fn age(p: &Path, ago: std::time::Duration) {
+    let t = std::time::SystemTime::now() - ago;
+    std::fs::File::open(p).unwrap().set_modified(t).unwrap();
+}
+
 /// A run killed with SIGKILL cannot remove what it staged: the next run into the same place
-/// removes staging whose process is gone, says so, and leaves a running process's alone.
+/// removes staging whose process is gone and which nothing has touched for a minute, says
+/// so, and puts back a previous output a killed commit had moved aside; it leaves a running
+/// process's staging alone, and a dead one's that was written just now (a run on another
+/// machine sharing the folder looks dead from here).
 #[test]
 fn the_next_run_removes_what_a_killed_run_staged() {
     let dir = tmp("refusals-stale");
@@ -469,18 +478,26 @@ fn the_next_run_removes_what_a_killed_run_staged() {
     let mut child = Command::new("true").spawn().unwrap();
     let dead = child.id();
     child.wait().unwrap();
+    let minutes = std::time::Duration::from_secs(120);
     let stale_dir = dir.join(format!(".s.partial-{dead}"));
     std::fs::create_dir_all(&stale_dir).unwrap();
     std::fs::write(stale_dir.join("slice_00000.png"), b"x").unwrap();
-    let stale_backup = dir.join(format!(".s.partial-{dead}.old"));
-    std::fs::create_dir_all(&stale_backup).unwrap();
+    // The previous output, moved aside by a commit killed before it moved the new one in.
+    let backup = dir.join(format!(".s.partial-{dead}.old"));
+    std::fs::create_dir_all(&backup).unwrap();
+    std::fs::write(backup.join("manifest.json"), b"{}").unwrap();
     let stale_layers = dir.join(format!("cube.sl1.layers.partial-{dead}"));
     std::fs::write(&stale_layers, b"x").unwrap();
     let stale_zip = dir.join(format!("cube.sl1.partial-{dead}"));
     std::fs::write(&stale_zip, b"x").unwrap();
-    // A running process's (this test's own): kept.
+    for p in [&stale_dir, &backup, &stale_layers, &stale_zip] {
+        age(p, minutes);
+    }
+    // A running process's (this test's own), and a dead one's touched just now: kept.
     let live = dir.join(format!(".s.partial-{}", std::process::id()));
     std::fs::create_dir_all(&live).unwrap();
+    let fresh = dir.join(format!("cube.sl1.partial-{}", dead + 1_000_000));
+    std::fs::write(&fresh, b"x").unwrap();
     let o = slicer(&[
         model.to_str().unwrap(),
         "-q",
@@ -495,13 +512,24 @@ fn the_next_run_removes_what_a_killed_run_staged() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
-    for p in [&stale_dir, &stale_backup, &stale_layers, &stale_zip] {
+    for p in [&stale_dir, &backup, &stale_layers, &stale_zip] {
         assert!(!p.exists(), "{} left", p.display());
-        assert!(err.contains(&p.display().to_string()), "not said: {err}");
     }
+    for p in [&stale_dir, &stale_layers, &stale_zip] {
+        assert!(
+            err.contains(&format!("removed {}", p.display())),
+            "not said: {err}"
+        );
+    }
+    assert!(
+        err.contains(&format!("from {}", backup.display())),
+        "not restored: {err}"
+    );
     assert!(err.contains(&format!("process {dead}")), "{err}");
     assert!(live.exists(), "a live run's staging was removed");
+    assert!(fresh.exists(), "staging written just now was removed");
     std::fs::remove_dir_all(&live).unwrap();
+    std::fs::remove_file(&fresh).unwrap();
     assert_eq!(listing(&dir), ["cube.obj", "cube.sl1", "s"]);
 }
 

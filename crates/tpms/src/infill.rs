@@ -162,7 +162,7 @@ pub fn needs(b: geom::Aabb, o: &TpmsOptions) -> Vec<geom::budget::Need> {
             "the TPMS design's FEM elements",
             grid_points(size, fem_h) * (o.fem_samples as f64).powi(3),
             2e8,
-            400.0,
+            50.0,
             "use fewer --tpms-fem-voxels",
         ),
         Need::new(
@@ -170,7 +170,7 @@ pub fn needs(b: geom::Aabb, o: &TpmsOptions) -> Vec<geom::budget::Need> {
             grid_points(size, label),
             1e9,
             8.0,
-            "a coarser labelling voxel",
+            "a coarser labelling voxel (TpmsOptions::label_voxel_mm)",
         ),
         Need::new(
             "the TPMS distance grid",
@@ -184,7 +184,7 @@ pub fn needs(b: geom::Aabb, o: &TpmsOptions) -> Vec<geom::budget::Need> {
             o.volume_samples as f64,
             1e9,
             16.0,
-            "fewer volume samples",
+            "fewer volume samples (TpmsOptions::volume_samples)",
         ),
     ]
 }
@@ -216,7 +216,7 @@ pub fn check_fits(b: geom::Aabb, o: &TpmsOptions) -> Result<(), TpmsError> {
     if o.width_mm as f64 <= label {
         return bad(
             "the channel width W₀ (mm, --tpms-width)",
-            "wider than one voxel of the channel's labelling grid (0.5 mm, or the part's longest side / 200)",
+            "wider than one voxel of the channel's labelling grid (TpmsOptions::label_voxel_mm, at least the part's longest side / 200)",
             o.width_mm,
         );
     }

@@ -40,13 +40,25 @@ pub fn read_file(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
             "not a regular file",
         ));
     }
-    if meta.len() > max {
-        return Err(std::io::Error::new(
+    let too_large = |n: u64| {
+        std::io::Error::new(
             std::io::ErrorKind::FileTooLarge,
-            format!("{} bytes, more than the {max} read", meta.len()),
-        ));
+            format!("{n} bytes or more, more than the {max} read"),
+        )
+    };
+    if meta.len() > max {
+        return Err(too_large(meta.len()));
     }
-    std::fs::read(path)
+    // Bounded as it is read too: a file may grow meanwhile, or report no length.
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    std::io::Read::read_to_end(
+        &mut std::io::Read::take(std::fs::File::open(path)?, max.saturating_add(1)),
+        &mut bytes,
+    )?;
+    if bytes.len() as u64 > max {
+        return Err(too_large(bytes.len() as u64));
+    }
+    Ok(bytes)
 }
 
 /// Mesh file formats.
