@@ -77,6 +77,24 @@ fn values_that_would_exhaust_the_machine_or_print_nothing_are_refused() {
     );
 }
 
+/// A quick solid run of `model` into `out` with the archive `sl1`, and `extra` flags.
+fn solid_with_sl1(model: &Path, out: &Path, sl1: &Path, extra: &[&str]) -> std::process::Output {
+    let mut a = vec![
+        model.to_str().unwrap(),
+        "-q",
+        "-o",
+        out.to_str().unwrap(),
+        "--infill",
+        "solid",
+        "--layer-height",
+        "2",
+        "--sl1",
+        sl1.to_str().unwrap(),
+    ];
+    a.extend(extra);
+    slicer(&a)
+}
+
 #[test]
 fn an_archive_never_destroys_a_file() {
     let dir = tmp("refusals-archive");
@@ -131,19 +149,7 @@ fn an_archive_never_destroys_a_file() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("input model"));
     assert_eq!(std::fs::read(&model).unwrap(), original);
     // --force replaces an archive that is not the model.
-    let o = slicer(&[
-        model.to_str().unwrap(),
-        "-q",
-        "-o",
-        dir.join("s").to_str().unwrap(),
-        "--infill",
-        "solid",
-        "--layer-height",
-        "2",
-        "--sl1",
-        existing.to_str().unwrap(),
-        "--force",
-    ]);
+    let o = solid_with_sl1(&model, &dir.join("s"), &existing, &["--force"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_ne!(std::fs::read(&existing).unwrap(), b"keep me");
 }
@@ -498,18 +504,7 @@ fn the_next_run_removes_what_a_killed_run_staged() {
     std::fs::create_dir_all(&live).unwrap();
     let fresh = dir.join(format!("cube.sl1.partial-{}", dead + 1_000_000));
     std::fs::write(&fresh, b"x").unwrap();
-    let o = slicer(&[
-        model.to_str().unwrap(),
-        "-q",
-        "-o",
-        dir.join("s").to_str().unwrap(),
-        "--infill",
-        "solid",
-        "--layer-height",
-        "2",
-        "--sl1",
-        dir.join("cube.sl1").to_str().unwrap(),
-    ]);
+    let o = solid_with_sl1(&model, &dir.join("s"), &dir.join("cube.sl1"), &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     for p in [&stale_dir, &backup, &stale_layers, &stale_zip] {
