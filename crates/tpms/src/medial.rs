@@ -103,12 +103,20 @@ impl ZeroSet {
             };
         };
         let values = layers.concat();
+        let stop = std::sync::atomic::AtomicBool::new(false);
         let points: Vec<DVec3> = (0..nx * ny * nz)
             .into_par_iter()
             .flat_map_iter(|e| {
                 let (i, j, k) = (e % nx, e / nx % ny, e / (nx * ny));
                 let v = values[e];
                 let mut out = Vec::new();
+                // Polled once a row; asked, the rest of the set is left empty.
+                if i == 0 && cancel.requested() {
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
+                if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    return out;
+                }
                 for (di, dj, dk) in [(1, 0, 0), (0, 1, 0), (0, 0, 1)] {
                     let (a, b, c) = (i + di, j + dj, k + dk);
                     if a >= nx || b >= ny || c >= nz {
