@@ -96,7 +96,7 @@ pub fn needs(b: geom::Aabb, o: &OctetOptions) -> Vec<geom::budget::Need> {
             "use a thicker --octet-shell (the grid's spacing is half the shell), or larger --octet-cell where the spacing is held to a quarter cell (or check the model's units: --units)",
         ),
         Need::new(
-            "the octet's super elements",
+            "the octet's super elements' midpoint samples",
             grid_points(size, e) * (o.super_elements.samples as f64).powi(3),
             2e9,
             16.0,

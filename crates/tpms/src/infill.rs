@@ -148,14 +148,14 @@ impl TpmsOptions {
 }
 
 /// What the design of a part of box `b` would allocate ([`geom::budget`]): the FEM's
-/// elements and their sub-samples, the labelling grid, the distance grid and the volume
-/// samples, sized as [`TpmsInfill::new`] sizes them.
+/// elements and their sub-samples, the distance grid and the volume samples, sized as
+/// [`TpmsInfill::new`] sizes them. (The labelling grid needs no bound: its voxel is at least
+/// the longest side over 200.)
 pub fn needs(b: geom::Aabb, o: &TpmsOptions) -> Vec<geom::budget::Need> {
     use geom::budget::{Need, box_size, grid_points};
     let size = box_size(b);
     let longest = size.iter().fold(0.0f64, |a, &s| a.max(s));
     let fem_h = longest / o.fem_voxels as f64;
-    let label = (o.label_voxel_mm as f64).max(longest / 200.0);
     let sdf = o.sdf_spacing_mm as f64;
     vec![
         Need::new(
@@ -164,13 +164,6 @@ pub fn needs(b: geom::Aabb, o: &TpmsOptions) -> Vec<geom::budget::Need> {
             2e8,
             50.0,
             "use fewer --tpms-fem-voxels",
-        ),
-        Need::new(
-            "the TPMS channel's labelling grid",
-            grid_points(size, label),
-            1e9,
-            8.0,
-            "a coarser labelling voxel (TpmsOptions::label_voxel_mm)",
         ),
         Need::new(
             "the TPMS distance grid",
@@ -189,6 +182,12 @@ pub fn needs(b: geom::Aabb, o: &TpmsOptions) -> Vec<geom::budget::Need> {
     ]
 }
 
+/// The channel-labelling voxel for a part whose longest side is `longest` mm:
+/// [`TpmsOptions::label_voxel_mm`], coarsened to the side over 200 (§4.3's 200³ grid).
+fn label_voxel(o: &TpmsOptions, longest: f32) -> f32 {
+    o.label_voxel_mm.max(longest / 200.0)
+}
+
 /// Refuses a channel the part cannot hold: wider than the part's narrowest side, or a
 /// smallest period α longer than its longest side (not one cell of channel would fit), or
 /// periods or widths the labelling grid (of `label_mm` voxels) cannot see: a channel
@@ -198,7 +197,7 @@ pub fn check_fits(b: geom::Aabb, o: &TpmsOptions) -> Result<(), TpmsError> {
     let size = geom::budget::box_size(b);
     let narrowest = size.iter().fold(f64::INFINITY, |a, &s| a.min(s));
     let longest = size.iter().fold(0.0f64, |a, &s| a.max(s));
-    let label = (o.label_voxel_mm as f64).max(longest / 200.0);
+    let label = label_voxel(o, longest as f32) as f64;
     let bad = |what, why, value: f32| {
         Err(TpmsError::Option {
             what,
@@ -502,7 +501,7 @@ impl TpmsInfill {
         progress("connectivity (§4.1.3, eq. 4) and self-support (§4.1.4, eq. 6)")?;
         let t = Instant::now();
         let longest = surface.mesh().bounds().size().max_element();
-        let labels = LabelGrid::new(&surface, o.label_voxel_mm.max(longest / 200.0));
+        let labels = LabelGrid::new(&surface, label_voxel(o, longest));
         let min_voxels = connect::speck_voxels(o.width_mm, labels.h);
         let base = design::fields(o.surface, &dsn, &sdf, o.shell_mm, o.wall_mm).0;
         let make = |d: &Design| base.with_design(d);
