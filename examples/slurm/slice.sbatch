@@ -1,24 +1,52 @@
 #!/bin/bash
-# A Trabecula print sharded over a Slurm job array: each array task slices its share of the
-# layers (`--shard K/N`, K = the task's index), then one dependent job merges the shards.
+# One step of a Trabecula print sharded over Slurm (docs/sharding.md). `submit.sh` submits
+# all four with their dependencies; by hand:
 #
-#   sbatch --array=0-15 examples/slurm/slice.sbatch part.obj --foam-modulus 0.02
-#   sbatch --dependency=afterok:<array job id> --wrap \
-#       "slicer merge $SHARDS/shard-* -o part-slices --sl1 part.sl1"
+#   A=$(sbatch --parsable --array=0-15 slice.sbatch shard part.obj --foam-modulus 0.02)
+#   B=$(sbatch --parsable --dependency=afterok:$A slice.sbatch decide)
+#   C=$(sbatch --parsable --dependency=afterok:$B --array=0-15 slice.sbatch finish)
+#   sbatch --dependency=afterok:$C slice.sbatch merge part-slices --sl1 part.sl1
+#
+# 1. shard (array): each task evaluates its share of the layers (`--shard K/N`, K the task's
+#    index) and writes them raw with their summaries to $SHARDS/raw-K.
+# 2. decide (one task, serial, seconds): what holds every layer, from the summaries only.
+# 3. finish (array, the same N): each task renders its final slices to $SHARDS/finished-K.
+# 4. merge (one task): checks every file's hash and collects the stack and the archive.
 #
 # Every task must see the same model file and options (the shards carry a hash of both, and
-# merge refuses shards of different runs). SHARDS is a directory all nodes share.
-#SBATCH --job-name=trabecula-slice
+# the later steps refuse shards of different runs). SHARDS is a directory all nodes share.
+#SBATCH --job-name=trabecula
 #SBATCH --cpus-per-task=16
 #SBATCH --mem=8G
 #SBATCH --output=trabecula-%A_%a.log
 set -euo pipefail
-: "${SLURM_ARRAY_TASK_ID:?run as an array job (sbatch --array=0-N)}"
-# Slurm sets SLURM_ARRAY_TASK_COUNT for arrays; fall back on MAX - MIN + 1.
-COUNT="${SLURM_ARRAY_TASK_COUNT:-$(( ${SLURM_ARRAY_TASK_MAX:?} - ${SLURM_ARRAY_TASK_MIN:-0} + 1 ))}"
-INDEX=$(( SLURM_ARRAY_TASK_ID - ${SLURM_ARRAY_TASK_MIN:-0} ))
 SLICER="${SLICER:-slicer}"
 SHARDS="${SHARDS:-shards}"
-MODEL="$1"; shift
-mkdir -p "$SHARDS"
-exec "$SLICER" "$MODEL" "$@" --shard "$INDEX/$COUNT" -q -o "$SHARDS/shard-$INDEX"
+STEP="${1:?give the step: shard MODEL [options] | decide | finish | merge OUT [options]}"
+shift
+index() {
+    : "${SLURM_ARRAY_TASK_ID:?the $STEP step runs as an array job (sbatch --array=0-N)}"
+    echo $(( SLURM_ARRAY_TASK_ID - ${SLURM_ARRAY_TASK_MIN:-0} ))
+}
+count() {
+    # Slurm sets SLURM_ARRAY_TASK_COUNT for arrays; fall back on MAX - MIN + 1.
+    echo "${SLURM_ARRAY_TASK_COUNT:-$(( ${SLURM_ARRAY_TASK_MAX:?} - ${SLURM_ARRAY_TASK_MIN:-0} + 1 ))}"
+}
+case "$STEP" in
+    shard)
+        MODEL="${1:?give the model}"; shift
+        mkdir -p "$SHARDS"
+        K=$(index); N=$(count)
+        exec "$SLICER" "$MODEL" "$@" --shard "$K/$N" -q -o "$SHARDS/raw-$K" ;;
+    decide)
+        exec "$SLICER" decide "$SHARDS"/raw-* -q -o "$SHARDS/decisions.json" ;;
+    finish)
+        K=$(index)
+        exec "$SLICER" finish "$SHARDS/raw-$K" -d "$SHARDS/decisions.json" -q "$@" \
+            -o "$SHARDS/finished-$K" ;;
+    merge)
+        OUT="${1:?give the output directory}"; shift
+        exec "$SLICER" merge "$SHARDS"/finished-* -q -o "$OUT" "$@" ;;
+    *)
+        echo "unknown step $STEP: shard, decide, finish or merge" >&2; exit 2 ;;
+esac

@@ -129,11 +129,15 @@ impl PixelGrid {
     /// 8-bit grey image of the coverage, PNG row order (row 0 = largest y).
     pub fn grey(&self, coverage: &[u16]) -> Vec<u8> {
         let full = (self.supersample * self.supersample) as u32;
+        // A table, not a division per pixel (a fifth of a finished slice's time).
+        let table: Vec<u8> = (0..=full)
+            .map(|c| ((c * 255 + full / 2) / full) as u8)
+            .collect();
         let mut img = vec![0u8; coverage.len()];
         for (r, row) in coverage.chunks(self.width).enumerate() {
             let dst = &mut img[(self.height - 1 - r) * self.width..(self.height - r) * self.width];
             for (d, &c) in dst.iter_mut().zip(row) {
-                *d = ((c as u32 * 255 + full / 2) / full) as u8;
+                *d = table[(c as usize).min(full as usize)];
             }
         }
         img

@@ -17,7 +17,7 @@ use std::path::PathBuf;
     about,
     long_about = None,
     allow_negative_numbers = true,
-    after_help = "Also: `slicer merge SHARD_DIR... -o DIR [--sl1 FILE]` assembles the shards of a run made with --slices or --shard (`slicer merge --help`; docs/sharding.md)."
+    after_help = "Sharded runs (docs/sharding.md): `slicer MODEL [options] --shard K/N -o SHARD` on each machine, then `slicer decide SHARD... -o decisions.json` (serial, small), `slicer finish SHARD -d decisions.json -o FINISHED` on each machine, and `slicer merge FINISHED... -o DIR [--sl1 FILE]` (`slicer decide|finish|merge --help`)."
 )]
 pub struct Args {
     /// The model file (.obj, .stl, .gltf, .glb or .3mf).
@@ -456,20 +456,70 @@ fn parse_units(s: &str) -> Result<Units, String> {
     Units::parse(s).ok_or_else(|| format!("unknown unit {s:?} (use mm, cm, m, in, ft or um)"))
 }
 
+/// `slicer decide`: step 2 of a sharded run, serial, over the shards' summaries only.
+#[derive(clap::Parser, Debug, Clone)]
+#[command(
+    name = "slicer decide",
+    version,
+    about = "Decides what holds every layer of a sharded run — pillars and supports, top down, or the islands dropped, bottom up — from the summaries the shards wrote (kilobytes to megabytes, not their layers), into one decisions file for `slicer finish`. Refuses shards of different runs, gaps, overlaps and any file that differs from what its shard wrote, naming it."
+)]
+pub struct DecideArgs {
+    /// The shards' output directories (`slicer MODEL --shard K/N -o DIR`), in any order.
+    #[arg(required = true, value_name = "SHARD_DIR")]
+    pub shards: Vec<PathBuf>,
+
+    /// The decisions file to write (replaced only when complete).
+    #[arg(long, short, value_name = "FILE")]
+    pub output: PathBuf,
+
+    /// No summary line.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `slicer finish`: step 3 of a sharded run, one shard.
+#[derive(clap::Parser, Debug, Clone)]
+#[command(
+    name = "slicer finish",
+    version,
+    about = "Renders one shard's final slices (PNG, and the SL1 archive's layers when the run has a printer) from its raw layers and the decisions of `slicer decide`, in parallel with the other shards; `slicer merge` then only checks and collects them."
+)]
+pub struct FinishArgs {
+    /// The shard's directory (`slicer MODEL --shard K/N -o DIR`).
+    #[arg(value_name = "SHARD_DIR")]
+    pub shard: PathBuf,
+
+    /// The decisions file of `slicer decide`.
+    #[arg(long, short, value_name = "FILE")]
+    pub decisions: PathBuf,
+
+    /// Where the finished shard goes (a new directory, not the shard's own).
+    #[arg(long, short, value_name = "DIR")]
+    pub output: PathBuf,
+
+    /// Also write each slice's contours as SVG.
+    #[arg(long)]
+    pub svg: bool,
+
+    /// No progress bar or summary.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
 /// `slicer merge`: assembles the shards of one run into its stack, manifest and archive.
-#[derive(Parser, Debug, Clone)]
+#[derive(clap::Parser, Debug, Clone)]
 #[command(
     name = "slicer merge",
     version,
-    about = "Assembles the shards written by `slicer MODEL --slices A..B` into the stack, manifest and SL1 archive a one-process run writes (byte for byte); refuses shards of different runs, gaps and overlaps, naming them."
+    about = "Assembles the finished shards of `slicer finish` into the stack, manifest and SL1 archive a one-process run writes (byte for byte), checking every file against the hash its shard recorded; given the raw shards of `slicer MODEL --shard K/N` instead, it decides and finishes them here first (serially). Refuses shards of different runs, gaps, overlaps, a file that differs, and an output that is, holds or lies inside an input shard, naming them."
 )]
 pub struct MergeArgs {
-    /// The shards' output directories, in any order.
+    /// The finished shards' directories (or the raw shards'), in any order.
     #[arg(required = true, value_name = "SHARD_DIR")]
     pub shards: Vec<PathBuf>,
 
     /// Where the stack goes (replaced only when complete, and only if it holds nothing but
-    /// slices).
+    /// slices; never an input shard).
     #[arg(long, short, value_name = "DIR")]
     pub output: PathBuf,
 
@@ -481,13 +531,36 @@ pub struct MergeArgs {
     #[arg(long)]
     pub force: bool,
 
-    /// Also write each slice's contours as SVG.
+    /// Also write each slice's contours as SVG (finished shards must have been finished with
+    /// --svg).
     #[arg(long)]
     pub svg: bool,
 
     /// No progress bar or summary.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+impl DecideArgs {
+    /// Arguments as the command line would give them after `decide`.
+    pub fn from_args<I: IntoIterator<Item = T>, T: Into<std::ffi::OsString> + Clone>(
+        args: I,
+    ) -> Result<DecideArgs, clap::Error> {
+        DecideArgs::try_parse_from(
+            std::iter::once("slicer decide".into()).chain(args.into_iter().map(Into::into)),
+        )
+    }
+}
+
+impl FinishArgs {
+    /// Arguments as the command line would give them after `finish`.
+    pub fn from_args<I: IntoIterator<Item = T>, T: Into<std::ffi::OsString> + Clone>(
+        args: I,
+    ) -> Result<FinishArgs, clap::Error> {
+        FinishArgs::try_parse_from(
+            std::iter::once("slicer finish".into()).chain(args.into_iter().map(Into::into)),
+        )
+    }
 }
 
 impl MergeArgs {

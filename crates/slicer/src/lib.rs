@@ -30,10 +30,10 @@ mod shard;
 mod sl1;
 mod supports;
 
-pub use cli::{Args, Infill, IslandPolicy, MergeArgs, Skin, SupportMode};
+pub use cli::{Args, DecideArgs, FinishArgs, Infill, IslandPolicy, MergeArgs, Skin, SupportMode};
 pub use export::MeshReport;
 pub use output::{Manifest, RunStats, remove_partials};
-pub use shard::merge;
+pub use shard::{decide, finish, merge};
 pub use sl1::Printer;
 pub use supports::{IslandReport, MidAir, SupportOptions, SupportReport};
 
@@ -192,6 +192,8 @@ fn check_outputs(args: &Args) -> Result<(), SliceError> {
         check_archive("--export-mesh", mesh, &out, Some(&args.model), args.force)?;
     }
     match &args.sl1 {
+        // A shard writes no archive (merge does): its --sl1 names only the printer's grid.
+        Some(_) if args.slices.is_some() || args.shard.is_some() => Ok(()),
         Some(sl1) => check_archive("--sl1", sl1, &out, Some(&args.model), args.force),
         None => Ok(()),
     }
@@ -438,23 +440,24 @@ pub fn run_with(args: &Args, control: &Control) -> Result<Summary, SliceError> {
     let mut fin = finish::Finisher::new(
         &spec,
         &out_dir,
-        args.sl1.as_deref().map(|p| (p, args.printer)),
+        args.sl1.as_deref(),
+        false,
         args.svg,
         args.quiet,
     )?;
     let t_slice = Instant::now();
     let ordering = std::sync::atomic::Ordering::SeqCst;
     control.total.store(plan.count, ordering);
-    fin.feed(&spec.order(), window(), |chunk| {
+    let held = finish::stream(&spec, &mut fin, window(), |chunk| {
         if control.cancelled() {
             return Err(SliceError::Interrupted);
         }
         let raw = stream(&grid, &plan, &bvh, &mut *infill, chunk)?;
         control.done.fetch_add(chunk.len(), ordering);
-        Ok(raw.into_par_iter().map(|r| spec.ready(r)).collect())
+        Ok(raw)
     })?;
     let slice_s = t_slice.elapsed().as_secs_f64();
-    let manifest = fin.manifest()?;
+    let manifest = fin.manifest(&held)?;
     let total = t0.elapsed().as_secs_f64();
     let px = (plan.count * grid.width * grid.height) as f64;
     let run = output::RunStats {
@@ -502,7 +505,7 @@ pub fn run_shard(args: &Args) -> Result<PathBuf, SliceError> {
     } = plan_run(args, &geom::process::Cancel::new(cancelled))?;
     let range = match (args.slices, args.shard) {
         (Some(r), _) => r,
-        (None, Some((k, n))) => (k * spec.slices / n, (k + 1) * spec.slices / n),
+        (None, Some((k, n))) => shard_range(k, n, &bvh, &grid, &plan),
         (None, None) => unreachable!("checked above"),
     };
     let out_dir = args.output_dir();
@@ -518,6 +521,63 @@ pub fn run_shard(args: &Args) -> Result<PathBuf, SliceError> {
     )?;
     Ok(out_dir)
 }
+
+/// Shard k of n: a range of slices of about 1/n of the run's work. A slice costs about one
+/// unit per pixel inside the part (where the infill is evaluated) and [`GRID_COST`] per pixel
+/// of the grid (finding, encoding and writing it), estimated from the part's section areas
+/// at up to 256 heights: every shard computes the same cuts, from the model alone.
+fn shard_range(
+    k: usize,
+    n: usize,
+    bvh: &MeshBvh,
+    grid: &PixelGrid,
+    plan: &LayerPlan,
+) -> (usize, usize) {
+    let count = plan.count;
+    let samples = count.clamp(1, 256);
+    let at = |j: usize| (j as f64 + 0.5) * count as f64 / samples as f64 - 0.5;
+    let areas: Vec<f64> = (0..samples)
+        .into_par_iter()
+        .map(|j| {
+            bvh.section(plan.z(at(j).round().clamp(0.0, count as f64 - 1.0) as usize))
+                .area()
+                .abs()
+        })
+        .collect();
+    let px = grid.pixel * grid.pixel;
+    let fixed = GRID_COST * (grid.width * grid.height) as f64;
+    // Each slice's cost, the section area interpolated between the samples around it.
+    let mut prefix = vec![0.0; count + 1];
+    for i in 0..count {
+        let t = (i as f64 + 0.5) * samples as f64 / count as f64 - 0.5;
+        let (j0, f) = (
+            t.floor().clamp(0.0, samples as f64 - 1.0) as usize,
+            t - t.floor(),
+        );
+        let j1 = (j0 + 1).min(samples - 1);
+        let area = if t < 0.0 {
+            areas[0]
+        } else {
+            areas[j0] * (1.0 - f) + areas[j1] * f
+        };
+        prefix[i + 1] = prefix[i] + area / px + fixed;
+    }
+    let cut = |k: usize| {
+        if k == 0 {
+            return 0;
+        }
+        if k >= n {
+            return count;
+        }
+        let goal = prefix[count] * k as f64 / n as f64;
+        prefix.partition_point(|&p| p < goal).min(count)
+    };
+    (cut(k), cut(k + 1))
+}
+
+/// A grid pixel's cost relative to an inside pixel's in [`shard_range`] (measured on spot
+/// with the foam: 5 ms a slice of 0.9 M pixels outside the part, 75 ns an inside pixel).
+const GRID_COST: f64 = 0.07;
 
 /// The mesh export of the flags: its path and voxel, and its estimated triangles (refused
 /// above `--max-triangles`, before any other work).

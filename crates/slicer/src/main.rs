@@ -1,6 +1,6 @@
 //! `slicer`: a mesh in, a printable slice stack out (`slicer MODEL [options]`), a shard of it
-//! (`--slices A..B`), or shards assembled (`slicer merge SHARD_DIR... -o DIR`). All flags are
-//! defined in `cli.rs`.
+//! (`--slices A..B`), or a sharded run's later steps (`slicer decide`, `slicer finish`,
+//! `slicer merge`). All flags are defined in `cli.rs`.
 
 use clap::Parser;
 
@@ -16,12 +16,17 @@ fn main() -> std::process::ExitCode {
         slicer::cancel();
     });
     let argv: Vec<std::ffi::OsString> = std::env::args_os().collect();
-    let done = if argv.get(1).is_some_and(|a| a == "merge") {
-        let m = slicer::MergeArgs::parse_from(
-            std::iter::once(std::ffi::OsString::from("slicer merge"))
-                .chain(argv[2..].iter().cloned()),
-        );
-        slicer::merge(&m).map(|_| ())
+    let sub = |name: &str| {
+        std::iter::once(std::ffi::OsString::from(format!("slicer {name}")))
+            .chain(argv[2..].iter().cloned())
+    };
+    let step = argv.get(1).and_then(|a| a.to_str());
+    let done = if step == Some("merge") {
+        slicer::merge(&slicer::MergeArgs::parse_from(sub("merge"))).map(|_| ())
+    } else if step == Some("decide") {
+        slicer::decide(&slicer::DecideArgs::parse_from(sub("decide"))).map(|_| ())
+    } else if step == Some("finish") {
+        slicer::finish(&slicer::FinishArgs::parse_from(sub("finish"))).map(|_| ())
     } else {
         let args = slicer::Args::parse();
         if args.slices.is_some() || args.shard.is_some() {

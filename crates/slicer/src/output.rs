@@ -275,6 +275,10 @@ fn is_ours(name: &str) -> bool {
         "manifest.json",
         "run.json",
         "shard.json",
+        "summary.json",
+        "masks.bin",
+        "finished.json",
+        "shadow.png",
         "report.json",
         "history.csv",
         "history.png",
@@ -284,7 +288,7 @@ fn is_ours(name: &str) -> bool {
     ]
     .contains(&name)
         || (name.starts_with("slice_") && (name.ends_with(".png") || name.ends_with(".svg")))
-        || (name.starts_with("raw_") && name.ends_with(".png"))
+        || ((name.starts_with("raw_") || name.starts_with("sl1_")) && name.ends_with(".png"))
 }
 
 impl Stage {
@@ -316,6 +320,15 @@ impl Stage {
     pub fn write(&self, name: &str, bytes: &[u8]) -> Result<(), SliceError> {
         let p = self.dir.join(name);
         std::fs::write(&p, bytes).map_err(|e| SliceError::Output {
+            path: p,
+            reason: e.to_string(),
+        })
+    }
+
+    /// A file written into the stage, read back.
+    pub fn read(&self, name: &str) -> Result<Vec<u8>, SliceError> {
+        let p = self.dir.join(name);
+        std::fs::read(&p).map_err(|e| SliceError::Output {
             path: p,
             reason: e.to_string(),
         })

@@ -1,38 +1,122 @@
-//! Runs sharded across machines. Every slice's infill is independent and deterministic, so
-//! `--slices A..B` evaluates only those layers, on any machine, and writes them raw
-//! (`raw_%05d.png`: 16-bit RGB, bottom row first — infill, skin and inside in samples per
-//! pixel) with `shard.json` (the range, the run's spec, and a hash of the model's bytes and
-//! of every option that changes the output). What holds each layer — pillars and supports,
-//! built from the top down, or island filtering, from the bottom up — needs the layers
-//! around it, so `slicer merge` does that part, the serial one, over the raw layers of all
-//! shards in order, and writes exactly what a one-process run writes. No scheduler: a batch
-//! engine runs the shards (docs/sharding.md, with a Slurm array and a Kubernetes Indexed
-//! Job).
+//! Runs sharded across machines, in the three steps of [`crate::finish`]:
+//!
+//! 1. **Shards** (`--slices A..B` or `--shard K/N`, in parallel): evaluate their layers and
+//!    write them raw (`raw_%05d.png`: grey, bottom row first — what the infill prints, in
+//!    samples per pixel, before what holds it is added) with their summaries (`summary.json`, and for pillars
+//!    `masks.bin`: two deflated bit masks a layer), and `shard.json`: the range, the run's
+//!    spec, a hash of the model's bytes and of every option that changes the output, and
+//!    every file with its size and SHA-256.
+//! 2. **`slicer decide`** (serial, over the summaries only): what holds each layer — the
+//!    columns' spans, or the regions dropped — into one decisions file.
+//! 3. **`slicer finish`** (each shard, in parallel): renders the shard's final slices from
+//!    its raw layers and the decisions, PNG-encoded (and the archive's layers), with
+//!    `finished.json` (sums for the manifest, files and hashes).
+//!
+//! **`slicer merge`** then only checks and collects: every file against its hash, the
+//! manifest, and the archive from the finished layers, stored as they are. Given raw shards
+//! it runs steps 2 and 3 itself first. Every step writes into a staging directory renamed
+//! into place when complete, so a half-written shard is never taken for one; every reader
+//! checks what it reads against the hash its writer recorded, and names the file that
+//! differs. No scheduler: a batch engine runs the steps (docs/sharding.md, with a Slurm
+//! array and a Kubernetes Indexed Job).
 
-use crate::cli::{Args, MergeArgs};
-use crate::finish::{Finisher, RawSlice, Spec};
+use crate::cli::{Args, DecideArgs, FinishArgs, MergeArgs};
+use crate::finish::{self, Decider, Finisher, Held, RawSlice, Renderer, Spec, Summary, Sums};
+use crate::islands::LayerRegions;
 use crate::output::{self, Stage};
-use crate::{SliceError, Summary};
+use crate::supports::{Bits, Island, LayerMasks};
+use crate::{SliceError, Summary as RunSummary};
 use geom::bvh::MeshBvh;
 use geom::raster::{LayerPlan, PixelGrid};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use sha2::Digest;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-const FORMAT: &str = "trabecula-shard/1";
+const SHARD: &str = "trabecula-shard/2";
+const DECISIONS: &str = "trabecula-decisions/1";
+const FINISHED: &str = "trabecula-finished/1";
 
-/// `shard.json`.
+/// A file a step wrote: its name, size and SHA-256 (hex).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct FileHash {
+    name: String,
+    bytes: u64,
+    sha256: String,
+}
+
+fn sha256(bytes: &[u8]) -> String {
+    let d = sha2::Sha256::digest(bytes);
+    d.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+impl FileHash {
+    fn of(name: &str, bytes: &[u8]) -> FileHash {
+        FileHash {
+            name: name.into(),
+            bytes: bytes.len() as u64,
+            sha256: sha256(bytes),
+        }
+    }
+}
+
+/// `shard.json`: step 1's manifest.
 #[derive(Serialize, Deserialize)]
 struct ShardManifest {
     format: String,
     /// Hash of the model's bytes and of every option that changes the output (FNV-1a, 64
-    /// bits: an identity check between shards, not a security one).
+    /// bits: an identity check between shards; the files' own hashes are SHA-256).
     run: String,
     /// Slices A..B (B excluded) of `spec.slices`.
     range: [usize; 2],
-    /// Files of the infill's (report, history) beside the raw layers.
-    files: Vec<String>,
+    /// Every file of the shard but this one.
+    files: Vec<FileHash>,
+    /// Those of the infill's (report, history), copied to the output.
+    infill_files: Vec<String>,
+    spec: Spec,
+}
+
+/// A layer's summary as a shard stores it: the islands and the offset and length of its
+/// deflated masks in `masks.bin` (pillars), or its region graph (dropping).
+#[derive(Serialize, Deserialize)]
+struct StoredSummary {
+    index: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    islands: Option<Vec<Island>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    masks: Option<[usize; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    regions: Option<LayerRegions>,
+}
+
+/// The decisions file: step 2's output, for every shard's step 3.
+#[derive(Serialize, Deserialize)]
+struct Decisions {
+    format: String,
+    run: String,
+    slices: usize,
+    /// The SHA-256 of each shard's `shard.json`, by range: the shards decided for.
+    shards: Vec<([usize; 2], String)>,
+    held: Held,
+    /// The regions each layer drops, for the layers that drop any (`--islands drop`).
+    dropped: Vec<(usize, Vec<u32>)>,
+}
+
+/// `finished.json`: step 3's manifest.
+#[derive(Serialize, Deserialize)]
+struct FinishedManifest {
+    format: String,
+    run: String,
+    range: [usize; 2],
+    /// Every file of the finished shard but this one.
+    files: Vec<FileHash>,
+    infill_files: Vec<String>,
+    /// Σ grey of each slice of the range, in order.
+    grey: Vec<u64>,
+    sums: Sums,
+    svg: bool,
+    held: Held,
     spec: Spec,
 }
 
@@ -45,7 +129,7 @@ fn fnv(h: u64, bytes: &[u8]) -> u64 {
 /// The run's identity: the model's bytes and the options, less those that only say where
 /// the output goes or how it is shown.
 fn run_hash(args: &Args) -> Result<String, SliceError> {
-    let bytes = std::fs::read(&args.model).map_err(|e| SliceError::Output {
+    let bytes = geom::io::read_file(&args.model, u64::MAX).map_err(|e| SliceError::Output {
         path: args.model.clone(),
         reason: e.to_string(),
     })?;
@@ -66,44 +150,40 @@ fn raw_name(i: usize) -> String {
     format!("raw_{i:05}.png")
 }
 
-/// A raw slice as a 16-bit RGB PNG.
-fn encode(r: &RawSlice, g: &PixelGrid) -> Vec<u8> {
+/// A raw layer's printed coverage ([`RawSlice::printed`]) as a grey PNG, 8-bit (16-bit
+/// above 15 × 15 samples a pixel).
+fn encode(printed: &[u16], g: &PixelGrid, full: u16) -> Vec<u8> {
     use image::ImageEncoder;
-    let mut px = Vec::with_capacity(6 * g.width * g.height);
-    for k in 0..g.width * g.height {
-        let skin = r.skin.get(k).copied().unwrap_or(0);
-        for v in [r.infill[k], skin, r.inside[k]] {
-            px.extend_from_slice(&v.to_ne_bytes());
-        }
-    }
+    let (px, kind): (Vec<u8>, _) = if full <= 255 {
+        (
+            printed.iter().map(|&v| v as u8).collect(),
+            image::ExtendedColorType::L8,
+        )
+    } else {
+        (
+            printed.iter().flat_map(|v| v.to_ne_bytes()).collect(),
+            image::ExtendedColorType::L16,
+        )
+    };
     let mut out = Vec::new();
     image::codecs::png::PngEncoder::new_with_quality(
         &mut out,
         image::codecs::png::CompressionType::Fast,
         image::codecs::png::FilterType::Sub,
     )
-    .write_image(
-        &px,
-        g.width as u32,
-        g.height as u32,
-        image::ExtendedColorType::Rgb16,
-    )
+    .write_image(&px, g.width as u32, g.height as u32, kind)
     .expect("in-memory PNG encoding");
     out
 }
 
-/// Reads raw slice i back from its shard.
-fn decode(path: &Path, index: usize, g: &PixelGrid) -> Result<RawSlice, SliceError> {
+/// Reads a raw layer's printed coverage back from its bytes.
+fn decode(path: &Path, bytes: &[u8], g: &PixelGrid, full: u16) -> Result<Vec<u16>, SliceError> {
     let bad = |reason: String| SliceError::Output {
         path: path.into(),
         reason,
     };
-    let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
-    let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
+    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png)
         .map_err(|e| bad(format!("not a raw layer: {e}")))?;
-    let image::DynamicImage::ImageRgb16(img) = img else {
-        return Err(bad("not a 16-bit RGB raw layer".into()));
-    };
     if (img.width() as usize, img.height() as usize) != (g.width, g.height) {
         return Err(bad(format!(
             "{}×{} pixels, the run's grid is {}×{}",
@@ -113,26 +193,91 @@ fn decode(path: &Path, index: usize, g: &PixelGrid) -> Result<RawSlice, SliceErr
             g.height
         )));
     }
-    let n = g.width * g.height;
-    let (mut infill, mut skin, mut inside) = (
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-    );
-    for p in img.pixels() {
-        infill.push(p.0[0]);
-        skin.push(p.0[1]);
-        inside.push(p.0[2]);
+    let v: Vec<u16> = match (img, full <= 255) {
+        (image::DynamicImage::ImageLuma8(i), true) => {
+            i.into_raw().into_iter().map(u16::from).collect()
+        }
+        (image::DynamicImage::ImageLuma16(i), false) => i.into_raw(),
+        _ => return Err(bad("not a raw layer of this run's supersampling".into())),
+    };
+    if v.iter().any(|&c| c > full) {
+        return Err(bad(format!(
+            "a pixel holds more than the {full} samples a pixel has"
+        )));
     }
-    Ok(RawSlice {
-        index,
-        inside,
-        infill,
-        skin,
-    })
+    Ok(v)
 }
 
-/// Writes the shard `range` of the run into `out_dir`.
+fn deflate(bytes: &[u8]) -> Vec<u8> {
+    use std::io::Write;
+    let mut e = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::fast());
+    e.write_all(bytes).expect("in-memory deflate");
+    e.finish().expect("in-memory deflate")
+}
+
+fn inflate(bytes: &[u8], limit: usize) -> Option<Vec<u8>> {
+    use std::io::Read;
+    let mut out = Vec::new();
+    flate2::read::DeflateDecoder::new(bytes)
+        .take(limit as u64 + 1)
+        .read_to_end(&mut out)
+        .ok()?;
+    (out.len() <= limit).then_some(out)
+}
+
+/// Reads a file a manifest lists, refusing it (by name) when its size or hash differ.
+fn read_checked(dir: &Path, f: &FileHash) -> Result<Vec<u8>, SliceError> {
+    let p = dir.join(&f.name);
+    let bad = |reason: String| SliceError::Output {
+        path: p.clone(),
+        reason,
+    };
+    let bytes = geom::io::read_file(&p, f.bytes.saturating_add(1))
+        .map_err(|e| bad(format!("cannot be read ({e}): the shard is incomplete")))?;
+    if bytes.len() as u64 != f.bytes {
+        return Err(bad(format!(
+            "is {} bytes, its shard recorded {}: truncated or replaced",
+            bytes.len(),
+            f.bytes
+        )));
+    }
+    if sha256(&bytes) != f.sha256 {
+        return Err(bad(
+            "differs from what its shard wrote (SHA-256): edited or replaced".into(),
+        ));
+    }
+    Ok(bytes)
+}
+
+fn listed<'a>(files: &'a [FileHash], dir: &Path, name: &str) -> Result<&'a FileHash, SliceError> {
+    files
+        .iter()
+        .find(|f| f.name == name)
+        .ok_or_else(|| SliceError::Output {
+            path: dir.join(name),
+            reason: "is not in its shard's list of files: not a complete shard".into(),
+        })
+}
+
+/// Writes files into a stage, recording their hashes.
+struct Hashed {
+    stage: Stage,
+    files: Vec<FileHash>,
+}
+
+impl Hashed {
+    fn write(&mut self, name: &str, bytes: &[u8]) -> Result<(), SliceError> {
+        self.stage.write(name, bytes)?;
+        self.files.push(FileHash::of(name, bytes));
+        Ok(())
+    }
+}
+
+fn json<T: Serialize>(v: &T) -> Vec<u8> {
+    (serde_json::to_string_pretty(v).unwrap() + "\n").into_bytes()
+}
+
+/// Step 1: writes the shard `range` of the run into `out_dir`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn write(
     args: &Args,
@@ -151,39 +296,87 @@ pub(crate) fn write(
         )));
     }
     let run = run_hash(args)?;
-    let stage = Stage::new(out_dir)?;
+    let mut out = Hashed {
+        stage: Stage::new(out_dir)?,
+        files: Vec::new(),
+    };
     let progress = output::progress((b - a) as u64, args.quiet);
-    let order: Vec<usize> = (a..b).collect();
+    let order: Vec<usize> = spec
+        .order()
+        .into_iter()
+        .filter(|i| (a..b).contains(i))
+        .collect();
+    // The layer before the range in the finishing order, which its first summary is over.
+    let mut before: Option<RawSlice> = match order.first().and_then(|&i| spec.before(i)) {
+        Some(j) => crate::stream(grid, plan, bvh, infill, &[j])?.pop(),
+        None => None,
+    };
+    let mut summaries = Vec::new();
+    let mut masks = Vec::new();
     for chunk in order.chunks(crate::window()) {
         let raw = crate::stream(grid, plan, bvh, infill, chunk)?;
-        let pngs: Vec<(usize, Vec<u8>)> =
-            raw.par_iter().map(|r| (r.index, encode(r, grid))).collect();
-        for (i, png) in pngs {
-            stage.write(&raw_name(i), &png)?;
+        let done: Vec<(Vec<u8>, Summary)> = (0..raw.len())
+            .into_par_iter()
+            .map(|j| {
+                let bf = if j == 0 {
+                    before.as_ref()
+                } else {
+                    Some(&raw[j - 1])
+                };
+                let png = encode(&raw[j].printed(spec.full()), grid, spec.full());
+                (png, Summary::of(spec, &raw[j], bf))
+            })
+            .collect();
+        for ((png, s), r) in done.into_iter().zip(&raw) {
+            out.write(&raw_name(r.index), &png)?;
+            summaries.push(match s {
+                Summary::Pillar(m) => {
+                    let mut bits = m.covered.to_bytes();
+                    bits.extend(m.inside.to_bytes());
+                    let z = deflate(&bits);
+                    let at = [masks.len(), z.len()];
+                    masks.extend(z);
+                    StoredSummary {
+                        index: r.index,
+                        islands: Some(m.islands),
+                        masks: Some(at),
+                        regions: None,
+                    }
+                }
+                Summary::Drop(l) => StoredSummary {
+                    index: r.index,
+                    islands: None,
+                    masks: None,
+                    regions: Some(l),
+                },
+            });
             progress.inc(1);
         }
+        before = raw.into_iter().last();
     }
     progress.finish_and_clear();
-    let mut files = Vec::new();
+    out.write("summary.json", &json(&summaries))?;
+    if spec.islands == "pillar" {
+        out.write("masks.bin", &masks)?;
+    }
+    let mut infill_files = Vec::new();
     for (name, bytes) in infill.files() {
-        stage.write(&name, &bytes)?;
-        files.push(name);
+        out.write(&name, &bytes)?;
+        infill_files.push(name);
     }
     let m = ShardManifest {
-        format: FORMAT.into(),
+        format: SHARD.into(),
         run,
         range: [a, b],
-        files,
+        files: out.files,
+        infill_files,
         spec: spec.clone(),
     };
-    stage.write(
-        "shard.json",
-        (serde_json::to_string_pretty(&m).unwrap() + "\n").as_bytes(),
-    )?;
-    stage.commit()?;
+    out.stage.write("shard.json", &json(&m))?;
+    out.stage.commit()?;
     if !args.quiet {
         eprintln!(
-            "shard {a}..{b} of {} slices → {} (run {})",
+            "shard {a}..{b} of {} slices → {} (run {}); next: slicer decide",
             spec.slices,
             out_dir.display(),
             m.run
@@ -192,72 +385,483 @@ pub(crate) fn write(
     Ok(())
 }
 
-/// Assembles the shards into the run's stack, manifest and archive.
-pub fn merge(m: &MergeArgs) -> Result<Summary, SliceError> {
-    let t0 = Instant::now();
-    let mut shards: Vec<(PathBuf, ShardManifest)> = Vec::new();
-    for dir in &m.shards {
-        let p = dir.join("shard.json");
+/// Reads `NAME.json` of each directory, checking its format and that all are of one run and
+/// cover the run's slices once, without gaps; sorted by range.
+fn read_all<T: serde::de::DeserializeOwned>(
+    dirs: &[PathBuf],
+    name: &str,
+    format: &str,
+    head: impl Fn(&T) -> (&str, &str, [usize; 2], usize),
+) -> Result<Vec<(PathBuf, T)>, SliceError> {
+    let mut all: Vec<(PathBuf, T)> = Vec::new();
+    for dir in dirs {
         let bad = |reason: String| SliceError::Output {
             path: dir.clone(),
             reason,
         };
-        let text = std::fs::read_to_string(&p)
-            .map_err(|e| bad(format!("is not a shard (no shard.json: {e})")))?;
-        let s: ShardManifest = serde_json::from_str(&text)
-            .map_err(|e| bad(format!("shard.json is not a shard's: {e}")))?;
-        if s.format != FORMAT {
-            return Err(bad(format!("shard.json is {:?}, not {FORMAT}", s.format)));
+        let text = std::fs::read_to_string(dir.join(name))
+            .map_err(|e| bad(format!("is not a shard (no {name}: {e})")))?;
+        let value: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(format!("{name} is not JSON: {e}")))?;
+        let found = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
+        if found != format {
+            return Err(bad(format!("{name} is {found:?}, not {format}")));
         }
-        if let Some((d0, s0)) = shards.first()
-            && s0.run != s.run
-        {
-            return Err(bad(format!(
-                "is a shard of another run ({}) than {} ({}): other model or options",
-                s.run,
-                d0.display(),
-                s0.run
-            )));
+        let s: T = serde_json::from_value(value)
+            .map_err(|e| bad(format!("{name} is not a {}'s: {e}", kind(format))))?;
+        if let Some((d0, s0)) = all.first() {
+            let (r0, r) = (head(s0).1.to_string(), head(&s).1);
+            if r0 != r {
+                return Err(bad(format!(
+                    "is a shard of another run ({r}) than {} ({r0}): other model or options",
+                    d0.display()
+                )));
+            }
         }
-        shards.push((dir.clone(), s));
+        all.push((dir.clone(), s));
     }
-    let Some((_, first)) = shards.first() else {
-        return Err(SliceError::Option(
-            "merge: name the shard directories".into(),
-        ));
-    };
-    let spec = first.spec.clone();
-    shards.sort_by_key(|s| s.1.range);
+    if all.is_empty() {
+        return Err(SliceError::Option("name the shard directories".into()));
+    }
+    all.sort_by_key(|s| head(&s.1).2);
+    let slices = head(&all[0].1).3;
     let mut next = 0;
     let mut prev: Option<&Path> = None;
-    for (dir, s) in &shards {
-        let [a, b] = s.range;
+    for (dir, s) in &all {
+        let [a, b] = head(s).2;
         if a < next {
             return Err(SliceError::Option(format!(
-                "merge: {} (slices {a}..{b}) overlaps {} (slices up to {next})",
+                "{} (slices {a}..{b}) overlaps {} (slices up to {next})",
                 dir.display(),
                 prev.map(|p| p.display().to_string()).unwrap_or_default()
             )));
         }
         if a > next {
             return Err(SliceError::Option(format!(
-                "merge: slices {next}..{a} are in no shard (the next, {}, starts at {a})",
+                "slices {next}..{a} are in no shard (the next, {}, starts at {a})",
                 dir.display()
             )));
         }
         next = b;
         prev = Some(dir);
     }
-    if next != spec.slices {
+    if next != slices {
         return Err(SliceError::Option(format!(
-            "merge: slices {next}..{} are in no shard (the run has {} slices)",
-            spec.slices, spec.slices
+            "slices {next}..{slices} are in no shard (the run has {slices} slices)"
         )));
     }
+    Ok(all)
+}
+
+fn kind(format: &str) -> &'static str {
+    if format == FINISHED {
+        "finished shard"
+    } else {
+        "shard"
+    }
+}
+
+fn shard_head(s: &ShardManifest) -> (&str, &str, [usize; 2], usize) {
+    (&s.format, &s.run, s.range, s.spec.slices)
+}
+
+fn finished_head(s: &FinishedManifest) -> (&str, &str, [usize; 2], usize) {
+    (&s.format, &s.run, s.range, s.spec.slices)
+}
+
+/// Refuses an output that is, holds or lies inside one of the inputs.
+fn check_apart(out: &Path, inputs: &[PathBuf], what: &str) -> Result<(), SliceError> {
+    let canon = |p: &Path| -> PathBuf {
+        // The output may not exist yet: its parent's canonical path and its name.
+        p.canonicalize().unwrap_or_else(|_| {
+            let parent = p.parent().filter(|q| !q.as_os_str().is_empty());
+            let base = parent
+                .map(|q| q.canonicalize().unwrap_or_else(|_| q.to_path_buf()))
+                .unwrap_or_else(|| std::env::current_dir().unwrap_or_default());
+            base.join(p.file_name().unwrap_or_default())
+        })
+    };
+    let o = canon(out);
+    for i in inputs {
+        let c = canon(i);
+        if o == c || o.starts_with(&c) || c.starts_with(&o) {
+            return Err(SliceError::Output {
+                path: out.into(),
+                reason: format!(
+                    "{} the input shard {}: {what} would destroy it; write elsewhere",
+                    if o == c {
+                        "is"
+                    } else if o.starts_with(&c) {
+                        "lies inside"
+                    } else {
+                        "holds"
+                    },
+                    i.display()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Reads and checks a shard's summaries (against their hashes).
+fn summaries(dir: &Path, s: &ShardManifest) -> Result<Vec<(usize, Summary)>, SliceError> {
+    let spec = &s.spec;
+    let path = dir.join("summary.json");
+    let bytes = read_checked(dir, listed(&s.files, dir, "summary.json")?)?;
+    let stored: Vec<StoredSummary> =
+        serde_json::from_slice(&bytes).map_err(|e| SliceError::Output {
+            path: path.clone(),
+            reason: format!("not a shard's summaries: {e}"),
+        })?;
+    let masks = if spec.islands == "pillar" {
+        read_checked(dir, listed(&s.files, dir, "masks.bin")?)?
+    } else {
+        Vec::new()
+    };
+    let n = spec.width_px * spec.height_px;
+    let bad = |i: usize, what: &str| SliceError::Output {
+        path: path.clone(),
+        reason: format!("layer {i}: {what}"),
+    };
+    let [a, b] = s.range;
+    if stored.len() != b - a || stored.iter().any(|t| !(a..b).contains(&t.index)) {
+        return Err(bad(a, "the summaries do not cover the shard's range"));
+    }
+    stored
+        .into_iter()
+        .map(|t| {
+            let i = t.index;
+            let summary = match (t.islands, t.masks, t.regions) {
+                (Some(islands), Some([at, len]), None) => {
+                    let z = masks
+                        .get(at..at + len)
+                        .ok_or_else(|| bad(i, "masks out of masks.bin"))?;
+                    let bytes = 8 * n.div_ceil(64);
+                    let bits = inflate(z, 2 * bytes).filter(|v| v.len() == 2 * bytes);
+                    let bits = bits.ok_or_else(|| bad(i, "masks do not inflate to the grid's"))?;
+                    Summary::Pillar(LayerMasks {
+                        covered: Bits::from_bytes(n, &bits[..bytes]).expect("sized"),
+                        inside: Bits::from_bytes(n, &bits[bytes..]).expect("sized"),
+                        islands,
+                    })
+                }
+                (None, None, Some(r)) if spec.islands == "drop" => Summary::Drop(r),
+                _ => return Err(bad(i, "a summary of the other island policy")),
+            };
+            Ok((i, summary))
+        })
+        .collect()
+}
+
+/// Step 2 over raw shards read already: the decisions.
+fn decide_shards(shards: &[(PathBuf, ShardManifest)]) -> Result<Decisions, SliceError> {
+    let spec = &shards[0].1.spec;
+    let mut all: Vec<Option<Summary>> = vec![None; spec.slices];
+    for (dir, s) in shards {
+        for (i, summary) in summaries(dir, s)? {
+            all[i] = Some(summary);
+        }
+    }
+    let mut decider = Decider::new(spec);
+    let mut dropped = Vec::new();
+    for i in spec.order() {
+        if crate::cancelled() {
+            return Err(SliceError::Interrupted);
+        }
+        let s = all[i].take().expect("every layer is in a shard (checked)");
+        let d = decider.push(i, &s)?;
+        if !d.dropped.is_empty() {
+            dropped.push((i, d.dropped));
+        }
+    }
+    dropped.sort_by_key(|d| d.0);
+    Ok(Decisions {
+        format: DECISIONS.into(),
+        run: shards[0].1.run.clone(),
+        slices: spec.slices,
+        shards: shards
+            .iter()
+            .map(|(dir, s)| {
+                let bytes = std::fs::read(dir.join("shard.json")).unwrap_or_default();
+                (s.range, sha256(&bytes))
+            })
+            .collect(),
+        held: decider.held(),
+        dropped,
+    })
+}
+
+/// `slicer decide`: step 2, serial, over the shards' summaries; writes the decisions file.
+pub fn decide(d: &DecideArgs) -> Result<PathBuf, SliceError> {
+    let t0 = Instant::now();
+    let shards = read_all(&d.shards, "shard.json", SHARD, shard_head)?;
+    check_apart(&d.output, &d.shards, "slicer decide -o")?;
+    if d.output.is_dir() {
+        return Err(SliceError::Output {
+            path: d.output.clone(),
+            reason: "is a directory: -o names the decisions file to write".into(),
+        });
+    }
+    let decisions = decide_shards(&shards)?;
+    write_atomic(&d.output, &json(&decisions))?;
+    if !d.quiet {
+        eprintln!(
+            "decided {} slices of {} shards in {:.2} s → {}; next: slicer finish",
+            decisions.slices,
+            shards.len(),
+            t0.elapsed().as_secs_f64(),
+            d.output.display()
+        );
+    }
+    Ok(d.output.clone())
+}
+
+/// Writes a file under a temporary name, then renames it into place.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SliceError> {
+    let tmp = PathBuf::from(format!("{}.partial-{}", path.display(), std::process::id()));
+    let err = |e: std::io::Error| SliceError::Output {
+        path: path.into(),
+        reason: e.to_string(),
+    };
+    output::stage_path(&tmp);
+    let r = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path));
+    output::unstage_path(&tmp);
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r.map_err(err)
+}
+
+/// Reads a decisions file for `run`.
+fn read_decisions(path: &Path, run: &str) -> Result<Decisions, SliceError> {
+    let bad = |reason: String| SliceError::Output {
+        path: path.into(),
+        reason,
+    };
+    let bytes = geom::io::read_file(path, 1 << 32).map_err(|e| bad(e.to_string()))?;
+    let d: Decisions = serde_json::from_slice(&bytes)
+        .map_err(|e| bad(format!("not a decisions file of `slicer decide`: {e}")))?;
+    if d.format != DECISIONS {
+        return Err(bad(format!("is {:?}, not {DECISIONS}", d.format)));
+    }
+    if d.run != run {
+        return Err(bad(format!(
+            "decides run {}, the shard is of run {run}: other model or options",
+            d.run
+        )));
+    }
+    Ok(d)
+}
+
+/// Step 3 of one shard: renders its final slices into `out`.
+fn finish_shard(
+    dir: &Path,
+    s: &ShardManifest,
+    d: &Decisions,
+    out: &Path,
+    svg: bool,
+    quiet: bool,
+) -> Result<(), SliceError> {
+    let spec = &s.spec;
+    let shard_json = std::fs::read(dir.join("shard.json")).unwrap_or_default();
+    if !d.shards.contains(&(s.range, sha256(&shard_json))) {
+        return Err(SliceError::Output {
+            path: dir.into(),
+            reason:
+                "is not one of the shards the decisions file was made from (its shard.json differs)"
+                    .into(),
+        });
+    }
+    let grid = spec.grid();
+    let [a, b] = s.range;
+    // The spans that paint each layer of the range.
+    let mut painted: Vec<Vec<usize>> = vec![Vec::new(); b - a];
+    for (k, span) in d.held.spans.iter().enumerate().filter(|_| b > a) {
+        for i in span.bottom.max(a)..=span.top.min(b - 1) {
+            painted[i - a].push(k);
+        }
+    }
+    let mut renderer = Renderer::new(spec);
+    renderer.set_pad(d.held.pad.as_deref());
+    let mut fin = Finisher::new(spec, out, None, true, svg, quiet)?;
+    let order: Vec<usize> = spec
+        .order()
+        .into_iter()
+        .filter(|i| (a..b).contains(i))
+        .collect();
+    for chunk in order.chunks(crate::window()) {
+        if crate::cancelled() {
+            return Err(SliceError::Interrupted);
+        }
+        let rendered = chunk
+            .par_iter()
+            .map(|&i| {
+                let f = listed(&s.files, dir, &raw_name(i))?;
+                let bytes = read_checked(dir, f)?;
+                let printed = decode(&dir.join(&f.name), &bytes, &grid, spec.full())?;
+                let dropped = d
+                    .dropped
+                    .binary_search_by_key(&i, |x| x.0)
+                    .map(|k| d.dropped[k].1.clone())
+                    .unwrap_or_default();
+                let decision = finish::Decision {
+                    spans: painted[i - a].clone(),
+                    dropped,
+                };
+                Ok(renderer.render(i, printed, &decision, &d.held.spans))
+            })
+            .collect::<Result<Vec<_>, SliceError>>()?;
+        fin.write(rendered)?;
+    }
+    fin.progress.finish_and_clear();
+    let mut files: Vec<FileHash> = Vec::new();
+    let mut add = |fin: &Finisher, name: String, bytes: Vec<u8>| -> Result<(), SliceError> {
+        fin.stage.write(&name, &bytes)?;
+        files.push(FileHash::of(&name, &bytes));
+        Ok(())
+    };
+    for name in &s.infill_files {
+        let bytes = read_checked(dir, listed(&s.files, dir, name)?)?;
+        add(&fin, name.clone(), bytes)?;
+    }
+    if spec.printer.is_some() {
+        add(
+            &fin,
+            "shadow.png".into(),
+            output::png(&fin.shadow, grid.width, grid.height),
+        )?;
+    }
+    // The slices and layers the finisher wrote, hashed as they lie in the stage.
+    let mut names: Vec<String> = Vec::new();
+    for i in a..b {
+        names.push(output::slice_name(i));
+        if svg {
+            names.push(output::slice_name(i).replace(".png", ".svg"));
+        }
+        if spec.printer.is_some() {
+            names.push(crate::sl1::layer_file(i));
+        }
+    }
+    for name in names {
+        let bytes = fin.stage.read(&name)?;
+        files.push(FileHash::of(&name, &bytes));
+    }
+    let m = FinishedManifest {
+        format: FINISHED.into(),
+        run: s.run.clone(),
+        range: s.range,
+        files,
+        infill_files: s.infill_files.clone(),
+        grey: fin.grey[a..b].to_vec(),
+        sums: fin.sums,
+        svg,
+        held: d.held.clone(),
+        spec: spec.clone(),
+    };
+    fin.stage.write("finished.json", &json(&m))?;
+    fin.stage.commit()
+}
+
+/// `slicer finish`: step 3 of one shard.
+pub fn finish(f: &FinishArgs) -> Result<PathBuf, SliceError> {
+    let t0 = Instant::now();
+    let shards = read_one(&f.shard)?;
+    check_apart(
+        &f.output,
+        std::slice::from_ref(&f.shard),
+        "slicer finish -o",
+    )?;
+    let d = read_decisions(&f.decisions, &shards.run)?;
+    finish_shard(&f.shard, &shards, &d, &f.output, f.svg, f.quiet)?;
+    if !f.quiet {
+        eprintln!(
+            "finished slices {}..{} in {:.2} s → {}; next: slicer merge",
+            shards.range[0],
+            shards.range[1],
+            t0.elapsed().as_secs_f64(),
+            f.output.display()
+        );
+    }
+    Ok(f.output.clone())
+}
+
+fn read_one(dir: &Path) -> Result<ShardManifest, SliceError> {
+    let bad = |reason: String| SliceError::Output {
+        path: dir.into(),
+        reason,
+    };
+    let text = std::fs::read_to_string(dir.join("shard.json"))
+        .map_err(|e| bad(format!("is not a shard (no shard.json: {e})")))?;
+    let s: ShardManifest = serde_json::from_str(&text)
+        .map_err(|e| bad(format!("shard.json is not a shard's: {e}")))?;
+    if s.format != SHARD {
+        return Err(bad(format!("shard.json is {:?}, not {SHARD}", s.format)));
+    }
+    Ok(s)
+}
+
+/// Assembles finished shards (or raw ones, deciding and finishing them first, here) into the
+/// run's stack, manifest and archive.
+pub fn merge(m: &MergeArgs) -> Result<RunSummary, SliceError> {
+    let t0 = Instant::now();
+    check_apart(&m.output, &m.shards, "slicer merge -o")?;
+    if let Some(p) = &m.sl1 {
+        check_apart(p, &m.shards, "slicer merge --sl1")?;
+    }
+    let raw = m
+        .shards
+        .first()
+        .is_some_and(|d| d.join("shard.json").exists());
+    // Raw shards: steps 2 and 3 here, into a staging directory beside the output.
+    let tmp = raw.then(|| {
+        let name = m
+            .output
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned());
+        m.output.with_file_name(format!(
+            ".{}.finishing-{}",
+            name.unwrap_or_default(),
+            std::process::id()
+        ))
+    });
+    let finished_dirs = match &tmp {
+        Some(tmp) => {
+            let shards = read_all(&m.shards, "shard.json", SHARD, shard_head)?;
+            let d = decide_shards(&shards)?;
+            output::stage_path(tmp);
+            let _ = std::fs::remove_dir_all(tmp);
+            std::fs::create_dir_all(tmp).map_err(|e| SliceError::Output {
+                path: tmp.clone(),
+                reason: e.to_string(),
+            })?;
+            let mut dirs = Vec::new();
+            for (k, (dir, s)) in shards.iter().enumerate() {
+                let out = tmp.join(format!("{k}"));
+                finish_shard(dir, s, &d, &out, m.svg, true)?;
+                dirs.push(out);
+            }
+            dirs
+        }
+        None => m.shards.clone(),
+    };
+    let r = collect(m, &finished_dirs, t0);
+    if let Some(tmp) = &tmp {
+        let _ = std::fs::remove_dir_all(tmp);
+        output::unstage_path(tmp);
+    }
+    r
+}
+
+/// The merge proper: checks the finished shards' files and collects them.
+fn collect(m: &MergeArgs, dirs: &[PathBuf], t0: Instant) -> Result<RunSummary, SliceError> {
+    let shards = read_all(dirs, "finished.json", FINISHED, finished_head)?;
+    let first = &shards[0].1;
+    let spec = first.spec.clone();
     let sl1 = match (&m.sl1, spec.printer) {
-        (Some(p), Some(printer)) => {
+        (Some(p), Some(_)) => {
             crate::check_archive("--sl1", p, &m.output, None, m.force)?;
-            Some((p.as_path(), printer))
+            Some(p.as_path())
         }
         (Some(_), None) => {
             return Err(SliceError::Option(
@@ -267,37 +871,77 @@ pub fn merge(m: &MergeArgs) -> Result<Summary, SliceError> {
         }
         (None, _) => None,
     };
-    let grid = spec.grid();
-    let holder = |i: usize| {
-        shards
-            .iter()
-            .find(|s| (s.1.range[0]..s.1.range[1]).contains(&i))
-            .map(|s| s.0.join(raw_name(i)))
-            .expect("every slice is in a shard (checked)")
-    };
-    let mut fin = Finisher::new(&spec, &m.output, sl1, m.svg, m.quiet)?;
-    fin.feed(&spec.order(), crate::window(), |chunk| {
-        if crate::cancelled() {
-            return Err(SliceError::Interrupted);
+    for (dir, s) in &shards {
+        if m.svg && !s.svg {
+            return Err(SliceError::Output {
+                path: dir.clone(),
+                reason:
+                    "was finished without --svg: `slicer finish --svg` it, or merge without --svg"
+                        .into(),
+            });
         }
-        chunk
-            .par_iter()
-            .map(|&i| decode(&holder(i), i, &grid).map(|r| spec.ready(r)))
-            .collect()
-    })?;
-    let manifest = fin.manifest()?;
-    let files = shards[0]
-        .1
-        .files
+    }
+    let grid = spec.grid();
+    let mut fin = Finisher::new(&spec, &m.output, sl1, false, m.svg, m.quiet)?;
+    let mut sums = Sums::default();
+    let mut shadow = vec![
+        0u8;
+        if sl1.is_some() {
+            grid.width * grid.height
+        } else {
+            0
+        }
+    ];
+    for (dir, s) in &shards {
+        sums.add(&s.sums);
+        if sl1.is_some() {
+            let bytes = read_checked(dir, listed(&s.files, dir, "shadow.png")?)?;
+            let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
+                .map(|i| i.into_luma8())
+                .map_err(|e| SliceError::Output {
+                    path: dir.join("shadow.png"),
+                    reason: e.to_string(),
+                })?;
+            for (o, &v) in shadow.iter_mut().zip(img.as_raw()) {
+                *o = (*o).max(v);
+            }
+        }
+        let [a, b] = s.range;
+        for i in a..b {
+            if crate::cancelled() {
+                return Err(SliceError::Interrupted);
+            }
+            let png = read_checked(dir, listed(&s.files, dir, &output::slice_name(i))?)?;
+            let svg = match m.svg {
+                true => Some(read_checked(
+                    dir,
+                    listed(
+                        &s.files,
+                        dir,
+                        &output::slice_name(i).replace(".png", ".svg"),
+                    )?,
+                )?),
+                false => None,
+            };
+            let layer = match sl1 {
+                Some(_) => Some(read_checked(
+                    dir,
+                    listed(&s.files, dir, &crate::sl1::layer_file(i))?,
+                )?),
+                None => None,
+            };
+            fin.copy(i, &png, svg.as_deref(), layer.as_deref(), s.grey[i - a])?;
+        }
+    }
+    fin.shadow = shadow;
+    fin.sums = sums;
+    let manifest = fin.manifest(&first.held)?;
+    let files = first
+        .infill_files
         .iter()
         .map(|name| {
-            let p = shards[0].0.join(name);
-            std::fs::read(&p)
+            read_checked(&shards[0].0, listed(&first.files, &shards[0].0, name)?)
                 .map(|b| (name.clone(), b))
-                .map_err(|e| SliceError::Output {
-                    path: p,
-                    reason: e.to_string(),
-                })
         })
         .collect::<Result<Vec<_>, _>>()?;
     let total = t0.elapsed().as_secs_f64();
@@ -322,7 +966,7 @@ pub fn merge(m: &MergeArgs) -> Result<Summary, SliceError> {
             m.output.display()
         );
     }
-    Ok(Summary {
+    Ok(RunSummary {
         output: m.output.clone(),
         manifest,
         mesh: None,

@@ -26,7 +26,7 @@
 //! part seen from above, mirrored (the panel is seen from below). [`display_image`] applies
 //! that transform to pixels; PrusaSlicer's importer (`invert_raster_trafo`, same file) undoes it.
 
-use crate::{Manifest, SliceError};
+use crate::SliceError;
 use geom::mesh::Aabb;
 use geom::raster::{LayerPlan, PixelGrid};
 use std::io::Write;
@@ -498,8 +498,6 @@ pub struct Writer {
     layer_height: f64,
     /// Each layer's exposed area, mm² (Σ grey / 255 × pixel area).
     areas: Vec<f64>,
-    /// The part seen from above: the most any slice exposes at each pixel (for thumbnails).
-    shadow: Vec<u8>,
     done: bool,
 }
 
@@ -507,6 +505,24 @@ fn options() -> zip::write::SimpleFileOptions {
     zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated)
         .last_modified_time(zip::DateTime::default())
+}
+
+/// Layers are PNGs, compressed already: stored as they are (the firmware's and UVtools' zip
+/// readers take either method), so a merge copies shards' layers without recompressing.
+fn stored() -> zip::write::SimpleFileOptions {
+    options().compression_method(zip::CompressionMethod::Stored)
+}
+
+/// Layer i's PNG in the display's orientation, from its grey image on the slicer's grid
+/// ([`grid`]).
+pub fn layer_png(p: &Profile, grey: &[u8]) -> Vec<u8> {
+    let [w, h] = p.png_size();
+    crate::output::png(&display_image(p, grey), w, h)
+}
+
+/// The file a finishing shard keeps layer i's archive PNG in.
+pub fn layer_file(i: usize) -> String {
+    format!("sl1_{i:05}.png")
 }
 
 impl Writer {
@@ -553,7 +569,6 @@ impl Writer {
             profile,
             layer_height: plan.layer_height,
             areas: vec![0.0; plan.count],
-            shadow: vec![0; profile.pixels[0] * profile.pixels[1]],
             done: false,
         })
     }
@@ -565,11 +580,8 @@ impl Writer {
         }
     }
 
-    fn entry(&mut self, name: &str, bytes: &[u8]) -> Result<(), SliceError> {
-        let zip = self.zip.as_mut().expect("an open archive");
-        let r = zip.start_file(name, options()).map_err(|e| e.to_string());
-        let r = r.and_then(|_| zip.write_all(bytes).map_err(|e| e.to_string()));
-        r.map_err(|e| self.err(e))
+    pub fn profile(&self) -> &'static Profile {
+        self.profile
     }
 
     /// The archive, from the ini files, the layers in order and the thumbnails.
@@ -600,32 +612,24 @@ impl Writer {
         f.flush().map_err(|e| e.to_string())
     }
 
-    /// Layer i (in any order), from its grey image on the slicer's grid ([`grid`]): its area
-    /// is counted and its PNG written in the display's orientation.
-    pub fn slice(&mut self, i: usize, grey: &[u8]) -> Result<(), SliceError> {
+    /// Layer i (in any order): its PNG ([`layer_png`]) and its Σ grey, for its area.
+    pub fn layer(&mut self, i: usize, png: &[u8], grey_sum: u64) -> Result<(), SliceError> {
         let p = self.profile;
-        if grey.len() != self.shadow.len() || i >= self.areas.len() {
-            return Err(self.err(format!(
-                "layer {i}: {} pixels, the display has {}",
-                grey.len(),
-                self.shadow.len()
-            )));
+        if i >= self.areas.len() {
+            return Err(self.err(format!("layer {i}: the stack has {}", self.areas.len())));
         }
-        let mut sum = 0u64;
-        for (s, &g) in self.shadow.iter_mut().zip(grey) {
-            *s = (*s).max(g);
-            sum += g as u64;
-        }
-        self.areas[i] = sum as f64 / 255.0 * p.pixel() * p.pixel();
-        let [w, h] = p.png_size();
-        let png = crate::output::png(&display_image(p, grey), w, h);
+        self.areas[i] = grey_sum as f64 / 255.0 * p.pixel() * p.pixel();
         let name = format!("{}{i:05}.png", self.job);
-        self.entry(&name, &png)
+        let zip = self.zip.as_mut().expect("an open archive");
+        let r = zip.start_file(name, stored()).map_err(|e| e.to_string());
+        let r = r.and_then(|_| zip.write_all(png).map_err(|e| e.to_string()));
+        r.map_err(|e| self.err(e))
     }
 
     /// Writes the ini files and thumbnails and closes the zip, still under its temporary
     /// name; [`Writer::place`] then moves it into place.
-    pub fn finish(&mut self, grid: &PixelGrid, _m: &Manifest) -> Result<(), SliceError> {
+    /// `shadow`: the most any slice exposes at each pixel of the grid (for the thumbnails).
+    pub fn finish(&mut self, grid: &PixelGrid, shadow: &[u8]) -> Result<(), SliceError> {
         let p = self.profile;
         let s = p.stats(&self.areas, self.layer_height);
         let lh = format!("{}", self.layer_height);
@@ -719,7 +723,7 @@ impl Writer {
             .map(|&(w, h)| {
                 (
                     format!("thumbnail/thumbnail{w}x{h}.png"),
-                    self.thumbnail(grid, w, h),
+                    thumbnail(grid, shadow, w, h),
                 )
             })
             .collect();
@@ -744,40 +748,38 @@ impl Writer {
         crate::output::unstage_path(&self.layers_tmp);
         Ok(())
     }
+}
 
-    /// The part's shadow seen from above fitted into w × h, RGBA, orange on dark grey.
-    fn thumbnail(&self, grid: &PixelGrid, w: usize, h: usize) -> Vec<u8> {
-        let scale = (grid.width as f64 / w as f64).max(grid.height as f64 / h as f64);
-        let mut rgba = vec![0u8; w * h * 4];
-        for y in 0..h {
-            for x in 0..w {
-                let (sx, sy) = (
-                    ((x as f64 + 0.5) * scale - 0.5 * (w as f64 * scale - grid.width as f64))
-                        as isize,
-                    ((y as f64 + 0.5) * scale - 0.5 * (h as f64 * scale - grid.height as f64))
-                        as isize,
-                );
-                let g = if sx >= 0
-                    && sy >= 0
-                    && (sx as usize) < grid.width
-                    && (sy as usize) < grid.height
-                {
-                    self.shadow[sy as usize * grid.width + sx as usize] as u32
-                } else {
-                    0
-                };
-                let px = &mut rgba[(y * w + x) * 4..][..4];
-                let mix = |a: u32, b: u32| ((a * (255 - g) + b * g) / 255) as u8;
-                px.copy_from_slice(&[mix(40, 250), mix(40, 120), mix(40, 30), 255]);
-            }
+/// The part's shadow seen from above fitted into w × h, RGBA, orange on dark grey.
+fn thumbnail(grid: &PixelGrid, shadow: &[u8], w: usize, h: usize) -> Vec<u8> {
+    let scale = (grid.width as f64 / w as f64).max(grid.height as f64 / h as f64);
+    let mut rgba = vec![0u8; w * h * 4];
+    for y in 0..h {
+        for x in 0..w {
+            let (sx, sy) = (
+                ((x as f64 + 0.5) * scale - 0.5 * (w as f64 * scale - grid.width as f64)) as isize,
+                ((y as f64 + 0.5) * scale - 0.5 * (h as f64 * scale - grid.height as f64)) as isize,
+            );
+            let g = if sx >= 0
+                && sy >= 0
+                && (sx as usize) < grid.width
+                && (sy as usize) < grid.height
+            {
+                shadow[sy as usize * grid.width + sx as usize] as u32
+            } else {
+                0
+            };
+            let px = &mut rgba[(y * w + x) * 4..][..4];
+            let mix = |a: u32, b: u32| ((a * (255 - g) + b * g) / 255) as u8;
+            px.copy_from_slice(&[mix(40, 250), mix(40, 120), mix(40, 30), 255]);
         }
-        let mut out = Vec::new();
-        use image::ImageEncoder;
-        image::codecs::png::PngEncoder::new(&mut out)
-            .write_image(&rgba, w as u32, h as u32, image::ExtendedColorType::Rgba8)
-            .expect("in-memory PNG encoding");
-        out
     }
+    let mut out = Vec::new();
+    use image::ImageEncoder;
+    image::codecs::png::PngEncoder::new(&mut out)
+        .write_image(&rgba, w as u32, h as u32, image::ExtendedColorType::Rgba8)
+        .expect("in-memory PNG encoding");
+    out
 }
 
 impl Drop for Writer {

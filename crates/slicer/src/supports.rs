@@ -149,6 +149,12 @@ pub struct Plan {
     braces: Vec<Brace>,
 }
 
+impl Plan {
+    pub fn brace_count(&self) -> usize {
+        self.braces.len()
+    }
+}
+
 /// Plans support points on a coarse grid of the model alone (pixels and layers of at least
 /// 0.2 mm, at most ~16 M voxels), the part lifted so that `plate` is the plate's z.
 pub fn plan(bvh: &MeshBvh, o: &SupportOptions, pixel: f64, layer: f64, plate: f64) -> Plan {
@@ -435,18 +441,33 @@ fn representative(
 
 /// What a column is for: an SLA support (head, pillar; outside the part) or a pillar under
 /// an island of the infill (inside the part, the foam's beam radius).
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Kind {
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
     Support,
     Pillar,
 }
 
-/// A vertical column being built down the stack.
+/// A column's life, from the layer it starts in (`top`) down to the last it paints
+/// (`bottom`), at one place and of one kind (a pillar that leaves the part goes on as a new
+/// span, a support): what the serial pass decides and the render paints.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Span {
+    pub at: [f64; 2],
+    pub kind: Kind,
+    /// Top of its head, mm (a support's radius tapers from it).
+    pub z_top: f64,
+    pub top: usize,
+    pub bottom: usize,
+}
+
+/// A column being built down the stack: its span (index) and what it is.
 #[derive(Clone, Copy, Debug)]
 struct Column {
     at: DVec2,
     z_top: f64,
     kind: Kind,
+    span: usize,
 }
 
 /// What the supports and pillars added, for the manifest.
@@ -472,7 +493,7 @@ pub struct SupportReport {
 }
 
 /// What the pillars under the infill's islands added.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct IslandReport {
     /// `pillar` or `drop`.
     pub policy: String,
@@ -487,7 +508,7 @@ pub struct IslandReport {
 }
 
 /// A region of the part's own that starts in mid-air and has no support.
-#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
 pub struct MidAir {
     /// The middle of the first slice it appears in.
     pub z_mm: f64,
@@ -497,20 +518,413 @@ pub struct MidAir {
     pub area_mm2: f64,
 }
 
-/// One slice on its way through the builder: the structure's coverage (samples per pixel,
-/// bottom row first) and the part's inside.
-pub struct Layer {
-    pub index: usize,
-    pub z: f64,
-    pub coverage: Vec<u16>,
-    pub inside: Vec<bool>,
+/// A layer's pixel masks, one bit per pixel (row-major, bottom row first): what the serial
+/// step reads of a layer instead of its coverage.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Bits {
+    pub len: usize,
+    pub words: Vec<u64>,
 }
 
-/// What supports and pillars add to one slice, allocated on first use.
+impl Bits {
+    pub fn of(n: usize, f: impl Fn(usize) -> bool) -> Bits {
+        let mut words = vec![0u64; n.div_ceil(64)];
+        for k in 0..n {
+            if f(k) {
+                words[k / 64] |= 1 << (k % 64);
+            }
+        }
+        Bits { len: n, words }
+    }
+
+    pub fn get(&self, k: usize) -> bool {
+        k < self.len && self.words[k / 64] >> (k % 64) & 1 == 1
+    }
+
+    /// Little-endian bytes (what a shard stores, deflated).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        self.words.iter().flat_map(|w| w.to_le_bytes()).collect()
+    }
+
+    pub fn from_bytes(len: usize, bytes: &[u8]) -> Option<Bits> {
+        (bytes.len() == 8 * len.div_ceil(64)).then(|| Bits {
+            len,
+            words: bytes
+                .chunks_exact(8)
+                .map(|c| u64::from_le_bytes(c.try_into().unwrap()))
+                .collect(),
+        })
+    }
+}
+
+/// A region of a layer that stands on nothing printed in the layer below: it gets a column
+/// from the layer below down (a pillar over the part, a support outside it).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Island {
+    /// Where its column stands (a pixel centre of the region, inside the part below if one
+    /// is), mm.
+    pub at: [f64; 2],
+    /// Whether the layer below is the part's inside there (a pillar) or not (a support).
+    pub over_part: bool,
+    /// Its area in pixels (for a region reported in mid-air).
+    pub area_px: usize,
+}
+
+/// What the columns need of layer k (pass a, in parallel): its masks, where the columns
+/// probe it, and the islands of the layer above it, which its columns hold.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LayerMasks {
+    /// Printed (infill or skin) pixels.
+    pub covered: Bits,
+    /// The part's inside.
+    pub inside: Bits,
+    /// The islands of layer k + 1 over this layer, in order of first appearance.
+    pub islands: Vec<Island>,
+}
+
+impl LayerMasks {
+    /// From layer k's covered and inside masks and the covered mask of layer k + 1 (none
+    /// for the top layer).
+    pub fn of(
+        grid: &PixelGrid,
+        covered: Vec<bool>,
+        inside: Vec<bool>,
+        above: Option<&[bool]>,
+    ) -> LayerMasks {
+        let w = grid.width;
+        let mut islands = Vec::new();
+        if let Some(above) = above {
+            let regions = Regions::of(above, w);
+            let held = regions.supported(w, &covered);
+            if !held.iter().all(|&h| h) {
+                for (r, runs) in regions.runs_by_region().iter().enumerate() {
+                    if held[r] {
+                        continue;
+                    }
+                    let prefer = |x: usize, y: usize| inside[y * w + x];
+                    let at = representative(runs, |x, y| grid.pixel_centre(x, y), Some(&prefer));
+                    islands.push(Island {
+                        at: at.to_array(),
+                        over_part: pixel_of(grid, at).is_some_and(|k| inside[k]),
+                        area_px: runs.iter().map(|r| r.2 - r.1).sum(),
+                    });
+                }
+            }
+        }
+        let n = covered.len();
+        LayerMasks {
+            covered: Bits::of(n, |k| covered[k]),
+            inside: Bits::of(n, |k| inside[k]),
+            islands,
+        }
+    }
+}
+
+/// The serial pass for pillars and supports (top down): each layer's masks in, the spans of
+/// the columns that paint it out. A column starts at a planned support point, or under an
+/// island (a region of the layer above standing on nothing of this layer's own print), and
+/// goes down until the disk it would paint touches this layer's print (or, for a pillar
+/// without supports, leaves the part), or reaches the pad. Every decision reads the layers'
+/// own masks only, never what columns painted, so a shard can summarise its layers alone;
+/// every region of every final slice still touches the slice below by construction: its own
+/// print, its column's disk, or (a disk) the same column's disk or the print it landed on.
+pub struct Columns {
+    grid: PixelGrid,
+    plan: geom::raster::LayerPlan,
+    /// Supports may be added (`--supports auto`), planned or where a region needs one.
+    supports: bool,
+    opts: SupportOptions,
+    pillar_radius: f64,
+    pending: Vec<SupportPoint>,
+    columns: Vec<Column>,
+    pad_top: f64,
+    /// Every column's span so far, in order of start.
+    pub spans: Vec<Span>,
+    /// The columns' axes when the pad was reached (its hull is the pad).
+    pub pad: Option<Vec<[f64; 2]>>,
+    pub supports_started: usize,
+    pub islands: usize,
+    pub mid_air: Vec<MidAir>,
+    pub mid_air_count: usize,
+}
+
+impl Columns {
+    /// `plan`: the planned support points; `supports`: whether supports may be added at
+    /// all; `pillar_radius`: the infill's beam radius; `pad_top`: the pad's top z (the pad
+    /// fills the layers below it; none when it is at or below the plate).
+    pub fn new(
+        grid: PixelGrid,
+        layers: geom::raster::LayerPlan,
+        plan: Option<&Plan>,
+        supports: bool,
+        opts: SupportOptions,
+        pillar_radius: f64,
+        pad_top: f64,
+    ) -> Columns {
+        let mut pending = plan.map_or(vec![], |p| p.points.clone());
+        pending.sort_by(|a, b| a.z_top.total_cmp(&b.z_top)); // popped from the top
+        Columns {
+            grid,
+            plan: layers,
+            supports,
+            opts,
+            pillar_radius,
+            pending,
+            columns: Vec::new(),
+            pad_top,
+            spans: Vec::new(),
+            pad: None,
+            supports_started: 0,
+            islands: 0,
+            mid_air: Vec::new(),
+            mid_air_count: 0,
+        }
+    }
+
+    fn start(&mut self, at: DVec2, z_top: f64, kind: Kind, k: usize) -> Column {
+        self.spans.push(Span {
+            at: at.to_array(),
+            kind,
+            z_top,
+            top: k,
+            bottom: k,
+        });
+        Column {
+            at,
+            z_top,
+            kind,
+            span: self.spans.len() - 1,
+        }
+    }
+
+    /// Takes layer k (the next one down) and its masks; returns the spans that paint it.
+    pub fn push(&mut self, k: usize, m: &LayerMasks) -> Vec<usize> {
+        let z = self.plan.z(k);
+        let layer = self.plan.layer_height;
+        let mut painted = Vec::new();
+        // Planned heads whose top is at or above this layer start here.
+        while self
+            .pending
+            .last()
+            .is_some_and(|p| p.z_top >= z - 0.5 * layer)
+        {
+            let p = self.pending.pop().unwrap();
+            self.supports_started += 1;
+            let c = self.start(p.at, p.z_top, Kind::Support, k);
+            self.columns.push(c);
+        }
+        // The pad holds every column that reaches it.
+        if z < self.pad_top && self.pad.is_none() {
+            self.pad = Some(self.columns.iter().map(|c| c.at.to_array()).collect());
+            self.columns.clear();
+        }
+        let (grid, opts, pillar_radius) = (self.grid, self.opts.clone(), self.pillar_radius);
+        let radius =
+            |c: &Column| column_radius(&opts, pillar_radius, grid.pixel, c.kind, c.z_top, z);
+        let inside = |at: DVec2| pixel_of(&grid, at).is_some_and(|k| m.inside.get(k));
+        // Columns end where the disk they would paint meets this layer's print (a support
+        // only past its head, which reaches into the part); without supports, a pillar also
+        // ends where it leaves the part, on its downward-facing surface.
+        let mut kept = Vec::new();
+        let mut converted = Vec::new();
+        for c in std::mem::take(&mut self.columns) {
+            // A pillar that leaves the part through its downward-facing surface goes on as a
+            // support, with a head from there.
+            if c.kind == Kind::Pillar && self.supports && !inside(c.at) {
+                converted.push(c);
+                continue;
+            }
+            kept.push(c);
+        }
+        let converted: Vec<Column> = converted
+            .into_iter()
+            .map(|c| self.start(c.at, z + 0.5 * layer, Kind::Support, k))
+            .collect();
+        for c in kept.into_iter().chain(converted) {
+            let r = radius(&c);
+            let landed = match c.kind {
+                Kind::Support => {
+                    z < c.z_top - self.opts.head_length && disk_touches(&grid, &m.covered, c.at, r)
+                }
+                Kind::Pillar => {
+                    disk_touches(&grid, &m.covered, c.at, r) || (!self.supports && !inside(c.at))
+                }
+            };
+            if !landed {
+                self.spans[c.span].bottom = k;
+                painted.push(c.span);
+                self.columns.push(c);
+            }
+        }
+        // The islands of the layer above get a column from here down.
+        for is in &m.islands {
+            let kind = if is.over_part {
+                self.islands += 1;
+                Kind::Pillar
+            } else if self.supports {
+                self.supports_started += 1;
+                Kind::Support
+            } else {
+                self.mid_air_count += 1;
+                if self.mid_air.len() < 20 {
+                    self.mid_air.push(MidAir {
+                        z_mm: self.plan.z(k + 1),
+                        at_mm: is.at,
+                        area_mm2: is.area_px as f64 * self.grid.pixel_area(),
+                    });
+                }
+                continue;
+            };
+            let c = self.start(DVec2::from(is.at), z, kind, k);
+            painted.push(c.span);
+            self.columns.push(c);
+        }
+        painted
+    }
+}
+
+/// Radius of a column at height z (heads taper from the tip to the pillar); at least 0.75
+/// pixel, so that a column always covers its pixel.
+fn column_radius(
+    o: &SupportOptions,
+    pillar_radius: f64,
+    pixel: f64,
+    kind: Kind,
+    z_top: f64,
+    z: f64,
+) -> f64 {
+    let r = match kind {
+        Kind::Pillar => pillar_radius,
+        Kind::Support => {
+            let t = ((z_top - z) / o.head_length).clamp(0.0, 1.0);
+            o.tip_radius + t * (o.pillar_radius - o.tip_radius)
+        }
+    };
+    r.max(0.75 * pixel)
+}
+
+/// The pixel (index) under a point, if it is on the grid.
+fn pixel_of(grid: &PixelGrid, p: DVec2) -> Option<usize> {
+    let q = (p - grid.origin) / grid.pixel;
+    let ok =
+        q.x >= 0.0 && q.y >= 0.0 && (q.x as usize) < grid.width && (q.y as usize) < grid.height;
+    ok.then(|| q.y as usize * grid.width + q.x as usize)
+}
+
+/// Does the disk, as [`paint_disk`] would paint it, cover a covered pixel?
+fn disk_touches(g: &PixelGrid, covered: &Bits, at: DVec2, r: f64) -> bool {
+    let (x0, x1, y0, y1) = bbox(g, at, r);
+    (y0..y1)
+        .any(|y| (x0..x1).any(|x| covered.get(y * g.width + x) && disk_samples(g, x, y, at, r) > 0))
+}
+
+/// Paints what holds a layer into its coverage (pass c, any layer in any order): the spans
+/// of the columns that paint it, the braces and the pad.
+pub struct Painter {
+    grid: PixelGrid,
+    layer: f64,
+    opts: SupportOptions,
+    pillar_radius: f64,
+    braces: Vec<Brace>,
+    pad_top: f64,
+    /// The pad's coverage, and the box it lies in.
+    pad: Option<(Vec<u16>, (usize, usize, usize, usize))>,
+}
+
+impl Painter {
+    pub fn new(
+        grid: PixelGrid,
+        layer: f64,
+        opts: SupportOptions,
+        pillar_radius: f64,
+        plan: Option<&Plan>,
+        pad_top: f64,
+    ) -> Painter {
+        Painter {
+            grid,
+            layer,
+            opts,
+            pillar_radius,
+            braces: plan.map_or(vec![], |p| p.braces.clone()),
+            pad_top,
+            pad: None,
+        }
+    }
+
+    /// The pad under the columns whose axes are `axes`: their convex hull grown by the pillar
+    /// radius and the brim.
+    pub fn set_pad(&mut self, axes: &[[f64; 2]]) {
+        let pts: Vec<DVec2> = axes.iter().map(|&a| DVec2::from(a)).collect();
+        let (w, h) = (self.grid.width, self.grid.height);
+        let mask = pad_mask(&self.grid, &self.opts, pts);
+        let rows: Vec<usize> = (0..h)
+            .filter(|y| mask[y * w..(y + 1) * w].iter().any(|&m| m > 0))
+            .collect();
+        let cols: Vec<usize> = (0..w)
+            .filter(|&x| (0..h).any(|y| mask[y * w + x] > 0))
+            .collect();
+        let pad_box = match (rows.first(), rows.last(), cols.first(), cols.last()) {
+            (Some(&y0), Some(&y1), Some(&x0), Some(&x1)) => (x0, x1 + 1, y0, y1 + 1),
+            _ => (0, 0, 0, 0),
+        };
+        self.pad = Some((mask, pad_box));
+    }
+
+    pub fn has_pad(&self) -> bool {
+        self.pad.is_some()
+    }
+
+    /// Paints the spans `painted` (of `spans`), the braces and the pad into the coverage of
+    /// the layer at z; returns the samples added by supports (braces and pad included) and
+    /// by pillars.
+    pub fn paint(
+        &self,
+        z: f64,
+        coverage: &mut [u16],
+        spans: &[Span],
+        painted: &[usize],
+    ) -> (u64, u64) {
+        let (g, n) = (&self.grid, coverage.len());
+        let mut extra = Extra::default();
+        for &i in painted {
+            let s = &spans[i];
+            let r = column_radius(&self.opts, self.pillar_radius, g.pixel, s.kind, s.z_top, z);
+            let at = DVec2::from(s.at);
+            paint_disk(g, extra.buffer(s.kind, n), at, r);
+            extra.grow(bbox(g, at, r));
+        }
+        for b in &self.braces {
+            if z <= b.za && z >= b.zb {
+                let t = (b.za - z) / (b.za - b.zb).max(1e-9);
+                let at = b.a.lerp(b.b, t);
+                let r = self
+                    .opts
+                    .brace_radius
+                    .max(0.6 * self.layer.min(2.0 * self.opts.pillar_radius))
+                    .max(0.75 * g.pixel);
+                paint_disk(g, extra.buffer(Kind::Support, n), at, r);
+                extra.grow(bbox(g, at, r));
+            }
+        }
+        if let (Some((pad, pad_box)), true) = (&self.pad, z < self.pad_top) {
+            let buf = extra.buffer(Kind::Support, n);
+            for (e, &p) in buf.iter_mut().zip(pad) {
+                *e = (*e).max(p);
+            }
+            extra.grow(*pad_box);
+        }
+        extra.merge(coverage, g.width)
+    }
+}
+
+/// What supports and pillars add to one slice, allocated on first use, and the box of
+/// pixels anything was painted in (the merge visits only that).
 #[derive(Default)]
 struct Extra {
     support: Vec<u16>,
     pillar: Vec<u16>,
+    /// x0, x1, y0, y1.
+    bbox: Option<(usize, usize, usize, usize)>,
 }
 
 impl Extra {
@@ -524,335 +938,81 @@ impl Extra {
         }
         b
     }
-}
 
-/// A slice with its covered pixels (coverage > 0), carried to the next step.
-struct Held {
-    layer: Layer,
-    covered: Vec<bool>,
-}
-
-/// Builds the stack top down: give it slices from the top, get each one back final.
-pub struct Builder {
-    grid: PixelGrid,
-    layer: f64,
-    /// Supports may be added (`--supports auto`), planned or where a region needs one.
-    supports: bool,
-    opts: SupportOptions,
-    pillar_radius: f64,
-    pending: Vec<SupportPoint>,
-    braces: Vec<Brace>,
-    columns: Vec<Column>,
-    pad_top: f64,
-    pad: Option<Vec<u16>>,
-    above: Option<Held>,
-    pub report: SupportReport,
-    pub islands: IslandReport,
-    pub mid_air: Vec<MidAir>,
-    pub mid_air_count: usize,
-}
-
-impl Builder {
-    /// `plan`: the planned support points; `supports`: whether supports may be added at
-    /// all; `pillar_radius`: the infill's beam radius; `pad_top`: the pad's top z (the pad
-    /// fills the layers below it; none when it is at or below the plate).
-    #[allow(clippy::too_many_arguments)] // one call site, each value named there
-    pub fn new(
-        grid: PixelGrid,
-        layer: f64,
-        plan: Option<Plan>,
-        supports: bool,
-        opts: SupportOptions,
-        pillar_radius: f64,
-        pad_top: f64,
-        report: SupportReport,
-    ) -> Builder {
-        let (mut pending, braces) = plan.map_or((vec![], vec![]), |p| (p.points, p.braces));
-        pending.sort_by(|a, b| a.z_top.total_cmp(&b.z_top)); // popped from the top
-        let report = SupportReport {
-            braces: braces.len(),
-            ..report
-        };
-        Builder {
-            grid,
-            layer,
-            supports,
-            pillar_radius: pillar_radius.max(0.75 * grid.pixel),
-            opts,
-            pending,
-            braces,
-            columns: Vec::new(),
-            pad_top,
-            pad: None,
-            above: None,
-            report,
-            islands: IslandReport {
-                policy: "pillar".into(),
-                ..Default::default()
-            },
-            mid_air: Vec::new(),
-            mid_air_count: 0,
+    fn grow(&mut self, (x0, x1, y0, y1): (usize, usize, usize, usize)) {
+        if x0 >= x1 || y0 >= y1 {
+            return;
         }
-    }
-
-    fn full(&self) -> u16 {
-        (self.grid.supersample * self.grid.supersample) as u16
-    }
-
-    /// Radius of a column at height z (heads taper from the tip to the pillar); at least
-    /// 0.75 pixel, so that a column always covers its pixel.
-    fn radius(&self, c: &Column, z: f64) -> f64 {
-        let r = match c.kind {
-            Kind::Pillar => self.pillar_radius,
-            Kind::Support => {
-                let t = ((c.z_top - z) / self.opts.head_length).clamp(0.0, 1.0);
-                self.opts.tip_radius + t * (self.opts.pillar_radius - self.opts.tip_radius)
-            }
-        };
-        r.max(0.75 * self.grid.pixel)
-    }
-
-    /// Takes slice `layer` (the next one down) and returns the slice above it, final.
-    pub fn push(&mut self, mut layer: Layer) -> Option<Layer> {
-        let z = layer.z;
-        let n = layer.coverage.len();
-        let mut extra = Extra::default();
-        // Planned heads whose top is at or above this layer start here.
-        while self
-            .pending
-            .last()
-            .is_some_and(|p| p.z_top >= z - 0.5 * self.layer)
-        {
-            let p = self.pending.pop().unwrap();
-            self.report.supports += 1;
-            self.columns.push(Column {
-                at: p.at,
-                z_top: p.z_top,
-                kind: Kind::Support,
-            });
-        }
-        // The pad holds every column that reaches it.
-        if z < self.pad_top && self.pad.is_none() {
-            self.pad = Some(self.pad_mask());
-            self.columns.clear();
-        }
-        // Columns end where the disk they would paint meets the structure below (a support
-        // only past its head, which reaches into the part); without supports, a pillar also
-        // ends where it leaves the part, on its downward-facing surface.
-        let cols = std::mem::take(&mut self.columns);
-        for mut c in cols {
-            // A pillar that leaves the part through its downward-facing surface goes on as a
-            // support, with a head from there.
-            if c.kind == Kind::Pillar
-                && self.supports
-                && !self.pixel_of(c.at).is_some_and(|k| layer.inside[k])
-            {
-                c = Column {
-                    kind: Kind::Support,
-                    z_top: z + 0.5 * self.layer,
-                    ..c
-                };
-            }
-            let r = self.radius(&c, z);
-            let landed = match c.kind {
-                Kind::Support => {
-                    z < c.z_top - self.opts.head_length
-                        && self.disk_touches(&layer.coverage, c.at, r)
-                }
-                Kind::Pillar => {
-                    self.disk_touches(&layer.coverage, c.at, r)
-                        || (!self.supports && !self.pixel_of(c.at).is_some_and(|k| layer.inside[k]))
-                }
-            };
-            if !landed {
-                paint_disk(&self.grid, extra.buffer(c.kind, n), c.at, r);
-                self.columns.push(c);
-            }
-        }
-        for b in &self.braces {
-            if z <= b.za && z >= b.zb {
-                let t = (b.za - z) / (b.za - b.zb).max(1e-9);
-                let at = b.a.lerp(b.b, t);
-                let r = self
-                    .opts
-                    .brace_radius
-                    .max(0.6 * self.layer.min(2.0 * self.opts.pillar_radius))
-                    .max(0.75 * self.grid.pixel);
-                paint_disk(&self.grid, extra.buffer(Kind::Support, n), at, r);
-            }
-        }
-        if let (Some(pad), true) = (&self.pad, z < self.pad_top) {
-            let buf = extra.buffer(Kind::Support, n);
-            for (e, &p) in buf.iter_mut().zip(pad) {
-                *e = (*e).max(p);
-            }
-        }
-        let mut covered: Vec<bool> = Vec::new();
-        self.merge(&mut layer, &extra, &mut covered);
-        let mut held = Held { layer, covered };
-        // The slice above: each region standing on nothing gets a column from here down.
-        let above = self.above.take().map(|a| {
-            self.hold(&a, &mut held);
-            a.layer
+        self.bbox = Some(match self.bbox {
+            None => (x0, x1, y0, y1),
+            Some((a0, a1, b0, b1)) => (a0.min(x0), a1.max(x1), b0.min(y0), b1.max(y1)),
         });
-        self.above = Some(held);
-        above
     }
 
-    /// The bottom slice, on the plate: final as it is.
-    pub fn finish(&mut self) -> Option<Layer> {
-        self.above.take().map(|h| h.layer)
-    }
-
-    /// Adds what supports and pillars paint to the layer's coverage (the larger of the two
-    /// at each pixel), counting each one's volume, and keeps `covered` up to date (built
-    /// whole when empty).
-    fn merge(&mut self, layer: &mut Layer, extra: &Extra, covered: &mut Vec<bool>) {
-        let rebuild = covered.is_empty();
-        if rebuild {
-            *covered = layer.coverage.iter().map(|&c| c > 0).collect();
-        }
+    /// Adds what supports and pillars paint to the coverage (the larger of the two at each
+    /// pixel); returns the samples each added.
+    fn merge(&self, coverage: &mut [u16], width: usize) -> (u64, u64) {
         let (mut sup, mut pil) = (0u64, 0u64);
-        let (s, p) = (extra.support.as_slice(), extra.pillar.as_slice());
-        if s.is_empty() && p.is_empty() {
-            return;
-        }
+        let (s, p) = (self.support.as_slice(), self.pillar.as_slice());
+        let Some((x0, x1, y0, y1)) = self.bbox else {
+            return (0, 0);
+        };
         let at = |b: &[u16], k: usize| if b.is_empty() { 0 } else { b[k] };
-        for k in 0..layer.coverage.len() {
-            let (es, ep) = (at(s, k), at(p, k));
-            let c = &mut layer.coverage[k];
-            let e = es.max(ep);
-            if e > *c {
-                let add = (e - *c) as u64;
-                if es >= ep {
-                    sup += add;
-                } else {
-                    pil += add;
-                }
-                *c = e;
-                covered[k] = true;
-            }
-        }
-        let v = self.grid.pixel_area() * self.layer / self.full() as f64;
-        self.report.volume_mm3 += sup as f64 * v;
-        self.islands.pillar_volume_mm3 += pil as f64 * v;
-    }
-
-    /// Gives every region of `above` that stands on nothing in `below` a column.
-    fn hold(&mut self, above: &Held, below: &mut Held) {
-        let w = self.grid.width;
-        let regions = Regions::of(&above.covered, w);
-        let held = regions.supported(w, &below.covered);
-        if held.iter().all(|&h| h) {
-            return;
-        }
-        // The runs of the regions that need a column, in order of first appearance.
-        let mut slot = vec![usize::MAX; regions.count];
-        let mut loose: Vec<Vec<(usize, usize, usize)>> = Vec::new();
-        for (&run, &g) in regions.runs.iter().zip(&regions.region) {
-            if !held[g] {
-                if slot[g] == usize::MAX {
-                    slot[g] = loose.len();
-                    loose.push(Vec::new());
-                }
-                loose[slot[g]].push(run);
-            }
-        }
-        let n = below.layer.coverage.len();
-        let mut extra = Extra::default();
-        let g = self.grid;
-        for runs in &loose {
-            let inside = &below.layer.inside;
-            let prefer = |x: usize, y: usize| inside[y * w + x];
-            let at = representative(runs, |x, y| g.pixel_centre(x, y), Some(&prefer));
-            let over_part = self.pixel_of(at).is_some_and(|k| inside[k]);
-            let kind = if over_part {
-                self.islands.islands += 1;
-                self.islands.pillars += 1;
-                Kind::Pillar
-            } else if self.supports {
-                self.report.supports += 1;
-                Kind::Support
-            } else {
-                let area: usize = runs.iter().map(|r| r.2 - r.1).sum();
-                self.mid_air_count += 1;
-                if self.mid_air.len() < 20 {
-                    self.mid_air.push(MidAir {
-                        z_mm: above.layer.z,
-                        at_mm: [at.x, at.y],
-                        area_mm2: area as f64 * g.pixel_area(),
-                    });
-                }
-                continue;
-            };
-            let c = Column {
-                at,
-                z_top: below.layer.z,
-                kind,
-            };
-            let r = self.radius(&c, below.layer.z);
-            paint_disk(&g, extra.buffer(kind, n), at, r);
-            self.columns.push(c);
-        }
-        self.merge(&mut below.layer, &extra, &mut below.covered);
-    }
-
-    /// The pixel (index) under a point, if it is on the grid.
-    fn pixel_of(&self, p: DVec2) -> Option<usize> {
-        let q = (p - self.grid.origin) / self.grid.pixel;
-        let ok = q.x >= 0.0
-            && q.y >= 0.0
-            && (q.x as usize) < self.grid.width
-            && (q.y as usize) < self.grid.height;
-        ok.then(|| q.y as usize * self.grid.width + q.x as usize)
-    }
-
-    /// Does the disk, as [`paint_disk`] would paint it, cover a covered pixel?
-    fn disk_touches(&self, cov: &[u16], at: DVec2, r: f64) -> bool {
-        let g = &self.grid;
-        let (x0, x1, y0, y1) = bbox(g, at, r);
-        (y0..y1)
-            .any(|y| (x0..x1).any(|x| cov[y * g.width + x] > 0 && disk_samples(g, x, y, at, r) > 0))
-    }
-
-    /// The pad: the convex hull of the columns' axes, grown by the pillar radius and brim.
-    fn pad_mask(&self) -> Vec<u16> {
-        let g = &self.grid;
-        let mut out = vec![0u16; g.width * g.height];
-        let pts: Vec<DVec2> = self.columns.iter().map(|c| c.at).collect();
-        if pts.is_empty() {
-            return out;
-        }
-        let hull = convex_hull(pts);
-        let grow = self.opts.pillar_radius + self.opts.pad_brim;
-        let (lo, hi) = hull
-            .iter()
-            .fold((hull[0], hull[0]), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
-        let c = 0.5 * (lo + hi);
-        let (x0, x1, y0, y1) = bbox(g, c, 0.5 * (hi - lo).length() + grow);
-        let s = g.supersample;
         for y in y0..y1 {
-            for x in x0..x1 {
-                let d = hull_distance(&hull, g.pixel_centre(x, y));
-                out[y * g.width + x] = if d <= grow - g.pixel {
-                    (s * s) as u16
-                } else if d > grow + g.pixel {
-                    0
-                } else {
-                    let mut n = 0;
-                    for sy in 0..s {
-                        for sx in 0..s {
-                            if hull_distance(&hull, g.sample_xy(x * s + sx, y * s + sy)) <= grow {
-                                n += 1;
-                            }
+            for k in y * width + x0..y * width + x1 {
+                let (es, ep) = (at(s, k), at(p, k));
+                let c = &mut coverage[k];
+                let e = es.max(ep);
+                if e > *c {
+                    let add = (e - *c) as u64;
+                    if es >= ep {
+                        sup += add;
+                    } else {
+                        pil += add;
+                    }
+                    *c = e;
+                }
+            }
+        }
+        (sup, pil)
+    }
+}
+
+/// The pad: the convex hull of the columns' axes, grown by the pillar radius and brim.
+fn pad_mask(g: &PixelGrid, o: &SupportOptions, pts: Vec<DVec2>) -> Vec<u16> {
+    let mut out = vec![0u16; g.width * g.height];
+    if pts.is_empty() {
+        return out;
+    }
+    let hull = convex_hull(pts);
+    let grow = o.pillar_radius + o.pad_brim;
+    let (lo, hi) = hull
+        .iter()
+        .fold((hull[0], hull[0]), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+    let c = 0.5 * (lo + hi);
+    let (x0, x1, y0, y1) = bbox(g, c, 0.5 * (hi - lo).length() + grow);
+    let s = g.supersample;
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let d = hull_distance(&hull, g.pixel_centre(x, y));
+            out[y * g.width + x] = if d <= grow - g.pixel {
+                (s * s) as u16
+            } else if d > grow + g.pixel {
+                0
+            } else {
+                let mut n = 0;
+                for sy in 0..s {
+                    for sx in 0..s {
+                        if hull_distance(&hull, g.sample_xy(x * s + sx, y * s + sy)) <= grow {
+                            n += 1;
                         }
                     }
-                    n
-                };
-            }
+                }
+                n
+            };
         }
-        out
     }
+    out
 }
 
 fn bbox(g: &PixelGrid, at: DVec2, r: f64) -> (usize, usize, usize, usize) {

@@ -1,6 +1,8 @@
-//! Prints sharded across machines: shards run as separate processes, then merged, give the
-//! bytes of a one-process run; the Slurm script does the same from its task index; shards
-//! of different runs, overlaps and gaps are refused by name.
+//! Prints sharded across machines: shards run as separate processes through the four steps
+//! (shard, decide, finish, merge), cut anywhere, give the bytes of a one-process run; the
+//! Slurm script does the same from its task index; shards of different runs, overlaps, gaps,
+//! tampered files and outputs onto a shard are refused by name. (`.ci/slurm` runs the same
+//! on a real Slurm.)
 
 mod common;
 use common::*;
@@ -12,8 +14,6 @@ fn ok(o: Output) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
-const MODEL_ARGS: [&str; 3] = ["--layer-height", "1", "-q"];
-
 fn model() -> String {
     root()
         .join("assets/spot.obj")
@@ -21,130 +21,226 @@ fn model() -> String {
         .into_owned()
 }
 
-#[test]
-fn three_shards_merge_to_the_bytes_of_one_run() {
-    let d = tmp("shards-three");
-    let p = |n: &str| d.join(n).to_string_lossy().into_owned();
+/// Runs the four steps over shards cut at `cuts` (slice indices, 0 and the count included):
+/// each shard, `decide`, each `finish`, `merge`; returns the merged directory.
+fn four_steps(
+    d: &Path,
+    name: &str,
+    args: &[&str],
+    cuts: &[usize],
+    sl1: bool,
+) -> std::path::PathBuf {
+    let p = |n: String| d.join(n).to_string_lossy().into_owned();
     let m = model();
-    // With supports (the default for spot) and an SL1 archive: the hardest case.
-    ok(slicer(
-        &[
-            &[m.as_str()][..],
-            &MODEL_ARGS,
-            &["--sl1", &p("one.sl1"), "-o", &p("one")],
-        ]
-        .concat(),
-    ));
-    let total = files(&d.join("one"))
-        .iter()
-        .filter(|f| f.0.starts_with("slice_"))
-        .count();
-    let cuts = [0, total / 3, 2 * total / 3 + 1, total];
-    for k in 0..3 {
+    let mut raw = Vec::new();
+    for k in 0..cuts.len() - 1 {
         let range = format!("{}..{}", cuts[k], cuts[k + 1]);
-        ok(slicer(
-            &[
-                &[m.as_str()][..],
-                &MODEL_ARGS,
-                &[
-                    "--sl1",
-                    &p("x.sl1"),
-                    "--slices",
-                    &range,
-                    "-o",
-                    &p(&format!("s{k}")),
-                ],
-            ]
-            .concat(),
-        ));
+        let out = p(format!("{name}-raw{k}"));
+        let mut a: Vec<&str> = vec![m.as_str()];
+        a.extend(args);
+        if sl1 {
+            a.extend(["--sl1", "x.sl1"]);
+        }
+        a.extend(["--slices", &range, "-o", &out]);
+        ok(slicer(&a));
+        raw.push(out);
     }
-    ok(slicer(&[
-        "merge",
-        &p("s2"),
-        &p("s0"),
-        &p("s1"),
-        "-q",
-        "-o",
-        &p("merged"),
-        "--sl1",
-        &p("merged.sl1"),
-    ]));
-    let (a, b) = (files(&d.join("one")), files(&d.join("merged")));
-    assert_eq!(a.len(), b.len());
-    for (x, y) in a.iter().zip(&b) {
+    let dec = p(format!("{name}-decisions.json"));
+    let mut a = vec!["decide", "-q", "-o", &dec];
+    a.extend(raw.iter().map(|s| s.as_str()));
+    ok(slicer(&a));
+    let mut fin = Vec::new();
+    for (k, r) in raw.iter().enumerate() {
+        let out = p(format!("{name}-fin{k}"));
+        ok(slicer(&["finish", r, "-q", "-d", &dec, "-o", &out]));
+        fin.push(out);
+    }
+    let merged = p(format!("{name}-merged"));
+    let arch = p(format!("{name}-merged.sl1"));
+    let mut a = vec!["merge", "-q", "-o", &merged];
+    if sl1 {
+        a.extend(["--sl1", &arch]);
+    }
+    fin.reverse(); // any order
+    a.extend(fin.iter().map(|s| s.as_str()));
+    ok(slicer(&a));
+    d.join(format!("{name}-merged"))
+}
+
+fn same(a: &Path, b: &Path) {
+    let (x, y) = (files(a), files(b));
+    assert_eq!(
+        x.iter().map(|f| &f.0).collect::<Vec<_>>(),
+        y.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    for (x, y) in x.iter().zip(&y) {
         assert!(x == y, "{} differs", x.0);
     }
-    assert!(
-        std::fs::read(d.join("one.sl1")).unwrap() == std::fs::read(d.join("merged.sl1")).unwrap(),
-        "the archives differ"
-    );
-    // Bottom-up island dropping too.
-    let drop = ["--islands", "drop"];
-    ok(slicer(
-        &[
-            &[m.as_str()][..],
-            &MODEL_ARGS,
-            &drop,
-            &["-o", &p("one-drop")],
-        ]
-        .concat(),
-    ));
-    for k in 0..2 {
-        ok(slicer(
-            &[
-                &[m.as_str()][..],
-                &MODEL_ARGS,
-                &drop,
-                &["--shard", &format!("{k}/2"), "-o", &p(&format!("d{k}"))],
-            ]
-            .concat(),
-        ));
-    }
-    ok(slicer(&[
-        "merge",
-        &p("d0"),
-        &p("d1"),
-        "-q",
-        "-o",
-        &p("merged-drop"),
-    ]));
-    assert!(files(&d.join("one-drop")) == files(&d.join("merged-drop")));
+}
+
+/// The spans of a decisions file: (kind, top, bottom).
+fn spans(path: &Path) -> Vec<(String, usize, usize)> {
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+    v["held"]["spans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            (
+                s["kind"].as_str().unwrap().to_string(),
+                s["top"].as_u64().unwrap() as usize,
+                s["bottom"].as_u64().unwrap() as usize,
+            )
+        })
+        .collect()
+}
+
+/// A support span and a pillar span away from the stack's ends, from a one-shard run's
+/// decisions: (support top, support bottom, pillar top).
+fn cuts_of(decisions: &Path, total: usize) -> (usize, usize, usize) {
+    let spans = spans(decisions);
+    let pillar = spans
+        .iter()
+        .find(|s| s.0 == "pillar" && s.1 > 2 && s.1 + 3 < total);
+    let support = spans
+        .iter()
+        .filter(|s| s.0 == "support" && s.2 > 1 && s.1 > s.2 + 2 && s.1 + 2 < total)
+        .max_by_key(|s| s.1 - s.2);
+    let (Some(pillar), Some(support)) = (pillar, support) else {
+        panic!("spot has a pillar and a support: {spans:?}")
+    };
+    (support.1, support.2, pillar.1)
+}
+
+fn slices_in(dir: &Path) -> usize {
+    files(dir)
+        .iter()
+        .filter(|f| f.0.starts_with("slice_"))
+        .count()
 }
 
 #[test]
-fn a_slurm_array_run_locally_merges_to_the_same_bytes() {
-    let d = tmp("shards-slurm");
+fn shards_cut_anywhere_give_the_bytes_of_one_run() {
+    let d = tmp("shards-cuts");
     let p = |n: &str| d.join(n).to_string_lossy().into_owned();
     let m = model();
+    // With supports (the default for spot) and pillars under the foam's islands.
+    let args = ["--layer-height", "0.5", "--pixel-size", "0.2", "-q"];
+    let one_dir = p("one");
     ok(slicer(
-        &[&[m.as_str()][..], &MODEL_ARGS, &["-o", &p("one")]].concat(),
+        &[&[m.as_str()][..], &args, &["-o", &one_dir]].concat(),
     ));
+    let total = slices_in(&d.join("one"));
+    // One shard: its decisions say where columns start and end.
+    same(
+        &d.join("one"),
+        &four_steps(&d, "n1", &args, &[0, total], false),
+    );
+    let (top, bottom, pillar) = cuts_of(&d.join("n1-decisions.json"), total);
+    // Two shards cut at an island's first layer (the layer above its pillar's top).
+    let island = pillar + 1;
+    same(
+        &d.join("one"),
+        &four_steps(&d, "n2", &args, &[0, island, total], false),
+    );
+    // Three cut at a support's first and last layers: it starts in the top shard's bottom
+    // layer and ends in the bottom shard's top layer.
+    same(
+        &d.join("one"),
+        &four_steps(&d, "n3", &args, &[0, bottom + 1, top + 1, total], false),
+    );
+    // Seven of about equal work (--shard K/7), through the Slurm script's shard step with
+    // the variables Slurm sets, and merged from the raw shards in one go (`merge` decides
+    // and finishes them itself).
     let script = root().join("examples/slurm/slice.sbatch");
-    for task in 0..3 {
+    for task in 0..7 {
         let o = Command::new("bash")
             .arg(&script)
-            .arg(&m)
-            .args(&MODEL_ARGS[..2])
-            .env("SLURM_ARRAY_TASK_ID", task.to_string())
-            .env("SLURM_ARRAY_TASK_COUNT", "3")
-            .env("SLURM_ARRAY_TASK_MIN", "0")
-            .env("SLURM_ARRAY_TASK_MAX", "2")
+            .args([&["shard", m.as_str()][..], &args[..4]].concat())
+            .env("SLURM_ARRAY_TASK_ID", (task + 10).to_string())
+            .env("SLURM_ARRAY_TASK_MIN", "10")
+            .env("SLURM_ARRAY_TASK_MAX", "16")
             .env("SLICER", env!("CARGO_BIN_EXE_slicer"))
-            .env("SHARDS", p("shards"))
+            .env("SHARDS", p("slurm"))
             .output()
             .unwrap();
         ok(o);
     }
-    ok(slicer(&[
-        "merge",
-        &p("shards/shard-0"),
-        &p("shards/shard-1"),
-        &p("shards/shard-2"),
+    let raw: Vec<String> = (0..7).map(|k| p(&format!("slurm/raw-{k}"))).collect();
+    let n7 = p("n7");
+    ok(slicer(
+        &[
+            &["merge", "-q", "-o", n7.as_str()][..],
+            &raw.iter().map(|s| s.as_str()).collect::<Vec<_>>(),
+        ]
+        .concat(),
+    ));
+    same(&d.join("one"), &d.join("n7"));
+    // Seven shards are cut by work, not by count: the shards' ranges differ.
+    let ranges: Vec<usize> = raw
+        .iter()
+        .map(|r| {
+            let v: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(Path::new(r).join("shard.json")).unwrap())
+                    .unwrap();
+            (v["range"][1].as_u64().unwrap() - v["range"][0].as_u64().unwrap()) as usize
+        })
+        .collect();
+    assert_eq!(ranges.iter().sum::<usize>(), total);
+    assert!(ranges.iter().max() > ranges.iter().min(), "{ranges:?}");
+    // On a printer's grid with its SL1 archive, cut through a support's first and last
+    // layers: the same stack and archive.
+    let sl1 = ["--layer-height", "1", "-q"];
+    let (one_sl1, one_sl1_dir) = (p("one.sl1"), p("one-sl1"));
+    ok(slicer(
+        &[
+            &[m.as_str()][..],
+            &sl1,
+            &["--sl1", &one_sl1, "-o", &one_sl1_dir],
+        ]
+        .concat(),
+    ));
+    let total = slices_in(&d.join("one-sl1"));
+    same(
+        &d.join("one-sl1"),
+        &four_steps(&d, "a1", &sl1, &[0, total], true),
+    );
+    let (top, bottom, _) = cuts_of(&d.join("a1-decisions.json"), total);
+    same(
+        &d.join("one-sl1"),
+        &four_steps(&d, "a3", &sl1, &[0, bottom, top + 1, total], true),
+    );
+    for n in ["a1", "a3"] {
+        assert!(
+            std::fs::read(d.join("one.sl1")).unwrap()
+                == std::fs::read(d.join(format!("{n}-merged.sl1"))).unwrap(),
+            "the archive of {n} differs"
+        );
+    }
+    // Bottom-up island dropping: cut anywhere, the same bytes too.
+    let drop = [
+        "--layer-height",
+        "0.5",
+        "--pixel-size",
+        "0.2",
         "-q",
-        "-o",
-        &p("merged"),
-    ]));
-    assert!(files(&d.join("one")) == files(&d.join("merged")));
+        "--islands",
+        "drop",
+    ];
+    let one_drop = p("one-drop");
+    ok(slicer(
+        &[&[m.as_str()][..], &drop, &["-o", &one_drop]].concat(),
+    ));
+    let total = slices_in(&d.join("one-drop"));
+    for (name, cuts) in [
+        ("d2", vec![0, total / 2, total]),
+        ("d3", vec![0, 1, total / 3, total]),
+    ] {
+        same(
+            &d.join("one-drop"),
+            &four_steps(&d, name, &drop, &cuts, false),
+        );
+    }
 }
 
 /// A refusal: non-zero exit, the message names `says`, and no output directory appears.
@@ -251,4 +347,166 @@ fn shards_of_other_runs_overlaps_gaps_and_bad_ranges_are_refused_by_name() {
         "not sliced for a printer",
         &out,
     );
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
+}
+
+/// A refusal that names `says`, leaving `kept` as it was.
+fn refused_keeping(o: Output, says: &str, kept: &Path) {
+    let before = files(kept);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "ran: {err}");
+    assert!(err.contains(says), "{says:?} not in: {err}");
+    assert!(files(kept) == before, "{} changed", kept.display());
+}
+
+#[test]
+fn a_tampered_shard_or_an_output_onto_a_shard_is_refused_by_name() {
+    let d = tmp("shards-tampered");
+    let p = |n: &str| d.join(n).to_string_lossy().into_owned();
+    let m = model();
+    let quick = ["--layer-height", "5", "-q", "--infill", "solid"];
+    for (range, name) in [("0..6", "a"), ("6..13", "b")] {
+        ok(slicer(
+            &[
+                &[m.as_str()][..],
+                &quick,
+                &["--slices", range, "-o", &p(name)],
+            ]
+            .concat(),
+        ));
+    }
+    let a = d.join("a");
+    let before = files(&a);
+    // Outputs onto, inside or around an input shard: refused, the shard intact.
+    refused_keeping(
+        slicer(&["decide", &p("a"), &p("b"), "-o", &p("a")]),
+        "is the input shard",
+        &a,
+    );
+    refused_keeping(
+        slicer(&["decide", &p("a"), &p("b"), "-o", &p("a/decisions.json")]),
+        "lies inside the input shard",
+        &a,
+    );
+    refused_keeping(
+        slicer(&["merge", &p("a"), &p("b"), "-o", &p("b")]),
+        "is the input shard",
+        &a,
+    );
+    refused_keeping(
+        slicer(&["merge", &p("a"), &p("b"), "-o", &p("a/out")]),
+        "lies inside",
+        &a,
+    );
+    refused_keeping(
+        slicer(&["merge", &p("a"), &p("b"), "-o", d.to_str().unwrap()]),
+        "holds the input shard",
+        &a,
+    );
+    refused_keeping(
+        slicer(&["finish", &p("a"), "-d", &p("x.json"), "-o", &p("a")]),
+        "is the input shard",
+        &a,
+    );
+    assert!(files(&a) == before);
+    ok(slicer(&[
+        "decide",
+        "-q",
+        &p("a"),
+        &p("b"),
+        "-o",
+        &p("dec.json"),
+    ]));
+    // A summary edited: decide names it.
+    copy_dir(&a, &d.join("a-edited"));
+    let s = d.join("a-edited/summary.json");
+    let mut bytes = std::fs::read(&s).unwrap();
+    let k = bytes.iter().position(|&c| c == b'1').unwrap();
+    bytes[k] = b'2';
+    std::fs::write(&s, bytes).unwrap();
+    refused(
+        slicer(&["decide", &p("a-edited"), &p("b"), "-o", &p("dec2.json")]),
+        "a-edited/summary.json: differs from what its shard wrote",
+        &d.join("dec2.json"),
+    );
+    // A raw layer replaced by its neighbour: finish names it.
+    copy_dir(&a, &d.join("a-swapped"));
+    std::fs::copy(d.join("a/raw_00003.png"), d.join("a-swapped/raw_00002.png")).unwrap();
+    refused(
+        slicer(&[
+            "finish",
+            &p("a-swapped"),
+            "-d",
+            &p("dec.json"),
+            "-o",
+            &p("fa-swapped"),
+        ]),
+        "a-swapped/raw_00002.png: ",
+        &d.join("fa-swapped"),
+    );
+    // A shard whose decisions are of another run, or who was not decided for.
+    ok(slicer(
+        &[
+            &[m.as_str()][..],
+            &quick,
+            &["--seed", "3", "--slices", "0..6", "-o", &p("other")],
+        ]
+        .concat(),
+    ));
+    refused(
+        slicer(&[
+            "finish",
+            &p("other"),
+            "-d",
+            &p("dec.json"),
+            "-o",
+            &p("f-other"),
+        ]),
+        "other model or options",
+        &d.join("f-other"),
+    );
+    ok(slicer(&[
+        "finish",
+        &p("a"),
+        "-q",
+        "-d",
+        &p("dec.json"),
+        "-o",
+        &p("fa"),
+    ]));
+    ok(slicer(&[
+        "finish",
+        &p("b"),
+        "-q",
+        "-d",
+        &p("dec.json"),
+        "-o",
+        &p("fb"),
+    ]));
+    // A final slice truncated: merge names it.
+    copy_dir(&d.join("fa"), &d.join("fa-cut"));
+    let f = d.join("fa-cut/slice_00001.png");
+    let bytes = std::fs::read(&f).unwrap();
+    std::fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
+    refused(
+        slicer(&["merge", &p("fa-cut"), &p("fb"), "-o", &p("m")]),
+        "fa-cut/slice_00001.png: ",
+        &d.join("m"),
+    );
+    // A half-written shard (what a killed step leaves: no manifest) is no shard.
+    copy_dir(&d.join("fa"), &d.join(".fa.partial-1"));
+    std::fs::remove_file(d.join(".fa.partial-1/finished.json")).unwrap();
+    refused(
+        slicer(&["merge", &p(".fa.partial-1"), &p("fb"), "-o", &p("m")]),
+        "is not a shard",
+        &d.join("m"),
+    );
+    ok(slicer(&["merge", "-q", &p("fb"), &p("fa"), "-o", &p("m")]));
 }
