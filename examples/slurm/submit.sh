@@ -16,13 +16,17 @@ while [ $# -gt 0 ] && [ "$1" != "--" ]; do SLICE+=("$1"); shift; done
 [ $# -gt 0 ] && shift
 MERGE=("$@")
 HERE="$(cd "$(dirname "$0")" && pwd)"
+# The finish step renders the SVGs merge is asked to copy.
+FINISH=()
+for a in "${MERGE[@]}"; do [ "$a" = --svg ] && FINISH+=(--svg); done
 read -r -a EXTRA <<< "${SBATCH_ARGS:-}"
-sub() { sbatch --parsable "${EXTRA[@]}" "$@"; }
+# A job whose dependency failed is cancelled, not left pending for ever.
+sub() { local id; id=$(sbatch --parsable --kill-on-invalid-dep=yes "${EXTRA[@]}" "$@"); echo "${id%%;*}"; }
 A=$(sub --array="0-$((N - 1))" "$HERE/slice.sbatch" shard "$MODEL" "${SLICE[@]}")
-B=$(sub --dependency="afterok:$A" "$HERE/slice.sbatch" decide)
-C=$(sub --dependency="afterok:$B" --array="0-$((N - 1))" "$HERE/slice.sbatch" finish)
+B=$(sub --dependency="afterok:$A" "$HERE/slice.sbatch" decide "$N")
+C=$(sub --dependency="afterok:$B" --array="0-$((N - 1))" "$HERE/slice.sbatch" finish "${FINISH[@]}")
 if [ "${WAIT:-0}" = 1 ]; then
-    sub --wait --dependency="afterok:$C" "$HERE/slice.sbatch" merge "$OUT" "${MERGE[@]}"
+    sub --wait --dependency="afterok:$C" "$HERE/slice.sbatch" merge "$N" "$OUT" "${MERGE[@]}"
 else
-    sub --dependency="afterok:$C" "$HERE/slice.sbatch" merge "$OUT" "${MERGE[@]}"
+    sub --dependency="afterok:$C" "$HERE/slice.sbatch" merge "$N" "$OUT" "${MERGE[@]}"
 fi

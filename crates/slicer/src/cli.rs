@@ -308,17 +308,18 @@ pub struct Args {
     pub export_injected: Option<PathBuf>,
 
     /// Write only slices A to B − 1 (0-based, B excluded) as a shard of a run spread over
-    /// machines: their raw layers (`raw_%05d.png`, 16-bit: infill, skin, inside) and
-    /// `shard.json` (the range, a hash of the model and of every option that changes the
-    /// output). `slicer merge` then assembles the shards into the stack a one-process run
-    /// writes, byte for byte (supports and pillars need every layer above, so they are built
-    /// there). See docs/sharding.md.
+    /// machines: their raw layers (`raw_%05d.png`: what the infill prints, before anything
+    /// holds it), their summaries and `shard.json` (the range, a hash of the model and of
+    /// every option that changes the output, every file's SHA-256). Then `slicer decide`,
+    /// `slicer finish` and `slicer merge` make the stack a one-process run writes, byte for
+    /// byte. See docs/sharding.md.
     #[arg(long, value_parser = parse_range, value_name = "A..B", conflicts_with = "shard")]
     pub slices: Option<(usize, usize)>,
 
-    /// Write shard K of N (K from 0): the slices K·S/N up to (K+1)·S/N of the run's S, as
-    /// --slices does. For batch engines: `--shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT`
-    /// or `--shard $JOB_COMPLETION_INDEX/N` (docs/sharding.md).
+    /// Write shard K of N (K from 0): the K-th of N ranges of slices of about equal work
+    /// (estimated from the part's section areas, the same on every machine), as --slices
+    /// does. For batch engines: `--shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT` or
+    /// `--shard $JOB_COMPLETION_INDEX/N` (docs/sharding.md).
     #[arg(long, value_parser = parse_shard, value_name = "K/N")]
     pub shard: Option<(usize, usize)>,
 

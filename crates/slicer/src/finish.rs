@@ -421,18 +421,26 @@ impl<'a> Finisher<'a> {
             Layers::Archive(w) => Some(w.profile()),
             Layers::Files(p) => Some(p.profile()),
         };
-        type Encoded = (Rendered, Vec<u8>, Vec<u8>, Option<String>, Option<Vec<u8>>);
+        type Encoded = (
+            Rendered,
+            Vec<u8>,
+            u64,
+            Vec<u8>,
+            Option<String>,
+            Option<Vec<u8>>,
+        );
         let encoded: Vec<Encoded> = done
             .into_par_iter()
             .map(|r| {
                 let grey = grid.grey(&r.coverage);
+                let sum = grey.iter().map(|&g| g as u64).sum();
                 let png = output::png(&grey, grid.width, grid.height);
                 let svg = svg.then(|| output::svg(&grey, &grid));
                 let layer = display.map(|p| sl1::layer_png(p, &grey));
-                (r, grey, png, svg, layer)
+                (r, grey, sum, png, svg, layer)
             })
             .collect();
-        for (r, grey, png, svg, layer) in encoded {
+        for (r, grey, g, png, svg, layer) in encoded {
             let i = r.index;
             self.stage.write(&output::slice_name(i), &png)?;
             if let Some(svg) = svg {
@@ -441,7 +449,6 @@ impl<'a> Finisher<'a> {
                     svg.as_bytes(),
                 )?;
             }
-            let g: u64 = grey.iter().map(|&g| g as u64).sum();
             self.grey[i] = g;
             self.sums.add(&Sums {
                 grey: g,
@@ -598,9 +605,11 @@ pub(crate) fn manifest(s: &Spec, held: &Held, sums: &Sums) -> Result<Manifest, S
     Ok(m)
 }
 
-/// Finishes the windows of `order` one after another, as one process does: each window's raw
-/// slices from `produce`, summarised over the slice before each (the last of the previous
-/// window for the first), decided, rendered and written. Returns the serial step's report.
+/// Finishes the windows of the spec's order one after another, as one process does: each
+/// window's raw slices from `produce`, summarised over the slice before each (the last of the
+/// previous window for the first), decided, rendered and written, while `produce` makes the
+/// next window (the decisions are serial; the cores they leave idle make slices). Returns
+/// the serial step's report.
 pub(crate) fn stream<F>(
     spec: &Spec,
     fin: &mut Finisher,
@@ -608,38 +617,61 @@ pub(crate) fn stream<F>(
     mut produce: F,
 ) -> Result<Held, SliceError>
 where
-    F: FnMut(&[usize]) -> Result<Vec<RawSlice>, SliceError>,
+    F: FnMut(&[usize]) -> Result<Vec<RawSlice>, SliceError> + Send,
 {
     let mut decider = Decider::new(spec);
     let mut renderer = Renderer::new(spec);
+    let order = spec.order();
+    let chunks: Vec<&[usize]> = order.chunks(window.max(1)).collect();
     let mut before: Option<RawSlice> = None;
-    for chunk in spec.order().chunks(window.max(1)) {
-        let raw = produce(chunk)?;
-        let summaries: Vec<Summary> = (0..raw.len())
-            .into_par_iter()
-            .map(|j| {
-                let b = if j == 0 {
-                    before.as_ref()
-                } else {
-                    Some(&raw[j - 1])
-                };
-                Summary::of(spec, &raw[j], b)
-            })
-            .collect();
-        let decisions = chunk
-            .iter()
-            .zip(&summaries)
-            .map(|(&i, s)| decider.push(i, s))
-            .collect::<Result<Vec<_>, _>>()?;
-        renderer.set_pad(decider.pad());
-        let spans = decider.spans();
-        let rendered: Vec<Rendered> = raw
-            .par_iter()
-            .zip(&decisions)
-            .map(|(r, d)| renderer.render(r.index, r.printed(spec.full()), d, spans))
-            .collect();
-        fin.write(rendered)?;
-        before = raw.into_iter().last();
+    let mut next = match chunks.first() {
+        Some(c) => Some(produce(c)?),
+        None => None,
+    };
+    for k in 0..chunks.len() {
+        let raw = next.take().unwrap_or_default();
+        let (done, produced) = rayon::join(
+            || finish_window(spec, &mut decider, &mut renderer, fin, before.take(), raw),
+            || chunks.get(k + 1).map(|c| produce(c)).transpose(),
+        );
+        before = done?;
+        next = produced?;
     }
     Ok(decider.held())
+}
+
+/// One window of [`stream`]; returns its last raw slice (the next window's `before`).
+fn finish_window(
+    spec: &Spec,
+    decider: &mut Decider,
+    renderer: &mut Renderer,
+    fin: &mut Finisher,
+    before: Option<RawSlice>,
+    raw: Vec<RawSlice>,
+) -> Result<Option<RawSlice>, SliceError> {
+    let summaries: Vec<Summary> = (0..raw.len())
+        .into_par_iter()
+        .map(|j| {
+            let b = if j == 0 {
+                before.as_ref()
+            } else {
+                Some(&raw[j - 1])
+            };
+            Summary::of(spec, &raw[j], b)
+        })
+        .collect();
+    let decisions = raw
+        .iter()
+        .zip(&summaries)
+        .map(|(r, s)| decider.push(r.index, s))
+        .collect::<Result<Vec<_>, _>>()?;
+    renderer.set_pad(decider.pad());
+    let spans = decider.spans();
+    let rendered: Vec<Rendered> = raw
+        .par_iter()
+        .zip(&decisions)
+        .map(|(r, d)| renderer.render(r.index, r.printed(spec.full()), d, spans))
+        .collect();
+    fin.write(rendered)?;
+    Ok(raw.into_iter().last())
 }

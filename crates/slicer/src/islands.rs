@@ -40,6 +40,13 @@ fn mask(c: &[u16]) -> Vec<bool> {
 }
 
 impl LayerRegions {
+    /// Are its lists those of `count` regions (as a shard's summary must be)?
+    pub fn consistent(&self) -> bool {
+        self.anchored.len() == self.count
+            && self.infill.len() == self.count
+            && self.edges.iter().all(|&(g, _)| (g as usize) < self.count)
+    }
+
     /// Layer `r` at height z over the raw layer below it (none for the bottom layer, which
     /// rests on the plate).
     pub fn of(r: &RawSlice, below: Option<&RawSlice>, z: f64, grid: &PixelGrid) -> LayerRegions {

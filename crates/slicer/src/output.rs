@@ -270,7 +270,7 @@ pub struct Stage {
 
 /// What a run writes: slices, their manifest, a shard's raw layers, an optimising infill's
 /// report and history, octet's cells and tpms's stress map (`stress.json` and its data).
-fn is_ours(name: &str) -> bool {
+pub(crate) fn is_ours(name: &str) -> bool {
     [
         "manifest.json",
         "run.json",

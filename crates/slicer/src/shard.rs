@@ -112,6 +112,8 @@ struct FinishedManifest {
     /// Every file of the finished shard but this one.
     files: Vec<FileHash>,
     infill_files: Vec<String>,
+    /// The SHA-256 of the decisions file it was finished with (all shards share one).
+    decisions: String,
     /// Σ grey of each slice of the range, in order.
     grey: Vec<u64>,
     sums: Sums,
@@ -232,6 +234,9 @@ fn read_checked(dir: &Path, f: &FileHash) -> Result<Vec<u8>, SliceError> {
         path: p.clone(),
         reason,
     };
+    if !plain(&f.name) {
+        return Err(bad("is not a file name of the shard's own: refused".into()));
+    }
     let bytes = geom::io::read_file(&p, f.bytes.saturating_add(1))
         .map_err(|e| bad(format!("cannot be read ({e}): the shard is incomplete")))?;
     if bytes.len() as u64 != f.bytes {
@@ -247,6 +252,15 @@ fn read_checked(dir: &Path, f: &FileHash) -> Result<Vec<u8>, SliceError> {
         ));
     }
     Ok(bytes)
+}
+
+/// A bare file name (no directory, `..` or root): what a shard's manifest may name.
+fn plain(name: &str) -> bool {
+    let mut c = Path::new(name).components();
+    matches!(
+        (c.next(), c.next()),
+        (Some(std::path::Component::Normal(_)), None)
+    )
 }
 
 fn listed<'a>(files: &'a [FileHash], dir: &Path, name: &str) -> Result<&'a FileHash, SliceError> {
@@ -275,6 +289,31 @@ impl Hashed {
 
 fn json<T: Serialize>(v: &T) -> Vec<u8> {
     (serde_json::to_string_pretty(v).unwrap() + "\n").into_bytes()
+}
+
+/// A layer's summary as stored: its masks deflated onto `masks`.
+fn stored(index: usize, s: Summary, masks: &mut Vec<u8>) -> StoredSummary {
+    match s {
+        Summary::Pillar(m) => {
+            let mut bits = m.covered.to_bytes();
+            bits.extend(m.inside.to_bytes());
+            let z = deflate(&bits);
+            let at = [masks.len(), z.len()];
+            masks.extend(z);
+            StoredSummary {
+                index,
+                islands: Some(m.islands),
+                masks: Some(at),
+                regions: None,
+            }
+        }
+        Summary::Drop(l) => StoredSummary {
+            index,
+            islands: None,
+            masks: None,
+            regions: Some(l),
+        },
+    }
 }
 
 /// Step 1: writes the shard `range` of the run into `out_dir`.
@@ -313,46 +352,44 @@ pub(crate) fn write(
     };
     let mut summaries = Vec::new();
     let mut masks = Vec::new();
-    for chunk in order.chunks(crate::window()) {
-        let raw = crate::stream(grid, plan, bvh, infill, chunk)?;
-        let done: Vec<(Vec<u8>, Summary)> = (0..raw.len())
-            .into_par_iter()
-            .map(|j| {
-                let bf = if j == 0 {
-                    before.as_ref()
-                } else {
-                    Some(&raw[j - 1])
-                };
-                let png = encode(&raw[j].printed(spec.full()), grid, spec.full());
-                (png, Summary::of(spec, &raw[j], bf))
-            })
-            .collect();
-        for ((png, s), r) in done.into_iter().zip(&raw) {
-            out.write(&raw_name(r.index), &png)?;
-            summaries.push(match s {
-                Summary::Pillar(m) => {
-                    let mut bits = m.covered.to_bytes();
-                    bits.extend(m.inside.to_bytes());
-                    let z = deflate(&bits);
-                    let at = [masks.len(), z.len()];
-                    masks.extend(z);
-                    StoredSummary {
-                        index: r.index,
-                        islands: Some(m.islands),
-                        masks: Some(at),
-                        regions: None,
-                    }
+    // Each window encoded and summarised while the next one is evaluated.
+    let chunks: Vec<&[usize]> = order.chunks(crate::window()).collect();
+    let mut next = match chunks.first() {
+        Some(c) => Some(crate::stream(grid, plan, bvh, infill, c)?),
+        None => None,
+    };
+    for k in 0..chunks.len() {
+        let raw = next.take().unwrap_or_default();
+        let (done, produced) = rayon::join(
+            || -> Result<Option<RawSlice>, SliceError> {
+                let done: Vec<(Vec<u8>, Summary)> = (0..raw.len())
+                    .into_par_iter()
+                    .map(|j| {
+                        let bf = if j == 0 {
+                            before.as_ref()
+                        } else {
+                            Some(&raw[j - 1])
+                        };
+                        let png = encode(&raw[j].printed(spec.full()), grid, spec.full());
+                        (png, Summary::of(spec, &raw[j], bf))
+                    })
+                    .collect();
+                for ((png, s), r) in done.into_iter().zip(&raw) {
+                    out.write(&raw_name(r.index), &png)?;
+                    summaries.push(stored(r.index, s, &mut masks));
+                    progress.inc(1);
                 }
-                Summary::Drop(l) => StoredSummary {
-                    index: r.index,
-                    islands: None,
-                    masks: None,
-                    regions: Some(l),
-                },
-            });
-            progress.inc(1);
-        }
-        before = raw.into_iter().last();
+                Ok(raw.into_iter().last())
+            },
+            || {
+                chunks
+                    .get(k + 1)
+                    .map(|c| crate::stream(grid, plan, bvh, infill, c))
+                    .transpose()
+            },
+        );
+        before = done?;
+        next = produced?;
     }
     progress.finish_and_clear();
     out.write("summary.json", &json(&summaries))?;
@@ -392,6 +429,7 @@ fn read_all<T: serde::de::DeserializeOwned>(
     name: &str,
     format: &str,
     head: impl Fn(&T) -> (&str, &str, [usize; 2], usize),
+    spec_of: impl Fn(&T) -> String,
 ) -> Result<Vec<(PathBuf, T)>, SliceError> {
     let mut all: Vec<(PathBuf, T)> = Vec::new();
     for dir in dirs {
@@ -417,6 +455,19 @@ fn read_all<T: serde::de::DeserializeOwned>(
                     d0.display()
                 )));
             }
+            if head(s0).3 != head(&s).3 || spec_of(s0) != spec_of(&s) {
+                return Err(bad(format!(
+                    "{name} describes the run otherwise than {}'s: edited",
+                    d0.display()
+                )));
+            }
+        }
+        let [a, b] = head(&s).2;
+        if a > b || b > head(&s).3 {
+            return Err(bad(format!(
+                "{name}: slices {a}..{b} of a run of {} slices",
+                head(&s).3
+            )));
         }
         all.push((dir.clone(), s));
     }
@@ -453,6 +504,18 @@ fn read_all<T: serde::de::DeserializeOwned>(
     Ok(all)
 }
 
+fn shard_spec(s: &ShardManifest) -> String {
+    serde_json::to_string(&s.spec).unwrap_or_default()
+}
+
+fn finished_spec(s: &FinishedManifest) -> String {
+    format!(
+        "{} {}",
+        serde_json::to_string(&s.spec).unwrap_or_default(),
+        s.decisions
+    )
+}
+
 fn kind(format: &str) -> &'static str {
     if format == FINISHED {
         "finished shard"
@@ -469,111 +532,191 @@ fn finished_head(s: &FinishedManifest) -> (&str, &str, [usize; 2], usize) {
     (&s.format, &s.run, s.range, s.spec.slices)
 }
 
+/// A path made absolute, `.` and `..` resolved, and symbolic links resolved as far as it
+/// exists (an output need not exist yet).
+fn resolved(p: &Path) -> PathBuf {
+    let abs = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let mut out = PathBuf::new();
+    for c in abs.components() {
+        match c {
+            std::path::Component::ParentDir => {
+                out.pop();
+            }
+            std::path::Component::CurDir => {}
+            c => out.push(c),
+        }
+    }
+    // The longest part that exists, canonical; the rest as named.
+    let mut rest = Vec::new();
+    let mut head = out.as_path();
+    loop {
+        if let Ok(c) = head.canonicalize() {
+            return rest.iter().rev().fold(c, |acc: PathBuf, n| acc.join(n));
+        }
+        match (head.parent(), head.file_name()) {
+            (Some(parent), Some(name)) => {
+                rest.push(name.to_os_string());
+                head = parent;
+            }
+            _ => return out,
+        }
+    }
+}
+
 /// Refuses an output that is, holds or lies inside one of the inputs.
 fn check_apart(out: &Path, inputs: &[PathBuf], what: &str) -> Result<(), SliceError> {
-    let canon = |p: &Path| -> PathBuf {
-        // The output may not exist yet: its parent's canonical path and its name.
-        p.canonicalize().unwrap_or_else(|_| {
-            let parent = p.parent().filter(|q| !q.as_os_str().is_empty());
-            let base = parent
-                .map(|q| q.canonicalize().unwrap_or_else(|_| q.to_path_buf()))
-                .unwrap_or_else(|| std::env::current_dir().unwrap_or_default());
-            base.join(p.file_name().unwrap_or_default())
-        })
-    };
-    let o = canon(out);
+    let o = resolved(out);
     for i in inputs {
-        let c = canon(i);
-        if o == c || o.starts_with(&c) || c.starts_with(&o) {
-            return Err(SliceError::Output {
-                path: out.into(),
-                reason: format!(
-                    "{} the input shard {}: {what} would destroy it; write elsewhere",
-                    if o == c {
-                        "is"
-                    } else if o.starts_with(&c) {
-                        "lies inside"
-                    } else {
-                        "holds"
-                    },
-                    i.display()
-                ),
-            });
-        }
+        let c = resolved(i);
+        let how = if o == c {
+            "is"
+        } else if o.starts_with(&c) {
+            "lies inside"
+        } else if c.starts_with(&o) {
+            "holds"
+        } else {
+            continue;
+        };
+        return Err(SliceError::Output {
+            path: out.into(),
+            reason: format!(
+                "{how} the input shard {}: {what} would destroy it; write elsewhere",
+                i.display()
+            ),
+        });
     }
     Ok(())
 }
 
-/// Reads and checks a shard's summaries (against their hashes).
-fn summaries(dir: &Path, s: &ShardManifest) -> Result<Vec<(usize, Summary)>, SliceError> {
-    let spec = &s.spec;
-    let path = dir.join("summary.json");
-    let bytes = read_checked(dir, listed(&s.files, dir, "summary.json")?)?;
-    let stored: Vec<StoredSummary> =
-        serde_json::from_slice(&bytes).map_err(|e| SliceError::Output {
-            path: path.clone(),
-            reason: format!("not a shard's summaries: {e}"),
-        })?;
-    let masks = if spec.islands == "pillar" {
-        read_checked(dir, listed(&s.files, dir, "masks.bin")?)?
-    } else {
-        Vec::new()
-    };
-    let n = spec.width_px * spec.height_px;
-    let bad = |i: usize, what: &str| SliceError::Output {
-        path: path.clone(),
-        reason: format!("layer {i}: {what}"),
-    };
-    let [a, b] = s.range;
-    if stored.len() != b - a || stored.iter().any(|t| !(a..b).contains(&t.index)) {
-        return Err(bad(a, "the summaries do not cover the shard's range"));
-    }
-    stored
-        .into_iter()
-        .map(|t| {
-            let i = t.index;
-            let summary = match (t.islands, t.masks, t.regions) {
-                (Some(islands), Some([at, len]), None) => {
-                    let z = masks
-                        .get(at..at + len)
-                        .ok_or_else(|| bad(i, "masks out of masks.bin"))?;
-                    let bytes = 8 * n.div_ceil(64);
-                    let bits = inflate(z, 2 * bytes).filter(|v| v.len() == 2 * bytes);
-                    let bits = bits.ok_or_else(|| bad(i, "masks do not inflate to the grid's"))?;
-                    Summary::Pillar(LayerMasks {
-                        covered: Bits::from_bytes(n, &bits[..bytes]).expect("sized"),
-                        inside: Bits::from_bytes(n, &bits[bytes..]).expect("sized"),
-                        islands,
-                    })
-                }
-                (None, None, Some(r)) if spec.islands == "drop" => Summary::Drop(r),
-                _ => return Err(bad(i, "a summary of the other island policy")),
-            };
-            Ok((i, summary))
-        })
-        .collect()
+/// A shard's summaries as read (checked against their hashes), each layer's masks still
+/// deflated: [`ShardSummaries::layer`] inflates one.
+struct ShardSummaries {
+    path: PathBuf,
+    first: usize,
+    /// By layer, from `first`.
+    stored: Vec<StoredSummary>,
+    masks: Vec<u8>,
+    pixels: usize,
+    pillars: bool,
 }
 
-/// Step 2 over raw shards read already: the decisions.
-fn decide_shards(shards: &[(PathBuf, ShardManifest)]) -> Result<Decisions, SliceError> {
-    let spec = &shards[0].1.spec;
-    let mut all: Vec<Option<Summary>> = vec![None; spec.slices];
-    for (dir, s) in shards {
-        for (i, summary) in summaries(dir, s)? {
-            all[i] = Some(summary);
+impl ShardSummaries {
+    fn read(dir: &Path, s: &ShardManifest) -> Result<ShardSummaries, SliceError> {
+        let spec = &s.spec;
+        let path = dir.join("summary.json");
+        let bytes = read_checked(dir, listed(&s.files, dir, "summary.json")?)?;
+        let mut stored: Vec<StoredSummary> =
+            serde_json::from_slice(&bytes).map_err(|e| SliceError::Output {
+                path: path.clone(),
+                reason: format!("not a shard's summaries: {e}"),
+            })?;
+        let pillars = spec.islands == "pillar";
+        let masks = if pillars {
+            read_checked(dir, listed(&s.files, dir, "masks.bin")?)?
+        } else {
+            Vec::new()
+        };
+        let [a, b] = s.range;
+        stored.sort_by_key(|t| t.index);
+        if !stored.iter().map(|t| t.index).eq(a..b) {
+            return Err(SliceError::Output {
+                path,
+                reason: format!("its summaries are not of layers {a}..{b}, once each"),
+            });
+        }
+        Ok(ShardSummaries {
+            path,
+            first: a,
+            stored,
+            masks,
+            pixels: spec.width_px * spec.height_px,
+            pillars,
+        })
+    }
+
+    /// Layer i's summary (i in the shard's range).
+    fn layer(&self, i: usize) -> Result<Summary, SliceError> {
+        let bad = |what: &str| SliceError::Output {
+            path: self.path.clone(),
+            reason: format!("layer {i}: {what}"),
+        };
+        let t = &self.stored[i - self.first];
+        let n = self.pixels;
+        match (&t.islands, t.masks, &t.regions) {
+            (Some(islands), Some([at, len]), None) if self.pillars => {
+                let z = at
+                    .checked_add(len)
+                    .and_then(|end| self.masks.get(at..end))
+                    .ok_or_else(|| bad("masks out of masks.bin"))?;
+                let bytes = 8 * n.div_ceil(64);
+                let bits = inflate(z, 2 * bytes).filter(|v| v.len() == 2 * bytes);
+                let bits = bits.ok_or_else(|| bad("masks do not inflate to the grid's"))?;
+                Ok(Summary::Pillar(LayerMasks {
+                    covered: Bits::from_bytes(n, &bits[..bytes]).expect("sized"),
+                    inside: Bits::from_bytes(n, &bits[bytes..]).expect("sized"),
+                    islands: islands.clone(),
+                }))
+            }
+            (None, None, Some(r)) if !self.pillars && r.consistent() => {
+                Ok(Summary::Drop(r.clone()))
+            }
+            _ => Err(bad("a summary of the other island policy")),
         }
     }
+}
+
+/// Step 2 over raw shards read already: the decisions. The next window of layers is
+/// inflated (in parallel) while this one is decided.
+fn decide_shards(shards: &[(PathBuf, ShardManifest)]) -> Result<Decisions, SliceError> {
+    let spec = &shards[0].1.spec;
+    let read: Vec<ShardSummaries> = shards
+        .iter()
+        .map(|(dir, s)| ShardSummaries::read(dir, s))
+        .collect::<Result<_, _>>()?;
+    let layer = |i: usize| -> Result<(usize, Summary), SliceError> {
+        let s = read
+            .iter()
+            .find(|s| (s.first..s.first + s.stored.len()).contains(&i))
+            .expect("every layer is in a shard (checked)");
+        Ok((i, s.layer(i)?))
+    };
+    let inflate = |c: &[usize]| {
+        c.par_iter()
+            .map(|&i| layer(i))
+            .collect::<Result<Vec<_>, _>>()
+    };
     let mut decider = Decider::new(spec);
     let mut dropped = Vec::new();
-    for i in spec.order() {
+    let order = spec.order();
+    let chunks: Vec<&[usize]> = order.chunks(4 * crate::window()).collect();
+    let mut next = match chunks.first() {
+        Some(c) => inflate(c)?,
+        None => Vec::new(),
+    };
+    for k in 0..chunks.len() {
         if crate::cancelled() {
             return Err(SliceError::Interrupted);
         }
-        let s = all[i].take().expect("every layer is in a shard (checked)");
-        let d = decider.push(i, &s)?;
-        if !d.dropped.is_empty() {
-            dropped.push((i, d.dropped));
-        }
+        let window = std::mem::take(&mut next);
+        let (decided, inflated) = rayon::join(
+            || -> Result<(), SliceError> {
+                for (i, s) in &window {
+                    let d = decider.push(*i, s)?;
+                    if !d.dropped.is_empty() {
+                        dropped.push((*i, d.dropped));
+                    }
+                }
+                Ok(())
+            },
+            || {
+                chunks
+                    .get(k + 1)
+                    .map(|c| inflate(c))
+                    .unwrap_or(Ok(Vec::new()))
+            },
+        );
+        decided?;
+        next = inflated?;
     }
     dropped.sort_by_key(|d| d.0);
     Ok(Decisions {
@@ -595,7 +738,7 @@ fn decide_shards(shards: &[(PathBuf, ShardManifest)]) -> Result<Decisions, Slice
 /// `slicer decide`: step 2, serial, over the shards' summaries; writes the decisions file.
 pub fn decide(d: &DecideArgs) -> Result<PathBuf, SliceError> {
     let t0 = Instant::now();
-    let shards = read_all(&d.shards, "shard.json", SHARD, shard_head)?;
+    let shards = read_all(&d.shards, "shard.json", SHARD, shard_head, shard_spec)?;
     check_apart(&d.output, &d.shards, "slicer decide -o")?;
     if d.output.is_dir() {
         return Err(SliceError::Output {
@@ -619,6 +762,9 @@ pub fn decide(d: &DecideArgs) -> Result<PathBuf, SliceError> {
 
 /// Writes a file under a temporary name, then renames it into place.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SliceError> {
+    if let Some(name) = path.file_name() {
+        output::remove_stale(path, &[format!("{}.", name.to_string_lossy())]);
+    }
     let tmp = PathBuf::from(format!("{}.partial-{}", path.display(), std::process::id()));
     let err = |e: std::io::Error| SliceError::Output {
         path: path.into(),
@@ -633,8 +779,8 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SliceError> {
     r.map_err(err)
 }
 
-/// Reads a decisions file for `run`.
-fn read_decisions(path: &Path, run: &str) -> Result<Decisions, SliceError> {
+/// Reads a decisions file for `run`, with its SHA-256.
+fn read_decisions(path: &Path, run: &str) -> Result<(Decisions, String), SliceError> {
     let bad = |reason: String| SliceError::Output {
         path: path.into(),
         reason,
@@ -651,14 +797,14 @@ fn read_decisions(path: &Path, run: &str) -> Result<Decisions, SliceError> {
             d.run
         )));
     }
-    Ok(d)
+    Ok((d, sha256(&bytes)))
 }
 
 /// Step 3 of one shard: renders its final slices into `out`.
 fn finish_shard(
     dir: &Path,
     s: &ShardManifest,
-    d: &Decisions,
+    (d, d_hash): (&Decisions, &str),
     out: &Path,
     svg: bool,
     quiet: bool,
@@ -723,6 +869,12 @@ fn finish_shard(
     };
     for name in &s.infill_files {
         let bytes = read_checked(dir, listed(&s.files, dir, name)?)?;
+        if output::is_ours(name) {
+            return Err(SliceError::Output {
+                path: dir.join(name),
+                reason: "an infill file may not be named as a slice or manifest".into(),
+            });
+        }
         add(&fin, name.clone(), bytes)?;
     }
     if spec.printer.is_some() {
@@ -753,6 +905,7 @@ fn finish_shard(
         range: s.range,
         files,
         infill_files: s.infill_files.clone(),
+        decisions: d_hash.into(),
         grey: fin.grey[a..b].to_vec(),
         sums: fin.sums,
         svg,
@@ -772,8 +925,8 @@ pub fn finish(f: &FinishArgs) -> Result<PathBuf, SliceError> {
         std::slice::from_ref(&f.shard),
         "slicer finish -o",
     )?;
-    let d = read_decisions(&f.decisions, &shards.run)?;
-    finish_shard(&f.shard, &shards, &d, &f.output, f.svg, f.quiet)?;
+    let (d, hash) = read_decisions(&f.decisions, &shards.run)?;
+    finish_shard(&f.shard, &shards, (&d, &hash), &f.output, f.svg, f.quiet)?;
     if !f.quiet {
         eprintln!(
             "finished slices {}..{} in {:.2} s → {}; next: slicer merge",
@@ -819,16 +972,16 @@ pub fn merge(m: &MergeArgs) -> Result<RunSummary, SliceError> {
             .output
             .file_name()
             .map(|n| n.to_string_lossy().into_owned());
-        m.output.with_file_name(format!(
-            ".{}.finishing-{}",
-            name.unwrap_or_default(),
-            std::process::id()
-        ))
+        let prefix = format!(".{}.finishing.", name.unwrap_or_default());
+        output::remove_stale(&m.output, std::slice::from_ref(&prefix));
+        m.output
+            .with_file_name(format!("{prefix}partial-{}", std::process::id()))
     });
     let finished_dirs = match &tmp {
         Some(tmp) => {
-            let shards = read_all(&m.shards, "shard.json", SHARD, shard_head)?;
+            let shards = read_all(&m.shards, "shard.json", SHARD, shard_head, shard_spec)?;
             let d = decide_shards(&shards)?;
+            let hash = sha256(&json(&d));
             output::stage_path(tmp);
             let _ = std::fs::remove_dir_all(tmp);
             std::fs::create_dir_all(tmp).map_err(|e| SliceError::Output {
@@ -838,7 +991,7 @@ pub fn merge(m: &MergeArgs) -> Result<RunSummary, SliceError> {
             let mut dirs = Vec::new();
             for (k, (dir, s)) in shards.iter().enumerate() {
                 let out = tmp.join(format!("{k}"));
-                finish_shard(dir, s, &d, &out, m.svg, true)?;
+                finish_shard(dir, s, (&d, &hash), &out, m.svg, true)?;
                 dirs.push(out);
             }
             dirs
@@ -855,7 +1008,13 @@ pub fn merge(m: &MergeArgs) -> Result<RunSummary, SliceError> {
 
 /// The merge proper: checks the finished shards' files and collects them.
 fn collect(m: &MergeArgs, dirs: &[PathBuf], t0: Instant) -> Result<RunSummary, SliceError> {
-    let shards = read_all(dirs, "finished.json", FINISHED, finished_head)?;
+    let shards = read_all(
+        dirs,
+        "finished.json",
+        FINISHED,
+        finished_head,
+        finished_spec,
+    )?;
     let first = &shards[0].1;
     let spec = first.spec.clone();
     let sl1 = match (&m.sl1, spec.printer) {
@@ -872,6 +1031,12 @@ fn collect(m: &MergeArgs, dirs: &[PathBuf], t0: Instant) -> Result<RunSummary, S
         (None, _) => None,
     };
     for (dir, s) in &shards {
+        if s.grey.len() != s.range[1] - s.range[0] || s.grey.iter().sum::<u64>() != s.sums.grey {
+            return Err(SliceError::Output {
+                path: dir.join("finished.json"),
+                reason: "its sums do not cover its range: not a finished shard's".into(),
+            });
+        }
         if m.svg && !s.svg {
             return Err(SliceError::Output {
                 path: dir.clone(),

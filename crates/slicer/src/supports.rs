@@ -461,13 +461,13 @@ pub struct Span {
     pub bottom: usize,
 }
 
-/// A column being built down the stack: its span (index) and what it is.
+/// A column being built down the stack: what it is and its span (index), once painted.
 #[derive(Clone, Copy, Debug)]
 struct Column {
     at: DVec2,
     z_top: f64,
     kind: Kind,
-    span: usize,
+    span: Option<usize>,
 }
 
 /// What the supports and pillars added, for the manifest.
@@ -528,12 +528,11 @@ pub struct Bits {
 
 impl Bits {
     pub fn of(n: usize, f: impl Fn(usize) -> bool) -> Bits {
-        let mut words = vec![0u64; n.div_ceil(64)];
-        for k in 0..n {
-            if f(k) {
-                words[k / 64] |= 1 << (k % 64);
-            }
-        }
+        let words = (0..n.div_ceil(64))
+            .map(|w| {
+                (64 * w..(64 * w + 64).min(n)).fold(0u64, |x, k| x | (f(k) as u64) << (k - 64 * w))
+            })
+            .collect();
         Bits { len: n, words }
     }
 
@@ -638,6 +637,11 @@ pub struct Columns {
     pending: Vec<SupportPoint>,
     columns: Vec<Column>,
     pad_top: f64,
+    braces: Vec<Brace>,
+    /// The pad's coverage, once reached.
+    pad_mask: Option<Vec<u16>>,
+    /// The disks painted into the layer above (columns and braces).
+    above: Vec<(DVec2, f64)>,
     /// Every column's span so far, in order of start.
     pub spans: Vec<Span>,
     /// The columns' axes when the pad was reached (its hull is the pad).
@@ -672,6 +676,9 @@ impl Columns {
             pending,
             columns: Vec::new(),
             pad_top,
+            braces: plan.map_or(vec![], |p| p.braces.clone()),
+            pad_mask: None,
+            above: Vec::new(),
             spans: Vec::new(),
             pad: None,
             supports_started: 0,
@@ -681,27 +688,46 @@ impl Columns {
         }
     }
 
-    fn start(&mut self, at: DVec2, z_top: f64, kind: Kind, k: usize) -> Column {
-        self.spans.push(Span {
-            at: at.to_array(),
-            kind,
-            z_top,
-            top: k,
-            bottom: k,
-        });
-        Column {
-            at,
-            z_top,
-            kind,
-            span: self.spans.len() - 1,
-        }
+    /// Paints column `c` into layer k with radius r: its span grows (or starts) to k.
+    fn paint(
+        &mut self,
+        mut c: Column,
+        k: usize,
+        r: f64,
+        painted: &mut Vec<usize>,
+        here: &mut Vec<(DVec2, f64)>,
+    ) {
+        let id = match c.span {
+            Some(id) => {
+                self.spans[id].bottom = k;
+                id
+            }
+            None => {
+                self.spans.push(Span {
+                    at: c.at.to_array(),
+                    kind: c.kind,
+                    z_top: c.z_top,
+                    top: k,
+                    bottom: k,
+                });
+                self.spans.len() - 1
+            }
+        };
+        c.span = Some(id);
+        painted.push(id);
+        here.push((c.at, r));
+        self.columns.push(c);
     }
 
     /// Takes layer k (the next one down) and its masks; returns the spans that paint it.
     pub fn push(&mut self, k: usize, m: &LayerMasks) -> Vec<usize> {
-        let z = self.plan.z(k);
+        let (z, z_above) = (self.plan.z(k), self.plan.z(k + 1));
         let layer = self.plan.layer_height;
-        let mut painted = Vec::new();
+        let (grid, opts, pillar_radius) = (self.grid, self.opts.clone(), self.pillar_radius);
+        let radius = |c: &Column, z: f64| {
+            column_radius(&opts, pillar_radius, grid.pixel, c.kind, c.z_top, z)
+        };
+        let inside = |at: DVec2| pixel_of(&grid, at).is_some_and(|k| m.inside.get(k));
         // Planned heads whose top is at or above this layer start here.
         while self
             .pending
@@ -710,77 +736,164 @@ impl Columns {
         {
             let p = self.pending.pop().unwrap();
             self.supports_started += 1;
-            let c = self.start(p.at, p.z_top, Kind::Support, k);
-            self.columns.push(c);
+            self.columns.push(Column {
+                at: p.at,
+                z_top: p.z_top,
+                kind: Kind::Support,
+                span: None,
+            });
         }
         // The pad holds every column that reaches it.
         if z < self.pad_top && self.pad.is_none() {
-            self.pad = Some(self.columns.iter().map(|c| c.at.to_array()).collect());
+            let axes: Vec<DVec2> = self.columns.iter().map(|c| c.at).collect();
+            self.pad = Some(axes.iter().map(|a| a.to_array()).collect());
+            self.pad_mask = Some(pad_mask(&grid, &opts, axes));
             self.columns.clear();
         }
-        let (grid, opts, pillar_radius) = (self.grid, self.opts.clone(), self.pillar_radius);
-        let radius =
-            |c: &Column| column_radius(&opts, pillar_radius, grid.pixel, c.kind, c.z_top, z);
-        let inside = |at: DVec2| pixel_of(&grid, at).is_some_and(|k| m.inside.get(k));
-        // Columns end where the disk they would paint meets this layer's print (a support
-        // only past its head, which reaches into the part); without supports, a pillar also
-        // ends where it leaves the part, on its downward-facing surface.
-        let mut kept = Vec::new();
-        let mut converted = Vec::new();
+        let mut painted = Vec::new();
+        let mut here: Vec<(DVec2, f64)> = Vec::new();
+        // Columns end where the disk they painted in the layer above meets this layer's
+        // print (a support only past its head, which reaches into the part); without
+        // supports, a pillar also ends where it leaves the part.
         for c in std::mem::take(&mut self.columns) {
             // A pillar that leaves the part through its downward-facing surface goes on as a
-            // support, with a head from there.
-            if c.kind == Kind::Pillar && self.supports && !inside(c.at) {
-                converted.push(c);
-                continue;
-            }
-            kept.push(c);
-        }
-        let converted: Vec<Column> = converted
-            .into_iter()
-            .map(|c| self.start(c.at, z + 0.5 * layer, Kind::Support, k))
-            .collect();
-        for c in kept.into_iter().chain(converted) {
-            let r = radius(&c);
+            // support, with a head from here.
+            let c = if c.kind == Kind::Pillar && self.supports && !inside(c.at) {
+                Column {
+                    kind: Kind::Support,
+                    z_top: z + 0.5 * layer,
+                    span: None,
+                    ..c
+                }
+            } else {
+                c
+            };
+            // The disk it painted above (or, not yet painted, would paint here).
+            let probe = if c.span.is_some() {
+                radius(&c, z_above)
+            } else {
+                radius(&c, z)
+            };
+            let touches = || disk_touches(&grid, &m.covered, c.at, probe);
             let landed = match c.kind {
-                Kind::Support => {
-                    z < c.z_top - self.opts.head_length && disk_touches(&grid, &m.covered, c.at, r)
-                }
-                Kind::Pillar => {
-                    disk_touches(&grid, &m.covered, c.at, r) || (!self.supports && !inside(c.at))
-                }
+                Kind::Support => z < c.z_top - opts.head_length && touches(),
+                Kind::Pillar => touches() || (!self.supports && !inside(c.at)),
             };
             if !landed {
-                self.spans[c.span].bottom = k;
-                painted.push(c.span);
-                self.columns.push(c);
+                let r = radius(&c, z);
+                self.paint(c, k, r, &mut painted, &mut here);
             }
         }
         // The islands of the layer above get a column from here down.
         for is in &m.islands {
-            let kind = if is.over_part {
-                self.islands += 1;
-                Kind::Pillar
-            } else if self.supports {
-                self.supports_started += 1;
-                Kind::Support
-            } else {
-                self.mid_air_count += 1;
-                if self.mid_air.len() < 20 {
-                    self.mid_air.push(MidAir {
-                        z_mm: self.plan.z(k + 1),
-                        at_mm: is.at,
-                        area_mm2: is.area_px as f64 * self.grid.pixel_area(),
-                    });
-                }
-                continue;
-            };
-            let c = self.start(DVec2::from(is.at), z, kind, k);
-            painted.push(c.span);
-            self.columns.push(c);
+            let at = DVec2::from(is.at);
+            self.hold(
+                at,
+                is.over_part,
+                is.area_px as f64 * grid.pixel_area(),
+                k,
+                &mut painted,
+                &mut here,
+            );
         }
+        here.extend(brace_disks(&self.braces, &opts, layer, grid.pixel, z));
+        // Every disk painted in the layer above stands on this layer's print, a disk painted
+        // here or the pad; one that does not (a column that ended on the last of its print,
+        // a brace whose lower pillar landed higher) gets a column too.
+        let same: std::collections::HashSet<[u64; 2]> = here
+            .iter()
+            .map(|(a, _)| [a.x.to_bits(), a.y.to_bits()])
+            .collect();
+        for (at, r) in std::mem::take(&mut self.above) {
+            if same.contains(&[at.x.to_bits(), at.y.to_bits()])
+                || disk_touches(&grid, &m.covered, at, r)
+                || here.iter().any(|&(b, rb)| disks_meet(&grid, at, r, b, rb))
+                || (z < self.pad_top
+                    && pixel_of(&grid, at)
+                        .is_some_and(|p| self.pad_mask.as_ref().is_some_and(|m| m[p] > 0)))
+            {
+                continue;
+            }
+            let area = std::f64::consts::PI * r * r;
+            self.hold(at, inside(at), area, k, &mut painted, &mut here);
+        }
+        self.above = here;
         painted
     }
+
+    /// Something of the layer above at `at` stands on nothing: a column from layer k down
+    /// (a pillar over the part, a support outside it), or, without supports, a region
+    /// reported in mid-air.
+    fn hold(
+        &mut self,
+        at: DVec2,
+        over_part: bool,
+        area_mm2: f64,
+        k: usize,
+        painted: &mut Vec<usize>,
+        here: &mut Vec<(DVec2, f64)>,
+    ) {
+        let z = self.plan.z(k);
+        let kind = if over_part {
+            self.islands += 1;
+            Kind::Pillar
+        } else if self.supports {
+            self.supports_started += 1;
+            Kind::Support
+        } else {
+            self.mid_air_count += 1;
+            if self.mid_air.len() < 20 {
+                self.mid_air.push(MidAir {
+                    z_mm: self.plan.z(k + 1),
+                    at_mm: at.to_array(),
+                    area_mm2,
+                });
+            }
+            return;
+        };
+        let c = Column {
+            at,
+            z_top: z,
+            kind,
+            span: None,
+        };
+        let r = column_radius(&self.opts, self.pillar_radius, self.grid.pixel, kind, z, z);
+        self.paint(c, k, r, painted, here);
+    }
+}
+
+/// The disks the braces paint into the layer at z.
+fn brace_disks<'a>(
+    braces: &'a [Brace],
+    o: &'a SupportOptions,
+    layer: f64,
+    pixel: f64,
+    z: f64,
+) -> impl Iterator<Item = (DVec2, f64)> + 'a {
+    let r = o
+        .brace_radius
+        .max(0.6 * layer.min(2.0 * o.pillar_radius))
+        .max(0.75 * pixel);
+    braces
+        .iter()
+        .filter(move |b| z <= b.za && z >= b.zb)
+        .map(move |b| {
+            let t = (b.za - z) / (b.za - b.zb).max(1e-9);
+            (b.a.lerp(b.b, t), r)
+        })
+}
+
+/// Do two disks, as [`paint_disk`] paints them, share a pixel?
+fn disks_meet(g: &PixelGrid, a: DVec2, ra: f64, b: DVec2, rb: f64) -> bool {
+    if a.distance(b) > ra + rb + 2.0 * g.pixel {
+        return false;
+    }
+    let (ax0, ax1, ay0, ay1) = bbox(g, a, ra);
+    let (bx0, bx1, by0, by1) = bbox(g, b, rb);
+    (ay0.max(by0)..ay1.min(by1)).any(|y| {
+        (ax0.max(bx0)..ax1.min(bx1))
+            .any(|x| disk_samples(g, x, y, a, ra) > 0 && disk_samples(g, x, y, b, rb) > 0)
+    })
 }
 
 /// Radius of a column at height z (heads taper from the tip to the pillar); at least 0.75
@@ -893,18 +1006,9 @@ impl Painter {
             paint_disk(g, extra.buffer(s.kind, n), at, r);
             extra.grow(bbox(g, at, r));
         }
-        for b in &self.braces {
-            if z <= b.za && z >= b.zb {
-                let t = (b.za - z) / (b.za - b.zb).max(1e-9);
-                let at = b.a.lerp(b.b, t);
-                let r = self
-                    .opts
-                    .brace_radius
-                    .max(0.6 * self.layer.min(2.0 * self.opts.pillar_radius))
-                    .max(0.75 * g.pixel);
-                paint_disk(g, extra.buffer(Kind::Support, n), at, r);
-                extra.grow(bbox(g, at, r));
-            }
+        for (at, r) in brace_disks(&self.braces, &self.opts, self.layer, g.pixel, z) {
+            paint_disk(g, extra.buffer(Kind::Support, n), at, r);
+            extra.grow(bbox(g, at, r));
         }
         if let (Some((pad, pad_box)), true) = (&self.pad, z < self.pad_top) {
             let buf = extra.buffer(Kind::Support, n);

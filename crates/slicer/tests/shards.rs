@@ -410,6 +410,12 @@ fn a_tampered_shard_or_an_output_onto_a_shard_is_refused_by_name() {
         "holds the input shard",
         &a,
     );
+    // Through `..` and a directory that does not exist yet.
+    refused_keeping(
+        slicer(&["merge", &p("a"), &p("b"), "-o", &p("new/../a/sub")]),
+        "lies inside the input shard",
+        &a,
+    );
     refused_keeping(
         slicer(&["finish", &p("a"), "-d", &p("x.json"), "-o", &p("a")]),
         "is the input shard",
@@ -424,6 +430,22 @@ fn a_tampered_shard_or_an_output_onto_a_shard_is_refused_by_name() {
         "-o",
         &p("dec.json"),
     ]));
+    // A manifest that names a file outside its shard: refused, not followed (merge decides
+    // and finishes raw shards itself; `finish` would first refuse decisions of other shards).
+    copy_dir(&a, &d.join("a-escape"));
+    let m_path = d.join("a-escape/shard.json");
+    let mut v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&m_path).unwrap()).unwrap();
+    let mut evil = v["files"][0].clone();
+    evil["name"] = "../b/shard.json".into();
+    v["files"].as_array_mut().unwrap().push(evil);
+    v["infill_files"] = serde_json::json!(["../b/shard.json"]);
+    std::fs::write(&m_path, serde_json::to_vec(&v).unwrap()).unwrap();
+    refused(
+        slicer(&["merge", &p("a-escape"), &p("b"), "-o", &p("f-escape")]),
+        "is not a file name of the shard's own",
+        &d.join("f-escape"),
+    );
     // A summary edited: decide names it.
     copy_dir(&a, &d.join("a-edited"));
     let s = d.join("a-edited/summary.json");
