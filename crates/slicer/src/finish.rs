@@ -198,14 +198,14 @@ pub(crate) struct Held {
 
 /// Step 2.
 pub(crate) enum Decider {
-    Pillar(Columns),
+    Pillar(Box<Columns>),
     Drop(Islands),
 }
 
 impl Decider {
     pub fn new(spec: &Spec) -> Decider {
         if spec.pillars() {
-            Decider::Pillar(Columns::new(
+            Decider::Pillar(Box::new(Columns::new(
                 spec.grid(),
                 spec.plan(),
                 spec.support_plan.as_ref(),
@@ -213,7 +213,7 @@ impl Decider {
                 spec.support_opts.clone(),
                 spec.pillar_radius,
                 spec.pad_top_or_none(),
-            ))
+            )))
         } else {
             Decider::Drop(Islands::default())
         }
@@ -252,15 +252,18 @@ impl Decider {
 
     pub fn held(self) -> Held {
         match self {
-            Decider::Pillar(c) => Held {
-                supports: c.supports_started,
-                islands: c.islands,
-                mid_air_count: c.mid_air_count,
-                mid_air: c.mid_air,
-                spans: c.spans,
-                pad: c.pad,
-                ..Default::default()
-            },
+            Decider::Pillar(c) => {
+                let c = *c;
+                Held {
+                    supports: c.supports_started,
+                    islands: c.islands,
+                    mid_air_count: c.mid_air_count,
+                    mid_air: c.mid_air,
+                    spans: c.spans,
+                    pad: c.pad,
+                    ..Default::default()
+                }
+            }
             Decider::Drop(d) => Held {
                 mid_air_count: d.model_islands,
                 mid_air: d.mid_air,
@@ -357,7 +360,7 @@ impl Sums {
 /// slices, for `merge` to store as they are.
 enum Layers {
     None,
-    Archive(sl1::Writer),
+    Archive(Box<sl1::Writer>),
     Files(sl1::Printer),
 }
 
@@ -391,9 +394,12 @@ impl<'a> Finisher<'a> {
         let stage = Stage::new(out_dir)?;
         let layers = match (sl1, spec.printer, layer_files) {
             (_, Some(p), true) => Layers::Files(p),
-            (Some(path), Some(p), false) => {
-                Layers::Archive(sl1::Writer::new(path, &spec.model_stem, &spec.plan(), p)?)
-            }
+            (Some(path), Some(p), false) => Layers::Archive(Box::new(sl1::Writer::new(
+                path,
+                &spec.model_stem,
+                &spec.plan(),
+                p,
+            )?)),
             _ => Layers::None,
         };
         let shadow = match layers {
@@ -518,7 +524,7 @@ impl<'a> Finisher<'a> {
             serde_json::to_string_pretty(run).unwrap().as_bytes(),
         )?;
         let mut archive = match std::mem::replace(&mut self.layers, Layers::None) {
-            Layers::Archive(w) => Some(w),
+            Layers::Archive(w) => Some(*w),
             _ => None,
         };
         if let Some(a) = archive.as_mut() {

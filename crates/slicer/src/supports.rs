@@ -941,7 +941,7 @@ pub struct Painter {
     braces: Vec<Brace>,
     pad_top: f64,
     /// The pad's coverage, and the box it lies in.
-    pad: Option<(Vec<u16>, (usize, usize, usize, usize))>,
+    pad: Option<(Vec<u16>, PixelBox)>,
 }
 
 impl Painter {
@@ -1020,6 +1020,9 @@ impl Painter {
         extra.merge(coverage, g.width)
     }
 }
+
+/// A box of pixels: x0, x1, y0, y1 (ends excluded).
+type PixelBox = (usize, usize, usize, usize);
 
 /// What supports and pillars add to one slice, allocated on first use, and the box of
 /// pixels anything was painted in (the merge visits only that).
