@@ -997,93 +997,39 @@ impl Painter {
         spans: &[Span],
         painted: &[usize],
     ) -> (u64, u64) {
-        let (g, n) = (&self.grid, coverage.len());
-        let mut extra = Extra::default();
-        for &i in painted {
+        // Straight into the coverage, each disk over its own box: supports (braces and the
+        // pad too) first, then pillars, each counting the samples it adds.
+        let g = &self.grid;
+        let (mut sup, mut pil) = (0u64, 0u64);
+        for &i in painted.iter().filter(|&&i| spans[i].kind == Kind::Support) {
             let s = &spans[i];
             let r = column_radius(&self.opts, self.pillar_radius, g.pixel, s.kind, s.z_top, z);
-            let at = DVec2::from(s.at);
-            paint_disk(g, extra.buffer(s.kind, n), at, r);
-            extra.grow(bbox(g, at, r));
+            sup += paint_disk(g, coverage, DVec2::from(s.at), r);
         }
         for (at, r) in brace_disks(&self.braces, &self.opts, self.layer, g.pixel, z) {
-            paint_disk(g, extra.buffer(Kind::Support, n), at, r);
-            extra.grow(bbox(g, at, r));
+            sup += paint_disk(g, coverage, at, r);
         }
-        if let (Some((pad, pad_box)), true) = (&self.pad, z < self.pad_top) {
-            let buf = extra.buffer(Kind::Support, n);
-            for (e, &p) in buf.iter_mut().zip(pad) {
-                *e = (*e).max(p);
+        if let (Some((pad, (x0, x1, y0, y1))), true) = (&self.pad, z < self.pad_top) {
+            for y in *y0..*y1 {
+                for k in y * g.width + x0..y * g.width + x1 {
+                    if pad[k] > coverage[k] {
+                        sup += (pad[k] - coverage[k]) as u64;
+                        coverage[k] = pad[k];
+                    }
+                }
             }
-            extra.grow(*pad_box);
         }
-        extra.merge(coverage, g.width)
+        for &i in painted.iter().filter(|&&i| spans[i].kind == Kind::Pillar) {
+            let s = &spans[i];
+            let r = column_radius(&self.opts, self.pillar_radius, g.pixel, s.kind, s.z_top, z);
+            pil += paint_disk(g, coverage, DVec2::from(s.at), r);
+        }
+        (sup, pil)
     }
 }
 
 /// A box of pixels: x0, x1, y0, y1 (ends excluded).
 type PixelBox = (usize, usize, usize, usize);
-
-/// What supports and pillars add to one slice, allocated on first use, and the box of
-/// pixels anything was painted in (the merge visits only that).
-#[derive(Default)]
-struct Extra {
-    support: Vec<u16>,
-    pillar: Vec<u16>,
-    /// x0, x1, y0, y1.
-    bbox: Option<(usize, usize, usize, usize)>,
-}
-
-impl Extra {
-    fn buffer(&mut self, kind: Kind, n: usize) -> &mut Vec<u16> {
-        let b = match kind {
-            Kind::Support => &mut self.support,
-            Kind::Pillar => &mut self.pillar,
-        };
-        if b.is_empty() {
-            b.resize(n, 0);
-        }
-        b
-    }
-
-    fn grow(&mut self, (x0, x1, y0, y1): (usize, usize, usize, usize)) {
-        if x0 >= x1 || y0 >= y1 {
-            return;
-        }
-        self.bbox = Some(match self.bbox {
-            None => (x0, x1, y0, y1),
-            Some((a0, a1, b0, b1)) => (a0.min(x0), a1.max(x1), b0.min(y0), b1.max(y1)),
-        });
-    }
-
-    /// Adds what supports and pillars paint to the coverage (the larger of the two at each
-    /// pixel); returns the samples each added.
-    fn merge(&self, coverage: &mut [u16], width: usize) -> (u64, u64) {
-        let (mut sup, mut pil) = (0u64, 0u64);
-        let (s, p) = (self.support.as_slice(), self.pillar.as_slice());
-        let Some((x0, x1, y0, y1)) = self.bbox else {
-            return (0, 0);
-        };
-        let at = |b: &[u16], k: usize| if b.is_empty() { 0 } else { b[k] };
-        for y in y0..y1 {
-            for k in y * width + x0..y * width + x1 {
-                let (es, ep) = (at(s, k), at(p, k));
-                let c = &mut coverage[k];
-                let e = es.max(ep);
-                if e > *c {
-                    let add = (e - *c) as u64;
-                    if es >= ep {
-                        sup += add;
-                    } else {
-                        pil += add;
-                    }
-                    *c = e;
-                }
-            }
-        }
-        (sup, pil)
-    }
-}
 
 /// The pad: the convex hull of the columns' axes, grown by the pillar radius and brim.
 fn pad_mask(g: &PixelGrid, o: &SupportOptions, pts: Vec<DVec2>) -> Vec<u16> {
@@ -1161,16 +1107,22 @@ fn disk_samples(g: &PixelGrid, x: usize, y: usize, at: DVec2, r: f64) -> u16 {
     n
 }
 
-/// Paints a disk into a coverage (samples per pixel), keeping the larger of the two.
-fn paint_disk(g: &PixelGrid, cov: &mut [u16], at: DVec2, r: f64) {
+/// Paints a disk into a coverage (samples per pixel), keeping the larger of the two; returns
+/// the samples it added.
+fn paint_disk(g: &PixelGrid, cov: &mut [u16], at: DVec2, r: f64) -> u64 {
     let (x0, x1, y0, y1) = bbox(g, at, r);
+    let mut added = 0;
     for y in y0..y1 {
         for x in x0..x1 {
             let n = disk_samples(g, x, y, at, r);
             let c = &mut cov[y * g.width + x];
-            *c = (*c).max(n);
+            if n > *c {
+                added += (n - *c) as u64;
+                *c = n;
+            }
         }
     }
+    added
 }
 
 /// Counter-clockwise convex hull (monotone chain); one point for a single point.
