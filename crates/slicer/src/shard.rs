@@ -1072,30 +1072,30 @@ fn collect(m: &MergeArgs, dirs: &[PathBuf], t0: Instant) -> Result<RunSummary, S
             }
         }
         let [a, b] = s.range;
-        for i in a..b {
+        // Each window's files read and checked in parallel, then stored in order.
+        let read = |i: usize| -> Result<[Option<Vec<u8>>; 3], SliceError> {
+            let get = |name: String| read_checked(dir, listed(&s.files, dir, &name)?);
+            Ok([
+                Some(get(output::slice_name(i))?),
+                m.svg
+                    .then(|| get(output::slice_name(i).replace(".png", ".svg")))
+                    .transpose()?,
+                sl1.map(|_| get(crate::sl1::layer_file(i))).transpose()?,
+            ])
+        };
+        for start in (a..b).step_by(4 * crate::window()) {
             if crate::cancelled() {
                 return Err(SliceError::Interrupted);
             }
-            let png = read_checked(dir, listed(&s.files, dir, &output::slice_name(i))?)?;
-            let svg = match m.svg {
-                true => Some(read_checked(
-                    dir,
-                    listed(
-                        &s.files,
-                        dir,
-                        &output::slice_name(i).replace(".png", ".svg"),
-                    )?,
-                )?),
-                false => None,
-            };
-            let layer = match sl1 {
-                Some(_) => Some(read_checked(
-                    dir,
-                    listed(&s.files, dir, &crate::sl1::layer_file(i))?,
-                )?),
-                None => None,
-            };
-            fin.copy(i, &png, svg.as_deref(), layer.as_deref(), s.grey[i - a])?;
+            let end = (start + 4 * crate::window()).min(b);
+            let window: Vec<_> = (start..end)
+                .into_par_iter()
+                .map(read)
+                .collect::<Result<_, _>>()?;
+            for (i, [png, svg, layer]) in (start..end).zip(window) {
+                let png = png.expect("read");
+                fin.copy(i, &png, svg.as_deref(), layer.as_deref(), s.grey[i - a])?;
+            }
         }
     }
     fin.shadow = shadow;
