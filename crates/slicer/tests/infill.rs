@@ -24,18 +24,21 @@ fn stack_hash(dir: &Path, slices: usize) -> u64 {
 /// `--layer-height 0.5 --pixel-size 0.2`, supports as the default gives them. The foam's
 /// were taken again when samples within f32 rounding of a beam's boundary came to be decided
 /// in f64 (issue 23: the GPU's bytes equal the CPU's): 3, 3 and 2 pixels of spot, the torus
-/// and featuretype changed by one sample each.
+/// and featuretype changed by one sample each. All eight were taken again when what holds a
+/// layer came to be decided from each layer's own print (issue 24, so that shards can decide
+/// it from summaries): a region a passing support used to hold now gets its own column (the
+/// cube's supports 64 → 65, 6 of its 50 slices differ; spot's supports 195 → 201).
 #[test]
 fn solid_and_foam_give_the_bytes_they_gave_before_the_interface() {
     let want: [(&str, &str, usize, u64); 8] = [
-        ("spot.obj", "solid", 130, 0xf30b844fc10d1b99),
-        ("spot.obj", "foam", 130, 0x5c47e03a58b0ac77),
-        ("torus.obj", "solid", 130, 0x0027ed479080f64c),
-        ("torus.obj", "foam", 130, 0xbf2b030b043ecf5c),
-        ("featuretype.stl", "solid", 43, 0x479b8208208501c1),
-        ("featuretype.stl", "foam", 43, 0x077063a8e3730b82),
-        ("cube20.stl", "solid", 50, 0x2ee81805c1f88adf),
-        ("cube20.stl", "foam", 50, 0x0f172e236efcc393),
+        ("spot.obj", "solid", 130, 0x88a5bd58592e7614),
+        ("spot.obj", "foam", 130, 0xc0c2a1b842d0857c),
+        ("torus.obj", "solid", 130, 0xebd0c1d4932439a6),
+        ("torus.obj", "foam", 130, 0xfa94baf034d856c4),
+        ("featuretype.stl", "solid", 43, 0x732091713b91b209),
+        ("featuretype.stl", "foam", 43, 0x229ca9f5e5c4634c),
+        ("cube20.stl", "solid", 50, 0x2ba707f3e2f9e8d5),
+        ("cube20.stl", "foam", 50, 0xfb3cf30dfd4bfe66),
     ];
     let dir = tmp("infill-bytes");
     let mut got = Vec::new();
