@@ -1180,6 +1180,85 @@ fn hull_distance(hull: &[DVec2], q: DVec2) -> f64 {
 mod tests {
     use super::*;
 
+    /// Layers 0..count of 0.1 mm on a 3 × 3 mm grid of 0.1 mm pixels.
+    fn stack(count: usize) -> (PixelGrid, geom::raster::LayerPlan) {
+        let grid = PixelGrid {
+            origin: DVec2::ZERO,
+            pixel: 0.1,
+            width: 30,
+            height: 30,
+            supersample: 2,
+        };
+        let plan = geom::raster::LayerPlan {
+            z_min: 0.0,
+            layer_height: 0.1,
+            count,
+        };
+        (grid, plan)
+    }
+
+    fn empty(n: usize) -> LayerMasks {
+        LayerMasks {
+            covered: Bits::of(n, |_| false),
+            inside: Bits::of(n, |_| false),
+            islands: vec![],
+        }
+    }
+
+    #[test]
+    fn a_brace_whose_lower_end_stands_on_nothing_gets_a_support() {
+        // A 45° brace from (1, 1.5) at z = 2.5 down to (2, 1.5) at z = 1.5, and no pillar
+        // under its lower end (as when that pillar landed on the part higher up).
+        let (grid, plan) = stack(30);
+        let p = Plan {
+            points: vec![],
+            braces: vec![Brace {
+                a: DVec2::new(1.0, 1.5),
+                b: DVec2::new(2.0, 1.5),
+                za: 2.5,
+                zb: 1.5,
+            }],
+        };
+        let mut c = Columns::new(
+            grid,
+            plan,
+            Some(&p),
+            true,
+            SupportOptions::default(),
+            0.5,
+            f64::NEG_INFINITY,
+        );
+        let m = empty(grid.width * grid.height);
+        for k in (0..plan.count).rev() {
+            c.push(k, &m);
+        }
+        // One support, under the brace's lowest disk, from the layer below it to the plate;
+        // none along the brace (each of its disks overlaps the next one down).
+        assert_eq!(c.spans.len(), 1, "{:?}", c.spans);
+        let s = c.spans[0];
+        assert_eq!(s.kind, Kind::Support);
+        assert!(
+            DVec2::from(s.at).distance(DVec2::new(2.0, 1.5)) < 0.11,
+            "{s:?}"
+        );
+        assert_eq!((s.top, s.bottom), (14, 0), "{s:?}");
+        // Without supports it is reported in mid-air instead.
+        let mut c = Columns::new(
+            grid,
+            plan,
+            Some(&p),
+            false,
+            SupportOptions::default(),
+            0.5,
+            f64::NEG_INFINITY,
+        );
+        for k in (0..plan.count).rev() {
+            c.push(k, &m);
+        }
+        assert!(c.spans.is_empty());
+        assert_eq!(c.mid_air_count, 1);
+    }
+
     #[test]
     fn the_hull_of_a_square_and_its_distance() {
         let h = convex_hull(vec![
