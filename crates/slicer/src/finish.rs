@@ -620,30 +620,48 @@ pub(crate) fn stream<F>(
     spec: &Spec,
     fin: &mut Finisher,
     window: usize,
-    mut produce: F,
+    produce: F,
 ) -> Result<Held, SliceError>
 where
     F: FnMut(&[usize]) -> Result<Vec<RawSlice>, SliceError> + Send,
 {
     let mut decider = Decider::new(spec);
     let mut renderer = Renderer::new(spec);
-    let order = spec.order();
-    let chunks: Vec<&[usize]> = order.chunks(window.max(1)).collect();
     let mut before: Option<RawSlice> = None;
+    pipelined(&spec.order(), window, produce, |raw| {
+        before = finish_window(spec, &mut decider, &mut renderer, fin, before.take(), raw)?;
+        Ok(())
+    })?;
+    Ok(decider.held())
+}
+
+/// Runs `consume` on each window of `order` (of `window` items) in turn, while `produce`
+/// makes the next one: the serial work of a window overlaps the parallel making of the
+/// next, and the windows are consumed in order, so the bytes do not depend on it.
+pub(crate) fn pipelined<T: Send>(
+    order: &[usize],
+    window: usize,
+    mut produce: impl FnMut(&[usize]) -> Result<T, SliceError> + Send,
+    mut consume: impl FnMut(T) -> Result<(), SliceError> + Send,
+) -> Result<(), SliceError> {
+    let chunks: Vec<&[usize]> = order.chunks(window.max(1)).collect();
     let mut next = match chunks.first() {
         Some(c) => Some(produce(c)?),
         None => None,
     };
     for k in 0..chunks.len() {
-        let raw = next.take().unwrap_or_default();
-        let (done, produced) = rayon::join(
-            || finish_window(spec, &mut decider, &mut renderer, fin, before.take(), raw),
+        if crate::cancelled() {
+            return Err(SliceError::Interrupted);
+        }
+        let this = next.take().expect("made");
+        let (done, made) = rayon::join(
+            || consume(this),
             || chunks.get(k + 1).map(|c| produce(c)).transpose(),
         );
-        before = done?;
-        next = produced?;
+        done?;
+        next = made?;
     }
-    Ok(decider.held())
+    Ok(())
 }
 
 /// One window of [`stream`]; returns its last raw slice (the next window's `before`).

@@ -353,44 +353,28 @@ pub(crate) fn write(
     let mut summaries = Vec::new();
     let mut masks = Vec::new();
     // Each window encoded and summarised while the next one is evaluated.
-    let chunks: Vec<&[usize]> = order.chunks(crate::window()).collect();
-    let mut next = match chunks.first() {
-        Some(c) => Some(crate::stream(grid, plan, bvh, infill, c)?),
-        None => None,
-    };
-    for k in 0..chunks.len() {
-        let raw = next.take().unwrap_or_default();
-        let (done, produced) = rayon::join(
-            || -> Result<Option<RawSlice>, SliceError> {
-                let done: Vec<(Vec<u8>, Summary)> = (0..raw.len())
-                    .into_par_iter()
-                    .map(|j| {
-                        let bf = if j == 0 {
-                            before.as_ref()
-                        } else {
-                            Some(&raw[j - 1])
-                        };
-                        let png = encode(&raw[j].printed(spec.full()), grid, spec.full());
-                        (png, Summary::of(spec, &raw[j], bf))
-                    })
-                    .collect();
-                for ((png, s), r) in done.into_iter().zip(&raw) {
-                    out.write(&raw_name(r.index), &png)?;
-                    summaries.push(stored(r.index, s, &mut masks));
-                    progress.inc(1);
-                }
-                Ok(raw.into_iter().last())
-            },
-            || {
-                chunks
-                    .get(k + 1)
-                    .map(|c| crate::stream(grid, plan, bvh, infill, c))
-                    .transpose()
-            },
-        );
-        before = done?;
-        next = produced?;
-    }
+    let produce = |c: &[usize]| crate::stream(grid, plan, bvh, infill, c);
+    finish::pipelined(&order, crate::window(), produce, |raw: Vec<RawSlice>| {
+        let done: Vec<(Vec<u8>, Summary)> = (0..raw.len())
+            .into_par_iter()
+            .map(|j| {
+                let bf = if j == 0 {
+                    before.as_ref()
+                } else {
+                    Some(&raw[j - 1])
+                };
+                let png = encode(&raw[j].printed(spec.full()), grid, spec.full());
+                (png, Summary::of(spec, &raw[j], bf))
+            })
+            .collect();
+        for ((png, s), r) in done.into_iter().zip(&raw) {
+            out.write(&raw_name(r.index), &png)?;
+            summaries.push(stored(r.index, s, &mut masks));
+            progress.inc(1);
+        }
+        before = raw.into_iter().last();
+        Ok(())
+    })?;
     progress.finish_and_clear();
     out.write("summary.json", &json(&summaries))?;
     if spec.islands == "pillar" {
@@ -687,37 +671,15 @@ fn decide_shards(shards: &[(PathBuf, ShardManifest)]) -> Result<Decisions, Slice
     };
     let mut decider = Decider::new(spec);
     let mut dropped = Vec::new();
-    let order = spec.order();
-    let chunks: Vec<&[usize]> = order.chunks(4 * crate::window()).collect();
-    let mut next = match chunks.first() {
-        Some(c) => inflate(c)?,
-        None => Vec::new(),
-    };
-    for k in 0..chunks.len() {
-        if crate::cancelled() {
-            return Err(SliceError::Interrupted);
+    finish::pipelined(&spec.order(), 4 * crate::window(), inflate, |window| {
+        for (i, s) in &window {
+            let d = decider.push(*i, s)?;
+            if !d.dropped.is_empty() {
+                dropped.push((*i, d.dropped));
+            }
         }
-        let window = std::mem::take(&mut next);
-        let (decided, inflated) = rayon::join(
-            || -> Result<(), SliceError> {
-                for (i, s) in &window {
-                    let d = decider.push(*i, s)?;
-                    if !d.dropped.is_empty() {
-                        dropped.push((*i, d.dropped));
-                    }
-                }
-                Ok(())
-            },
-            || {
-                chunks
-                    .get(k + 1)
-                    .map(|c| inflate(c))
-                    .unwrap_or(Ok(Vec::new()))
-            },
-        );
-        decided?;
-        next = inflated?;
-    }
+        Ok(())
+    })?;
     dropped.sort_by_key(|d| d.0);
     Ok(Decisions {
         format: DECISIONS.into(),
