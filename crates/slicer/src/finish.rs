@@ -119,6 +119,37 @@ impl RawSlice {
 }
 
 impl Spec {
+    /// Refuses a spec read from a shard whose grid no run could have made (a shard's manifest
+    /// is checked by its run hash, not its content's).
+    pub fn check(&self) -> Result<(), String> {
+        let px = self
+            .width_px
+            .checked_mul(self.height_px)
+            .filter(|&n| n > 0 && (n as f64) <= 4e8);
+        let ok = px.is_some()
+            && (1..=16).contains(&self.supersample)
+            && self.pixel_mm.is_finite()
+            && self.pixel_mm > 0.0
+            && self.layer_height.is_finite()
+            && self.layer_height > 0.0
+            && self.z_min.is_finite()
+            && self.slices <= 10_000_000
+            && self.origin_mm.iter().all(|v| v.is_finite());
+        if ok {
+            Ok(())
+        } else {
+            Err(format!(
+                "describes a grid no run makes ({} × {} px of {} mm, {} samples, {} slices of {} mm)",
+                self.width_px,
+                self.height_px,
+                self.pixel_mm,
+                self.supersample,
+                self.slices,
+                self.layer_height
+            ))
+        }
+    }
+
     /// The layer before `i` in the finishing order (the one its summary is taken over): the
     /// layer above for pillars, below for dropping; none at the start.
     pub fn before(&self, i: usize) -> Option<usize> {

@@ -268,9 +268,25 @@ pub struct Stage {
     committed: std::cell::Cell<bool>,
 }
 
-/// What a run writes: slices, their manifest, a shard's raw layers, an optimising infill's
-/// report and history, octet's cells and tpms's stress map (`stress.json` and its data).
+/// What a run writes: slices, their manifest, a shard's files ([`reserved`]), an optimising
+/// infill's report and history, octet's cells and tpms's stress map (`stress.json` and its
+/// data).
 pub(crate) fn is_ours(name: &str) -> bool {
+    reserved(name)
+        || [
+            "report.json",
+            "history.csv",
+            "history.png",
+            "cells.json",
+            "stress.json",
+            "stress.f32",
+        ]
+        .contains(&name)
+}
+
+/// The names the slicer's own steps write (slices, manifests, a shard's raw layers,
+/// summaries and archive layers): an infill's file may not take one.
+pub(crate) fn reserved(name: &str) -> bool {
     [
         "manifest.json",
         "run.json",
@@ -279,12 +295,6 @@ pub(crate) fn is_ours(name: &str) -> bool {
         "masks.bin",
         "finished.json",
         "shadow.png",
-        "report.json",
-        "history.csv",
-        "history.png",
-        "cells.json",
-        "stress.json",
-        "stress.f32",
     ]
     .contains(&name)
         || (name.starts_with("slice_") && (name.ends_with(".png") || name.ends_with(".svg")))
@@ -408,4 +418,35 @@ pub fn progress(n: u64, quiet: bool) -> indicatif::ProgressBar {
         .progress_chars("=> "),
     );
     bar
+}
+
+#[cfg(test)]
+mod name_tests {
+    use super::{is_ours, reserved};
+
+    #[test]
+    fn an_infills_files_pass_through_shards_and_the_steps_own_names_are_reserved() {
+        // What frame, octet and tpms write beside the slices: theirs, kept in a shard and
+        // copied to the output, never taken for the steps' own files.
+        for name in [
+            "report.json",
+            "history.csv",
+            "history.png",
+            "cells.json",
+            "stress.json",
+            "stress.f32",
+        ] {
+            assert!(is_ours(name) && !reserved(name), "{name}");
+        }
+        for name in [
+            "manifest.json",
+            "shard.json",
+            "finished.json",
+            "slice_00003.png",
+            "raw_00001.png",
+            "sl1_00002.png",
+        ] {
+            assert!(reserved(name), "{name}");
+        }
+    }
 }

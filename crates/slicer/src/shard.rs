@@ -413,8 +413,16 @@ fn read_all<T: serde::de::DeserializeOwned>(
     name: &str,
     format: &str,
     head: impl Fn(&T) -> (&str, &str, [usize; 2], usize),
-    spec_of: impl Fn(&T) -> String,
+    spec_of: impl Fn(&T) -> (&Spec, &str),
 ) -> Result<Vec<(PathBuf, T)>, SliceError> {
+    // What all shards must share: the spec, and for finished ones their decisions.
+    let identity = |t: &T| {
+        let (spec, extra) = spec_of(t);
+        format!(
+            "{} {extra}",
+            serde_json::to_string(spec).unwrap_or_default()
+        )
+    };
     let mut all: Vec<(PathBuf, T)> = Vec::new();
     for dir in dirs {
         let bad = |reason: String| SliceError::Output {
@@ -439,13 +447,17 @@ fn read_all<T: serde::de::DeserializeOwned>(
                     d0.display()
                 )));
             }
-            if head(s0).3 != head(&s).3 || spec_of(s0) != spec_of(&s) {
+            if head(s0).3 != head(&s).3 || identity(s0) != identity(&s) {
                 return Err(bad(format!(
                     "{name} describes the run otherwise than {}'s: edited",
                     d0.display()
                 )));
             }
         }
+        spec_of(&s)
+            .0
+            .check()
+            .map_err(|e| bad(format!("{name} {e}")))?;
         let [a, b] = head(&s).2;
         if a > b || b > head(&s).3 {
             return Err(bad(format!(
@@ -488,16 +500,12 @@ fn read_all<T: serde::de::DeserializeOwned>(
     Ok(all)
 }
 
-fn shard_spec(s: &ShardManifest) -> String {
-    serde_json::to_string(&s.spec).unwrap_or_default()
+fn shard_spec(s: &ShardManifest) -> (&Spec, &str) {
+    (&s.spec, "")
 }
 
-fn finished_spec(s: &FinishedManifest) -> String {
-    format!(
-        "{} {}",
-        serde_json::to_string(&s.spec).unwrap_or_default(),
-        s.decisions
-    )
+fn finished_spec(s: &FinishedManifest) -> (&Spec, &str) {
+    (&s.spec, &s.decisions)
 }
 
 fn kind(format: &str) -> &'static str {
@@ -516,12 +524,26 @@ fn finished_head(s: &FinishedManifest) -> (&str, &str, [usize; 2], usize) {
     (&s.format, &s.run, s.range, s.spec.slices)
 }
 
-/// A path made absolute, `.` and `..` resolved, and symbolic links resolved as far as it
-/// exists (an output need not exist yet).
+/// A path made absolute with its symbolic links resolved as the kernel would: the longest
+/// part of it that exists is canonicalised (links followed before any `..` after them), and
+/// the rest, which does not exist, applied by name (`..` pops, `.` is skipped).
 fn resolved(p: &Path) -> PathBuf {
     let abs = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
-    let mut out = PathBuf::new();
-    for c in abs.components() {
+    let parts: Vec<std::path::Component> = abs.components().collect();
+    // The longest existing prefix, as written.
+    let mut n = parts.len();
+    let base = loop {
+        let prefix: PathBuf = parts[..n].iter().collect();
+        if let Ok(c) = prefix.canonicalize() {
+            break c;
+        }
+        if n <= 1 {
+            break prefix;
+        }
+        n -= 1;
+    };
+    let mut out = base;
+    for c in &parts[n..] {
         match c {
             std::path::Component::ParentDir => {
                 out.pop();
@@ -530,21 +552,7 @@ fn resolved(p: &Path) -> PathBuf {
             c => out.push(c),
         }
     }
-    // The longest part that exists, canonical; the rest as named.
-    let mut rest = Vec::new();
-    let mut head = out.as_path();
-    loop {
-        if let Ok(c) = head.canonicalize() {
-            return rest.iter().rev().fold(c, |acc: PathBuf, n| acc.join(n));
-        }
-        match (head.parent(), head.file_name()) {
-            (Some(parent), Some(name)) => {
-                rest.push(name.to_os_string());
-                head = parent;
-            }
-            _ => return out,
-        }
-    }
+    out.canonicalize().unwrap_or(out)
 }
 
 /// Refuses an output that is, holds or lies inside one of the inputs.
@@ -831,7 +839,7 @@ fn finish_shard(
     };
     for name in &s.infill_files {
         let bytes = read_checked(dir, listed(&s.files, dir, name)?)?;
-        if output::is_ours(name) {
+        if output::reserved(name) {
             return Err(SliceError::Output {
                 path: dir.join(name),
                 reason: "an infill file may not be named as a slice or manifest".into(),
@@ -913,6 +921,14 @@ fn read_one(dir: &Path) -> Result<ShardManifest, SliceError> {
     if s.format != SHARD {
         return Err(bad(format!("shard.json is {:?}, not {SHARD}", s.format)));
     }
+    s.spec.check().map_err(|e| bad(format!("shard.json {e}")))?;
+    let [a, b] = s.range;
+    if a > b || b > s.spec.slices {
+        return Err(bad(format!(
+            "shard.json: slices {a}..{b} of a run of {} slices",
+            s.spec.slices
+        )));
+    }
     Ok(s)
 }
 
@@ -939,6 +955,8 @@ pub fn merge(m: &MergeArgs) -> Result<RunSummary, SliceError> {
         m.output
             .with_file_name(format!("{prefix}partial-{}", std::process::id()))
     });
+    // Removed however the merge ends (an error, a cancel, a panic).
+    let _tmp = tmp.clone().map(TmpDir);
     let finished_dirs = match &tmp {
         Some(tmp) => {
             let shards = read_all(&m.shards, "shard.json", SHARD, shard_head, shard_spec)?;
@@ -960,12 +978,17 @@ pub fn merge(m: &MergeArgs) -> Result<RunSummary, SliceError> {
         }
         None => m.shards.clone(),
     };
-    let r = collect(m, &finished_dirs, t0);
-    if let Some(tmp) = &tmp {
-        let _ = std::fs::remove_dir_all(tmp);
-        output::unstage_path(tmp);
+    collect(m, &finished_dirs, t0)
+}
+
+/// A staging directory removed when dropped.
+struct TmpDir(PathBuf);
+
+impl Drop for TmpDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+        output::unstage_path(&self.0);
     }
-    r
 }
 
 /// The merge proper: checks the finished shards' files and collects them.
@@ -993,7 +1016,9 @@ fn collect(m: &MergeArgs, dirs: &[PathBuf], t0: Instant) -> Result<RunSummary, S
         (None, _) => None,
     };
     for (dir, s) in &shards {
-        if s.grey.len() != s.range[1] - s.range[0] || s.grey.iter().sum::<u64>() != s.sums.grey {
+        if s.grey.len() != s.range[1] - s.range[0]
+            || s.grey.iter().try_fold(0u64, |a, &g| a.checked_add(g)) != Some(s.sums.grey)
+        {
             return Err(SliceError::Output {
                 path: dir.join("finished.json"),
                 reason: "its sums do not cover its range: not a finished shard's".into(),
@@ -1029,6 +1054,12 @@ fn collect(m: &MergeArgs, dirs: &[PathBuf], t0: Instant) -> Result<RunSummary, S
                     path: dir.join("shadow.png"),
                     reason: e.to_string(),
                 })?;
+            if (img.width() as usize, img.height() as usize) != (grid.width, grid.height) {
+                return Err(SliceError::Output {
+                    path: dir.join("shadow.png"),
+                    reason: "is not of the run's grid".into(),
+                });
+            }
             for (o, &v) in shadow.iter_mut().zip(img.as_raw()) {
                 *o = (*o).max(v);
             }
@@ -1063,6 +1094,12 @@ fn collect(m: &MergeArgs, dirs: &[PathBuf], t0: Instant) -> Result<RunSummary, S
     fin.shadow = shadow;
     fin.sums = sums;
     let manifest = fin.manifest(&first.held)?;
+    if let Some(name) = first.infill_files.iter().find(|n| output::reserved(n)) {
+        return Err(SliceError::Output {
+            path: shards[0].0.join(name),
+            reason: "an infill file may not be named as a slice or manifest".into(),
+        });
+    }
     let files = first
         .infill_files
         .iter()

@@ -807,7 +807,10 @@ impl Columns {
         for (at, r) in std::mem::take(&mut self.above) {
             if same.contains(&[at.x.to_bits(), at.y.to_bits()])
                 || disk_touches(&grid, &m.covered, at, r)
-                || here.iter().any(|&(b, rb)| disks_meet(&grid, at, r, b, rb))
+                || here
+                    .iter()
+                    .rev()
+                    .any(|&(b, rb)| disks_meet(&grid, at, r, b, rb))
                 || (z < self.pad_top
                     && pixel_of(&grid, at)
                         .is_some_and(|p| self.pad_mask.as_ref().is_some_and(|m| m[p] > 0)))

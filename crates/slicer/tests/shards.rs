@@ -410,6 +410,14 @@ fn a_tampered_shard_or_an_output_onto_a_shard_is_refused_by_name() {
         "holds the input shard",
         &a,
     );
+    // Through a symbolic link and `..` after it (the kernel follows the link first).
+    std::fs::create_dir_all(d.join("deep/x")).unwrap();
+    std::os::unix::fs::symlink(d.join("deep/x"), d.join("l")).unwrap();
+    refused_keeping(
+        slicer(&["merge", &p("a"), &p("b"), "-o", &p("l/../../a")]),
+        "is the input shard",
+        &a,
+    );
     // Through `..` and a directory that does not exist yet.
     refused_keeping(
         slicer(&["merge", &p("a"), &p("b"), "-o", &p("new/../a/sub")]),
