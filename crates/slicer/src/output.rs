@@ -269,8 +269,8 @@ pub struct Stage {
 }
 
 /// What a run writes: slices, their manifest, a shard's files ([`reserved`]), an optimising
-/// infill's report and history, octet's cells and tpms's stress map (`stress.json` and its
-/// data).
+/// infill's report and history, octet's cells, tpms's stress map (`stress.json` and its
+/// data) and frame's deformation pictures.
 pub(crate) fn is_ours(name: &str) -> bool {
     reserved(name)
         || [
@@ -280,6 +280,8 @@ pub(crate) fn is_ours(name: &str) -> bool {
             "cells.json",
             "stress.json",
             "stress.f32",
+            "deformation_frame.png",
+            "deformation_solid.png",
         ]
         .contains(&name)
 }
@@ -435,6 +437,8 @@ mod name_tests {
             "cells.json",
             "stress.json",
             "stress.f32",
+            "deformation_frame.png",
+            "deformation_solid.png",
         ] {
             assert!(is_ours(name) && !reserved(name), "{name}");
         }
