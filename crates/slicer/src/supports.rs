@@ -640,8 +640,9 @@ pub struct Columns {
     braces: Vec<Brace>,
     /// The pad's coverage, once reached.
     pad_mask: Option<Vec<u16>>,
-    /// The disks painted into the layer above (columns and braces).
+    /// The disks painted into the layer above (columns and braces), and that layer's print.
     above: Vec<(DVec2, f64)>,
+    above_covered: Option<Bits>,
     /// Every column's span so far, in order of start.
     pub spans: Vec<Span>,
     /// The columns' axes when the pad was reached (its hull is the pad).
@@ -679,6 +680,7 @@ impl Columns {
             braces: plan.map_or(vec![], |p| p.braces.clone()),
             pad_mask: None,
             above: Vec::new(),
+            above_covered: None,
             spans: Vec::new(),
             pad: None,
             supports_started: 0,
@@ -798,8 +800,10 @@ impl Columns {
         }
         here.extend(brace_disks(&self.braces, &opts, layer, grid.pixel, z));
         // Every disk painted in the layer above stands on this layer's print, a disk painted
-        // here or the pad; one that does not (a column that ended on the last of its print,
-        // a brace whose lower pillar landed higher) gets a column too.
+        // here or the pad, or touches its own layer's print (whose region is held: by the
+        // print below or an island's column); one that does not (a column that ended on the
+        // last of its print, a brace whose lower pillar landed higher) gets a column too.
+        let above_covered = self.above_covered.take();
         let same: std::collections::HashSet<[u64; 2]> = here
             .iter()
             .map(|(a, _)| [a.x.to_bits(), a.y.to_bits()])
@@ -817,10 +821,17 @@ impl Columns {
             {
                 continue;
             }
+            if above_covered
+                .as_ref()
+                .is_some_and(|c| disk_touches(&grid, c, at, r))
+            {
+                continue;
+            }
             let area = std::f64::consts::PI * r * r;
             self.hold(at, inside(at), area, k, &mut painted, &mut here);
         }
         self.above = here;
+        self.above_covered = Some(m.covered.clone());
         painted
     }
 
