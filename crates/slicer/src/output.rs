@@ -272,19 +272,20 @@ pub struct Stage {
 /// infill's report and history, octet's cells, tpms's stress map (`stress.json` and its
 /// data) and frame's deformation pictures.
 pub(crate) fn is_ours(name: &str) -> bool {
-    reserved(name)
-        || [
-            "report.json",
-            "history.csv",
-            "history.png",
-            "cells.json",
-            "stress.json",
-            "stress.f32",
-            "deformation_frame.png",
-            "deformation_solid.png",
-        ]
-        .contains(&name)
+    reserved(name) || INFILL_FILES.contains(&name)
 }
+
+/// The files the optimising infills write beside the slices (`Infill::files`).
+const INFILL_FILES: [&str; 8] = [
+    "report.json",
+    "history.csv",
+    "history.png",
+    "cells.json",
+    "stress.json",
+    "stress.f32",
+    "deformation_frame.png",
+    "deformation_solid.png",
+];
 
 /// The names the slicer's own steps write (slices, manifests, a shard's raw layers,
 /// summaries and archive layers): an infill's file may not take one.
@@ -424,23 +425,14 @@ pub fn progress(n: u64, quiet: bool) -> indicatif::ProgressBar {
 
 #[cfg(test)]
 mod name_tests {
-    use super::{is_ours, reserved};
+    use super::{INFILL_FILES, reserved};
 
     #[test]
     fn an_infills_files_pass_through_shards_and_the_steps_own_names_are_reserved() {
         // What frame, octet and tpms write beside the slices: theirs, kept in a shard and
         // copied to the output, never taken for the steps' own files.
-        for name in [
-            "report.json",
-            "history.csv",
-            "history.png",
-            "cells.json",
-            "stress.json",
-            "stress.f32",
-            "deformation_frame.png",
-            "deformation_solid.png",
-        ] {
-            assert!(is_ours(name) && !reserved(name), "{name}");
+        for name in INFILL_FILES {
+            assert!(!reserved(name), "{name}");
         }
         for name in [
             "manifest.json",
