@@ -25,14 +25,16 @@
 //!    answer's error.
 //!
 //! Limits: the stress is the element-centre stress (it under-reads a surface's by up to half
-//! an element's gradient, and a re-entrant corner's does not converge at all: its convergence
-//! figure says so); the solid is voxelised at element centres (its faces are staircases at
-//! h); loads on the boundary faces or nodes of the voxel solid, so a load concentrated on a
-//! few nodes is a singularity whose displacement grows as h shrinks (spread it: a patch, a
-//! load case's region). The 2h check of a wall resolved by exactly 2 elements at h is at
-//! one element across (its change is large and says so): a converged figure needs the wall
-//! 4 elements across at h, whose factor a 60 mm part's shell (about 5·10⁸ values at 0.4 mm)
-//! does not fit at 0.2 mm on a desktop.
+//! an element's gradient, and a re-entrant corner's, the voxels' staircase included, does not
+//! converge at all: its convergence figure says so; [`JudgeOptions::average_mm`] reads the
+//! mean over a fixed ball instead, which does, at the price of naming a length); the solid
+//! is voxelised at element centres (its faces are staircases at h); loads on the boundary
+//! faces or nodes of the voxel solid, so a load concentrated on a few nodes is a singularity
+//! whose displacement grows as h shrinks (spread it: a patch, a load case's region). The 2h
+//! check of a wall resolved by exactly 2 elements at h is at one element across (its change
+//! is large and says so): a converged figure needs the wall 4 elements across at h, whose
+//! factor a 60 mm part's shell (about 5·10⁸ values at 0.4 mm) does not fit at 0.2 mm on a
+//! desktop.
 
 use crate::eigen::{project_out, rigid_basis};
 use crate::hex8::Element;
@@ -77,6 +79,25 @@ pub struct JudgeOptions {
     /// Keep the first load's displacement at the fine resolution ([`Resolution::field`]), for
     /// a picture. Default value: false.
     pub keep_field: bool,
+    /// Read each element's stress as its mean over the ball of this radius, mm, around the
+    /// element's centre, over the part of the ball in the element's own material (each
+    /// element weighted by its volume inside the ball), and leave out of the maxima the
+    /// elements whose ball reaches one that touches a support or load (the volume method of
+    /// the theory of critical distances). The largest element-centre stress of a voxel solid sits at a staircase's
+    /// re-entrant corner or beside a support's edge and grows without bound as h halves; its
+    /// mean over a fixed ball converges. `None` (default): element-centre stresses, the
+    /// elements touching a support or load left out.
+    pub average_mm: Option<f64>,
+    /// Keep the fine resolution's element stresses and the first load's displacement
+    /// ([`Resolution::stress`], [`Resolution::displacement`]), for a method that steers by
+    /// where the stress is (the tpms rounds) and starts its next judge from this one's
+    /// answer. Default value: false.
+    pub keep_stress: bool,
+    /// PCG's first guess at the fine resolution: a previous judge's
+    /// [`Resolution::displacement`] of a solid of the same box at the same h (an
+    /// optimisation's last round; only the materials changed). The same stopping rule, so the
+    /// same accuracy; a guess of another length is not used. Default value: none.
+    pub guess: Option<std::sync::Arc<Vec<f64>>>,
     /// Polled before each solve: [`JudgeError::Cancelled`]. Default value: never.
     pub cancel: geom::process::Cancel,
 }
@@ -96,6 +117,9 @@ impl Default for JudgeOptions {
             },
             direct_max_factor: 400_000_000,
             keep_field: false,
+            average_mm: None,
+            keep_stress: false,
+            guess: None,
             cancel: Default::default(),
         }
     }
@@ -182,8 +206,9 @@ pub struct Resolution {
     /// Per load: the compliance fᵀu, N·mm (the work of the load; for a free body's
     /// equilibrated load the rigid motion does none).
     pub compliance_nmm: Vec<f64>,
-    /// Per load, per material: the largest element-centre von Mises stress of the elements
-    /// that touch no held or loaded node, MPa.
+    /// Per load, per material: the largest element-centre von Mises stress (with
+    /// [`JudgeOptions::average_mm`], its ball mean) of the elements off the supports and loads
+    /// ([`ElementStress::at_bc`]), MPa.
     pub max_von_mises_mpa: Vec<Vec<f64>>,
     /// Seconds of this resolution (voxels, operator, hierarchy, every solve).
     pub seconds: f64,
@@ -198,6 +223,34 @@ pub struct Resolution {
     /// at the fine resolution.
     #[serde(skip)]
     pub field: Option<NodalField>,
+    /// With [`JudgeOptions::keep_stress`] at the fine resolution: each element's von Mises
+    /// stress, the largest over the loads.
+    #[serde(skip)]
+    pub stress: Option<ElementStress>,
+    /// With [`JudgeOptions::keep_stress`] at the fine resolution: the first load's
+    /// displacement per DOF of the grid (the next judge's [`JudgeOptions::guess`]).
+    #[serde(skip)]
+    pub displacement: Option<std::sync::Arc<Vec<f64>>>,
+}
+
+/// Element stresses of a resolution, on [`grid_of`]'s layout (x fastest).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ElementStress {
+    /// The first element's corner, mm (element (i, j, k)'s centre is origin + h·(i + ½, …)).
+    pub origin: [f64; 3],
+    /// The element edge, mm.
+    pub h: f64,
+    /// Elements per axis.
+    pub dims: [usize; 3],
+    /// Per element: 0 void, m ≥ 1 material m (after the pieces no support holds are dropped).
+    pub material: Vec<u8>,
+    /// Per element: the element-centre von Mises stress (with [`JudgeOptions::average_mm`],
+    /// its ball mean), MPa, the largest over the loads; 0 on void.
+    pub von_mises: Vec<f32>,
+    /// Per element: whether it touches a held or loaded node (gravity aside), or with
+    /// [`JudgeOptions::average_mm`] its ball reaches one that does (its stress is a voxel
+    /// FEM's singularity there, not the part's).
+    pub at_bc: Vec<bool>,
 }
 
 /// A scalar per grid node (a displacement's magnitude, mm).
@@ -353,6 +406,11 @@ pub fn pick(solid: &Solid, o: &JudgeOptions) -> Result<Pick, JudgeError> {
             "elements_across must be positive and max_elements at least 8".into(),
         ));
     }
+    if let Some(r) = o.average_mm.filter(|r| !(r.is_finite() && *r > 0.0)) {
+        return Err(JudgeError::Input(format!(
+            "an averaging radius of {r} mm (it must be positive)"
+        )));
+    }
     let box_elements = |h: f64| -> f64 { size.iter().map(|s| (s / h).ceil() + 2.0).product() };
     // The finest h the budget affords.
     let h_budget = {
@@ -414,7 +472,7 @@ pub fn grid_of(bounds: ([f64; 3], [f64; 3]), h: f64) -> ([f64; 3], [usize; 3]) {
 pub fn judge(solid: &Solid, loading: &Loading, o: &JudgeOptions) -> Result<Verdict, JudgeError> {
     let pick = pick(solid, o)?;
     let h = pick.h_mm;
-    let fine = resolution(solid, loading, h, o, o.keep_field)?;
+    let fine = resolution(solid, loading, h, o, true)?;
     // A wall under 2h may vanish or come apart at 2h: then there is no convergence figure,
     // and the verdict says why.
     let (coarse, coarse_note) = match resolution(solid, loading, 2.0 * h, o, false) {
@@ -439,10 +497,14 @@ pub fn judge(solid: &Solid, loading: &Loading, o: &JudgeOptions) -> Result<Verdi
     let both = |q: &dyn Fn(&Resolution) -> f64| {
         Convergence::of(q(&fine), coarse.as_ref().map_or(f64::NAN, q))
     };
-    let note = match (pick.note.clone(), coarse_note) {
-        (Some(a), Some(b)) => Some(format!("{a}; {b}")),
-        (a, b) => a.or(b),
-    };
+    // A ball smaller than the element reads little more than the element's own stress.
+    let ball_note = o.average_mm.filter(|&r| r < h).map(|r| {
+        format!("the averaging radius {r} mm is below h = {h:.3} mm: the stress is read nearly at element centres, where a re-entrant edge's does not converge")
+    });
+    let note = [pick.note.clone(), coarse_note, ball_note]
+        .into_iter()
+        .flatten()
+        .reduce(|a, b| format!("{a}; {b}"));
     Ok(Verdict {
         pick,
         note,
@@ -721,8 +783,9 @@ fn resolution(
     loading: &Loading,
     h: f64,
     o: &JudgeOptions,
-    keep_field: bool,
+    fine: bool,
 ) -> Result<Resolution, JudgeError> {
+    let (keep_field, keep_stress) = (fine && o.keep_field, fine && o.keep_stress);
     let t = std::time::Instant::now();
     let mut m = voxelize_polled(solid, h, o.element, &o.cancel)?;
     let fem = |source| match source {
@@ -817,32 +880,48 @@ fn resolution(
         Prepared::new(&m, &solve)
     }
     .map_err(fem)?;
-    // Elements off the supports and loads: none of their nodes held or loaded.
-    let [ex, ey, _] = m.dims;
-    let loaded: Vec<bool> = (0..used.len())
-        .map(|n| {
-            m.fixed[3 * n..3 * n + 3].iter().any(|&f| f)
-                || forces
-                    .iter()
-                    .any(|f| f[3 * n..3 * n + 3].iter().any(|&x| x != 0.0))
-        })
-        .collect();
+    // Elements off the supports and loads: none of their nodes held or loaded (gravity,
+    // which loads every node, aside).
+    let loaded: Vec<bool> = match loading {
+        Loading::Case(case) => case.singular_nodes(&m),
+        Loading::Patches { .. } => (0..used.len())
+            .map(|n| {
+                m.fixed[3 * n..3 * n + 3].iter().any(|&f| f)
+                    || forces
+                        .iter()
+                        .any(|f| f[3 * n..3 * n + 3].iter().any(|&x| x != 0.0))
+            })
+            .collect(),
+    };
+    let touches = m.elements_touching(&loaded);
+    // With an averaging radius, an element is at the supports and loads when one that
+    // touches them lies within it (so no average reaches their singular edges: the band left
+    // out is about r + h wide).
+    let ball = o.average_mm.map(|r| ball_offsets(h, r));
+    let at_bc: Vec<bool> = match &ball {
+        None => touches,
+        Some(ball) => (0..m.material.len())
+            .into_par_iter()
+            .map(|e| m.material[e] != 0 && ball.around(e, m.dims).any(|(f, _)| touches[f]))
+            .collect(),
+    };
     let off: Vec<usize> = (0..m.material.len())
-        .filter(|&e| {
-            let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
-            m.material[e] != 0
-                && (0..8).all(|c| !loaded[m.node(i + (c & 1), j + ((c >> 1) & 1), k + (c >> 2))])
-        })
+        .filter(|&e| m.material[e] != 0 && !at_bc[e])
         .collect();
     let n_materials = m.materials.len();
     let (mut max_u, mut max_vm, mut iterations) = (Vec::new(), Vec::new(), 0);
     let mut compliance = Vec::new();
-    let mut field = None;
-    for f in &forces {
+    let (mut field, mut displacement) = (None, None);
+    let mut element_vm = vec![0.0f32; if keep_stress { m.material.len() } else { 0 }];
+    for (load, f) in forces.iter().enumerate() {
         if o.cancel.requested() {
             return Err(JudgeError::Cancelled);
         }
-        let mut sol = prepared.solve(f, None).map_err(fem)?;
+        let guess = o
+            .guess
+            .as_deref()
+            .filter(|g| fine && load == 0 && g.len() == f.len());
+        let mut sol = prepared.solve(f, guess.map(Vec::as_slice)).map_err(fem)?;
         iterations += sol.stats.iterations;
         compliance.push(sol.compliance);
         if let Some((nodes, basis)) = &free_body {
@@ -875,16 +954,52 @@ fn resolution(
             });
         }
         let mut vm = vec![0.0f64; n_materials];
-        let per: Vec<(u8, f64)> = off
-            .par_iter()
-            .map(|&e| (m.material[e], sol.von_mises(&m, e)))
-            .collect();
-        for (mat, v) in per {
-            let s = &mut vm[mat as usize - 1];
-            *s = s.max(v);
+        if keep_stress || ball.is_some() {
+            let mut all: Vec<f64> = (0..m.material.len())
+                .into_par_iter()
+                .map(|e| {
+                    if m.material[e] == 0 {
+                        0.0
+                    } else {
+                        sol.von_mises(&m, e)
+                    }
+                })
+                .collect();
+            if let Some(ball) = &ball {
+                all = averaged(&all, &m.material, m.dims, ball);
+            }
+            for &e in &off {
+                let s = &mut vm[m.material[e] as usize - 1];
+                *s = s.max(all[e]);
+            }
+            if keep_stress {
+                for (s, v) in element_vm.iter_mut().zip(all) {
+                    *s = s.max(v as f32);
+                }
+            }
+        } else {
+            let per: Vec<(u8, f64)> = off
+                .par_iter()
+                .map(|&e| (m.material[e], sol.von_mises(&m, e)))
+                .collect();
+            for (mat, v) in per {
+                let s = &mut vm[mat as usize - 1];
+                *s = s.max(v);
+            }
         }
         max_vm.push(vm);
+        if keep_stress && displacement.is_none() {
+            displacement = Some(std::sync::Arc::new(std::mem::take(&mut sol.u)));
+        }
     }
+    let stress = keep_stress.then(|| ElementStress {
+        origin: m.origin,
+        h,
+        dims: m.dims,
+        material: m.material.clone(),
+        von_mises: element_vm,
+        at_bc,
+    });
     let elements = m.material.iter().filter(|&&v| v != 0).count();
     Ok(Resolution {
         h_mm: h,
@@ -898,7 +1013,77 @@ fn resolution(
         direct: prepared.is_direct(),
         dropped_mm3: dropped as f64 * h.powi(3),
         field,
+        stress,
+        displacement,
     })
+}
+
+/// The elements a ball around an element's centre reaches, each with the share of its volume
+/// inside the ball: a mean over the ball that weights them so reads the same ball whatever h
+/// (a ball of radius r ≤ h still reaches the neighbours it overlaps).
+struct Ball {
+    offsets: Vec<([i64; 3], f64)>,
+}
+
+/// The [`Ball`] of radius `r` mm on a grid of edge `h`, its volume shares sampled at 8³ points
+/// per element (the element itself always counts, however small the ball).
+fn ball_offsets(h: f64, r: f64) -> Ball {
+    const S: usize = 8;
+    let rr = r / h;
+    // An element reaches the ball when its nearest point does: centre distance ≤ r + √3 h/2.
+    let q = (rr + 0.5 * 3f64.sqrt()).ceil() as i64;
+    let mut offsets = Vec::new();
+    for dk in -q..=q {
+        for dj in -q..=q {
+            for di in -q..=q {
+                let d = [di, dj, dk].map(|x| x as f64);
+                let mut inside = 0usize;
+                for s in 0..S * S * S {
+                    let p =
+                        [s % S, s / S % S, s / (S * S)].map(|x| (x as f64 + 0.5) / S as f64 - 0.5);
+                    let r2: f64 = (0..3).map(|a| (d[a] + p[a]).powi(2)).sum();
+                    inside += (r2 <= rr * rr) as usize;
+                }
+                let share = inside as f64 / (S * S * S) as f64;
+                if share > 0.0 || [di, dj, dk] == [0, 0, 0] {
+                    offsets.push(([di, dj, dk], share.max(1e-6)));
+                }
+            }
+        }
+    }
+    Ball { offsets }
+}
+
+impl Ball {
+    /// The elements of the grid the ball around element `e` reaches, with their shares.
+    fn around(&self, e: usize, dims: [usize; 3]) -> impl Iterator<Item = (usize, f64)> + '_ {
+        let [nx, ny, nz] = dims.map(|d| d as i64);
+        let (i, j, k) = (e as i64 % nx, e as i64 / nx % ny, e as i64 / (nx * ny));
+        self.offsets.iter().filter_map(move |&([di, dj, dk], w)| {
+            let (a, b, c) = (i + di, j + dj, k + dk);
+            (a >= 0 && b >= 0 && c >= 0 && a < nx && b < ny && c < nz)
+                .then(|| (((c * ny + b) * nx + a) as usize, w))
+        })
+    }
+}
+
+/// Per element: the mean of `stress` over the part of `ball` in elements of its own material,
+/// each weighted by its share (0 on void).
+fn averaged(stress: &[f64], material: &[u8], dims: [usize; 3], ball: &Ball) -> Vec<f64> {
+    (0..stress.len())
+        .into_par_iter()
+        .map(|e| {
+            let m = material[e];
+            if m == 0 {
+                return 0.0;
+            }
+            let (sum, w) = ball
+                .around(e, dims)
+                .filter(|&(f, _)| material[f] == m)
+                .fold((0.0, 0.0), |(s, n), (f, w)| (s + w * stress[f], n + w));
+            sum / w
+        })
+        .collect()
 }
 
 /// Each point's patch: the surface nodes within `radius` of it, or the nearest one.

@@ -422,6 +422,20 @@ impl LoadCase {
         LoadCase::from_json(&text, &p)
     }
 
+    /// Per node of `model`, after [`LoadCase::apply`]: whether it is held or carries a
+    /// surface or point load, the places where a voxel FEM's stress is singular. Gravity, which
+    /// loads every node, is left out.
+    pub fn singular_nodes(&self, model: &VoxelModel) -> Vec<bool> {
+        let body = self.gravity_m_s2.map(|g| model.gravity_force(g));
+        (0..model.force.len() / 3)
+            .map(|n| {
+                (3 * n..3 * n + 3).any(|d| {
+                    model.fixed[d] || model.force[d] != body.as_ref().map_or(0.0, |b| b[d])
+                })
+            })
+            .collect()
+    }
+
     /// Puts the supports, loads, gravity and materials on `model`.
     pub fn apply(&self, model: &mut VoxelModel) -> Result<Applied, LoadCaseError> {
         self.check()?;

@@ -7,6 +7,7 @@
 use crate::hex8::{b_matrix, d_matrix, lame};
 use crate::operator::{Level, lam_mu_of};
 use crate::solver::{Multigrid, Preconditioner, SolveOptions, SolveStats, pcg_from};
+use rayon::prelude::*;
 use std::io::Write;
 use std::path::Path;
 
@@ -337,9 +338,38 @@ impl VoxelModel {
         self.keep_pieces(&label, &keep)
     }
 
+    /// Per element: whether it is solid and one of its nodes is flagged in `nodes`.
+    pub fn elements_touching(&self, nodes: &[bool]) -> Vec<bool> {
+        let [ex, ey, _] = self.dims;
+        (0..self.material.len())
+            .into_par_iter()
+            .map(|e| {
+                let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
+                self.material[e] != 0
+                    && (0..8)
+                        .any(|c| nodes[self.node(i + (c & 1), j + ((c >> 1) & 1), k + (c >> 2))])
+            })
+            .collect()
+    }
+
     /// Self-weight under acceleration `g` (m/s²; (0, 0, −9.81) on Earth), lumped to nodes.
     pub fn add_gravity(&mut self, g: [f64; 3]) {
+        let mut force = std::mem::take(&mut self.force);
+        self.gravity_into(g, &mut force);
+        self.force = force;
+    }
+
+    /// The self-weight alone that [`VoxelModel::add_gravity`] adds, per DOF: added in the
+    /// same order, so a node that carries nothing else reads exactly this after it.
+    pub fn gravity_force(&self, g: [f64; 3]) -> Vec<f64> {
+        let mut force = vec![0.0; self.force.len()];
+        self.gravity_into(g, &mut force);
+        force
+    }
+
+    fn gravity_into(&self, g: [f64; 3], force: &mut [f64]) {
         let v = self.h.powi(3);
+        let [ex, ey] = [self.dims[0], self.dims[1]];
         for e in 0..self.material.len() {
             let m = self.material[e];
             if m == 0 {
@@ -347,11 +377,12 @@ impl VoxelModel {
             }
             // mm³ · g/cm³ · 1e-6 = kg; kg · m/s² = N.
             let mass = v * self.materials[m as usize - 1].density * 1e-6;
-            let [ex, ey] = [self.dims[0], self.dims[1]];
             let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
             for c in 0..8 {
                 let n = self.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
-                self.add_force(n, g.map(|gr| mass * gr / 8.0));
+                for (a, gr) in g.iter().enumerate() {
+                    force[3 * n + a] += mass * gr / 8.0;
+                }
             }
         }
     }
@@ -589,8 +620,16 @@ impl<'m> Prepared<'m> {
         opts: &SolveOptions,
         t: std::time::Instant,
     ) -> Result<Prepared<'m>, FemError> {
+        // The hierarchy (a second or more of a fine model) cannot poll: it is waited for.
         let mg = match opts.preconditioner {
-            Preconditioner::Multigrid => Some(Multigrid::new(op.clone(), opts.smoothing)?),
+            Preconditioner::Multigrid => {
+                let (level, smoothing) = (op.clone(), opts.smoothing);
+                Some(
+                    opts.cancel
+                        .run_polled(move || Multigrid::new(level, smoothing))
+                        .ok_or(FemError::Cancelled)??,
+                )
+            }
             _ => None,
         };
         Ok(Prepared {
@@ -792,7 +831,6 @@ impl Solution {
     /// included; zero in void. They sum to the compliance fᵀu when no displacement is
     /// prescribed. One element matrix per material, in parallel.
     pub fn element_energies(&self, model: &VoxelModel) -> Vec<f64> {
-        use rayon::prelude::*;
         let ks: Vec<_> = model
             .materials
             .iter()

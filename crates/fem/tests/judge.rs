@@ -179,3 +179,69 @@ fn a_loaded_piece_that_comes_apart_is_dropped_and_the_load_carried_by_the_rest()
         "{a} mm with the piece, {c} without"
     );
 }
+
+/// A stepped cantilever (20 mm of 4 × 4 mm, its second half 4 × 2 mm) has a re-entrant edge
+/// at the step, where the elastic stress is singular: its largest element-centre stress
+/// changes as much from h = 0.25 to 0.125 mm as from 0.5 to 0.25 (it does not converge),
+/// while its mean over a 0.4 mm ball ([`JudgeOptions::average_mm`]) changes less each halving
+/// and reads near the ball mean of beam theory's surface stress at the step, 12 F L / b³
+/// (0.85 of it for a ball on a linear field's surface). Measured: 28 % then 25 % raw, 15 % then
+/// 6.4 % averaged.
+#[test]
+fn a_stepped_cantilevers_corner_stress_converges_only_when_averaged() {
+    let (l, b, f) = (20.0, 4.0, 10.0);
+    let inside =
+        |p: [f64; 3]| (cases::in_box(p, [l, b, b]) && (p[0] < l / 2.0 || p[2] < b / 2.0)) as u8;
+    let solid = beam(l, b, &inside);
+    let case = cases::cantilever_case(l, b, f);
+    let at = |h, average_mm| {
+        let o = JudgeOptions {
+            h_mm: Some(h),
+            average_mm,
+            ..Default::default()
+        };
+        judge(&solid, &Loading::Case(&case), &o)
+            .expect("judged")
+            .max_von_mises[0]
+    };
+    let raw = [at(0.25, None), at(0.125, None)];
+    let mean = [at(0.25, Some(0.4)), at(0.125, Some(0.4))];
+    let nominal = 12.0 * f * l / b.powi(3);
+    eprintln!("raw {raw:?}\naveraged {mean:?}\nnominal {nominal} MPa");
+    assert!(
+        raw[1].change > 0.15 && raw[1].change > 0.7 * raw[0].change,
+        "{raw:?}"
+    );
+    assert!(
+        mean[1].change < 0.1 && mean[1].change < 0.7 * mean[0].change,
+        "{mean:?}"
+    );
+    assert!(
+        mean[1].fine > 0.7 * nominal && mean[1].fine < 1.5 * nominal,
+        "{} MPa against {nominal}",
+        mean[1].fine
+    );
+}
+
+/// Gravity loads every node, but only the supports and surface loads are the voxel FEM's
+/// singular places: the cantilever's own weight (6 mN against the 10 N tip load) leaves its
+/// largest stress off the supports and loads as it was, not zero.
+#[test]
+fn gravity_does_not_put_every_element_at_a_load() {
+    let (l, b, f) = (40.0, 4.0, 10.0);
+    let inside = |p: [f64; 3]| cases::in_box(p, [l, b, b]) as u8;
+    let solid = beam(l, b, &inside);
+    let mut case = cases::cantilever_case(l, b, f);
+    let o = JudgeOptions {
+        h_mm: Some(1.0),
+        ..Default::default()
+    };
+    let without = judge(&solid, &Loading::Case(&case), &o).expect("judged");
+    case.gravity_m_s2 = Some([0.0, 0.0, -9.81]);
+    let with = judge(&solid, &Loading::Case(&case), &o).expect("judged");
+    let (a, c) = (with.max_von_mises[0].fine, without.max_von_mises[0].fine);
+    assert!(
+        c > 0.0 && (a / c - 1.0).abs() < 0.01,
+        "{a} MPa with gravity, {c} without"
+    );
+}

@@ -109,17 +109,29 @@ pub struct Args {
     #[arg(long, default_value_t = 2.0, value_name = "MM")]
     pub tpms_width: f32,
 
-    /// TPMS: voxels along the part's longest side in the FEM of the solid part and of the
-    /// injected part (the paper: 70). At least 4.
+    /// TPMS: voxels along the part's longest side in the FEM of the solid part (the stress
+    /// that sets the initial periods, eq. 2) and of the map the rounds steer by (the paper:
+    /// 70). At least 4.
     #[arg(long, default_value_t = 40, value_name = "N")]
     pub tpms_fem_voxels: usize,
 
-    /// TPMS: most rounds of Algorithm 1 after the initial design (each one two-material FEM;
-    /// widths rise by 2 mm where the stress exceeds the yield, up to P/2 − 0.8 mm, and the
-    /// periods of weak and strong regions lengthen, eq. 10). 0 keeps the initial design
-    /// (after the connectivity and self-support steps).
+    /// TPMS: most rounds of Algorithm 1 after the initial design (each one judge of the
+    /// injected part; widths rise by 2 mm where the stress exceeds the yield, up to P/2 − 0.8
+    /// mm, and the periods of weak and strong regions lengthen, eq. 10; a round is kept only
+    /// when it lowers the stress). 0 keeps the initial design (after the connectivity and
+    /// self-support steps).
     #[arg(long, default_value_t = 6, value_name = "N")]
     pub tpms_width_rounds: usize,
+
+    /// TPMS: the judge of each round and of the uniform channel it is compared with
+    /// (report.json's `judge`): elements of the part's box at the finest resolution. It
+    /// resolves the shell and the channel walls 3 elements across (h = 0.267 mm for 0.8 mm
+    /// walls) and reads the print's and the channel's stress on their own; a part too big
+    /// for this budget is judged coarser and the report says so (`judge.resolved`,
+    /// `judge_note`). A round of a 1.5 M-element judge takes about a minute on 2 cores. At
+    /// least 1000.
+    #[arg(long, default_value_t = 1_500_000, value_name = "N")]
+    pub tpms_judge_elements: usize,
 
     /// Schwarz P infill: its period, mm.
     #[arg(long, default_value_t = 5.0, value_name = "MM")]
@@ -375,8 +387,9 @@ pub enum Infill {
     /// history.png beside the slices.
     Octet,
     /// A hollow print around a graded TPMS injection channel (Yan et al.): its period follows
-    /// the stress of --loads (eq. 2); report.json, history.csv, history.png and stress.json
-    /// (the output's von Mises stress per FEM voxel) beside the slices.
+    /// the stress of --loads (eq. 2), its widths and periods the rounds on fem's judge;
+    /// report.json, history.csv, history.png and stress.json (the output's von Mises stress
+    /// off the supports and loads per design voxel) beside the slices.
     Tpms,
 }
 
@@ -684,6 +697,12 @@ impl Args {
                     self.octet_levels
                 )));
             }
+        }
+        if self.tpms_judge_elements < 1000 {
+            return Err(SliceError::Option(format!(
+                "--tpms-judge-elements {}: the judge needs at least 1000 elements",
+                self.tpms_judge_elements
+            )));
         }
         if self.frame_fem_elements < 1000 || self.frame_fem_loads < 1 {
             return Err(SliceError::Option(format!(

@@ -85,6 +85,10 @@ fn tpms_options(args: &Args, cancel: &geom::process::Cancel) -> tpms::TpmsOption
             max_rounds: args.tpms_width_rounds,
             ..Default::default()
         },
+        judge: fem::judge::JudgeOptions {
+            max_elements: args.tpms_judge_elements,
+            ..tpms::TpmsOptions::default().judge
+        },
         cancel: cancel.clone(),
         ..Default::default()
     }

@@ -18,9 +18,11 @@ fn cantilever(dir: &std::path::Path) -> std::path::PathBuf {
     p
 }
 
-const SMALL: [&str; 12] = [
+const SMALL: [&str; 14] = [
     "--tpms-width-rounds",
     "2",
+    "--tpms-judge-elements",
+    "30000",
     "--tpms-fem-voxels",
     "20",
     "--pixel-size",
@@ -147,12 +149,17 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
     );
     let png = image::open(dir.join("history.png")).unwrap();
     assert_eq!((png.width(), png.height()), (640, 400));
-    // The output's stress per FEM voxel, in foam's grid format: its largest value is the
-    // report's (both the largest element stress of the same solve), its voxel the report's.
+    // The output's stress per design voxel, in foam's grid format: its largest value is what
+    // the rounds steer by, the report's largest stress off the supports and loads (the same
+    // judge's elements, stored in f32), its voxel the report's.
     let stress = foam::field::ModulusGrid::load(&dir.join("stress.json")).unwrap();
     let (lo, hi) = stress.range();
     assert_eq!(lo, 0.0, "void voxels carry no stress");
-    assert_eq!(hi, num("max_von_mises_MPa"), "{report}");
+    let off = num("max_von_mises_off_supports_and_loads_MPa");
+    assert!(
+        off > 0.0 && (hi / off - 1.0).abs() < 1e-6,
+        "{hi} against {report}"
+    );
     assert_eq!(stress.spacing.x as f64, num("fem_voxel_mm"), "{report}");
     // §4.3: the entry holes (5 mm, at least the largest component's) and the vents (1 mm).
     assert_eq!(num("entry_mm"), 5.0, "{report}");
@@ -163,8 +170,7 @@ fn a_tpms_channel_is_designed_reported_and_sliced() {
     let oh = &report["print_overhang"];
     assert!(oh["downward_mm2"].as_f64().unwrap() > 0.0, "{oh}");
     assert!(num("injection_s") >= 0.0 && num("overhang_s") >= 0.0);
-    // What the paper has and this does not is said: its print times and stress read in
-    // walls the FEM resolves.
+    // What the paper has and this does not is said: its print times.
     let not_built: Vec<&str> = report["not_built"]
         .as_array()
         .unwrap()

@@ -1,7 +1,8 @@
 //! The initial design (§4.1.1): the von Mises stress of the solid part under the load case by
 //! `fem`'s voxel FEM, smoothed and normalised to ρ ∈ (0, 1], then P(x) = α/ρ^(1/3) (eq. 2),
-//! γ = 1 and the uniform initial width W₀; and the two-material voxel FEM of a channel design
-//! (printed PLA and injected epoxy, §5) that the report and the optimisation use.
+//! γ = 1 and the uniform initial width W₀; and the judge (`fem::judge`) of a channel design,
+//! printed PLA and injected epoxy (§5) each read on its own, that the report and the
+//! optimisation use.
 
 use crate::TpmsError;
 use crate::field::{Design, Form, TpmsField};
@@ -69,19 +70,9 @@ pub fn check_load_case(load: &LoadCase) -> Result<(), TpmsError> {
 }
 
 /// Per element: whether it has a held or loaded node (the supports' and loads' edges, where
-/// the voxel stress is singular: it grows without bound as the voxels shrink).
-fn at_bc(m: &VoxelModel) -> Vec<bool> {
-    let [ex, ey, _] = m.dims;
-    (0..m.material.len())
-        .into_par_iter()
-        .map(|e| {
-            let (i, j, k) = (e % ex, e / ex % ey, e / (ex * ey));
-            (0..8).any(|c| {
-                let nd = m.node(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
-                (0..3).any(|a| m.fixed[3 * nd + a] || m.force[3 * nd + a] != 0.0)
-            })
-        })
-        .collect()
+/// the voxel stress is singular: it grows without bound as the voxels shrink; gravity aside).
+fn at_bc(m: &VoxelModel, load: &LoadCase) -> Vec<bool> {
+    m.elements_touching(&load.singular_nodes(m))
 }
 
 /// The largest of `vm` off the elements `at_bc` flags, MPa.
@@ -115,7 +106,7 @@ pub fn solid_stress(
         })
         .collect();
     let max_mpa = vm.iter().fold(0.0f32, |a, &b| a.max(b)) as f64;
-    let max_off_bc_mpa = max_off(&vm, &at_bc(&m));
+    let max_off_bc_mpa = max_off(&vm, &at_bc(&m, load));
     Ok(StressField {
         von_mises: Grid3 {
             origin: grid.origin,
@@ -195,41 +186,41 @@ pub fn uniform_width(period: Grid3<f32>, width_mm: f32) -> Design {
     }
 }
 
-/// The two-material voxel FEM of a channel design.
-#[derive(Clone, Debug, serde::Serialize)]
+/// The injected part as [`fem::judge`] sees it: printed walls, injected channel and void
+/// each resolved at the judge's h, each material's stress read on its own.
+#[derive(Clone, Debug)]
 pub struct Injected {
-    /// The largest element von Mises stress, MPa (of the voxel's mixture: see
-    /// [`injected_stress`]).
-    pub max_von_mises_mpa: f64,
-    /// The mean of the largest 1 % of element stresses, MPa (the paper's Fig. 6 measure).
-    pub top1_mean_von_mises_mpa: f64,
-    /// The largest von Mises stress of the elements that have no held or loaded node, MPa
-    /// (the supports' and loads' edges are singular in a voxel FEM).
+    /// The judge's verdict (the fine and the 2h resolution, the pick and its note), without
+    /// its element fields.
+    pub verdict: fem::judge::Verdict,
+    /// The print's (PLA's) largest von Mises stress off the supports and loads, MPa, at h.
+    pub print_mpa: f64,
+    /// The channel's (epoxy's) largest, MPa, at h.
+    pub channel_mpa: f64,
+    /// What the rounds steer by, in the print's MPa: χ · max(σ_print/χ, σ_channel/χ_channel)
+    /// off the supports and loads (the print's stress unless the channel is nearer its own
+    /// limit).
     pub max_off_bc_von_mises_mpa: f64,
-    /// Per element: whether it has a held or loaded node.
-    #[serde(skip)]
-    pub at_bc: Vec<bool>,
-    /// Voxels holding material.
-    pub voxels: usize,
-    /// PCG iterations.
-    pub pcg_iterations: usize,
+    /// The largest element von Mises stress, either material, supports and loads included,
+    /// MPa.
+    pub max_von_mises_mpa: f64,
+    /// The mean of the largest 1 % of the element stresses, MPa (the paper's Fig. 6 measure).
+    pub top1_mean_von_mises_mpa: f64,
+    /// The same utilisation per element of the design grid ([`FemGrid`]): the largest of the
+    /// judge's elements off the supports and loads whose centre lies in it, MPa (NaN, unknown,
+    /// where none is): where the rounds raise widths and lengthen periods.
+    pub von_mises: Vec<f32>,
     /// fᵀu, N·mm.
     pub compliance: f64,
-    /// Von Mises stress per element, MPa (0 on void).
-    #[serde(skip)]
-    pub von_mises: Vec<f32>,
-    /// The displacement per DOF of the FEM grid, mm: the next round's PCG starts from it.
-    #[serde(skip)]
-    pub displacement: Vec<f64>,
+    /// The fine displacement: the next round's judge starts its PCG from it.
+    pub displacement: Option<std::sync::Arc<Vec<f64>>>,
 }
 
-/// The injected part in a voxel FEM: each voxel's shares of print and channel from
-/// `samples`³ sub-samples; a voxel holding any is solid, with the modulus of the mixture
-/// (Voigt: s_print·E_print + s_channel·E_channel) as `fem`'s per-voxel stiffness scale of the
-/// printed material (both materials have ν = 0.35 in the paper). Pieces no support holds are
-/// dropped. The stress reported is the voxel's (a mixture's), not resolved inside walls thinner
-/// than a voxel. PCG starts from `guess` when one is given (the last round's displacement,
-/// [`Injected::displacement`]: the same stopping rule, fewer iterations).
+/// Judges the injected part of `surface`: material 1 where `print` is negative (PLA),
+/// material 2 where `channel` is (the injected epoxy), void elsewhere, under `load`, with
+/// `judge` (its `keep_stress` and `guess` are set here; `guess` is the last round's
+/// [`Injected::displacement`]). `limits` are the materials' limits, MPa, whose ratio weighs the
+/// channel's stress against the print's.
 #[allow(clippy::too_many_arguments)]
 pub fn injected_stress(
     grid: &FemGrid,
@@ -238,85 +229,95 @@ pub fn injected_stress(
     channel: &TpmsField,
     load: &LoadCase,
     materials: [&Material; 2],
-    samples: usize,
-    guess: Option<&[f64]>,
+    limits: [f64; 2],
+    judge: &fem::judge::JudgeOptions,
+    guess: Option<std::sync::Arc<Vec<f64>>>,
 ) -> Result<Injected, TpmsError> {
-    let [nx, ny, _] = grid.dims;
-    let n = samples.max(1);
-    let h = grid.h;
-    let shares: Vec<(f32, f32)> = (0..grid.inside.data.len())
-        .into_par_iter()
-        .map(|e| {
-            let (i, j, k) = (e % nx, e / nx % ny, e / (nx * ny));
-            let c = grid.origin + Vec3::new(i as f32, j as f32, k as f32) * h;
-            let (mut sp, mut sc) = (0usize, 0usize);
-            for s in 0..n * n * n {
-                let d = Vec3::new((s % n) as f32, (s / n % n) as f32, (s / (n * n)) as f32);
-                let p = c + ((d + 0.5) / n as f32 - 0.5) * h;
-                if !surface.inside(p) {
-                    continue;
-                }
-                if channel.eval(p) < 0.0 {
-                    sc += 1;
-                } else if print.eval(p) < 0.0 {
-                    sp += 1;
-                }
-            }
-            let t = (n * n * n) as f32;
-            (sp as f32 / t, sc as f32 / t)
-        })
-        .collect();
-    let mut mask = grid.inside.clone();
-    mask.data = shares.iter().map(|&(a, b)| a + b > 0.0).collect();
-    if !mask.data.iter().any(|&b| b) {
-        return Err(TpmsError::Empty);
+    use fem::judge::{JudgeOptions, Loading, Solid};
+    let b = surface.mesh().bounds();
+    let material_at = |p: [f64; 3]| {
+        let q = Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32);
+        if !surface.inside(q) {
+            0
+        } else if channel.eval(q) < 0.0 {
+            2
+        } else if print.eval(q) < 0.0 {
+            1
+        } else {
+            0
+        }
+    };
+    let solid = Solid {
+        bounds: (b.min.as_dvec3().to_array(), b.max.as_dvec3().to_array()),
+        material_at: &material_at,
+        materials: materials.iter().map(|&m| m.clone()).collect(),
+        voxels: None,
+    };
+    // The materials are the design's (the load case's, when it names them, were read into
+    // them already): a case naming one would replace the two-material table.
+    let case = LoadCase {
+        materials: Vec::new(),
+        ..load.clone()
+    };
+    let o = JudgeOptions {
+        keep_stress: true,
+        guess,
+        ..judge.clone()
+    };
+    let mut verdict = fem::judge::judge(&solid, &Loading::Case(&case), &o)?;
+    let stress = verdict.fine.stress.take().expect("kept");
+    let displacement = verdict.fine.displacement.take();
+    let weight = [1.0, limits[0] / limits[1]];
+    let utilisation = |e: usize| {
+        let m = stress.material[e] as usize;
+        (m > 0).then(|| stress.von_mises[e] as f64 * weight[m - 1])
+    };
+    let at = |c: &fem::judge::Convergence| c.fine;
+    let print_mpa = verdict.max_von_mises.first().map_or(0.0, at);
+    let channel_mpa = verdict.max_von_mises.get(1).map_or(0.0, at);
+    // The judge's elements off the supports and loads, onto the design grid's cells; a cell
+    // none of them lies in (the supports' and loads' band, void) is unknown: NaN, which the
+    // rounds neither raise nor lengthen by.
+    let [nx, ny, nz] = grid.dims;
+    let [ex, ey, _] = stress.dims;
+    let mut steer = vec![f32::NAN; grid.inside.data.len()];
+    for e in 0..stress.material.len() {
+        let Some(u) = utilisation(e).filter(|_| !stress.at_bc[e]) else {
+            continue;
+        };
+        let ijk = [e % ex, e / ex % ey, e / (ex * ey)];
+        let cell: [usize; 3] = std::array::from_fn(|a| {
+            let c = stress.origin[a] + stress.h * (ijk[a] as f64 + 0.5);
+            let o = grid.origin.to_array()[a] as f64;
+            ((c - o) / grid.h as f64)
+                .round()
+                .clamp(0.0, [nx, ny, nz][a] as f64 - 1.0) as usize
+        });
+        let s = &mut steer[(cell[2] * ny + cell[1]) * nx + cell[0]];
+        *s = s.max(u as f32);
     }
-    let base = materials[0].clone();
-    // Pieces the supports do not reach carry nothing and would make K singular.
-    let mut m0 = VoxelModel::from_mask(&mask, base.clone());
-    load.apply(&mut m0)?;
-    m0.drop_unheld();
-    mask.data = m0.material.iter().map(|&x| x != 0).collect();
-    let mut m = VoxelModel::from_mask(&mask, base.clone());
-    let ratio = materials[1].e / base.e;
-    m.stiffness_scale = shares
+    let mut sorted: Vec<f32> = stress
+        .von_mises
         .iter()
-        .map(|&(sp, sc)| {
-            let s = sp as f64 + sc as f64 * ratio;
-            if s > 0.0 { s } else { 1.0 }
-        })
+        .copied()
+        .filter(|&v| v > 0.0)
         .collect();
-    load.apply(&mut m)?;
-    let sol = fem::solve_from(&m, &grid.solve, guess)?;
-    let vm: Vec<f32> = (0..m.material.len())
-        .into_par_iter()
-        .map(|e| {
-            if m.material[e] == 0 {
-                0.0
-            } else {
-                sol.von_mises(&m, e) as f32
-            }
-        })
-        .collect();
-    let at_bc = at_bc(&m);
-    let max_off_bc = max_off(&vm, &at_bc);
-    let mut sorted: Vec<f32> = vm.iter().copied().filter(|&v| v > 0.0).collect();
     sorted.sort_by(|a, b| b.total_cmp(a));
     let top = (sorted.len() / 100).max(1).min(sorted.len());
     Ok(Injected {
+        print_mpa,
+        channel_mpa,
+        max_off_bc_von_mises_mpa: print_mpa.max(channel_mpa * weight[1]),
         max_von_mises_mpa: sorted.first().copied().unwrap_or(0.0) as f64,
         top1_mean_von_mises_mpa: if top > 0 {
             sorted[..top].iter().map(|&v| v as f64).sum::<f64>() / top as f64
         } else {
             0.0
         },
-        max_off_bc_von_mises_mpa: max_off_bc,
-        at_bc,
-        voxels: m.material.iter().filter(|&&x| x != 0).count(),
-        pcg_iterations: sol.stats.iterations,
-        compliance: sol.compliance,
-        von_mises: vm,
-        displacement: sol.u,
+        von_mises: steer,
+        compliance: verdict.compliance.fine,
+        displacement,
+        verdict,
     })
 }
 

@@ -1,9 +1,11 @@
 //! The TPMS injection channel as a [`geom::infill::Infill`]: designed once for the part (the
-//! solid part's stress, the initial period of eq. 2, the uniform initial width, the
-//! two-material FEM of the result and of a uniform channel of the same injected volume, the
-//! channel's components), then its print (the shell and the channel walls) sliced as any
-//! [`geom::field::Field`]; `report.json`, `history.csv`, `history.png` and `stress.json`
-//! (the output design's von Mises stress on the FEM's voxels) beside the slices.
+//! solid part's stress, the initial period of eq. 2, the uniform initial width, then rounds
+//! steered by [`fem::judge`] of the injected part, its walls resolved and its print and
+//! channel read against their own limits, and the same judge of a uniform channel of the
+//! same injected volume, the channel's components), then its print (the shell and the
+//! channel walls) sliced as any [`geom::field::Field`]; `report.json`, `history.csv`,
+//! `history.png` and `stress.json` (the output's stress on the solid part's FEM grid) beside
+//! the slices.
 
 use crate::TpmsError;
 use crate::connect::{self, LabelGrid, RepairOptions};
@@ -43,8 +45,6 @@ pub struct TpmsOptions {
     pub smoothing_mm: f32,
     /// FEM elements along the part's longest side. Default value: 40 (the paper: 70).
     pub fem_voxels: usize,
-    /// Sub-samples per FEM voxel edge for the print and channel shares. Default value: 2.
-    pub fem_samples: usize,
     /// The channel-labelling voxel, mm, at least (the labelling, the repair of eq. 4 and the
     /// overhang check of eq. 6 sample the channel on it; it is coarsened to the longest side
     /// over 200, the paper's 200³ channel grid of §4.3, on parts over 100 mm). Default value:
@@ -66,11 +66,24 @@ pub struct TpmsOptions {
     pub medial: crate::medial::MedialOptions,
     /// The entry holes and air vents (§4.3).
     pub injection: crate::injection::InjectionOptions,
+    /// The judge of every round and of the uniform channel ([`fem::judge`]): the printed
+    /// walls, the injected channel and the void resolved at its h, each material's stress read
+    /// on its own. Its `wall_mm`, when not set, is the thinnest of the shell, the channel wall
+    /// and W₀ (the walls where the part yields); its cancel is the design's. Default value:
+    /// 3 elements across (the element-centre stress reads (n − 1)/n of a bending surface's),
+    /// at most 1 500 000 elements (the verdict says when that leaves the walls unresolved),
+    /// multigrid PCG only (the injected part is bulky: its sparse factor never fits, and the
+    /// symbolic analysis that finds so took a third of a judge; PCG converges in about 50
+    /// iterations), and each element's stress the mean over 0.4 mm (half a wall) of its own
+    /// material ([`fem::judge::JudgeOptions::average_mm`]): the element-centre maximum sits at
+    /// the voxels' staircase corners and rose 44 % when h halved on the 12 mm cube.
+    pub judge: fem::judge::JudgeOptions,
     /// The printed material when the load case names none. Default value: PLA (E = 1200 MPa,
     /// ν = 0.35, χ = 20 MPa, §5).
     pub print: Material,
     /// The injected material when the load case names no second one. Default value: epoxy
-    /// (E = 2400 MPa, ν = 0.35, §5).
+    /// (E = 2400 MPa, ν = 0.35, §5; its limit 70 MPa, the epoxy's yield strength in the
+    /// paper's Table 1).
     pub channel: Material,
     /// Polled at every stage and round: when it asks, the design stops with
     /// [`TpmsError::Cancelled`]. Default value: never.
@@ -88,7 +101,6 @@ impl Default for TpmsOptions {
             wall_mm: 0.8,
             smoothing_mm: 4.0,
             fem_voxels: 40,
-            fem_samples: 2,
             label_voxel_mm: 0.5,
             volume_samples: 200_000,
             width: crate::optimize::WidthOptions::default(),
@@ -102,7 +114,16 @@ impl Default for TpmsOptions {
                 yield_mpa: Some(20.0),
                 ..Material::new("PLA", 1200.0, 0.35)
             },
-            channel: Material::new("epoxy", 2400.0, 0.35),
+            channel: Material {
+                yield_mpa: Some(70.0),
+                ..Material::new("epoxy", 2400.0, 0.35)
+            },
+            judge: fem::judge::JudgeOptions {
+                elements_across: 3.0,
+                average_mm: Some(0.4),
+                direct_max_factor: 0,
+                ..Default::default()
+            },
             cancel: Default::default(),
         }
     }
@@ -160,7 +181,7 @@ pub fn needs(b: geom::Aabb, o: &TpmsOptions) -> Vec<geom::budget::Need> {
     vec![
         Need::new(
             "the TPMS design's FEM elements",
-            grid_points(size, fem_h) * (o.fem_samples as f64).powi(3),
+            grid_points(size, fem_h),
             2e8,
             50.0,
             "use fewer --tpms-fem-voxels",
@@ -171,6 +192,13 @@ pub fn needs(b: geom::Aabb, o: &TpmsOptions) -> Vec<geom::budget::Need> {
             1e9,
             8.0,
             "a coarser distance grid (TpmsOptions::sdf_spacing_mm), or check the model's units (--units)",
+        ),
+        Need::new(
+            "the TPMS judge's FEM elements (its budget)",
+            o.judge.max_elements as f64,
+            5e7,
+            400.0,
+            "use fewer --tpms-judge-elements",
         ),
         Need::new(
             "the TPMS volume samples",
@@ -237,12 +265,8 @@ pub fn check_fits(b: geom::Aabb, o: &TpmsOptions) -> Result<(), TpmsError> {
 }
 
 /// What the paper has that this does not: `report.json`'s `not_built`.
-pub const NOT_BUILT: &[&str] = &[
-    "Table 2's print times (AllPrintT, PrintInjectT, SavedT): no time model of the FDM print",
-    "the rounds' stress in the walls: a design-grid voxel FEM whose voxels mix print, epoxy \
-     and void (Voigt) steers them, not fem::judge at a resolution that resolves the shell, \
-     and one limit (the print's χ) is applied, not the epoxy's own",
-];
+pub const NOT_BUILT: &[&str] =
+    &["Table 2's print times (AllPrintT, PrintInjectT, SavedT): no time model of the FDM print"];
 
 /// `report.json`: the paper's Table 2 columns, the stresses, the channel's components and each
 /// stage's seconds. What is not built is listed in `not_built` ([`NOT_BUILT`]).
@@ -263,10 +287,29 @@ pub struct TpmsReport {
     pub channel_volume_mm3: f64,
     /// 100·(1 − (PrintV + FluidV)/SolidV) (SavedV; the relation Table 2's rows hold).
     pub saved_percent: f64,
-    /// The largest von Mises stress of the injected part, MPa (two-material voxel FEM; a
-    /// voxel's mixture stress, see [`design::injected_stress`]).
+    /// The largest element von Mises stress of the injected part, either material, supports
+    /// and loads included, MPa ([`fem::judge`] at its h, see [`design::injected_stress`]).
     #[serde(rename = "max_von_mises_MPa")]
     pub max_von_mises_mpa: f64,
+    /// The print's (PLA's) largest von Mises stress off the supports and loads, MPa, at the
+    /// judge's h and 2h with their relative change (the fine answer's error estimate).
+    #[serde(rename = "max_von_mises_print_MPa")]
+    pub max_von_mises_print_mpa: fem::judge::Convergence,
+    /// The channel's (epoxy's), MPa, at h and 2h.
+    #[serde(rename = "max_von_mises_channel_MPa")]
+    pub max_von_mises_channel_mpa: fem::judge::Convergence,
+    /// The uniform channel's print stress, MPa, at h and 2h.
+    #[serde(rename = "max_von_mises_print_uniform_MPa")]
+    pub max_von_mises_print_uniform_mpa: fem::judge::Convergence,
+    /// The uniform channel's channel stress, MPa, at h and 2h.
+    #[serde(rename = "max_von_mises_channel_uniform_MPa")]
+    pub max_von_mises_channel_uniform_mpa: fem::judge::Convergence,
+    /// The judge's resolution of the output (h, the wall it resolves and whether it does).
+    pub judge: fem::judge::Pick,
+    /// Why the walls are not resolved, or why there is no answer at 2h; null when neither.
+    pub judge_note: Option<String>,
+    /// The judge's solid elements at h (the output).
+    pub judge_elements: usize,
     /// The same for the uniform-period, uniform-width channel of the same injected volume.
     #[serde(rename = "max_von_mises_uniform_MPa")]
     pub max_von_mises_uniform_mpa: f64,
@@ -285,7 +328,10 @@ pub struct TpmsReport {
     /// χ, the printed material's yield stress, MPa.
     #[serde(rename = "yield_MPa")]
     pub yield_mpa: f64,
-    /// Whether the injected part's max stress off the supports and loads is at most χ.
+    /// The injected material's limit, MPa.
+    #[serde(rename = "channel_yield_MPa")]
+    pub channel_yield_mpa: f64,
+    /// Whether each material's max stress off the supports and loads is at most its limit.
     pub below_yield: bool,
     /// The uniform channel's period, mm (found by bisection on the injected volume).
     pub uniform_period_mm: f64,
@@ -307,8 +353,9 @@ pub struct TpmsReport {
     /// The round whose design is the output: the least injected volume below χ, else the
     /// least stressed.
     pub output_round: usize,
-    /// The largest von Mises stress of the output off the supports' and loads' elements,
-    /// MPa.
+    /// What the rounds steer by, of the output: χ · max(σ_print/χ, σ_channel/χ_channel) off
+    /// the supports' and loads' elements, MPa (the print's stress unless the channel is
+    /// nearer its own limit).
     #[serde(rename = "max_von_mises_off_supports_and_loads_MPa")]
     pub max_von_mises_off_bc_mpa: f64,
     /// The channel's components inside the part (of the output design).
@@ -346,9 +393,10 @@ pub struct TpmsReport {
     /// spacing): facets past 145° inside the part, regions of 16 × 16 mm² or more violate
     /// ([`crate::overhang`]).
     pub print_overhang: crate::overhang::Overhang,
-    /// FEM elements of the solid part.
+    /// Elements of the solid part's FEM (eq. 2's stress; the rounds' steering map is on its
+    /// grid).
     pub fem_voxels: usize,
-    /// The FEM voxel, mm.
+    /// That FEM's voxel, mm.
     pub fem_voxel_mm: f64,
     /// Seconds: the solid part's FEM.
     pub stress_s: f64,
@@ -388,11 +436,17 @@ pub struct Round {
     pub width_step_mm: f64,
     /// The largest von Mises stress, MPa.
     pub max_von_mises_mpa: f64,
-    /// The largest off the supports and loads, MPa: what the rounds steer by.
+    /// What the rounds steer by, MPa (see [`TpmsReport::max_von_mises_off_bc_mpa`]).
     pub max_off_bc_von_mises_mpa: f64,
     /// Whether the round was kept: it lowered that stress (or, below χ, saved volume and
     /// stayed below). The next round steps from the best kept one.
     pub kept: bool,
+    /// The print's largest stress off the supports and loads, MPa.
+    pub print_von_mises_mpa: f64,
+    /// The channel's, MPa.
+    pub channel_von_mises_mpa: f64,
+    /// The judge's seconds for this round (h and 2h).
+    pub judge_s: f64,
 }
 
 /// The TPMS injection channel of a part.
@@ -540,12 +594,14 @@ impl TpmsInfill {
         ))?;
         let connectivity_s = t.elapsed().as_secs_f64();
         progress(
-            "Algorithm 1: widths (§4.2.1) and periods (eq. 10), a two-material FEM each round",
+            "Algorithm 1: widths (§4.2.1) and periods (eq. 10), judged (fem::judge) each round",
         )?;
         let t = Instant::now();
         let (pts, dv) = box_points(&surface, o.volume_samples);
         let mats = [&print_m, &channel_m];
         let yield_mpa = print_m.yield_mpa.unwrap_or(20.0);
+        let limits = [yield_mpa, channel_m.yield_mpa.unwrap_or(70.0)];
+        let judge = judge_options(o);
         let mut history = Vec::new();
         let stopped;
         let mut best: Option<Best> = None;
@@ -554,8 +610,8 @@ impl TpmsInfill {
         let mut delta = o.width.delta_mm;
         let mut components_now = repair.after.len() - repair.specks;
         let mut support_steps = first_support.steps;
-        // Each round's FEM starts from the last one's displacement.
-        let mut last_u: Option<Vec<f64>> = None;
+        // Each round's judge starts from the last one's displacement.
+        let mut last_u = None;
         // The rounds steer by the largest stress off the supports and loads (their edges are
         // singular in a voxel FEM). A round is kept when it lowers that (or, once below χ,
         // saves injected volume and stays below); each next step starts from the best kept
@@ -566,6 +622,7 @@ impl TpmsInfill {
             let (channel, print) = design::fields(o.surface, &dsn, &sdf, o.shell_mm, o.wall_mm);
             let fluid = volume(&pts, dv, &channel);
             let printed = volume(&pts, dv, &print);
+            let judged = Instant::now();
             let mut injected = design::injected_stress(
                 &grid,
                 &surface,
@@ -573,10 +630,12 @@ impl TpmsInfill {
                 &channel,
                 load,
                 mats,
-                o.fem_samples,
-                last_u.as_deref(),
+                limits,
+                &judge,
+                last_u.take(),
             )?;
-            last_u = Some(std::mem::take(&mut injected.displacement));
+            let judge_s = judged.elapsed().as_secs_f64();
+            last_u = injected.displacement.take();
             let (max, max_off) = (
                 injected.max_von_mises_mpa,
                 injected.max_off_bc_von_mises_mpa,
@@ -591,8 +650,18 @@ impl TpmsInfill {
                 }
             });
             progress(&format!(
-                "  round {round} ({stage}): injected {fluid:.1} mm³, printed {printed:.1} mm³, von Mises max {max:.3} MPa, off the supports and loads {max_off:.3} MPa, top 1 % {:.3} MPa, {components_now} components, {}",
-                injected.top1_mean_von_mises_mpa,
+                "  round {round} ({stage}): injected {fluid:.1} mm³, printed {printed:.1} mm³, off the supports and loads: print {:.3} MPa, channel {:.3} MPa (judge: h = {:.3} mm, {} elements, {} {}, {:.1} s), {components_now} components, {}",
+                injected.print_mpa,
+                injected.channel_mpa,
+                injected.verdict.pick.h_mm,
+                injected.verdict.fine.elements,
+                injected.verdict.fine.iterations,
+                if injected.verdict.fine.direct {
+                    "direct solves"
+                } else {
+                    "PCG iterations"
+                },
+                judge_s,
                 if kept { "kept" } else { "not kept" }
             ))?;
             history.push(Round {
@@ -606,6 +675,9 @@ impl TpmsInfill {
                 max_von_mises_mpa: max,
                 max_off_bc_von_mises_mpa: max_off,
                 kept,
+                print_von_mises_mpa: injected.print_mpa,
+                channel_von_mises_mpa: injected.channel_mpa,
+                judge_s,
             });
             // Once a round is below χ the rounds only lengthen strong regions' periods to save
             // volume; the first that goes above χ, or saves nothing, ends the loop.
@@ -754,6 +826,8 @@ impl TpmsInfill {
             &grid,
             load,
             mats,
+            limits,
+            &judge,
         )?;
         let uniform_s = t.elapsed().as_secs_f64();
         progress("the channel's components and wall overhangs")?;
@@ -787,12 +861,20 @@ impl TpmsInfill {
             channel_volume_mm3: channel_fluid,
             saved_percent: 100.0 * (1.0 - (printed + fluid) / solid_volume),
             max_von_mises_mpa: injected.max_von_mises_mpa,
+            max_von_mises_print_mpa: injected.verdict.max_von_mises[0],
+            max_von_mises_channel_mpa: injected.verdict.max_von_mises[1],
+            max_von_mises_print_uniform_mpa: uniform.verdict.max_von_mises[0],
+            max_von_mises_channel_uniform_mpa: uniform.verdict.max_von_mises[1],
+            judge: injected.verdict.pick.clone(),
+            judge_note: injected.verdict.note.clone(),
+            judge_elements: injected.verdict.fine.elements,
             max_von_mises_uniform_mpa: uniform.max_von_mises_mpa,
             top1_von_mises_mpa: injected.top1_mean_von_mises_mpa,
             top1_von_mises_uniform_mpa: uniform.top1_mean_von_mises_mpa,
             max_von_mises_solid_mpa: stress.max_mpa,
             max_von_mises_solid_off_bc_mpa: stress.max_off_bc_mpa,
             yield_mpa,
+            channel_yield_mpa: limits[1],
             below_yield: injected.max_off_bc_von_mises_mpa <= yield_mpa,
             uniform_period_mm: uniform_period as f64,
             uniform_fluid_volume_mm3: uniform_fluid,
@@ -853,7 +935,11 @@ impl TpmsInfill {
             dims: grid.dims,
             origin: grid.origin - Vec3::splat(0.5 * grid.h),
             spacing: Vec3::splat(grid.h),
-            values: injected.von_mises,
+            values: injected
+                .von_mises
+                .iter()
+                .map(|&v| if v.is_nan() { 0.0 } else { v })
+                .collect(),
         };
         Ok(TpmsInfill {
             field,
@@ -886,9 +972,11 @@ impl TpmsInfill {
         &self.design
     }
 
-    /// The output design's von Mises stress of the injected part, MPa, per FEM element (0 on
-    /// void), as `stress.json` holds it: its largest value is the report's
-    /// `max_von_mises_MPa`.
+    /// The output design's stress on the solid part's FEM grid, as `stress.json` holds it:
+    /// per element, the largest of the judge's elements off the supports and loads whose
+    /// centre lies in it (in the print's MPa, the channel's weighed by the limits' ratio; 0
+    /// where none): its largest value is the report's
+    /// `max_von_mises_off_supports_and_loads_MPa`.
     pub fn stress(&self) -> &foam::field::ModulusGrid {
         &self.stress
     }
@@ -907,8 +995,25 @@ pub fn distance_grid(surface: &MeshBvh, spacing: f32, band: f32) -> Grid3<f32> {
     geom::grid::sdf(surface, lo, spacing, dims, band.max(2.0 * spacing))
 }
 
+/// The judge of the rounds: [`TpmsOptions::judge`], its wall the thinnest of the shell, the
+/// channel wall and W₀ unless set, its cancel the design's.
+fn judge_options(o: &TpmsOptions) -> fem::judge::JudgeOptions {
+    let thinnest = [o.shell_mm, o.wall_mm, o.width_mm]
+        .into_iter()
+        .filter(|&w| w > 0.0)
+        .fold(f32::INFINITY, f32::min);
+    fem::judge::JudgeOptions {
+        wall_mm: o
+            .judge
+            .wall_mm
+            .or((thinnest.is_finite()).then_some(thinnest as f64)),
+        cancel: o.cancel.clone(),
+        ..o.judge.clone()
+    }
+}
+
 /// The uniform-period channel of width W₀ whose injected volume is `fluid` (bisection on the
-/// period over [α/2, 4·P_max] on the same points), and its two-material FEM.
+/// period over [α/2, 4·P_max] on the same points), and its judge.
 #[allow(clippy::too_many_arguments)]
 fn uniform_of_volume(
     surface: &MeshBvh,
@@ -920,6 +1025,8 @@ fn uniform_of_volume(
     grid: &FemGrid,
     load: &LoadCase,
     mats: [&Material; 2],
+    limits: [f64; 2],
+    judge: &fem::judge::JudgeOptions,
 ) -> Result<(f32, Injected, f64), TpmsError> {
     let b = surface.mesh().bounds();
     let make = |p: f32| {
@@ -941,14 +1048,7 @@ fn uniform_of_volume(
     let (channel, print) = make(p);
     let v = volume(pts, dv, &channel);
     let inj = design::injected_stress(
-        grid,
-        surface,
-        &print,
-        &channel,
-        load,
-        mats,
-        o.fem_samples,
-        None,
+        grid, surface, &print, &channel, load, mats, limits, judge, None,
     )?;
     Ok((p, inj, v))
 }
@@ -958,11 +1058,11 @@ impl TpmsInfill {
     pub fn files(&self) -> Vec<(String, Vec<u8>)> {
         let report = serde_json::to_string_pretty(&self.report).expect("plain numbers") + "\n";
         let mut csv = String::from(
-            "iteration,stage,fluid_volume_mm3,print_volume_mm3,channel_components,period_k,width_step_mm,max_von_mises_mpa,max_off_bc_von_mises_mpa,kept\n",
+            "iteration,stage,fluid_volume_mm3,print_volume_mm3,channel_components,period_k,width_step_mm,max_von_mises_mpa,max_off_bc_von_mises_mpa,kept,print_von_mises_mpa,channel_von_mises_mpa,judge_s\n",
         );
         for r in &self.history {
             csv += &format!(
-                "{},{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
                 r.iteration,
                 r.stage,
                 r.fluid_volume_mm3,
@@ -972,7 +1072,10 @@ impl TpmsInfill {
                 r.width_step_mm,
                 r.max_von_mises_mpa,
                 r.max_off_bc_von_mises_mpa,
-                r.kept
+                r.kept,
+                r.print_von_mises_mpa,
+                r.channel_von_mises_mpa,
+                r.judge_s
             );
         }
         let v: Vec<f64> = self.history.iter().map(|r| r.fluid_volume_mm3).collect();

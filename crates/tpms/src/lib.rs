@@ -10,7 +10,8 @@
 //!   kernel (`shaders/tpms.wgsl`) and CPU twin; bores ([`field::Hole`]) through the print
 //!   into the channel.
 //! - [`design`]: the initial period of eq. 2 from the solid part's von Mises stress (`fem`),
-//!   the uniform initial width W₀ and the two-material (PLA print, epoxy channel) voxel FEM.
+//!   the uniform initial width W₀ and the judge of a design (`fem::judge`: PLA print, epoxy
+//!   channel, each material's stress on its own).
 //! - [`masks`]: the smoothing masks of eq. 3 (Gaussians of σ = 0.25·P about zero-set nodes).
 //! - [`connect`]: the channel's components and their repair (§4.1.3, eq. 4).
 //! - [`support`]: the walls' overhangs and the self-support correction (§4.1.4, eq. 6).
@@ -22,7 +23,8 @@
 //! - [`overhang`]: the self-supporting check of §4.1.4 on an output mesh.
 //! - [`infill`]: all of it as the slicer's `--infill tpms` (the loop of Algorithm 1), with
 //!   `report.json`, `history.csv`, `history.png` ([`plot`]) and `stress.json` (the output's
-//!   von Mises stress per FEM voxel, in `foam::field`'s grid format).
+//!   judged von Mises stress off the supports and loads per design voxel, in `foam::field`'s
+//!   grid format).
 //!
 //! The uniform Schwarz P field of the slicer's `--infill schwarz-p` lives in
 //! [`geom::field::SchwarzP`] and is re-exported here.
@@ -61,6 +63,9 @@ pub enum TpmsError {
     /// The FEM refused or failed (e.g. the supports leave the part free to move).
     #[error("the FEM: {0}")]
     Fem(fem::FemError),
+    /// The judge of the injected part ([`fem::judge`]) refused or failed.
+    #[error("the judge: {0}")]
+    Judge(fem::judge::JudgeError),
     /// The design would allocate more than its bound ([`geom::budget`]).
     #[error(transparent)]
     Budget(#[from] geom::budget::OverBudget),
@@ -85,6 +90,16 @@ impl From<fem::FemError> for TpmsError {
         match e {
             fem::FemError::Cancelled => TpmsError::Cancelled,
             e => TpmsError::Fem(e),
+        }
+    }
+}
+
+/// A judge stopped by the design's cancel is the design's [`TpmsError::Cancelled`].
+impl From<fem::judge::JudgeError> for TpmsError {
+    fn from(e: fem::judge::JudgeError) -> TpmsError {
+        match e {
+            fem::judge::JudgeError::Cancelled => TpmsError::Cancelled,
+            e => TpmsError::Judge(e),
         }
     }
 }

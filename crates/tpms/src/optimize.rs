@@ -1,5 +1,5 @@
-//! The width optimisation of Algorithm 1 (§4.2.1, W.Opt.): each round a two-material voxel
-//! FEM of the channel; every design node whose neighbourhood (the sphere of radius
+//! The width optimisation of Algorithm 1 (§4.2.1, W.Opt.): each round the judge of the
+//! injected part (`fem::judge`, each material's stress on its own); every design node whose neighbourhood (the sphere of radius
 //! max(w/2, one voxel)) holds a stress above χ has its width raised by δ = 2 mm, up to its
 //! bound; stop when the stress is below χ, when no width can rise, or after the round limit,
 //! and say which.
@@ -34,14 +34,16 @@ impl Default for WidthOptions {
     }
 }
 
-/// The largest of `von_mises` (per node of the grid `g`) within `r` mm of node `(i, j, k)`.
+/// The largest of `von_mises` (per node of the grid `g`) within `r` mm of node `(i, j, k)`,
+/// its NaNs (unknown) skipped: NaN when all are, which compares neither above χ nor below
+/// the strong bound, so such a node is left as it is.
 fn neighbourhood_max(g: &Grid3<f32>, von_mises: &[f32], [i, j, k]: [usize; 3], r: f32) -> f32 {
     let [nx, ny, nz] = g.dims;
     let h = g.spacing;
     // The reach, clamped to the grid: a width far beyond the part must not loop over void.
     let q = (r / h).floor().min(nx.max(ny).max(nz) as f32) as isize;
     let span = |c: usize, n: usize| (-q.min(c as isize))..=q.min(n as isize - 1 - c as isize);
-    let mut top = 0.0f32;
+    let mut top = f32::NAN;
     for dk in span(k, nz) {
         for dj in span(j, ny) {
             for di in span(i, nx) {

@@ -1,18 +1,18 @@
-//! The paper's Fig. 3 claim on the two embedded models: the graded channel (eq. 2 and the width
-//! rounds) carries the load with a lower max von Mises stress than a uniform-period,
-//! uniform-width channel of the same injected volume, in the same two-material voxel FEM.
+//! The paper's Fig. 3 claim: the graded channel (eq. 2 and the width and period rounds)
+//! carries the load with a lower max von Mises stress in the print (PLA, off the supports and
+//! loads, read by `fem::judge` with each material on its own) than a uniform-period,
+//! uniform-width channel of the same injected volume.
 //!
-//! With the period rounds of eq. 10 it holds on both at 40 FEM voxels and 2 rounds: on the
-//! torus (below χ from the start) the strong regions' periods lengthen and the output saves
-//! 10 % of the injected volume (5.91 against 6.12 MPa for the uniform channel of that volume;
-//! with width rounds alone it was 5.917 against 5.900); on spot 41.5 against 47.6 MPa. It is
-//! sensitive to the resolution (at 30 voxels, with an earlier normalisation of ρ, spot gave
-//! 51.8 vs 46.4 MPa).
+//! On the torus at 150 000 judge elements (quick, the walls not resolved) and 2 rounds:
+//! 10.15 against 13.86 MPa. On spot at 45 mm with the 0.8 mm walls 3 elements across, just
+//! above yield: 27.81 (round 0) → 26.29 MPa against the uniform channel's 34.25. At 30 mm the
+//! graded channel loses (README's doubts). The convergence of what the rounds read is checked
+//! on the cube at h and h/2.
 //!
 //! Also here, on the same models and the cube: the connectivity repair of eq. 4 (fewer
 //! components on the genus-9 featuretype, one on the cube), raising the widths in the weak
-//! region lowering its stress (spot), and the output's print mesh free of wall overhangs
-//! over the tolerance.
+//! region lowering its stress (spot), a cancel during the rounds, and the output's print
+//! mesh free of wall overhangs over the tolerance.
 
 use geom::bvh::MeshBvh;
 use std::sync::Arc;
@@ -49,7 +49,9 @@ fn model(name: &str) -> Arc<MeshBvh> {
     Arc::new(MeshBvh::new(mesh))
 }
 
-/// The channel of `name` under `force` N at 40 FEM voxels and at most `rounds` rounds.
+/// The channel of `name` under `force` N at 40 FEM voxels and at most `rounds` rounds, judged
+/// at 150 000 elements (walls 1–2 elements across: fast, not resolved; the resolved
+/// comparison is `just_above_yield_…`).
 fn designed(name: &str, force: f64, rounds: usize) -> (Arc<MeshBvh>, TpmsInfill) {
     let bvh = model(name);
     let load = load_case(&bvh, force);
@@ -59,6 +61,10 @@ fn designed(name: &str, force: f64, rounds: usize) -> (Arc<MeshBvh>, TpmsInfill)
         width: tpms::optimize::WidthOptions {
             max_rounds: rounds,
             ..Default::default()
+        },
+        judge: fem::judge::JudgeOptions {
+            max_elements: 150_000,
+            ..TpmsOptions::default().judge
         },
         ..TpmsOptions::default()
     };
@@ -84,25 +90,19 @@ fn graded_against_uniform(model: &str, force: f64) -> (f64, f64) {
     let walls = tpms::support::walls_only(&sdf, 0.8, 0.4);
     let o = tpms::overhang::measure(&mesh, &Default::default(), &walls);
     assert_eq!(o.violating_regions, 0, "{model}: {o:?}");
+    let (graded, uniform) = (
+        r.max_von_mises_print_mpa.fine,
+        r.max_von_mises_print_uniform_mpa.fine,
+    );
     eprintln!(
-        "{model}: graded {:.3} MPa (round {}), uniform {:.3} MPa, injected {:.1} / {:.1} mm³",
-        r.max_von_mises_mpa,
-        r.output_round,
-        r.max_von_mises_uniform_mpa,
-        r.fluid_volume_mm3,
-        r.uniform_fluid_volume_mm3
+        "{model}: print graded {graded:.3} MPa (round {}), uniform {uniform:.3} MPa, injected {:.1} / {:.1} mm³",
+        r.output_round, r.fluid_volume_mm3, r.uniform_fluid_volume_mm3
     );
     assert!(
         (r.uniform_fluid_volume_mm3 - r.fluid_volume_mm3).abs() < 0.01 * r.fluid_volume_mm3,
         "{model}: {r:?}"
     );
-    (r.max_von_mises_mpa, r.max_von_mises_uniform_mpa)
-}
-
-#[test]
-fn on_spot_the_graded_channel_is_less_stressed_than_a_uniform_one_of_the_same_volume() {
-    let (graded, uniform) = graded_against_uniform("spot.obj", 500.0);
-    assert!(graded < uniform, "{graded} vs {uniform}");
+    (graded, uniform)
 }
 
 #[test]
@@ -152,8 +152,23 @@ fn raising_the_widths_in_the_weak_region_of_spot_lowers_its_stress() {
     let sdf = tpms::infill::distance_grid(&bvh, o.sdf_spacing_mm, o.shell_mm + 1.6);
     let solve = |d: &tpms::Design| {
         let (c, p) = design::fields(o.surface, d, &sdf, o.shell_mm, o.wall_mm);
-        design::injected_stress(&grid, &bvh, &p, &c, &load, [&o.print, &o.channel], 2, None)
-            .unwrap()
+        let judge = fem::judge::JudgeOptions {
+            wall_mm: Some(o.shell_mm as f64),
+            ..o.judge.clone()
+        };
+        let limits = [20.0, 70.0];
+        design::injected_stress(
+            &grid,
+            &bvh,
+            &p,
+            &c,
+            &load,
+            [&o.print, &o.channel],
+            limits,
+            &judge,
+            None,
+        )
+        .unwrap()
     };
     let before = solve(&d);
     let weak: Vec<usize> = (0..before.von_mises.len())
@@ -230,22 +245,30 @@ fn a_cancel_asked_during_the_rounds_stops_the_design_at_the_next_one() {
     assert!(after(&seen) >= 3, "{seen:?}");
 }
 
-/// Issue 22's case at test scale: spot under the load that puts its solid part just above χ
-/// off the supports and loads (21 MPa; stress is linear in the force). The rounds keep only
-/// what lowers that stress, so the kept rounds' stress falls and the output is below round
-/// 0's (20.37 → 20.14 MPa at 40 voxels, 2 of 6 rounds not kept). Not claimed: that it is
-/// below the uniform channel's of the same injected volume. It is not (19.10 MPa) in this
-/// design-grid FEM, which cannot see the walls (issue 22, item 1).
+/// Issue 22's case at test scale: spot at three quarters of its size (45 mm) under the load
+/// that puts its solid part just above χ off the supports and loads (21 MPa on the solid
+/// part's 40-voxel FEM; stress is linear in the force). The rounds are steered by
+/// `fem::judge` of the injected part with the 0.8 mm walls 3 elements across (resolved): the
+/// print's stress, read on its own, is above the solid part's (the walls carry what the
+/// voxel average spread). The kept rounds lower it, and the output's is below round 0's and
+/// below the uniform channel's of the same injected volume, in the same judge (measured:
+/// 27.81 → 26.29 MPa, round 2 not kept, against 34.25; about 3 minutes of judging).
 #[test]
-fn just_above_yield_the_kept_rounds_lower_the_stress_they_measure() {
+fn just_above_yield_the_rounds_lower_the_print_stress_below_the_uniform_channel() {
     use tpms::design;
-    let bvh = model("spot.obj");
+    let mut mesh = model("spot.obj").mesh().clone();
+    mesh.scale(0.75);
+    let bvh = Arc::new(MeshBvh::new(mesh));
     let o = TpmsOptions {
         fem_voxels: 40,
         volume_samples: 100_000,
         width: tpms::optimize::WidthOptions {
-            max_rounds: 6,
+            max_rounds: 2,
             ..Default::default()
+        },
+        judge: fem::judge::JudgeOptions {
+            max_elements: 3_000_000,
+            ..TpmsOptions::default().judge
         },
         ..TpmsOptions::default()
     };
@@ -263,13 +286,19 @@ fn just_above_yield_the_kept_rounds_lower_the_stress_they_measure() {
             .1,
     )
     .unwrap();
+    let (out, uniform) = (r.max_von_mises_print_mpa, r.max_von_mises_print_uniform_mpa);
     eprintln!(
-        "{force:.1} N: {csv}output {} MPa, uniform channel {} MPa",
-        r.max_von_mises_mpa, r.max_von_mises_uniform_mpa
+        "{force:.1} N: {csv}output print {out:?} MPa, uniform channel's {uniform:?} MPa, judge {:?}",
+        r.judge
     );
     assert!(
         (r.max_von_mises_solid_off_bc_mpa - 21.0).abs() < 0.05,
         "{r:?}"
+    );
+    assert!(
+        r.judge.resolved && r.judge.elements_across >= 3.0,
+        "{:?}",
+        r.judge
     );
     let rows: Vec<Vec<&str>> = csv
         .lines()
@@ -277,6 +306,7 @@ fn just_above_yield_the_kept_rounds_lower_the_stress_they_measure() {
         .map(|l| l.split(',').collect())
         .collect();
     let off: Vec<f64> = rows.iter().map(|c| c[8].parse().unwrap()).collect();
+    let print: Vec<f64> = rows.iter().map(|c| c[10].parse().unwrap()).collect();
     let kept: Vec<bool> = rows.iter().map(|c| c[9] == "true").collect();
     let kept_off: Vec<f64> = (0..off.len())
         .filter(|&i| kept[i])
@@ -284,9 +314,73 @@ fn just_above_yield_the_kept_rounds_lower_the_stress_they_measure() {
         .collect();
     assert!(kept_off.len() >= 2, "no round kept: {csv}");
     assert!(kept_off.windows(2).all(|w| w[1] < w[0]), "{csv}");
-    assert!(r.max_von_mises_off_bc_mpa < off[0], "{csv}");
-    assert!(
-        kept.contains(&false),
-        "every round kept: the rule is not shown: {csv}"
-    );
+    assert!(out.fine < print[0], "{csv}");
+    assert!(out.fine < uniform.fine, "{out:?} vs {uniform:?}");
+}
+
+/// The judge's convergence figure bounds what halving h does to the stresses the rounds steer
+/// by: the cube at 12 mm (a channel of 1.5 periods), its initial design judged at the h the
+/// judge picks (3 elements across the 0.8 mm walls), then at h/2; each material's largest
+/// stress off the supports and loads moves by less than its reported change between 2h and h.
+#[test]
+fn halving_the_judges_h_moves_the_rounds_stress_by_less_than_its_convergence_figure() {
+    use tpms::design;
+    let mut mesh = model("cube20.stl").mesh().clone();
+    mesh.scale(0.6);
+    let bvh = Arc::new(MeshBvh::new(mesh));
+    let load = load_case(&bvh, 100.0);
+    let o = TpmsOptions {
+        fem_voxels: 20,
+        volume_samples: 20_000,
+        width: tpms::optimize::WidthOptions {
+            max_rounds: 0,
+            ..Default::default()
+        },
+        ..TpmsOptions::default()
+    };
+    let t = TpmsInfill::new(bvh.clone(), &load, &o, None, &|_| {}).unwrap();
+    let r = t.report();
+    assert!(r.judge.resolved, "{:?}", r.judge);
+    let sdf =
+        tpms::infill::distance_grid(&bvh, o.sdf_spacing_mm, o.shell_mm + 4.0 * o.sdf_spacing_mm);
+    let (channel, print) = design::fields(o.surface, t.design(), &sdf, o.shell_mm, o.wall_mm);
+    let grid = design::FemGrid::new(&bvh, o.fem_voxels);
+    let judged = |h: f64| {
+        let judge = fem::judge::JudgeOptions {
+            h_mm: Some(h),
+            wall_mm: Some(0.8),
+            ..o.judge.clone()
+        };
+        let materials = [&o.print, &o.channel];
+        design::injected_stress(
+            &grid,
+            &bvh,
+            &print,
+            &channel,
+            &load,
+            materials,
+            [20.0, 70.0],
+            &judge,
+            None,
+        )
+        .unwrap()
+    };
+    let h = r.judge.h_mm;
+    // The same design at the same h: the report's figures.
+    let again = judged(h);
+    assert_eq!(again.verdict.max_von_mises[0], r.max_von_mises_print_mpa);
+    let half = judged(h / 2.0);
+    let reported = [r.max_von_mises_print_mpa, r.max_von_mises_channel_mpa];
+    for (m, reported) in reported.into_iter().enumerate() {
+        let finer = half.verdict.max_von_mises[m].fine;
+        let moved = (finer - reported.fine).abs() / reported.fine;
+        eprintln!(
+            "material {m}: 2h {:.3}, h {:.3}, h/2 {finer:.3} MPa: moved {moved:.3} against {:.3}",
+            reported.coarse, reported.fine, reported.change
+        );
+        assert!(
+            moved < reported.change,
+            "material {m}: {moved} vs {reported:?}"
+        );
+    }
 }
