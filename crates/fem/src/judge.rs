@@ -199,6 +199,9 @@ pub struct Resolution {
     pub h_mm: f64,
     /// Solid elements.
     pub elements: usize,
+    /// The materials (1-based) that have solid elements but none off the supports and loads:
+    /// their largest stress reads 0 there, which is not a measurement.
+    pub unmeasured: Vec<u8>,
     /// The solid's volume in this voxel model, mm³.
     pub volume_mm3: f64,
     /// Per load: the largest nodal displacement, mm.
@@ -501,7 +504,13 @@ pub fn judge(solid: &Solid, loading: &Loading, o: &JudgeOptions) -> Result<Verdi
     let ball_note = o.average_mm.filter(|&r| r < h).map(|r| {
         format!("the averaging radius {r} mm is below h = {h:.3} mm: the stress is read nearly at element centres, where a re-entrant edge's does not converge")
     });
-    let note = [pick.note.clone(), coarse_note, ball_note]
+    let unmeasured_note = (!fine.unmeasured.is_empty()).then(|| {
+        format!(
+            "material(s) {:?} have no element off the supports and loads: their stress reads 0, unmeasured",
+            fine.unmeasured
+        )
+    });
+    let note = [pick.note.clone(), coarse_note, ball_note, unmeasured_note]
         .into_iter()
         .flatten()
         .reduce(|a, b| format!("{a}; {b}"));
@@ -909,6 +918,9 @@ fn resolution(
         .filter(|&e| m.material[e] != 0 && !at_bc[e])
         .collect();
     let n_materials = m.materials.len();
+    let unmeasured: Vec<u8> = (1..=n_materials as u8)
+        .filter(|&mat| m.material.contains(&mat) && !off.iter().any(|&e| m.material[e] == mat))
+        .collect();
     let (mut max_u, mut max_vm, mut iterations) = (Vec::new(), Vec::new(), 0);
     let mut compliance = Vec::new();
     let (mut field, mut displacement) = (None, None);
@@ -1004,6 +1016,7 @@ fn resolution(
     Ok(Resolution {
         h_mm: h,
         elements,
+        unmeasured,
         volume_mm3: elements as f64 * h.powi(3),
         max_displacement_mm: max_u,
         compliance_nmm: compliance,

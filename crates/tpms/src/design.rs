@@ -216,6 +216,14 @@ pub struct Injected {
     pub displacement: Option<std::sync::Arc<Vec<f64>>>,
 }
 
+impl Injected {
+    /// Whether the part is below `chi` (the print's χ; the channel's against its own limit):
+    /// measured so, not a material that no element off the supports and loads reads at 0.
+    pub fn below(&self, chi: f64) -> bool {
+        self.verdict.fine.unmeasured.is_empty() && self.max_off_bc_von_mises_mpa <= chi
+    }
+}
+
 /// Judges the injected part of `surface`: material 1 where `print` is negative (PLA),
 /// material 2 where `channel` is (the injected epoxy), void elsewhere, under `load`, with
 /// `judge` (its `keep_stress` and `guess` are set here; `guess` is the last round's

@@ -169,7 +169,7 @@ impl TpmsOptions {
 }
 
 /// What the design of a part of box `b` would allocate ([`geom::budget`]): the FEM's
-/// elements and their sub-samples, the distance grid and the volume samples, sized as
+/// elements, the judge's budget, the distance grid and the volume samples, sized as
 /// [`TpmsInfill::new`] sizes them. (The labelling grid needs no bound: its voxel is at least
 /// the longest side over 200.)
 pub fn needs(b: geom::Aabb, o: &TpmsOptions) -> Vec<geom::budget::Need> {
@@ -640,8 +640,8 @@ impl TpmsInfill {
                 injected.max_von_mises_mpa,
                 injected.max_off_bc_von_mises_mpa,
             );
-            let below = max_off <= yield_mpa;
-            let best_below = best.as_ref().is_some_and(|b| off_bc(b) <= yield_mpa);
+            let below = injected.below(yield_mpa);
+            let best_below = best.as_ref().is_some_and(|b| b.injected.below(yield_mpa));
             let kept = best.as_ref().is_none_or(|b| {
                 if below {
                     !best_below || fluid < b.fluid
@@ -702,7 +702,7 @@ impl TpmsInfill {
             let b = best.as_ref().expect("round 0 is kept");
             // The next step is the best round's, so are its components.
             components_now = b.components;
-            let below = off_bc(b) <= yield_mpa;
+            let below = b.injected.below(yield_mpa);
             // The next step, from the best round and its stress.
             let mut next = b.design.clone();
             let raised = if below {
@@ -875,7 +875,7 @@ impl TpmsInfill {
             max_von_mises_solid_off_bc_mpa: stress.max_off_bc_mpa,
             yield_mpa,
             channel_yield_mpa: limits[1],
-            below_yield: injected.max_off_bc_von_mises_mpa <= yield_mpa,
+            below_yield: injected.below(yield_mpa),
             uniform_period_mm: uniform_period as f64,
             uniform_fluid_volume_mm3: uniform_fluid,
             period_range_mm: period_range,
