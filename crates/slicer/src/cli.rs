@@ -128,8 +128,9 @@ pub struct Args {
     /// resolves the shell and the channel walls 3 elements across (h = 0.267 mm for 0.8 mm
     /// walls) and reads the print's and the channel's stress on their own; a part too big
     /// for this budget is judged coarser and the report says so (`judge.resolved`,
-    /// `judge_note`). A round of a 1.5 M-element judge takes about a minute on 2 cores. At
-    /// least 1000.
+    /// `judge_note`). A round takes about a minute on 2 cores (spot at 45 mm, the torus at
+    /// 150 mm), up to three where the walls fall under one element across (spot at 150 mm).
+    /// At least 1000.
     #[arg(long, default_value_t = 1_500_000, value_name = "N")]
     pub tpms_judge_elements: usize,
 
